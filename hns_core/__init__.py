@@ -1,0 +1,1 @@
+"""hns_core: the head-neck-spine model and its numerics (numpy, scipy, pinocchio only)."""
