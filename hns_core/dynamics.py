@@ -1,0 +1,214 @@
+"""Inverse dynamics of the trunk–neck–head chain: from θ, θ̇, θ̈ to the generalized forces F1–F3.
+
+Two models:
+
+``"nonlinear"`` (default), exact under the paper's assumptions::
+
+    F = M(θ) θ̈ + h(θ, θ̇) + G(θ) + S(θ)
+
+  The rigid-body part M θ̈ + h + G comes from Pinocchio's RNEA, batched over frames with
+  ``rneaInParallel`` on a ``ModelPool`` that belongs to the call (a Pinocchio ``Data`` is a
+  workspace and is never shared). The spring term S(θ) is added in closed form.
+  The split into parts uses the closed-form M(θ) and G(θ) of :mod:`hns_core.equations`:
+  inertial = M(θ) θ̈, gravity = G(θ), spring = S(θ), and Coriolis/centrifugal = RNEA − M θ̈ − G.
+
+``"linear"``, the paper's small-angle equations, corrected::
+
+    F = M0 θ̈ + K θ,   K = K_g + K_s
+
+  a true matrix product (the printed paper sums rows instead; see docs/errata.md).
+
+F are the generalized forces conjugate to the absolute angles θ1..θ3: torques in N·m,
+though the paper calls them forces. Also returned: the net joint moments (the torques
+conjugate to the relative joint angles, at the lumbosacral, cervicothoracic and
+craniocervical joints), and the equivalent horizontal forces at the three centres of
+gravity, F_cg = solve(Jxᵀ, F) in N, which do not exist where a segment is horizontal.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+import pinocchio as pin
+
+from . import equations as eq
+from .chain import T, T_INV, build_model
+from .errors import TrajectoryError
+from .subject import Subject
+
+__all__ = ["Chain", "InverseDynamics", "DEFAULT_CG_MARGIN_DEG"]
+
+ModelKind = Literal["nonlinear", "linear"]
+
+#: Equivalent CG forces are not computed within this many degrees of a horizontal segment.
+DEFAULT_CG_MARGIN_DEG = 5.0
+
+
+@dataclass(frozen=True, eq=False)
+class InverseDynamics:
+    """The result of :meth:`Chain.inverse_dynamics` for n frames.
+
+    F:             ``(n, 3)`` generalized forces conjugate to θ1..θ3 (N·m).
+    joint_moments: ``(n, 3)`` net moments at the lumbosacral, cervicothoracic and
+                   craniocervical joints (N·m): τ = T⁻ᵀ F, so τ3 = F3, τ2 = F2 + F3,
+                   τ1 = F1 + F2 + F3.
+    inertial, coriolis, gravity, spring: ``(n, 3)`` parts of F (N·m); they add up to F.
+    M:             ``(n, 3, 3)`` mass matrix per frame in absolute coordinates (kg·m²),
+                   or None when not requested. Constant (M0) for the linear model.
+    M0, K, K_g, K_s: ``(3, 3)`` upright mass matrix (kg·m²) and stiffness matrices (N·m/rad).
+    cg_force:      ``(n, 3)`` equivalent horizontal forces at CG1..CG3 (N); NaN where
+                   ``cg_force_singular``.
+    cg_force_singular: ``(n, 3)`` True where the CG force is not defined because a segment
+                   it depends on is within ``cg_margin_deg`` of horizontal (Jx singular).
+    """
+
+    model: ModelKind
+    F: np.ndarray
+    joint_moments: np.ndarray
+    inertial: np.ndarray
+    coriolis: np.ndarray
+    gravity: np.ndarray
+    spring: np.ndarray
+    M: np.ndarray | None
+    M0: np.ndarray
+    K: np.ndarray
+    K_g: np.ndarray
+    K_s: np.ndarray
+    cg_force: np.ndarray
+    cg_force_singular: np.ndarray
+    cg_margin_deg: float
+
+    @property
+    def n_frames(self) -> int:
+        return int(self.F.shape[0])
+
+
+class Chain:
+    """A subject's chain, ready for inverse dynamics.
+
+    Holds the immutable Pinocchio model and the upright matrices; safe to share between
+    threads (every call makes its own Pinocchio workspaces).
+
+    Parameters
+    ----------
+    subject:
+        The resolved subject.
+    """
+
+    def __init__(self, subject: Subject) -> None:
+        self.subject = subject
+        self.model: pin.Model = build_model(subject)
+        self.M0 = eq.mass_matrix_upright(subject)
+        self.K_g = eq.gravity_stiffness(subject)
+        self.K_s = eq.spring_stiffness(subject)
+        self.K = self.K_g + self.K_s
+        for a in (self.M0, self.K_g, self.K_s, self.K):
+            a.setflags(write=False)
+
+    def inverse_dynamics(
+        self,
+        theta: np.ndarray,
+        theta_dot: np.ndarray,
+        theta_ddot: np.ndarray,
+        *,
+        model: ModelKind = "nonlinear",
+        mass_matrix: bool = True,
+        cg_margin_deg: float = DEFAULT_CG_MARGIN_DEG,
+        threads: int = 1,
+    ) -> InverseDynamics:
+        """Generalized forces for n frames of absolute angles and their derivatives.
+
+        Parameters
+        ----------
+        theta, theta_dot, theta_ddot:
+            ``(n, 3)`` absolute segment angles (rad), angular velocities (rad/s) and
+            accelerations (rad/s²), columns trunk, neck, head. Use
+            :func:`hns_core.chain.absolute_from_relative` for joint angles.
+        model:
+            ``"nonlinear"`` (exact) or ``"linear"`` (corrected small-angle equations).
+        mass_matrix:
+            Whether to return M per frame (9 numbers per frame).
+        cg_margin_deg:
+            Angular distance from horizontal within which CG forces are flagged, not computed.
+        threads:
+            Threads for Pinocchio's batched RNEA.
+
+        Raises
+        ------
+        TrajectoryError
+            When the arrays are not all ``(n, 3)`` with n ≥ 1, or hold non-finite values.
+        """
+        th, thd, thdd = (_frames(x, name) for x, name in
+                         ((theta, "theta"), (theta_dot, "theta_dot"), (theta_ddot, "theta_ddot")))
+        if not (th.shape == thd.shape == thdd.shape):
+            raise TrajectoryError(
+                f"theta, theta_dot and theta_ddot must have the same shape, got {th.shape}, "
+                f"{thd.shape} and {thdd.shape}", pointer="/theta_dot")
+        if not (np.isfinite(cg_margin_deg) and 0 <= cg_margin_deg < 90):
+            raise TrajectoryError("cg_margin_deg must be within [0, 90) degrees", pointer="/cg_margin_deg")
+
+        if model == "nonlinear":
+            parts = self._nonlinear(th, thd, thdd, threads=threads)
+            M = eq.mass_matrix(self.subject, th) if mass_matrix else None
+            Jx_cos = np.cos(th)
+        elif model == "linear":
+            parts = (thdd @ self.M0, np.zeros_like(th), th @ self.K_g, th @ self.K_s)
+            M = np.broadcast_to(self.M0, th.shape[:1] + (3, 3)) if mass_matrix else None
+            Jx_cos = np.ones_like(th)  # the linearised relation Q = Jx(0)ᵀ F_cg
+        else:
+            raise TrajectoryError(f"unknown model {model!r}", pointer="/model",
+                                  expected='"nonlinear" or "linear"')
+        inertial, coriolis, gravity, spring = parts
+        F = inertial + coriolis + gravity + spring
+        cg, singular = self._cg_forces(F, Jx_cos, cg_margin_deg)
+        return InverseDynamics(
+            model=model, F=F, joint_moments=F @ T_INV,
+            inertial=inertial, coriolis=coriolis, gravity=gravity, spring=spring,
+            M=M, M0=self.M0, K=self.K, K_g=self.K_g, K_s=self.K_s,
+            cg_force=cg, cg_force_singular=singular, cg_margin_deg=float(cg_margin_deg),
+        )
+
+    def _nonlinear(self, th: np.ndarray, thd: np.ndarray, thdd: np.ndarray, *, threads: int
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        # Joint coordinates for Pinocchio; row-vector form of φ = T θ is φ_row = θ_row Tᵀ.
+        q, v, a = th @ T.T, thd @ T.T, thdd @ T.T
+        threads = max(1, int(threads))
+        pool = pin.ModelPool(self.model, threads)  # this call's own Data workspaces
+        tau = np.empty_like(q)
+        # (n, 3) C-ordered arrays are (3, n) column-major matrices for Eigen: no copies.
+        pin.rneaInParallel(threads, pool, q.T, v.T, a.T, tau.T)
+        rigid = tau @ T  # Q_abs = Tᵀ τ_rel, in row-vector form
+        inertial = np.einsum("nij,nj->ni", eq.mass_matrix(self.subject, th), thdd)
+        gravity = eq.gravity_vector(self.subject, th)
+        coriolis = rigid - inertial - gravity
+        spring = eq.spring_vector(self.subject, th)
+        return inertial, coriolis, gravity, spring
+
+    def _cg_forces(self, Q: np.ndarray, c: np.ndarray, margin_deg: float) -> tuple[np.ndarray, np.ndarray]:
+        """Solve Jxᵀ F_cg = Q by back-substitution (Jxᵀ is upper triangular)."""
+        L = [s.length for s in self.subject.segments]
+        a = [s.com for s in self.subject.segments]
+        bad = np.abs(c) < np.sin(np.radians(margin_deg))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            F3 = Q[:, 2] / (a[2] * c[:, 2])
+            F2 = (Q[:, 1] / c[:, 1] - L[1] * F3) / a[1]
+            F1 = (Q[:, 0] / c[:, 0] - L[0] * (F2 + F3)) / a[0]
+        singular = np.stack([bad.any(axis=1), bad[:, 1] | bad[:, 2], bad[:, 2]], axis=1)
+        cg = np.stack([F1, F2, F3], axis=1)
+        cg[singular] = np.nan
+        return cg, singular
+
+
+def _frames(x: np.ndarray, name: str) -> np.ndarray:
+    a = np.asarray(x, dtype=float)
+    if a.ndim != 2 or a.shape[1] != 3 or a.shape[0] < 1:
+        raise TrajectoryError(f"{name} must be an array of shape (n_frames, 3) with n_frames ≥ 1, "
+                              f"got shape {a.shape}", pointer=f"/{name}")
+    if not np.isfinite(a).all():
+        frame, col = np.argwhere(~np.isfinite(a))[0]
+        raise TrajectoryError(f"{name} has a non-finite value at frame {frame}, column {col + 1}",
+                              pointer=f"/{name}/{frame}/{col}", expected="finite numbers")
+    return np.ascontiguousarray(a)
+

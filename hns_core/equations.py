@@ -1,0 +1,168 @@
+"""The equations of motion in closed form, in absolute segment angles, vectorised over frames.
+
+This module is the one place where the model's equations are written out. They are the
+corrected derivation of the paper under its own assumptions (``docs/model.md``; the
+reference is ``shared/model/DERIVATION.md``):
+
+    M(θ) θ̈ + h(θ, θ̇) + G(θ) + S(θ) = Q
+
+* CG positions (x forward, y up; s_i = sin θi, c_i = cos θi)::
+
+      CG1 = (a1 s1,                  a1 c1)
+      CG2 = (L1 s1 + a2 s2,          L1 c1 + a2 c2)
+      CG3 = (L1 s1 + L2 s2 + a3 s3,  L1 c1 + L2 c2 + a3 c3)
+
+* Mass matrix: M_ii constant, M_ij = μ_ij cos(θi − θj) with
+  μ12 = (m2 a2 + m3 L2) L1, μ13 = m3 a3 L1, μ23 = m3 a3 L2, and
+  M11 = J1 + m1 a1² + (m2 + m3) L1², M22 = J2 + m2 a2² + m3 L2², M33 = J3 + m3 a3²
+  (J_i about each segment's own CG).
+* Gravity: G = ∂V_g/∂θ = −g (γ1 s1, γ2 s2, γ3 s3), γ1 = m1 a1 + (m2 + m3) L1,
+  γ2 = m2 a2 + m3 L2, γ3 = m3 a3. Negative for a forward lean: gravity destabilises.
+* Springs (two identical springs per element, acting horizontally at the CGs):
+  V_s = Σ k_i x_i², S = ∂V_s/∂θ = 2 Jxᵀ diag(k) x, with x the horizontal CG coordinates
+  and Jx = ∂x/∂θ (lower triangular, det = a1 a2 a3 c1 c2 c3).
+* Linearisation about upright: M0 = M(0), K = K_g + K_s with K_g = −g diag(γ) and
+  K_s = 2 Jx(0)ᵀ diag(k) Jx(0).
+
+Segment 1 is the trunk (L1 = Lcv), 2 the neck (L2 = Lg), 3 the head (L3 = Lc).
+Arrays of angles are ``(n, 3)`` in radians; results keep the leading ``n``.
+The Coriolis/centrifugal vector h is not written here: the pipeline takes it from
+Pinocchio's RNEA (see :mod:`hns_core.dynamics`), and the tests check it against the
+closed form of the derivation.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .subject import Subject
+
+__all__ = [
+    "mass_moments",
+    "coupling_inertias",
+    "mass_matrix",
+    "mass_matrix_upright",
+    "gravity_vector",
+    "gravity_stiffness",
+    "cg_positions",
+    "cg_jacobian_x",
+    "spring_vector",
+    "spring_stiffness",
+    "spring_stiffness_per_unit_k",
+]
+
+
+def _params(subject: Subject) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    L = np.array([s.length for s in subject.segments])
+    m = np.array([s.mass for s in subject.segments])
+    a = np.array([s.com for s in subject.segments])
+    J = np.array([s.inertia for s in subject.segments])
+    return L, m, a, J
+
+
+def mass_moments(subject: Subject) -> np.ndarray:
+    """γ = (m1 a1 + (m2+m3) L1, m2 a2 + m3 L2, m3 a3): first mass moments about each joint (kg·m)."""
+    L, m, a, _ = _params(subject)
+    return np.array([m[0] * a[0] + (m[1] + m[2]) * L[0], m[1] * a[1] + m[2] * L[1], m[2] * a[2]])
+
+
+def coupling_inertias(subject: Subject) -> tuple[float, float, float]:
+    """(μ12, μ13, μ23) in kg·m²: the coefficients of cos(θi − θj) in M."""
+    L, m, a, _ = _params(subject)
+    return ((m[1] * a[1] + m[2] * L[1]) * L[0], m[2] * a[2] * L[0], m[2] * a[2] * L[1])
+
+
+def mass_matrix_upright(subject: Subject) -> np.ndarray:
+    """M0 = M(θ = 0), ``(3, 3)`` kg·m²."""
+    L, m, a, J = _params(subject)
+    mu12, mu13, mu23 = coupling_inertias(subject)
+    return np.array([
+        [J[0] + m[0] * a[0] ** 2 + (m[1] + m[2]) * L[0] ** 2, mu12, mu13],
+        [mu12, J[1] + m[1] * a[1] ** 2 + m[2] * L[1] ** 2, mu23],
+        [mu13, mu23, J[2] + m[2] * a[2] ** 2],
+    ])
+
+
+def mass_matrix(subject: Subject, theta: np.ndarray, *, out: np.ndarray | None = None) -> np.ndarray:
+    """M(θ) in absolute coordinates, ``(n, 3, 3)`` kg·m², for θ ``(n, 3)`` rad.
+
+    M_ij(θ) = M0_ij cos(θi − θj): exact for a planar chain whose CGs lie on the segment axes.
+    """
+    theta = np.asarray(theta, dtype=float)
+    M0 = mass_matrix_upright(subject)
+    if out is None:
+        out = np.empty(theta.shape[:-1] + (3, 3))
+    c12 = np.cos(theta[..., 0] - theta[..., 1])
+    c13 = np.cos(theta[..., 0] - theta[..., 2])
+    c23 = np.cos(theta[..., 1] - theta[..., 2])
+    for i in range(3):
+        out[..., i, i] = M0[i, i]
+    for (i, j), c in (((0, 1), c12), ((0, 2), c13), ((1, 2), c23)):
+        np.multiply(c, M0[i, j], out=out[..., i, j])
+        out[..., j, i] = out[..., i, j]
+    return out
+
+
+def gravity_vector(subject: Subject, theta: np.ndarray) -> np.ndarray:
+    """G(θ) = −g (γ1 s1, γ2 s2, γ3 s3), ``(n, 3)`` N·m."""
+    return -subject.gravity * mass_moments(subject) * np.sin(np.asarray(theta, dtype=float))
+
+
+def gravity_stiffness(subject: Subject) -> np.ndarray:
+    """K_g = ∂G/∂θ at upright = −g diag(γ), ``(3, 3)`` N·m/rad (negative definite)."""
+    return np.diag(-subject.gravity * mass_moments(subject))
+
+
+def cg_positions(subject: Subject, theta: np.ndarray) -> np.ndarray:
+    """Centres of gravity, ``(n, 3, 2)``: [..., i, 0] = x (forward), [..., i, 1] = y (up), in m,
+    relative to the base joint."""
+    theta = np.asarray(theta, dtype=float)
+    L, _, a, _ = _params(subject)
+    unit = np.stack([np.sin(theta), np.cos(theta)], axis=-1)  # (n, 3, 2) segment directions
+    joints = np.zeros_like(unit)  # proximal joint of each segment
+    joints[..., 1, :] = L[0] * unit[..., 0, :]
+    joints[..., 2, :] = joints[..., 1, :] + L[1] * unit[..., 1, :]
+    return joints + a[:, None] * unit
+
+
+def cg_jacobian_x(subject: Subject, theta: np.ndarray) -> np.ndarray:
+    """Jx = ∂x_CG/∂θ, ``(n, 3, 3)`` m: row i is the horizontal CG i, column j the angle θj.
+
+    ::
+
+        | a1 c1    0      0    |
+        | L1 c1    a2 c2  0    |
+        | L1 c1    L2 c2  a3 c3|
+    """
+    theta = np.asarray(theta, dtype=float)
+    L, _, a, _ = _params(subject)
+    c = np.cos(theta)
+    Jx = np.zeros(theta.shape[:-1] + (3, 3))
+    Jx[..., 0, 0] = a[0] * c[..., 0]
+    Jx[..., 1, 0] = Jx[..., 2, 0] = L[0] * c[..., 0]
+    Jx[..., 1, 1] = a[1] * c[..., 1]
+    Jx[..., 2, 1] = L[1] * c[..., 1]
+    Jx[..., 2, 2] = a[2] * c[..., 2]
+    return Jx
+
+
+def spring_vector(subject: Subject, theta: np.ndarray) -> np.ndarray:
+    """S(θ) = 2 Jxᵀ diag(k) x_CG, ``(n, 3)`` N·m: the exact (nonlinear) spring term."""
+    theta = np.asarray(theta, dtype=float)
+    k = np.asarray(subject.stiffness)
+    if not k.any():
+        return np.zeros(theta.shape)
+    x = cg_positions(subject, theta)[..., 0]  # (n, 3)
+    return 2.0 * np.einsum("...ji,...j->...i", cg_jacobian_x(subject, theta), k * x)
+
+
+def spring_stiffness_per_unit_k(subject: Subject) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The three matrices 2 Jx0ᵀ e_i e_iᵀ Jx0 (m²), so that K_s = Σ k_i · (matrix i)."""
+    Jx0 = cg_jacobian_x(subject, np.zeros(3))
+    return tuple(2.0 * np.outer(Jx0[i], Jx0[i]) for i in range(3))  # type: ignore[return-value]
+
+
+def spring_stiffness(subject: Subject) -> np.ndarray:
+    """K_s = 2 Jx(0)ᵀ diag(k) Jx(0), ``(3, 3)`` N·m/rad (positive semi-definite)."""
+    parts = spring_stiffness_per_unit_k(subject)
+    return sum(k * P for k, P in zip(subject.stiffness, parts))  # type: ignore[return-value]
