@@ -50,17 +50,25 @@ T = np.array([[1.0, 0.0, 0.0], [-1.0, 1.0, 0.0], [0.0, -1.0, 1.0]])
 T_INV = np.array([[1.0, 0.0, 0.0], [1.0, 1.0, 0.0], [1.0, 1.0, 1.0]])
 
 
+# Row-vector forms of the two maps, C-contiguous on purpose: OpenBLAS takes a slow threaded
+# path for an (n, 3) @ (3, 3) product whose right operand is a transposed (Fortran-ordered)
+# view (measured: 40 ms instead of 0.2 ms for n = 100 000 on 2 cores).
+_T_ROWS = np.ascontiguousarray(T.T)  # φ_row = θ_row Tᵀ
+_T_INV_ROWS = np.ascontiguousarray(T_INV.T)  # θ_row = φ_row T⁻ᵀ
+
+
 def relative_from_absolute(theta: np.ndarray) -> np.ndarray:
-    """Relative joint angles φ from absolute segment angles θ; both ``(..., 3)``, same unit."""
-    theta = np.asarray(theta, dtype=float)
-    phi = theta.copy()
-    phi[..., 1:] -= theta[..., :-1]
-    return phi
+    """Relative joint angles φ = T θ from absolute segment angles θ; both ``(..., 3)``, same unit.
+
+    The same map takes absolute angular velocities and accelerations to relative ones.
+    """
+    return np.asarray(theta, dtype=float) @ _T_ROWS
 
 
 def absolute_from_relative(phi: np.ndarray) -> np.ndarray:
-    """Absolute segment angles θ from relative joint angles φ; both ``(..., 3)``, same unit."""
-    return np.cumsum(np.asarray(phi, dtype=float), axis=-1)
+    """Absolute segment angles θ = T⁻¹ φ (cumulative sums) from relative joint angles φ;
+    both ``(..., 3)``, same unit."""
+    return np.asarray(phi, dtype=float) @ _T_INV_ROWS
 
 
 def _segment_inertia(mass: float, com: float, inertia: float) -> pin.Inertia:

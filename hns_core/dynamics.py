@@ -34,7 +34,7 @@ import numpy as np
 import pinocchio as pin
 
 from . import equations as eq
-from .chain import T, T_INV, build_model
+from .chain import T, T_INV, build_model, relative_from_absolute
 from .errors import TrajectoryError
 from .subject import Subject
 
@@ -150,40 +150,41 @@ class Chain:
             raise TrajectoryError("cg_margin_deg must be within [0, 90) degrees", pointer="/cg_margin_deg")
 
         if model == "nonlinear":
-            parts = self._nonlinear(th, thd, thdd, threads=threads)
-            M = eq.mass_matrix(self.subject, th) if mass_matrix else None
-            Jx_cos = np.cos(th)
+            sin, cos = np.sin(th), np.cos(th)
+            M = eq._mass_matrix(self.M0, sin, cos)
+            parts = self._nonlinear(th, thd, thdd, M, sin, cos, threads=threads)
+            jx_cos = cos
         elif model == "linear":
-            parts = (thdd @ self.M0, np.zeros_like(th), th @ self.K_g, th @ self.K_s)
+            parts = (_matvec(self.M0, thdd), np.zeros_like(th), _matvec(self.K_g, th), _matvec(self.K_s, th))
             M = np.broadcast_to(self.M0, th.shape[:1] + (3, 3)) if mass_matrix else None
-            Jx_cos = np.ones_like(th)  # the linearised relation Q = Jx(0)ᵀ F_cg
+            jx_cos = np.ones_like(th)  # the linearised relation Q = Jx(0)ᵀ F_cg
         else:
             raise TrajectoryError(f"unknown model {model!r}", pointer="/model",
                                   expected='"nonlinear" or "linear"')
         inertial, coriolis, gravity, spring = parts
         F = inertial + coriolis + gravity + spring
-        cg, singular = self._cg_forces(F, Jx_cos, cg_margin_deg)
+        cg, singular = self._cg_forces(F, jx_cos, cg_margin_deg)
         return InverseDynamics(
-            model=model, F=F, joint_moments=F @ T_INV,
+            model=model, F=F, joint_moments=joint_moments_from_forces(F),
             inertial=inertial, coriolis=coriolis, gravity=gravity, spring=spring,
-            M=M, M0=self.M0, K=self.K, K_g=self.K_g, K_s=self.K_s,
+            M=M if mass_matrix else None, M0=self.M0, K=self.K, K_g=self.K_g, K_s=self.K_s,
             cg_force=cg, cg_force_singular=singular, cg_margin_deg=float(cg_margin_deg),
         )
 
-    def _nonlinear(self, th: np.ndarray, thd: np.ndarray, thdd: np.ndarray, *, threads: int
+    def _nonlinear(self, th: np.ndarray, thd: np.ndarray, thdd: np.ndarray, M: np.ndarray,
+                   sin: np.ndarray, cos: np.ndarray, *, threads: int
                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        # Joint coordinates for Pinocchio; row-vector form of φ = T θ is φ_row = θ_row Tᵀ.
-        q, v, a = th @ T.T, thd @ T.T, thdd @ T.T
+        q, v, a = (relative_from_absolute(x) for x in (th, thd, thdd))  # φ = T θ, for Pinocchio
         threads = max(1, int(threads))
         pool = pin.ModelPool(self.model, threads)  # this call's own Data workspaces
         tau = np.empty_like(q)
         # (n, 3) C-ordered arrays are (3, n) column-major matrices for Eigen: no copies.
         pin.rneaInParallel(threads, pool, q.T, v.T, a.T, tau.T)
-        rigid = tau @ T  # Q_abs = Tᵀ τ_rel, in row-vector form
-        inertial = np.einsum("nij,nj->ni", eq.mass_matrix(self.subject, th), thdd)
-        gravity = eq.gravity_vector(self.subject, th)
+        rigid = forces_from_joint_moments(tau)  # Q_abs = Tᵀ τ_rel
+        inertial = np.einsum("nij,nj->ni", M, thdd)
+        gravity = eq._gravity_vector(self.subject, sin)
         coriolis = rigid - inertial - gravity
-        spring = eq.spring_vector(self.subject, th)
+        spring = eq._spring_vector(self.subject, sin, cos)
         return inertial, coriolis, gravity, spring
 
     def _cg_forces(self, Q: np.ndarray, c: np.ndarray, margin_deg: float) -> tuple[np.ndarray, np.ndarray]:
@@ -199,6 +200,23 @@ class Chain:
         cg = np.stack([F1, F2, F3], axis=1)
         cg[singular] = np.nan
         return cg, singular
+
+
+def forces_from_joint_moments(tau: np.ndarray) -> np.ndarray:
+    """Q = Tᵀ τ for ``(n, 3)`` rows: Q1 = τ1 − τ2, Q2 = τ2 − τ3, Q3 = τ3 (N·m)."""
+    return tau @ T
+
+
+def joint_moments_from_forces(Q: np.ndarray) -> np.ndarray:
+    """τ = T⁻ᵀ Q for ``(n, 3)`` rows: τ3 = Q3, τ2 = Q2 + Q3, τ1 = Q1 + Q2 + Q3 (N·m)."""
+    return Q @ T_INV
+
+
+def _matvec(A: np.ndarray, X: np.ndarray) -> np.ndarray:
+    """A x for every row x of X ``(n, 3)``; A is a constant 3×3 matrix.
+
+    The right operand is made C-contiguous: see the note on OpenBLAS in chain.py."""
+    return X @ np.ascontiguousarray(A.T)
 
 
 def _frames(x: np.ndarray, name: str) -> np.ndarray:

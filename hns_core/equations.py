@@ -88,24 +88,32 @@ def mass_matrix(subject: Subject, theta: np.ndarray, *, out: np.ndarray | None =
 
     M_ij(θ) = M0_ij cos(θi − θj): exact for a planar chain whose CGs lie on the segment axes.
     """
+    return _mass_matrix(mass_matrix_upright(subject), *_trig(theta), out=out)
+
+
+def _trig(theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     theta = np.asarray(theta, dtype=float)
-    M0 = mass_matrix_upright(subject)
+    return np.sin(theta), np.cos(theta)
+
+
+def _mass_matrix(M0: np.ndarray, s: np.ndarray, c: np.ndarray, *, out: np.ndarray | None = None) -> np.ndarray:
     if out is None:
-        out = np.empty(theta.shape[:-1] + (3, 3))
-    c12 = np.cos(theta[..., 0] - theta[..., 1])
-    c13 = np.cos(theta[..., 0] - theta[..., 2])
-    c23 = np.cos(theta[..., 1] - theta[..., 2])
+        out = np.empty(s.shape[:-1] + (3, 3))
     for i in range(3):
         out[..., i, i] = M0[i, i]
-    for (i, j), c in (((0, 1), c12), ((0, 2), c13), ((1, 2), c23)):
-        np.multiply(c, M0[i, j], out=out[..., i, j])
-        out[..., j, i] = out[..., i, j]
+    for i, j in ((0, 1), (0, 2), (1, 2)):
+        cos_ij = c[..., i] * c[..., j] + s[..., i] * s[..., j]  # cos(θi − θj)
+        out[..., i, j] = out[..., j, i] = M0[i, j] * cos_ij
     return out
 
 
 def gravity_vector(subject: Subject, theta: np.ndarray) -> np.ndarray:
     """G(θ) = −g (γ1 s1, γ2 s2, γ3 s3), ``(n, 3)`` N·m."""
-    return -subject.gravity * mass_moments(subject) * np.sin(np.asarray(theta, dtype=float))
+    return _gravity_vector(subject, np.sin(np.asarray(theta, dtype=float)))
+
+
+def _gravity_vector(subject: Subject, s: np.ndarray) -> np.ndarray:
+    return s * (-subject.gravity * mass_moments(subject))
 
 
 def gravity_stiffness(subject: Subject) -> np.ndarray:
@@ -148,12 +156,24 @@ def cg_jacobian_x(subject: Subject, theta: np.ndarray) -> np.ndarray:
 
 def spring_vector(subject: Subject, theta: np.ndarray) -> np.ndarray:
     """S(θ) = 2 Jxᵀ diag(k) x_CG, ``(n, 3)`` N·m: the exact (nonlinear) spring term."""
-    theta = np.asarray(theta, dtype=float)
-    k = np.asarray(subject.stiffness)
-    if not k.any():
-        return np.zeros(theta.shape)
-    x = cg_positions(subject, theta)[..., 0]  # (n, 3)
-    return 2.0 * np.einsum("...ji,...j->...i", cg_jacobian_x(subject, theta), k * x)
+    return _spring_vector(subject, *_trig(theta))
+
+
+def _spring_vector(subject: Subject, s: np.ndarray, c: np.ndarray) -> np.ndarray:
+    k1, k2, k3 = subject.stiffness
+    S = np.zeros(s.shape)
+    if not (k1 or k2 or k3):
+        return S
+    L, _, a, _ = _params(subject)
+    # Horizontal CG coordinates x_i and the rows of 2 Jxᵀ diag(k) x written out
+    # (Jx is lower triangular, so each S_i collects the springs at and above segment i).
+    x1 = a[0] * s[..., 0]
+    x2 = L[0] * s[..., 0] + a[1] * s[..., 1]
+    x3 = L[0] * s[..., 0] + L[1] * s[..., 1] + a[2] * s[..., 2]
+    S[..., 0] = 2 * c[..., 0] * (k1 * a[0] * x1 + L[0] * (k2 * x2 + k3 * x3))
+    S[..., 1] = 2 * c[..., 1] * (k2 * a[1] * x2 + k3 * L[1] * x3)
+    S[..., 2] = 2 * c[..., 2] * (k3 * a[2] * x3)
+    return S
 
 
 def spring_stiffness_per_unit_k(subject: Subject) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

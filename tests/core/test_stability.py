@@ -1,0 +1,66 @@
+"""Upright stability: eigenpairs of (M0, K), growth rates, the critical spring stiffness."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from hns_core import equations as eq
+from hns_core.dynamics import Chain
+from hns_core.stability import upright_stability
+from hns_core.subject import Subject
+
+
+def test_modes_are_generalized_eigenpairs() -> None:
+    s = Subject.create(stiffness=[1500, 4000, 9000])
+    st = upright_stability(s)
+    chain = Chain(s)
+    for mode in st.modes:
+        v = np.array(mode.shape)
+        np.testing.assert_allclose(chain.K @ v, mode.eigenvalue * chain.M0 @ v, atol=1e-9 * np.abs(chain.K).max())
+        assert max(mode.shape, key=abs) == 1.0
+        if mode.kind == "divergent":
+            assert mode.growth_rate == pytest.approx(np.sqrt(-mode.eigenvalue))
+        else:
+            assert mode.frequency_hz == pytest.approx(np.sqrt(mode.eigenvalue) / (2 * np.pi))
+    assert [m.eigenvalue for m in st.modes] == sorted(m.eigenvalue for m in st.modes)
+
+
+def test_gravity_alone_is_unstable_in_every_mode() -> None:
+    st = upright_stability(Subject.default())
+    assert not st.stable
+    assert [m.kind for m in st.modes] == ["divergent"] * 3
+    assert all(x < 0 for x in st.stiffness_eigenvalues)
+    assert st.critical_scale is None
+
+
+def test_derivation_numbers_for_1000_N_per_m_springs() -> None:
+    # DERIVATION.md: with k = 1000 N/m upright is not stable; the unstable mode is neck against
+    # head, θ ≈ (0.04, −1, 0.58), growing at ≈ 19 s⁻¹; a common k > 8216 N/m (m1 = 0.43 M) or
+    # 8292 N/m (m1 = 0.497 M) is needed.
+    placeholder = upright_stability(Subject.create(trunk={"mass": 0.43 * 75}, stiffness=[1000] * 3))
+    recommended = upright_stability(Subject.create(stiffness=[1000] * 3))
+    for st, k_crit in ((placeholder, 8216), (recommended, 8292)):
+        assert not st.stable
+        assert st.critical_common_stiffness == pytest.approx(k_crit, abs=0.5)
+        assert st.critical_scale == pytest.approx(k_crit / 1000, abs=5e-4)
+        assert [m.kind for m in st.modes] == ["divergent", "oscillatory", "oscillatory"]
+    unstable = placeholder.modes[0]
+    assert unstable.growth_rate == pytest.approx(19.3, abs=0.05)
+    np.testing.assert_allclose(np.abs(unstable.shape), [0.04, 1.0, 0.58], atol=0.005)
+    assert unstable.shape[1] * unstable.shape[2] < 0  # neck against head
+
+
+def test_critical_common_stiffness_is_the_threshold() -> None:
+    base = Subject.create(height=1.62, mass=58)
+    k = upright_stability(base).critical_common_stiffness
+    above = Subject.create(height=1.62, mass=58, stiffness=[k * (1 + 1e-6)] * 3)
+    below = Subject.create(height=1.62, mass=58, stiffness=[k * (1 - 1e-6)] * 3)
+    assert upright_stability(above).stable and not upright_stability(below).stable
+    assert np.linalg.eigvalsh(eq.gravity_stiffness(above) + eq.spring_stiffness(above)).min() > 0
+
+
+def test_zero_gravity_without_springs_is_neutral() -> None:
+    st = upright_stability(Subject.create(gravity=0))
+    assert [m.kind for m in st.modes] == ["neutral"] * 3
+    assert st.critical_common_stiffness is None and not st.stable
