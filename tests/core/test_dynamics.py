@@ -361,3 +361,14 @@ def test_threads_and_concurrent_calls_give_identical_results() -> None:
         futures = [(i, ex.submit(chains[i].inverse_dynamics, th, thd, thdd)) for i in range(4) for _ in range(6)]
         for i, f in futures:
             np.testing.assert_array_equal(f.result().F, serial[i])
+
+
+def test_spring_vector_is_the_gradient_of_the_spring_energy() -> None:
+    """S(θ) = ∂V_s/∂θ by central differences of V_s = Σ k_i x_i², at large angles too."""
+    subject = SUBJECTS[5]
+    p = ref.Params.of(subject)
+    p0 = ref.Params(**{**p.__dict__, "g": 0.0})  # springs only
+    h = 1e-6
+    for t in random_states(RNG, 20)[0]:
+        grad = [(ref.potential_energy(p0, t + h * e) - ref.potential_energy(p0, t - h * e)) / (2 * h) for e in np.eye(3)]
+        assert_rel(eq.spring_vector(subject, t[None])[0], np.array(grad), 1e-7)
