@@ -1,4 +1,4 @@
-"""hns_core: the head–neck–spine model and its numerics (numpy, scipy, pinocchio only).
+"""hns_core: the head–neck–spine model and its numerics (numpy, scipy, pinocchio; defusedxml for uploaded XML).
 
 Modules, in the order data flows through them::
 

@@ -1,0 +1,159 @@
+"""Files not written by Kinovea: a CSV with a header, or JSON, holding a time column and angle columns.
+
+The time column is found by its name: ``time``, ``t``, ``times``, ``timestamp`` (or ``Zeit``,
+``Tiempo``, ``Temps``, ``Tempo``...), optionally with a unit: ``time_s``, ``Time (s)``,
+``time (ms)``, ``t [ms]``; or a frame counter named ``frame``. Every other column is an angle
+channel; its unit is read from its name when the name states one (``theta1_deg``,
+``neck (rad)``), and left unset otherwise. JSON may be an object of equal-length arrays
+(``{"time": [...], "theta1": [...]}``) or a list of row objects (``[{"time": 0, "theta1": 1}, ...]``).
+"""
+
+from __future__ import annotations
+
+import re
+from typing import Any
+
+import numpy as np
+
+from hns_core.readers.series import AngleTrack, angle_unit_in, assemble, parse_time_unit, resolve_time
+from hns_core.readers.text import Dialect, TextFile, data_line_number, fail, json_number, parse_numeric_rows
+from hns_core.recording import Recording
+
+__all__ = ["is_time_name", "read_json", "read_table"]
+
+_TIME_NAME = re.compile(
+    r"\s*(?:time|times|t|timestamp|zeit|tiempo|temps|tempo|czas|tijd|tid|aika)"
+    r"(?:\s*[_\s(\[]\s*(?P<unit>[^()\[\]]*?)\s*[)\]]?)?\s*",
+    re.IGNORECASE,
+)
+_FRAME_NAME = re.compile(r"\s*frames?(?:[_\s]?(?:no|nr|number|index|idx))?\s*", re.IGNORECASE)
+_TIME_HELP = "a column named 'time' (or 't', 'time_s', 'Time (s)', 'time (ms)', 'frame')"
+
+
+def _time_column(name: str) -> tuple[bool, str | None]:
+    """(is a time column, the unit its name states)."""
+    m = _TIME_NAME.fullmatch(name)
+    if m:
+        unit = m.group("unit")
+        if not unit:
+            return True, None
+        if parse_time_unit(unit) is not None:
+            return True, unit
+    if _FRAME_NAME.fullmatch(name):
+        return True, "frames"
+    return False, None
+
+
+def is_time_name(name: str) -> bool:
+    """True when a column name says it holds time (``time``, ``t``, ``Time (s)``, ``frame`` ...)."""
+    return _time_column(name)[0]
+
+
+def _pick_time(names: list[str], filename: str, line: int | None) -> tuple[int, str | None, list[str]]:
+    """Index and stated unit of the time column, and notes on other time-like columns skipped."""
+    found = [(j, *_time_column(n)) for j, n in enumerate(names)]
+    times = [(j, unit) for j, is_time, unit in found if is_time]
+    if not times:
+        raise fail(filename, f"no time column among {', '.join(repr(n) for n in names[:12])}", line=line,
+                   expected=_TIME_HELP)
+    times.sort(key=lambda ju: ju[1] == "frames")  # a real time column wins over a frame counter
+    j, unit = times[0]
+    notes = [f"column '{names[k]}' also looks like time and was not read as an angle" for k, _ in times[1:]]
+    return j, unit, notes
+
+
+def _angle_notes(tracks: list[AngleTrack]) -> list[str]:
+    stated = [f"'{a.name}' ({a.unit})" for a in tracks if a.unit]
+    return [f"angle unit stated by the column name: {', '.join(stated)}"] if stated else []
+
+
+def read_table(tf: TextFile, hi: int, dialect: Dialect, header: list[str], *, time_unit: str | None) -> Recording:
+    """Read a generic CSV whose header (0-based line ``hi``) and separator are known.
+
+    Raises
+    ------
+    ReaderError
+        No time column, a cell that is not a number, an empty time cell, or no data rows.
+    """
+    tj, stated, notes = _pick_time(header, tf.filename, hi + 1)
+    values, decimal = parse_numeric_rows(tf, hi, dialect, header)
+    if values.shape[0] == 0:
+        raise fail(tf.filename, "the file has a header but no data rows", line=hi + 1, expected="data rows")
+    bad = np.flatnonzero(np.isnan(values[:, tj]))
+    if bad.size:
+        raise fail(tf.filename, f"the time cell is empty (column '{header[tj]}')",
+                   line=data_line_number(tf, hi, int(bad[0])), column=tj + 1, expected="a time value on every row")
+    rt = resolve_time(values[:, tj], what=f"column {tj + 1} '{header[tj]}'", filename=tf.filename, stated=stated,
+                      stated_by=f"the header '{header[tj]}'", user=time_unit)
+    skip = {tj} | {j for j, n in enumerate(header) if is_time_name(n)}
+    tracks = [AngleTrack(n, j + 1, rt.seconds, values[:, j], angle_unit_in(n))
+              for j, n in enumerate(header) if j not in skip]
+    out = assemble(angles=tracks)
+    return Recording(
+        filename=tf.filename, format="generic-csv", format_name="CSV with a time column", version="generic",
+        time=out.time, time_source=rt.source, angles=out.angles, encoding=tf.encoding,
+        separator=dialect.separator, decimal=decimal,
+        notes=(*tf.notes, dialect.how, f"decimal mark '{decimal}'", *notes, *_angle_notes(tracks), *out.notes),
+        extra={"time_unit": rt.unit.name, "time_unit_from": rt.origin},
+    )
+
+
+def read_json(obj: Any, tf: TextFile, json_notes: tuple[str, ...], *, time_unit: str | None) -> Recording:
+    """Read generic JSON: an object of equal-length arrays, or a list of row objects.
+
+    Raises
+    ------
+    ReaderError
+        For any other shape, arrays of unequal length, no time key, or a value that is not a number
+        (naming its JSON pointer).
+    """
+    columns, notes = _json_columns(obj, tf.filename)
+    names = list(columns)
+    tj, stated, time_notes = _pick_time(names, tf.filename, None)
+    n = len(columns[names[tj]])
+    if n == 0:
+        raise fail(tf.filename, f"/{names[tj]}: the time array is empty", pointer=f"/{names[tj]}",
+                   expected="at least one sample")
+    values: dict[str, np.ndarray] = {}
+    for name, items in columns.items():
+        if len(items) != n:
+            raise fail(tf.filename, f"/{name} has {len(items)} values, /{names[tj]} has {n}", pointer=f"/{name}",
+                       expected=f"{n} values, one per time")
+        values[name] = np.array([json_number(v, p, tf.filename) for v, p in items], dtype=np.float64)
+    t = values[names[tj]]
+    if np.isnan(t).any():
+        k = int(np.flatnonzero(np.isnan(t))[0])
+        raise fail(tf.filename, f"{columns[names[tj]][k][1]}: the time is missing", pointer=columns[names[tj]][k][1],
+                   expected="a time value for every sample")
+    rt = resolve_time(t, what=f"key '{names[tj]}'", filename=tf.filename, stated=stated,
+                      stated_by=f"the key '{names[tj]}'", user=time_unit)
+    skip = {tj} | {j for j, name in enumerate(names) if is_time_name(name)}
+    tracks = [AngleTrack(name, j + 1, rt.seconds, values[name], angle_unit_in(name))
+              for j, name in enumerate(names) if j not in skip]
+    out = assemble(angles=tracks)
+    return Recording(
+        filename=tf.filename, format="generic-json", format_name="JSON with a time array", version="generic",
+        time=out.time, time_source=rt.source, angles=out.angles, encoding=tf.encoding,
+        notes=(*tf.notes, *json_notes, *notes, *time_notes, *_angle_notes(tracks), *out.notes),
+        extra={"time_unit": rt.unit.name, "time_unit_from": rt.origin},
+    )
+
+
+def _json_columns(obj: Any, filename: str) -> tuple[dict[str, list[tuple[Any, str]]], list[str]]:
+    """Column name -> [(value, JSON pointer)], from either supported shape."""
+    shape = 'an object of arrays ({"time": [...], "theta1": [...]}) or a list of row objects'
+    if isinstance(obj, dict):
+        cols = {k: [(v, f"/{k}/{i}") for i, v in enumerate(vs)] for k, vs in obj.items() if isinstance(vs, list)}
+        ignored = [k for k, v in obj.items() if not isinstance(v, list)]
+        notes = [f"keys that are not arrays were ignored: {', '.join(repr(k) for k in ignored[:8])}"] if ignored else []
+        if not cols:
+            raise fail(filename, "the JSON object holds no arrays", pointer="", expected=shape)
+        return cols, notes
+    if isinstance(obj, list) and obj:
+        keys: dict[str, None] = {}
+        for i, row in enumerate(obj):
+            if not isinstance(row, dict):
+                raise fail(filename, f"/{i}: expected an object (one row)", pointer=f"/{i}", expected=shape)
+            keys.update(dict.fromkeys(row))
+        return {k: [(row.get(k), f"/{i}/{k}") for i, row in enumerate(obj)] for k in keys}, []
+    raise fail(filename, "the JSON holds neither an object of arrays nor a list of rows", pointer="", expected=shape)

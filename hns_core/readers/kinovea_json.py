@@ -1,0 +1,120 @@
+"""Kinovea's JSON export (2023.1+, File > Export spreadsheet > JSON; FORMATS.md §7, §14.15).
+
+The only Kinovea export that states its units (``timeUnit``, ``dataUnit``) and frame rates
+(``captureFramerate``; ``userFramerate``, renamed ``videoFramerate`` in 2025.2). The tracked
+objects are in ``data.timeseries``: per object a ``time`` array and, per point key, an array of
+``[x, y]``. ``"NaN"`` strings are missing values. The per-key-image ``positions``, ``angles`` and
+``distances`` are single values, not time series, and are not read.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from hns_core.readers.series import PointTrack, assemble, drop_backing_tracks, resolve_time
+from hns_core.readers.text import TextFile, fail, json_number
+from hns_core.recording import Recording
+
+__all__ = ["is_kinovea_json", "read_json"]
+
+_Y_NOTE = ("coordinates taken as Kinovea's calibrated world coordinates, Y up (the default export mode); "
+           "with the 'pixels' export mode Y points down")
+
+
+def is_kinovea_json(obj: Any) -> bool:
+    """True for the shape Kinovea writes: an object with ``metadata`` and ``data`` objects."""
+    return isinstance(obj, dict) and isinstance(obj.get("metadata"), dict) and isinstance(obj.get("data"), dict)
+
+
+def read_json(obj: dict[str, Any], tf: TextFile, json_notes: tuple[str, ...], *, time_unit: str | None) -> Recording:
+    """Read a parsed Kinovea JSON export.
+
+    Parameters
+    ----------
+    obj:
+        The parsed document (``is_kinovea_json(obj)`` is True).
+    tf, json_notes:
+        The decoded file and the notes from parsing it.
+    time_unit:
+        Must agree with the ``timeUnit`` the file states, if given.
+
+    Raises
+    ------
+    ReaderError
+        For a value of the wrong type or length (naming its JSON pointer), or when the file holds
+        no tracked time series.
+    """
+    meta, data = obj["metadata"], obj["data"]
+    capture = _rate(meta.get("captureFramerate"))
+    video_key = "videoFramerate" if "videoFramerate" in meta else "userFramerate"
+    video = _rate(meta.get(video_key))
+    series = data.get("timeseries", [])
+    if not isinstance(series, list):
+        raise fail(tf.filename, "/data/timeseries: expected an array", pointer="/data/timeseries",
+                   expected="an array of time series")
+    tracks: list[PointTrack] = []
+    sources: list[str] = []
+    for i, s in enumerate(series):
+        new, source = _series(s, f"/data/timeseries/{i}", i, len(tracks), tf.filename, time_unit, capture or video)
+        tracks += new
+        sources.append(source)
+    if not tracks:
+        raise fail(tf.filename, "the JSON export holds no tracked time series (data.timeseries is empty)",
+                   pointer="/data/timeseries", expected="a Kinovea JSON export of tracked points or drawings")
+    tracks, dropped = drop_backing_tracks(tracks)
+    out = assemble(points=tracks)
+    notes = [*json_notes, *dropped, _Y_NOTE]
+    skipped = [k for k in ("positions", "angles", "distances") if data.get(k)]
+    if skipped:
+        notes.append(f"the key-image values ({', '.join(skipped)}) are single values, not time series: not read")
+    producer = meta.get("producer") if isinstance(meta.get("producer"), str) else None
+    version = producer.replace("Kinovea.", "Kinovea ", 1) if producer else "Kinovea 2023.1+"
+    distinct = list(dict.fromkeys(sources))
+    return Recording(
+        filename=tf.filename, format="kinovea-json", format_name="Kinovea JSON export", version=version,
+        time=out.time, time_source=distinct[0] if len(distinct) == 1 else "; ".join(distinct),
+        points=out.points, frame_rate_hz=capture or video, encoding=tf.encoding,
+        notes=(*tf.notes, *notes, *out.notes),
+        extra={"producer": producer, "capture_framerate_hz": capture, f"{video_key}_hz": video},
+    )
+
+
+def _rate(value: Any) -> float | None:
+    return float(value) if isinstance(value, (int, float)) and not isinstance(value, bool) and value > 0 else None
+
+
+def _series(
+    s: Any, p: str, index: int, n_before: int, filename: str, time_unit: str | None, rate: float | None
+) -> tuple[list[PointTrack], str]:
+    """The point tracks of one ``data.timeseries`` entry at JSON pointer ``p``, and how its time was read."""
+    if not isinstance(s, dict):
+        raise fail(filename, f"{p}: expected an object", pointer=p, expected="a time series object")
+    name = s["name"] if isinstance(s.get("name"), str) else f"Object {index + 1}"
+    times, points = s.get("time"), s.get("data")
+    if not isinstance(times, list) or not isinstance(points, dict):
+        raise fail(filename, f"{p}: expected 'time' (an array) and 'data' (an object)", pointer=p,
+                   expected="a time series with 'time' and 'data'")
+    t = np.array([json_number(v, f"{p}/time/{k}", filename) for k, v in enumerate(times)], dtype=np.float64)
+    if np.isnan(t).any():
+        k = int(np.flatnonzero(np.isnan(t))[0])
+        raise fail(filename, f"{p}/time/{k}: the time is missing", pointer=f"{p}/time/{k}", expected="a time value")
+    unit = s.get("timeUnit") if isinstance(s.get("timeUnit"), str) else None
+    rt = resolve_time(t, what=f"the time of '{name}'", filename=filename, stated=unit,
+                      stated_by=f"the timeUnit '{unit}'", user=time_unit, frame_rate=rate)
+    length_unit = s["dataUnit"] if isinstance(s.get("dataUnit"), str) else None
+    out: list[PointTrack] = []
+    for key, pts in points.items():
+        q = f"{p}/data/{key}"
+        if not isinstance(pts, list) or len(pts) != t.size:
+            raise fail(filename, f"{q}: expected {t.size} [x, y] pairs, one per time", pointer=q,
+                       expected=f"{t.size} [x, y] pairs")
+        xy = np.empty((t.size, 2))
+        for k, pair in enumerate(pts):
+            if not isinstance(pair, list) or len(pair) != 2:
+                raise fail(filename, f"{q}/{k}: expected an [x, y] pair", pointer=f"{q}/{k}", expected="[x, y]")
+            xy[k] = (json_number(pair[0], f"{q}/{k}/0", filename), json_number(pair[1], f"{q}/{k}/1", filename))
+        out.append(PointTrack(name, str(key), index, n_before + len(out) + 1, rt.seconds, xy[:, 0], xy[:, 1],
+                              length_unit, True))
+    return out, f"the time series' 'time' arrays: {rt.how}"

@@ -1,0 +1,582 @@
+"""Bytes to text, text to cells, cells to numbers: the helpers every text-based reader shares.
+
+Kinovea's text exports are not locale-neutral (FORMATS.md §2, §14.1-14.8): the encoding may be
+UTF-8 with or without a byte-order mark, cp1252 after an Excel re-save or UTF-16 after an Excel
+"Unicode text" re-save; the column separator is the Windows list separator; the decimal mark is
+``.`` or ``,``. This module decides each of these once per file and says what it decided.
+
+Numeric tables are parsed by :func:`parse_numeric_rows`: a vectorised path (``numpy.loadtxt`` on
+the raw bytes) handles well-formed files at about a million rows per second, and an exact
+line-by-line path takes over for anything else, either reading it or naming the first line and
+column it cannot read.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import re
+import warnings
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from functools import cached_property
+from typing import Any
+
+import numpy as np
+
+from hns_core.errors import ReaderError, UnsupportedFormatError
+
+__all__ = [
+    "SNIFF_LINES",
+    "Dialect",
+    "TextFile",
+    "data_line_number",
+    "decode",
+    "fail",
+    "first_lines",
+    "json_number",
+    "load_json",
+    "parse_number",
+    "parse_numeric_rows",
+    "parse_whitespace_block",
+    "shown",
+    "sniff_dialect",
+    "split_cells",
+    "split_lines",
+]
+
+SNIFF_LINES = 50
+"""How many data lines the separator sniffer looks at."""
+
+_BOMS: tuple[tuple[bytes, str, str, str], ...] = (
+    # (mark, codec, encoding name, note)
+    (b"\xef\xbb\xbf", "utf-8-sig", "UTF-8", "UTF-8 with a byte-order mark (removed)"),
+    (b"\xff\xfe", "utf-16", "UTF-16 LE",
+     "UTF-16 little-endian with a byte-order mark (an Excel 'Unicode text' re-save?)"),
+    (b"\xfe\xff", "utf-16", "UTF-16 BE", "UTF-16 big-endian with a byte-order mark"),
+)
+_SEPARATOR_CANDIDATES = ("\t", ";", ",", "|")
+_SEPARATOR_NAMES = {"\t": "tab", ";": "';'", ",": "','", "|": "'|'"}
+_QUOTED_HEADER = re.compile(r'"(?:[^"]|"")*"(.+?)"')
+_QUOTED_CELL = re.compile(r'"(?:[^"]|"")*"')
+_NUMBER = re.compile(
+    r"[+-]?(?:\d+(?:[.,]\d*)?|[.,]\d+)(?:[eE][+-]?\d+)?|[+-]?(?:nan|inf|infinity)", re.IGNORECASE | re.ASCII
+)
+_COMMA_TO_POINT = bytes.maketrans(b",", b".")
+_NON_SPACE = re.compile(rb"\S")
+_EMPTY_CELL_PROBE = 65536
+
+
+def shown(text: str, limit: int = 40) -> str:
+    """``repr`` of what was found, shortened for a message (``'0:00.9999…'``)."""
+    return repr(text if len(text) <= limit else text[: limit - 1] + "…")
+
+
+def fail(
+    file: str,
+    detail: str,
+    *,
+    line: int | None = None,
+    column: int | str | None = None,
+    expected: str | None = None,
+    pointer: str | None = None,
+    unsupported: bool = False,
+) -> ReaderError:
+    """Build the error to raise for a file that cannot be read.
+
+    Parameters
+    ----------
+    file:
+        The file's name as the caller gave it.
+    detail:
+        What is wrong, in plain words ("expected a number, found 'abc'").
+    line, column:
+        1-based position, when known.
+    expected:
+        What would have been accepted.
+    pointer:
+        JSON pointer of the offending value, for JSON files (``/data/timeseries/0/time/3``).
+    unsupported:
+        True for a recognised format that hns does not read (an :class:`UnsupportedFormatError`).
+    """
+    cls = UnsupportedFormatError if unsupported else ReaderError
+    return cls(detail, file=file, line=line, column=column, expected=expected, pointer=pointer)
+
+
+@dataclass(frozen=True)
+class TextFile:
+    """A decoded text file.
+
+    Attributes
+    ----------
+    filename:
+        The file's name as the caller gave it (echoed in messages, never opened).
+    encoding:
+        The encoding used, in words ("UTF-8", "Windows-1252 (cp1252)").
+    raw, raw_start:
+        ASCII-compatible bytes holding the same text from ``raw[raw_start:]`` (the file itself
+        for UTF-8 and cp1252, a UTF-8 re-encoding for UTF-16). Numbers are ASCII in every
+        encoding, so the vectorised number parser works on these bytes in place.
+    notes:
+        What was decided to decode the file.
+    decoded:
+        The characters, when decoding was needed to check the encoding; None for pure ASCII,
+        which :attr:`text` decodes only when asked (large numeric files never need it).
+    """
+
+    filename: str
+    encoding: str
+    raw: bytes
+    raw_start: int
+    notes: tuple[str, ...]
+    decoded: str | None = field(default=None, repr=False)
+
+    @cached_property
+    def text(self) -> str:
+        """All the characters, line ends as in the file."""
+        if self.decoded is not None:
+            return self.decoded
+        return str(memoryview(self.raw)[self.raw_start :], "ascii")
+
+    def head(self, n: int = 1 << 20) -> str:
+        """About the first ``n`` characters, without decoding the rest of a large ASCII file."""
+        if self.decoded is not None or "text" in self.__dict__:
+            return self.text[:n]
+        return str(memoryview(self.raw)[self.raw_start : self.raw_start + n], "ascii")
+
+
+def decode(data: bytes, filename: str) -> TextFile:
+    """Decode a text export (FORMATS.md §14.1-14.2).
+
+    A byte-order mark decides UTF-8 or UTF-16; otherwise strict UTF-8 is tried, then
+    Windows-1252 (what Excel writes when it re-saves a CSV as "ANSI").
+
+    Raises
+    ------
+    ReaderError
+        For an empty file or bytes that are not text in any of these encodings.
+    """
+    if not data.strip():
+        raise fail(filename, "the file is empty", expected="a Kinovea export or a CSV/JSON file with data")
+    for bom, codec, name, note in _BOMS:
+        if data.startswith(bom):
+            note = f"encoding: {note}"
+            if codec == "utf-8-sig" and data[len(bom):].isascii():
+                return _checked(TextFile(filename, name, data, len(bom), (note,)))
+            text = _strict(data, codec, filename, name)
+            raw, start = (data, len(bom)) if codec == "utf-8-sig" else (text.encode("utf-8"), 0)
+            return _checked(TextFile(filename, name, raw, start, (note,), text))
+    if b"\x00" in data:
+        if _looks_utf16le(data):
+            text = _strict(data, "utf-16-le", filename, "UTF-16 LE")
+            note = "encoding: UTF-16 little-endian without a byte-order mark (guessed from its zero bytes)"
+            return _checked(TextFile(filename, "UTF-16 LE", text.encode("utf-8"), 0, (note,), text))
+        raise fail(filename, "this is a binary file, not a text export", expected="a text, spreadsheet or KVA file")
+    if data.isascii():
+        return _checked(TextFile(filename, "UTF-8", data, 0, ("encoding: UTF-8 (plain ASCII)",)))
+    try:
+        return _checked(TextFile(filename, "UTF-8", data, 0, ("encoding: UTF-8",), data.decode("utf-8")))
+    except UnicodeDecodeError:
+        pass
+    try:
+        text = data.decode("cp1252")
+    except UnicodeDecodeError as err:
+        raise fail(
+            filename,
+            f"byte {err.start + 1} (0x{data[err.start]:02x}) is neither UTF-8 nor Windows-1252 text",
+            expected="UTF-8, UTF-16 or Windows-1252 text",
+        ) from None
+    note = "encoding: not valid UTF-8, read as Windows-1252 (typical of a file re-saved by Excel)"
+    return _checked(TextFile(filename, "Windows-1252 (cp1252)", data, 0, (note,), text))
+
+
+def _strict(data: bytes, codec: str, filename: str, name: str) -> str:
+    try:
+        return data.decode(codec)
+    except UnicodeDecodeError as err:
+        raise fail(filename, f"invalid {name} text at byte {err.start + 1}", expected=f"valid {name} text") from None
+
+
+def _looks_utf16le(data: bytes) -> bool:
+    head = data[:2000]
+    odd, even = head[1::2], head[0::2]
+    return len(head) >= 4 and odd.count(0) > 0.9 * len(odd) and even.count(0) < 0.1 * len(even)
+
+
+def _checked(tf: TextFile) -> TextFile:
+    if tf.decoded is None:
+        return tf  # ASCII: checked for NUL bytes and emptiness on the bytes already
+    if "\x00" in tf.decoded:
+        raise fail(tf.filename, "this is a binary file, not a text export", expected="a text, spreadsheet or KVA file")
+    if not tf.decoded.strip():
+        raise fail(tf.filename, "the file is empty", expected="a Kinovea export or a CSV/JSON file with data")
+    return tf
+
+
+def split_lines(text: str) -> list[str]:
+    """Split on CRLF, CR or LF (and nothing else: unlike ``str.splitlines``)."""
+    return text.replace("\r\n", "\n").replace("\r", "\n").split("\n")
+
+
+def first_lines(tf: TextFile, n: int) -> list[str]:
+    """The first ``n`` lines (CRLF, CR or LF), without splitting (or decoding) the rest of a large file."""
+    limit = 1 << 20
+    head = tf.head(limit)
+    lines = split_lines(head)
+    if len(head) == limit:
+        lines.pop()  # may be cut mid-line
+    return lines[:n]
+
+
+@dataclass(frozen=True)
+class Dialect:
+    """How a delimited file separates its cells.
+
+    separator: the text between two cells (one character in practice, any string in principle).
+    quoted:    True when the header cells are all quoted (Kinovea 2023.1+ ``CSVHelper``).
+    how:       how the separator was found, for the notes.
+    """
+
+    separator: str
+    quoted: bool
+    how: str
+
+
+def sniff_dialect(lines: Sequence[str], header_index: int, filename: str) -> Dialect:
+    """Find the column separator (FORMATS.md §14.5).
+
+    A quoted header gives it directly: the text between the first cell's closing quote and the
+    second cell's opening quote. Otherwise the candidates ``tab ; , |`` are tried and the one that
+    gives the header's number of cells (at least two) on at least 90 % of the next lines wins.
+
+    Parameters
+    ----------
+    lines:
+        The file's first lines (at least the header and up to :data:`SNIFF_LINES` data lines).
+    header_index:
+        0-based index of the header line in ``lines``.
+    """
+    header = lines[header_index]
+    if header.startswith('"'):
+        m = _QUOTED_HEADER.match(header)
+        if m:
+            return Dialect(m.group(1), True, f"column separator {_name(m.group(1))} (read from the quoted header)")
+        if _QUOTED_CELL.fullmatch(header.strip()):
+            raise fail(filename, "the header has a single cell", line=header_index + 1, expected="at least two columns")
+    data = [ln for ln in lines[header_index + 1 : header_index + 1 + SNIFF_LINES] if ln.strip()]
+    best: tuple[float, str] | None = None
+    for sep in _SEPARATOR_CANDIDATES:
+        n = header.count(sep) + 1
+        if n < 2:
+            continue
+        agree = sum(ln.count(sep) + 1 == n for ln in data) / len(data) if data else 1.0
+        if agree >= 0.9 and (best is None or agree > best[0]):
+            best = (agree, sep)
+    if best is None:
+        hint = ""
+        if "," in "".join(data) and ";" not in header and "\t" not in header:
+            hint = " (the decimal mark may be ',' as well as the separator, which cannot be told apart)"
+        raise fail(
+            filename,
+            "cannot tell the column separator: none of tab, ';', ',' or '|' gives the header's number of "
+            f"cells on the data lines{hint}",
+            line=header_index + 1,
+            expected="a header and data lines with the same number of cells",
+        )
+    return Dialect(best[1], False, f"column separator {_name(best[1])} (the same number of cells on every line)")
+
+
+def _name(sep: str) -> str:
+    return _SEPARATOR_NAMES.get(sep, repr(sep))
+
+
+def split_cells(line: str, sep: str, filename: str, line_no: int) -> list[str]:
+    """Split one line into cells, unquoting quoted cells (``""`` inside quotes is one ``"``).
+
+    Raises
+    ------
+    ReaderError
+        For an unclosed quote or a quoted cell followed by something other than the separator.
+    """
+    if '"' not in line:
+        return line.split(sep)
+    cells: list[str] = []
+    i, n = 0, len(line)
+    while True:
+        if line.startswith('"', i):
+            m = _QUOTED_CELL.match(line, i)
+            if m is None:
+                raise fail(filename, "a quote is never closed", line=line_no, column=len(cells) + 1,
+                           expected="a closing quote")
+            cells.append(m.group()[1:-1].replace('""', '"'))
+            i = m.end()
+            if i == n:
+                return cells
+            if not line.startswith(sep, i):
+                raise fail(filename, f"expected the separator {_name(sep)} after a quoted cell, found {line[i]!r}",
+                           line=line_no, column=len(cells), expected=f"the separator {_name(sep)}")
+            i += len(sep)
+        else:
+            j = line.find(sep, i)
+            if j < 0:
+                cells.append(line[i:])
+                return cells
+            cells.append(line[i:j])
+            i = j + len(sep)
+
+
+def parse_number(cell: str) -> float | None:
+    """One cell as a number: ``.`` or ``,`` decimal mark, exponent, ``NaN``/``inf``; empty is NaN.
+
+    Returns None when the cell is not a number (the caller reports where).
+    """
+    s = cell.strip()
+    if not s:
+        return float("nan")
+    if _NUMBER.fullmatch(s):
+        return float(s.replace(",", "."))
+    return None
+
+
+def parse_numeric_rows(
+    tf: TextFile,
+    header_index: int,
+    dialect: Dialect,
+    columns: Sequence[str],
+) -> tuple[np.ndarray, str]:
+    """Parse every line after the header as numbers.
+
+    Empty cells are NaN, blank lines are skipped. In a cell, ``.`` or ``,`` is the decimal mark
+    (Kinovea never writes thousands separators, FORMATS.md §14.8).
+
+    Parameters
+    ----------
+    tf:
+        The decoded file.
+    header_index:
+        0-based line index of the header.
+    dialect:
+        The separator, from :func:`sniff_dialect`.
+    columns:
+        The header cells; each data line must have as many cells.
+
+    Returns
+    -------
+    values:
+        ``(n_rows, len(columns))`` float64.
+    decimal:
+        The decimal mark seen: ``","`` when any number uses a comma, else ``"."``.
+
+    Raises
+    ------
+    ReaderError
+        Naming the first line and column that is not a number, or a line with the wrong number
+        of cells.
+    """
+    fast = _fast_numeric(tf, header_index, dialect.separator, len(columns))
+    return fast if fast is not None else _exact_numeric(tf, header_index, dialect, columns)
+
+
+def _body_start(buf: bytes, start: int, lines: int) -> int | None:
+    """Offset in ``buf`` after ``lines`` LF-terminated lines from ``start``; None if line ends are CR only."""
+    pos = start
+    for _ in range(lines):
+        nl = buf.find(b"\n", pos)
+        if nl < 0:
+            return None if b"\r" in buf else len(buf)
+        pos = nl + 1
+    return pos
+
+
+def _fast_numeric(tf: TextFile, header_index: int, sep: str, ncols: int) -> tuple[np.ndarray, str] | None:
+    """``numpy.loadtxt`` on the raw bytes after the header; None whenever the exact parser must decide.
+
+    Empty cells are first written as ``nan``: with the replacements the first 64 KiB need (for a
+    Trajectory CSV, the X/Y pairs of an object not tracked at that time), then, if that is not
+    enough, with all of them.
+    """
+    if len(sep) != 1 or not sep.isascii() or sep in "\"\r\n0123456789.+-eEnN":
+        return None
+    raw, skip = tf.raw, header_index + 1
+    start = _body_start(raw, tf.raw_start, skip)
+    if start is None:
+        return None
+    if _NON_SPACE.search(raw, start) is None:
+        return np.empty((0, ncols)), "."
+    decimal = "."
+    if sep != "," and raw.find(b",", start) >= 0:
+        raw, decimal = raw.translate(_COMMA_TO_POINT), ","  # one byte for one: offsets are kept
+    bsep = sep.encode("ascii")
+    probe = raw[start : start + _EMPTY_CELL_PROBE]
+    plan = _fill_plan(probe, bsep)
+    if not plan:
+        values = _loadtxt(raw, start, sep, ncols)
+        if values is not None:
+            return values, decimal
+    for replacements in (plan, _all_empty_cells(bsep)):
+        if replacements:
+            filled = _fill(raw, replacements, bsep)
+            values = _loadtxt(filled, _body_start(filled, tf.raw_start, skip) or 0, sep, ncols)
+            if values is not None:
+                return values, decimal
+    return None
+
+
+def _loadtxt(data: bytes, start: int, sep: str, ncols: int) -> np.ndarray | None:
+    stream = io.BytesIO(data)
+    stream.seek(start)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        try:
+            values = np.loadtxt(
+                stream, delimiter=sep, quotechar='"', comments=None, dtype=np.float64, ndmin=2, encoding="latin-1"
+            )
+        except (ValueError, Warning):
+            return None
+    return values if values.shape[1] == ncols else None
+
+
+def _all_empty_cells(sep: bytes) -> list[tuple[bytes, bytes]]:
+    """Replacements writing ``nan`` into every empty cell: ``a,,b``, ``a,`` at a line end, ``,b`` at a start.
+
+    Longest first; ``sep sep`` twice, so that any run of empty cells is filled.
+    """
+    nan = b"nan"
+    return [
+        (sep * 3, sep + nan + sep + nan + sep),
+        (sep * 2 + b"\r", sep + nan + sep + nan + b"\r"),
+        (sep * 2 + b"\n", sep + nan + sep + nan + b"\n"),
+        (sep * 2, sep + nan + sep),
+        (sep * 2, sep + nan + sep),
+        (sep + b"\r", sep + nan + b"\r"),
+        (sep + b"\n", sep + nan + b"\n"),
+        (b"\n" + sep, b"\n" + nan + sep),
+    ]
+
+
+def _fill_plan(probe: bytes, sep: bytes) -> list[tuple[bytes, bytes]]:
+    """The replacements of :func:`_all_empty_cells` that the probe needs, tried on the probe itself."""
+    plan = []
+    for old, new in _all_empty_cells(sep):
+        if old in probe:
+            plan.append((old, new))
+            probe = probe.replace(old, new)
+    return plan
+
+
+def _fill(buf: bytes, replacements: list[tuple[bytes, bytes]], sep: bytes) -> bytes:
+    for old, new in replacements:
+        buf = buf.replace(old, new)
+    return buf + b"nan" if buf.endswith(sep) else buf
+
+
+def _exact_numeric(
+    tf: TextFile, header_index: int, dialect: Dialect, columns: Sequence[str]
+) -> tuple[np.ndarray, str]:
+    lines = split_lines(tf.text)
+    ncols, sep = len(columns), dialect.separator
+    rows: list[list[float]] = []
+    comma = False
+    for i in range(header_index + 1, len(lines)):
+        line = lines[i]
+        if not line.strip():
+            continue
+        cells = split_cells(line, sep, tf.filename, i + 1)
+        if len(cells) != ncols:
+            raise fail(tf.filename, f"expected {ncols} cells as in the header, found {len(cells)}",
+                       line=i + 1, expected=f"{ncols} cells separated by {_name(sep)}")
+        row = []
+        for j, cell in enumerate(cells):
+            v = parse_number(cell)
+            if v is None:
+                raise fail(tf.filename, f"expected a number, found {shown(cell)} (column '{columns[j]}')",
+                           line=i + 1, column=j + 1, expected="a number")
+            row.append(v)
+        comma = comma or any("," in c for c in cells)
+        rows.append(row)
+    return np.array(rows, dtype=np.float64).reshape(-1, ncols), ("," if comma else ".")
+
+
+def data_line_number(tf: TextFile, header_index: int, row: int) -> int:
+    """The 1-based line of the ``row``-th (0-based) non-blank line after the header, for messages."""
+    lines = split_lines(tf.text)
+    seen = -1
+    for i in range(header_index + 1, len(lines)):
+        if lines[i].strip():
+            seen += 1
+            if seen == row:
+                return i + 1
+    return len(lines)
+
+
+def parse_whitespace_block(lines: Sequence[str]) -> np.ndarray | None:
+    """Whitespace-separated numeric lines (either decimal mark) as a 2-D array, vectorised.
+
+    Returns None when any line is not plain numbers or the lines have different lengths, so that
+    the caller can parse them one by one and report where.
+    """
+    if not lines:
+        return None
+    blob = "\n".join(lines).replace(",", ".").encode("ascii", errors="replace")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        try:
+            return np.loadtxt(io.BytesIO(blob), delimiter=None, comments=None, dtype=np.float64, ndmin=2,
+                              encoding="latin-1")
+        except (ValueError, Warning):
+            return None
+
+
+def load_json(tf: TextFile) -> tuple[Any, tuple[str, ...]]:
+    """Parse JSON text. Duplicate keys keep the last value (and are noted); ``NaN`` literals are accepted;
+    every number is read as a float (so an integer of any length is a number, not an error).
+
+    Raises
+    ------
+    ReaderError
+        With the line and column of a syntax error, or for nesting too deep to parse.
+    """
+    duplicates: list[str] = []
+
+    def pairs(items: list[tuple[str, Any]]) -> dict[str, Any]:
+        out: dict[str, Any] = {}
+        for k, v in items:
+            if k in out and k not in duplicates:
+                duplicates.append(k)
+            out[k] = v
+        return out
+
+    try:
+        obj = json.loads(tf.text, object_pairs_hook=pairs, parse_int=float)
+    except json.JSONDecodeError as err:
+        raise fail(tf.filename, f"invalid JSON: {err.msg}", line=err.lineno, column=err.colno,
+                   expected="valid JSON") from None
+    except RecursionError:
+        raise fail(tf.filename, "the JSON is nested too deeply to read", expected="a flat JSON structure") from None
+    notes: tuple[str, ...] = ()
+    if duplicates:
+        keys = ", ".join(repr(k) for k in duplicates[:5])
+        notes = (f"JSON objects repeat the key(s) {keys}: the last value of each was kept",)
+    return obj, notes
+
+
+def json_number(value: Any, pointer: str, filename: str) -> float:
+    """A JSON value as a number: numbers, ``null`` (NaN) and numeric strings such as ``"NaN"``.
+
+    Raises
+    ------
+    ReaderError
+        For anything else (booleans, objects, other strings), naming the JSON pointer.
+    """
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        return float(value)
+    if value is None:
+        return float("nan")
+    if isinstance(value, str):
+        v = parse_number(value)
+        if v is not None and value.strip():
+            return v
+    found = shown(value) if isinstance(value, str) else {bool: "true/false", list: "a list", dict: "an object"}.get(
+        type(value), type(value).__name__)
+    raise fail(filename, f"{pointer}: expected a number, found {found}", pointer=pointer,
+               expected='a number, null or "NaN"')
