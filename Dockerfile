@@ -1,0 +1,34 @@
+# hns: head-neck-spine inverse dynamics service.
+#   docker build -t hns .
+#   docker run --rm -p 8000:8000 -e HNS_WORKERS=2 hns
+# Settings are HNS_* environment variables (README, "Settings").
+
+# --- build: a virtual environment with hns and its dependencies -----------------------------
+# Debian-based slim image: pin (Pinocchio) ships manylinux wheels, which need glibc.
+FROM python:3.11-slim-bookworm AS build
+ENV PIP_NO_CACHE_DIR=1 PIP_DISABLE_PIP_VERSION_CHECK=1
+WORKDIR /src
+RUN python -m venv /opt/venv && /opt/venv/bin/pip install --upgrade pip
+COPY pyproject.toml README.md ./
+COPY hns_core ./hns_core
+COPY service ./service
+# A regular (non-editable) install: the venv then holds everything and is copied whole.
+RUN /opt/venv/bin/pip install . \
+ && /opt/venv/bin/python -c "import service.app, hns_core.dynamics"
+
+# --- run: the venv and an unprivileged user, nothing else ----------------------------------
+FROM python:3.11-slim-bookworm
+RUN groupadd --system hns && useradd --system --gid hns --no-create-home --home-dir /nonexistent hns
+COPY --from=build /opt/venv /opt/venv
+ENV PATH=/opt/venv/bin:$PATH \
+    PYTHONDONTWRITEBYTECODE=1 \
+    PYTHONUNBUFFERED=1 \
+    HNS_HOST=0.0.0.0 \
+    HNS_PORT=8000 \
+    HNS_WORKERS=2
+USER hns
+WORKDIR /tmp
+EXPOSE 8000
+HEALTHCHECK --interval=30s --timeout=5s --start-period=20s --retries=3 \
+    CMD ["python", "-c", "import os, urllib.request; urllib.request.urlopen('http://127.0.0.1:%s/livez' % os.environ.get('HNS_PORT', '8000'), timeout=4)"]
+CMD ["python", "-m", "service"]

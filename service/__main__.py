@@ -1,0 +1,34 @@
+"""Run the service: ``python -m service [--host H] [--port P] [--workers N]``.
+
+Defaults come from the HNS_* environment variables (service/settings.py); command-line
+options override them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+
+import uvicorn
+
+from .settings import Settings
+
+
+def main(argv: list[str] | None = None) -> None:
+    env = Settings.from_env()
+    ap = argparse.ArgumentParser(prog="python -m service", description="Run the hns inverse-dynamics service.")
+    ap.add_argument("--host", default=env.host, help=f"bind address (HNS_HOST, default {env.host})")
+    ap.add_argument("--port", type=int, default=env.port, help=f"port (HNS_PORT, default {env.port})")
+    ap.add_argument("--workers", type=int, default=env.workers, help=f"worker processes (HNS_WORKERS, default {env.workers})")
+    ap.add_argument("--log-level", default=env.log_level, help="uvicorn log level (HNS_LOG_LEVEL)")
+    args = ap.parse_args(argv)
+    # Workers are separate processes that build their app from the environment: pass the
+    # effective values on, so every worker runs with the settings this command reports.
+    os.environ.update(HNS_HOST=args.host, HNS_PORT=str(args.port), HNS_WORKERS=str(args.workers),
+                      HNS_LOG_LEVEL=args.log_level)
+    uvicorn.run("service.app:app", host=args.host, port=args.port, workers=args.workers,
+                log_level=args.log_level, loop="auto", http="auto", timeout_graceful_shutdown=10)
+
+
+if __name__ == "__main__":
+    main()

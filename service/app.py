@@ -1,0 +1,89 @@
+"""The ASGI application (``service.app:app``) and its composition.
+
+Routers are thin: they validate with the models in ``schemas.py``, call hns_core, and answer
+through ``encoding.py``. Every error becomes an RFC 9457 problem (``problems.py``); the body
+limit is enforced while the body streams in (``limits.py``).
+"""
+
+from __future__ import annotations
+
+from contextlib import asynccontextmanager
+from typing import Any, AsyncIterator
+
+from fastapi import FastAPI
+from fastapi.openapi.utils import get_openapi
+from fastapi.routing import APIRoute
+
+from . import __version__
+from .limits import BodyLimitMiddleware
+from .problems import PROBLEM_TYPES, install_handlers
+from .routes import dynamics, files, health, model
+from .runtime import Runtime
+from .schemas import Problem
+from .settings import Settings
+
+__all__ = ["create_app", "app"]
+
+DESCRIPTION = """
+Inverse dynamics of the head–neck–spine chain (trunk, neck, head) in the sagittal plane,
+modelled as a triple inverted pendulum: from three segment-angle trajectories to the
+generalized forces F1–F3 (N·m), with the mass matrix M and the stiffness matrix K.
+
+**Conventions.** x forward (the direction the subject faces), y up. θ1 (trunk), θ2 (neck),
+θ3 (head) are absolute segment angles from the upward vertical, positive when the segment
+tips forward; relative (joint) angles φ1 = θ1, φ2 = θ2 − θ1, φ3 = θ3 − θ2 are accepted.
+SI units and radians inside; degrees only where a field says so. F1–F3 are torques, though
+the paper calls them forces; the equivalent horizontal forces at the centres of gravity are
+in `cg_forces` (N).
+
+**Physics.** The exact equations M(θ) θ̈ + h(θ, θ̇) + G(θ) + S(θ) = F, computed with
+Pinocchio's RNEA, or the paper's small-angle model M0 θ̈ + K θ = F, corrected. The printed
+paper has errors (the sign of gravity, several matrix terms, row sums instead of a matrix
+product): this service implements the corrected derivation; see docs/errata.md.
+
+**Errors** are RFC 9457 `application/problem+json` documents whose `errors` member locates
+every fault (a JSON pointer, a query parameter, or a file with line and column).
+"""
+
+
+def _operation_id(route: APIRoute) -> str:
+    return route.name
+
+
+def create_app(settings: Settings | None = None) -> FastAPI:
+    settings = settings or Settings.from_env()
+    runtime = Runtime(settings)
+
+    @asynccontextmanager
+    async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        runtime.warm_up()
+        yield
+
+    app = FastAPI(title="hns — head–neck–spine inverse dynamics", version=__version__,
+                  description=DESCRIPTION, lifespan=lifespan, generate_unique_id_function=_operation_id,
+                  openapi_url="/openapi.json", docs_url="/docs", redoc_url=None)
+    app.state.runtime = runtime
+    app.state.settings = settings
+    install_handlers(app)
+    for r in (dynamics.router, files.router, model.router, health.router):
+        app.include_router(r)
+    app.add_middleware(BodyLimitMiddleware, max_bytes=settings.max_body_bytes)
+
+    def openapi() -> dict[str, Any]:
+        if app.openapi_schema is None:
+            schema = get_openapi(title=app.title, version=app.version, description=app.description,
+                                 routes=app.routes)
+            components = schema.setdefault("components", {}).setdefault("schemas", {})
+            problem = Problem.model_json_schema(ref_template="#/components/schemas/{model}")
+            components.update(problem.pop("$defs", {}))
+            problem["description"] = "RFC 9457 problem details. `type` is one of: " + ", ".join(
+                f"`{t.uri}` ({t.status}: {t.title})" for t in PROBLEM_TYPES.values())
+            components["Problem"] = problem
+            app.openapi_schema = schema
+        return app.openapi_schema
+
+    app.openapi = openapi  # type: ignore[method-assign]
+    return app
+
+
+app = create_app()

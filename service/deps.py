@@ -1,0 +1,60 @@
+"""Request checks shared by the routes: media types and content negotiation."""
+
+from __future__ import annotations
+
+from fastapi import Depends, Request
+
+from .problems import Problem
+
+__all__ = ["require_media_type", "negotiate"]
+
+
+def require_media_type(*media_types: str) -> object:
+    """A dependency answering 415 unless the request's Content-Type is one of ``media_types``.
+
+    It runs before the body is validated, so a wrong media type is never reported as a
+    validation error."""
+
+    def check(request: Request) -> None:
+        raw = request.headers.get("content-type", "")
+        mt = raw.split(";", 1)[0].strip().lower()
+        if mt not in media_types:
+            raise Problem("unsupported-media-type",
+                          f"Content-Type must be {' or '.join(media_types)}, got {raw or 'none'}",
+                          errors=[{"detail": "unsupported Content-Type", "parameter": "Content-Type",
+                                   "in": "header", "expected": " or ".join(media_types)}])
+
+    return Depends(check)
+
+
+def negotiate(request: Request, offers: tuple[str, ...]) -> str:
+    """The best of ``offers`` for the Accept header (q-values honoured, */* and type/* wildcards);
+    406 when none is acceptable. No Accept header means the first offer."""
+    header = request.headers.get("accept")
+    if not header:
+        return offers[0]
+    ranges: list[tuple[float, int, str]] = []
+    for i, part in enumerate(header.split(",")):
+        fields = [f.strip() for f in part.split(";")]
+        mt, q = fields[0].lower(), 1.0
+        for f in fields[1:]:
+            if f.startswith("q="):
+                try:
+                    q = float(f[2:])
+                except ValueError:
+                    q = 0.0
+        if mt:
+            ranges.append((q, i, mt))
+    best: tuple[float, int, str] | None = None
+    for pos, offer in enumerate(offers):
+        main = offer.split("/")[0]
+        quality = max((q for q, _, mt in ranges if mt in (offer, f"{main}/*", "*/*")), default=0.0)
+        if quality > 0 and (best is None or quality > best[0]):
+            best = (quality, pos, offer)
+    if best is None:
+        raise Problem("not-acceptable", f"cannot answer with {header!r}; available: {', '.join(offers)}",
+                      errors=[{"detail": "no acceptable media type", "parameter": "Accept", "in": "header",
+                               "expected": " or ".join(offers)}])
+    return best[2]
+
+

@@ -1,0 +1,210 @@
+"""RFC 9457 problem details: every error class maps to one problem type and one status, here.
+
+A problem body is ``application/problem+json``::
+
+    {"type": "urn:hns:problem:invalid-subject", "title": "Invalid subject", "status": 422,
+     "detail": "...", "instance": "/v1/inverse-dynamics",
+     "errors": [{"detail": "...", "pointer": "/subject/trunk/mass"}]}
+
+``errors`` lists every fault with its location: a JSON pointer into the request body,
+a query parameter, or a file with line and column.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+from typing import Any, Iterable
+
+import orjson
+from fastapi import FastAPI, Request
+from fastapi.exceptions import RequestValidationError
+from starlette.exceptions import HTTPException as StarletteHTTPException
+from starlette.responses import Response
+
+from hns_core import errors as core
+
+__all__ = ["PROBLEM_JSON", "ProblemType", "Problem", "problem_for", "install_handlers", "problem_response",
+           "PROBLEM_TYPES"]
+
+PROBLEM_JSON = "application/problem+json"
+log = logging.getLogger("hns.service")
+
+
+@dataclass(frozen=True)
+class ProblemType:
+    slug: str
+    title: str
+    status: int
+    description: str
+
+    @property
+    def uri(self) -> str:
+        return f"urn:hns:problem:{self.slug}"
+
+
+def _t(slug: str, title: str, status: int, description: str) -> ProblemType:
+    return ProblemType(slug, title, status, description)
+
+
+#: The table: core error class or HTTP condition -> problem type.
+PROBLEM_TYPES: dict[str, ProblemType] = {
+    "malformed-request": _t("malformed-request", "Malformed request", 400,
+                            "The body is not valid JSON, or a multipart form could not be parsed."),
+    "not-found": _t("not-found", "Not found", 404, "No such resource."),
+    "method-not-allowed": _t("method-not-allowed", "Method not allowed", 405, "The resource does not accept this method."),
+    "not-acceptable": _t("not-acceptable", "Not acceptable", 406,
+                         "The Accept header asks for a representation this operation cannot give."),
+    "body-too-large": _t("body-too-large", "Request too large", 413,
+                         "The body, the number of files or the number of frames exceeds the service's limit."),
+    "unsupported-media-type": _t("unsupported-media-type", "Unsupported media type", 415,
+                                 "The request's Content-Type is not the one this operation accepts."),
+    "invalid-request": _t("invalid-request", "Invalid request", 422,
+                          "A field is missing, has the wrong type or is out of range."),
+    "invalid-subject": _t("invalid-subject", "Invalid subject", 422,
+                          "The anthropometry is impossible (non-positive length or mass, CG outside its segment, ...)."),
+    "invalid-trajectory": _t("invalid-trajectory", "Invalid trajectory", 422,
+                             "The time or angle arrays cannot be used (unequal lengths, time not increasing, ...)."),
+    "invalid-processing": _t("invalid-processing", "Invalid processing", 422,
+                             "A filtering, resampling or differentiation choice cannot be applied (e.g. cutoff at or above Nyquist)."),
+    "mapping-required": _t("mapping-required", "Column or landmark mapping needed", 422,
+                           "Which columns are theta1..theta3, or which tracked points are the landmarks, is missing, "
+                           "ambiguous or names something the file does not have; `available` lists what the file has."),
+    "unreadable-file": _t("unreadable-file", "Unreadable file", 422,
+                          "The file could not be parsed; the error names the line and column."),
+    "unsupported-format": _t("unsupported-format", "Unsupported file format", 422,
+                             "The file was recognised but carries nothing hns can use; the detail names the export to use instead."),
+    "internal-error": _t("internal-error", "Internal error", 500, "A bug in hns. The server logged it."),
+}
+
+_CORE_TYPES: tuple[tuple[type[core.InputError], str], ...] = (
+    (core.SubjectError, "invalid-subject"),
+    (core.TrajectoryError, "invalid-trajectory"),
+    (core.ProcessingError, "invalid-processing"),
+    (core.MappingError, "mapping-required"),
+    (core.UnsupportedFormatError, "unsupported-format"),
+    (core.ReaderError, "unreadable-file"),
+    (core.InputError, "invalid-request"),
+)
+
+
+class Problem(Exception):
+    """An HTTP-level problem raised by the service itself (limits, media types, ...)."""
+
+    def __init__(self, slug: str, detail: str, *, errors: Iterable[dict[str, Any]] = (), **extra: Any) -> None:
+        super().__init__(detail)
+        self.type = PROBLEM_TYPES[slug]
+        self.detail = detail
+        self.errors = list(errors)
+        self.extra = extra
+
+
+def problem_for(err: core.InputError, *, prefix: str = "", file: str | None = None) -> dict[str, Any]:
+    """The problem body (without ``instance``) for a core input error.
+
+    ``prefix`` is prepended to JSON pointers (the core's pointers are relative to the object
+    it was given, e.g. ``/trunk/mass`` inside ``/subject``); ``file`` names the upload.
+    """
+    slug = next(s for cls, s in _CORE_TYPES if isinstance(err, cls))
+    pt = PROBLEM_TYPES[slug]
+    errors = []
+    for f in err.faults:
+        d = f.as_dict()
+        if "pointer" in d and "file" not in d:
+            d["pointer"] = prefix + d["pointer"]
+        if file is not None:
+            d.setdefault("file", file)
+        errors.append(d)
+    body: dict[str, Any] = {"type": pt.uri, "title": pt.title, "status": pt.status, "detail": str(err),
+                            "errors": errors}
+    if isinstance(err, core.MappingError) and err.available:
+        body["available"] = err.available
+    if file is not None:
+        body["file"] = file
+    return body
+
+
+def problem_response(body: dict[str, Any], *, status: int | None = None, headers: dict[str, str] | None = None) -> Response:
+    return Response(orjson.dumps(body), status_code=status or body["status"], media_type=PROBLEM_JSON, headers=headers)
+
+
+def _body(pt: ProblemType, detail: str, request: Request, errors: list[dict[str, Any]] | None = None,
+          **extra: Any) -> dict[str, Any]:
+    body: dict[str, Any] = {"type": pt.uri, "title": pt.title, "status": pt.status, "detail": detail,
+                            "instance": request.url.path}
+    if errors:
+        body["errors"] = errors
+    body.update(extra)
+    return body
+
+
+def _pointer(loc: Iterable[Any]) -> tuple[str, str]:
+    """FastAPI's error location -> (where, JSON pointer or parameter name)."""
+    parts = list(loc)
+    where = str(parts.pop(0)) if parts else "body"
+    escaped = [str(p).replace("~", "~0").replace("/", "~1") for p in parts]
+    return where, "/" + "/".join(escaped) if escaped else ""
+
+
+def validation_errors(exc: RequestValidationError) -> tuple[str, list[dict[str, Any]]]:
+    """Translate pydantic's errors; returns the problem slug and the error list."""
+    errors = []
+    malformed = False
+    for e in exc.errors():
+        where, pointer = _pointer(e.get("loc", ()))
+        if e.get("type") == "json_invalid":
+            malformed = True
+            ctx = e.get("ctx") or {}
+            errors.append({"detail": f"the body is not valid JSON: {ctx.get('error', e.get('msg'))}",
+                           "pointer": "", "position": e.get("loc", [None, None])[-1]})
+            continue
+        item: dict[str, Any] = {"detail": e.get("msg", "invalid value")}
+        if where == "body":
+            item["pointer"] = pointer
+        else:
+            item["parameter"] = pointer.lstrip("/") or where
+            item["in"] = where
+        errors.append(item)
+    return ("malformed-request" if malformed else "invalid-request"), errors
+
+
+def install_handlers(app: FastAPI) -> None:
+    """Register the exception handlers that turn every error into a problem response."""
+
+    @app.exception_handler(core.InputError)
+    async def _core(request: Request, exc: core.InputError) -> Response:
+        body = problem_for(exc, prefix="")
+        body["instance"] = request.url.path
+        return problem_response(body)
+
+    @app.exception_handler(Problem)
+    async def _problem(request: Request, exc: Problem) -> Response:
+        return problem_response(_body(exc.type, exc.detail, request, exc.errors, **exc.extra))
+
+    @app.exception_handler(RequestValidationError)
+    async def _validation(request: Request, exc: RequestValidationError) -> Response:
+        slug, errors = validation_errors(exc)
+        pt = PROBLEM_TYPES[slug]
+        n = len(errors)
+        detail = errors[0]["detail"] if n == 1 else f"{n} invalid fields"
+        if n and "pointer" in errors[0] and n == 1 and slug == "invalid-request":
+            detail = f"{errors[0]['pointer'] or 'body'}: {errors[0]['detail']}"
+        return problem_response(_body(pt, detail, request, errors))
+
+    @app.exception_handler(StarletteHTTPException)
+    async def _http(request: Request, exc: StarletteHTTPException) -> Response:
+        slug = {400: "malformed-request", 404: "not-found", 405: "method-not-allowed", 406: "not-acceptable",
+                413: "body-too-large", 415: "unsupported-media-type", 422: "invalid-request"}.get(exc.status_code)
+        if slug is None:
+            pt = ProblemType("http-error", "HTTP error", exc.status_code, "")
+            body = {"type": "about:blank", "title": pt.title, "status": exc.status_code, "detail": str(exc.detail),
+                    "instance": request.url.path}
+        else:
+            body = _body(PROBLEM_TYPES[slug], str(exc.detail), request)
+        return problem_response(body, headers=getattr(exc, "headers", None))
+
+    @app.exception_handler(Exception)
+    async def _internal(request: Request, exc: Exception) -> Response:
+        log.exception("internal error on %s %s", request.method, request.url.path)
+        return problem_response(_body(PROBLEM_TYPES["internal-error"],
+                                      "an unexpected error occurred; it has been logged", request))

@@ -1,0 +1,42 @@
+"""Process-wide state of the service: settings, the chain cache, readiness.
+
+A :class:`hns_core.dynamics.Chain` holds only immutable data (the Pinocchio model and the
+upright matrices), so one chain per subject is shared by all requests; every call makes its
+own Pinocchio workspaces. Chains are cached by subject (a frozen, hashable value).
+"""
+
+from __future__ import annotations
+
+import threading
+from functools import lru_cache
+
+import numpy as np
+
+from hns_core.dynamics import Chain
+from hns_core.subject import Subject
+
+from .settings import Settings
+
+__all__ = ["Runtime"]
+
+
+class Runtime:
+    def __init__(self, settings: Settings) -> None:
+        self.settings = settings
+        self._ready = threading.Event()
+
+    @property
+    def ready(self) -> bool:
+        return self._ready.is_set()
+
+    def warm_up(self) -> None:
+        """Build the default subject's chain and run it once, so the first request is fast."""
+        chain = self.chain(Subject.default())
+        th = np.zeros((8, 3))
+        chain.inverse_dynamics(th, th, th, threads=self.settings.rnea_threads)
+        self._ready.set()
+
+    @staticmethod
+    @lru_cache(maxsize=128)
+    def chain(subject: Subject) -> Chain:
+        return Chain(subject)

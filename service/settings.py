@@ -1,0 +1,54 @@
+"""One settings object for the service, read from HNS_* environment variables.
+
+| variable                 | default      | meaning                                                   |
+|--------------------------|--------------|-----------------------------------------------------------|
+| HNS_HOST                 | 127.0.0.1    | address uvicorn binds                                     |
+| HNS_PORT                 | 8000         | port                                                      |
+| HNS_WORKERS              | 2            | uvicorn worker processes                                  |
+| HNS_MAX_BODY_BYTES       | 67108864     | request bodies above this get 413 (64 MiB)                |
+| HNS_MAX_FILES            | 64           | files per upload request                                  |
+| HNS_MAX_FRAMES           | 2000000      | frames per trajectory (JSON or file)                      |
+| HNS_RNEA_THREADS         | 1            | threads for Pinocchio's batched RNEA within one request   |
+| HNS_LOG_LEVEL            | info         | uvicorn log level                                         |
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, fields
+from typing import Mapping
+
+__all__ = ["Settings"]
+
+
+@dataclass(frozen=True)
+class Settings:
+    host: str = "127.0.0.1"
+    port: int = 8000
+    workers: int = 2
+    max_body_bytes: int = 64 * 1024 * 1024
+    max_files: int = 64
+    max_frames: int = 2_000_000
+    rnea_threads: int = 1
+    log_level: str = "info"
+
+    @classmethod
+    def from_env(cls, env: Mapping[str, str] | None = None) -> "Settings":
+        """Read HNS_<FIELD> variables; a malformed value stops start-up with a clear message."""
+        env = os.environ if env is None else env
+        values: dict[str, object] = {}
+        for f in fields(cls):
+            raw = env.get(f"HNS_{f.name.upper()}")
+            if raw is None or raw == "":
+                continue
+            if f.type in ("int", int):
+                try:
+                    value = int(raw)
+                except ValueError:
+                    raise ValueError(f"HNS_{f.name.upper()} must be an integer, got {raw!r}") from None
+                if value < (0 if f.name == "port" else 1):
+                    raise ValueError(f"HNS_{f.name.upper()} must be positive, got {value}")
+                values[f.name] = value
+            else:
+                values[f.name] = raw
+        return cls(**values)  # type: ignore[arg-type]
