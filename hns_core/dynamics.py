@@ -149,23 +149,28 @@ class Chain:
         if not (np.isfinite(cg_margin_deg) and 0 <= cg_margin_deg < 90):
             raise TrajectoryError("cg_margin_deg must be within [0, 90) degrees", pointer="/cg_margin_deg")
 
-        if model == "nonlinear":
-            sin, cos = np.sin(th), np.cos(th)
-            M = eq._mass_matrix(self.M0, sin, cos)
-            parts = self._nonlinear(th, thd, thdd, M, sin, cos, threads=threads)
-            jx_cos = cos
-        elif model == "linear":
-            parts = (_matvec(self.M0, thdd), np.zeros_like(th), _matvec(self.K_g, th), _matvec(self.K_s, th))
-            M = np.broadcast_to(self.M0, th.shape[:1] + (3, 3)) if mass_matrix else None
-            jx_cos = np.ones_like(th)  # the linearised relation Q = Jx(0)ᵀ F_cg
-        else:
-            raise TrajectoryError(f"unknown model {model!r}", pointer="/model",
-                                  expected='"nonlinear" or "linear"')
-        inertial, coriolis, gravity, spring = parts
-        F = inertial + coriolis + gravity + spring
-        cg, singular = self._cg_forces(F, jx_cos, cg_margin_deg)
+        # Huge but finite inputs can overflow; the results are checked for that below rather
+        # than letting numpy warn (and return inf) along the way.
+        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+            if model == "nonlinear":
+                sin, cos = np.sin(th), np.cos(th)
+                M = eq._mass_matrix(self.M0, sin, cos)
+                parts = self._nonlinear(th, thd, thdd, M, sin, cos, threads=threads)
+                jx_cos = cos
+            elif model == "linear":
+                parts = (_matvec(self.M0, thdd), np.zeros_like(th), _matvec(self.K_g, th), _matvec(self.K_s, th))
+                M = np.broadcast_to(self.M0, th.shape[:1] + (3, 3)) if mass_matrix else None
+                jx_cos = np.ones_like(th)  # the linearised relation Q = Jx(0)ᵀ F_cg
+            else:
+                raise TrajectoryError(f"unknown model {model!r}", pointer="/model",
+                                      expected='"nonlinear" or "linear"')
+            inertial, coriolis, gravity, spring = parts
+            F = inertial + coriolis + gravity + spring
+            cg, singular = self._cg_forces(F, jx_cos, cg_margin_deg)
+            moments = joint_moments_from_forces(F)
+        _check_finite(F, parts, moments)
         return InverseDynamics(
-            model=model, F=F, joint_moments=joint_moments_from_forces(F),
+            model=model, F=F, joint_moments=moments,
             inertial=inertial, coriolis=coriolis, gravity=gravity, spring=spring,
             M=M if mass_matrix else None, M0=self.M0, K=self.K, K_g=self.K_g, K_s=self.K_s,
             cg_force=cg, cg_force_singular=singular, cg_margin_deg=float(cg_margin_deg),
@@ -192,14 +197,27 @@ class Chain:
         L = [s.length for s in self.subject.segments]
         a = [s.com for s in self.subject.segments]
         bad = np.abs(c) < np.sin(np.radians(margin_deg))
-        with np.errstate(divide="ignore", invalid="ignore"):
-            F3 = Q[:, 2] / (a[2] * c[:, 2])
-            F2 = (Q[:, 1] / c[:, 1] - L[1] * F3) / a[1]
-            F1 = (Q[:, 0] / c[:, 0] - L[0] * (F2 + F3)) / a[0]
+        bad |= c == 0  # exactly horizontal, even with a zero margin
+        F3 = Q[:, 2] / (a[2] * c[:, 2])
+        F2 = (Q[:, 1] / c[:, 1] - L[1] * F3) / a[1]
+        F1 = (Q[:, 0] / c[:, 0] - L[0] * (F2 + F3)) / a[0]
         singular = np.stack([bad.any(axis=1), bad[:, 1] | bad[:, 2], bad[:, 2]], axis=1)
         cg = np.stack([F1, F2, F3], axis=1)
+        singular |= ~np.isfinite(cg)
         cg[singular] = np.nan
         return cg, singular
+
+
+def _check_finite(F: np.ndarray, parts: tuple[np.ndarray, ...], moments: np.ndarray) -> None:
+    ok = np.isfinite(F).all(axis=1) & np.isfinite(moments).all(axis=1)
+    for p in parts:
+        ok &= np.isfinite(p).all(axis=1)
+    if not ok.all():
+        frame = int(np.flatnonzero(~ok)[0])
+        raise TrajectoryError(
+            f"the forces at frame {frame} are too large to represent: the angles, angular velocities or "
+            f"accelerations there are not of physical size", pointer=f"/theta1/{frame}",
+            expected="angles, velocities and accelerations of physical size")
 
 
 def forces_from_joint_moments(tau: np.ndarray) -> np.ndarray:

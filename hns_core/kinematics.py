@@ -310,11 +310,11 @@ def process(
         The processing choices (see :class:`ProcessingSpec`; every default is echoed).
     theta_dot, theta_ddot:
         Optional ``(n, 3)`` angular velocities (rad/s) and accelerations (rad/s²) measured by
-        the caller, on the same rows as ``theta``. When both are given they are used as given
-        (put on the output time base, nothing differentiated). When only ``theta_dot`` is
-        given it is used as given and θ̈ is its derivative, with the spec's filter and
-        derivative method applied to θ̇. ``theta_ddot`` alone is refused. In every case the
-        filter applies to θ.
+        the caller, on the same rows as ``theta``. When both are given, θ, θ̇ and θ̈ are all
+        used as given (put on the output time base; nothing smoothed or differentiated). When
+        only ``theta_dot`` is given it is used as given and θ̈ is its derivative, with the
+        spec's filter and derivative method applied to θ̇, and θ is smoothed by the filter.
+        ``theta_ddot`` alone is refused.
 
     Raises
     ------
@@ -342,14 +342,20 @@ def process(
     raw = values[0]
 
     # 2. filter -----------------------------------------------------------------------------
-    theta_f, filt_info, reach_s = _filter(raw, fs, spec, notes, what="θ")
+    if given["theta_dot"] and given["theta_ddot"]:
+        # A caller who measured θ, θ̇ and θ̈ (motion capture, sensors) gets all three used as given:
+        # smoothing θ alone would make it disagree with the derivatives it came with.
+        theta_f, reach_s = raw, 0.0
+        filt_info: dict[str, Any] = {"type": "none", "reason": "θ̇ and θ̈ were given: θ is used as given too"}
+    else:
+        theta_f, filt_info, reach_s = _filter(raw, fs, spec, notes, what="θ")
 
     # 3. derivatives ------------------------------------------------------------------------
     if given["theta_dot"] and given["theta_ddot"]:
         theta_out, thd, thdd = theta_f, values[1], values[2]
         deriv_info: dict[str, Any] = {"method": "given", "source": "theta_dot and theta_ddot given by the caller, "
                                       "used as given on the output time base; nothing differentiated"}
-        notes.append("θ̇ and θ̈ were given: used as given, nothing differentiated")
+        notes.append("θ, θ̇ and θ̈ were given: used as given, nothing smoothed or differentiated")
         stencil, reach_s = 0, 0.0
     elif given["theta_dot"]:
         theta_out, thd = theta_f, values[1]

@@ -60,6 +60,8 @@ class Stability:
     critical_scale:  s* such that scaling the subject's own stiffnesses by any s > s*
                      stabilises upright; None when some k_i is zero (then scaling may never
                      suffice) or gravity is zero.
+
+    Both thresholds come from K_s v = μ (−K_g) v: the threshold is 1/μ_min.
     """
 
     stable: bool
@@ -79,14 +81,11 @@ def upright_stability(subject: Subject) -> Stability:
     scale = max(float(np.max(np.abs(lam))), np.finfo(float).tiny)
     modes = tuple(_mode(float(l), vecs[:, i], scale) for i, l in enumerate(lam))
 
-    minus_Kg = -K_g
-    critical_common = None
-    critical_scale = None
+    critical_common = critical_scale = None
     if subject.gravity > 0:
-        K_s1 = sum(eq.spring_stiffness_per_unit_k(subject))
-        critical_common = float(scipy.linalg.eigh(minus_Kg, K_s1, eigvals_only=True)[-1])
+        critical_common = _critical_scale(K_g, sum(eq.spring_stiffness_per_unit_k(subject)))
         if min(subject.stiffness) > 0:
-            critical_scale = float(scipy.linalg.eigh(minus_Kg, K_s, eigvals_only=True)[-1])
+            critical_scale = _critical_scale(K_g, K_s)
     return Stability(
         stable=bool(lam[0] > 0 and modes[0].kind == "oscillatory"),
         modes=modes,  # type: ignore[arg-type]
@@ -94,6 +93,18 @@ def upright_stability(subject: Subject) -> Stability:
         critical_common_stiffness=critical_common,
         critical_scale=critical_scale,
     )
+
+
+def _critical_scale(K_g: np.ndarray, K_s: np.ndarray) -> float | None:
+    """The smallest s with K_g + s K_s positive definite, or None when no s suffices.
+
+    With K_s v = μ (−K_g) v (−K_g is positive definite when g > 0), K_g + s K_s ≻ 0 exactly when
+    s μ > 1 for every μ, i.e. s > 1/μ_min. A μ_min that is zero to rounding means K_s is singular
+    in some direction gravity destabilises: no finite s."""
+    mu = scipy.linalg.eigh(K_s, -K_g, eigvals_only=True)
+    if mu[0] <= 1e-12 * max(abs(mu[-1]), np.finfo(float).tiny):
+        return None
+    return float(1.0 / mu[0])
 
 
 def _mode(lam: float, v: np.ndarray, scale: float) -> Mode:

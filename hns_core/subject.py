@@ -22,7 +22,7 @@ from typing import Any, Mapping
 
 from .errors import Fault, SubjectError
 
-__all__ = ["SEGMENT_NAMES", "DEFAULTS", "Segment", "Subject"]
+__all__ = ["SEGMENT_NAMES", "DEFAULTS", "LIMITS", "Limit", "Segment", "Subject"]
 
 SEGMENT_NAMES: tuple[str, str, str] = ("trunk", "neck", "head")
 
@@ -54,6 +54,34 @@ DEFAULTS: dict[str, Any] = {
     },
 }
 
+@dataclass(frozen=True)
+class Limit:
+    """The accepted range of one kind of value: (low, high], or [low, high] when ``low_inclusive``."""
+
+    low: float
+    high: float
+    unit: str
+    low_inclusive: bool = False
+
+    def describe(self) -> str:
+        lo = "at least" if self.low_inclusive else "more than"
+        return f"{lo} {self.low:g} and at most {self.high:g} {self.unit}"
+
+
+#: What the model accepts. The ranges hold every human (and a generous margin); they are there
+#: to catch values given in the wrong unit (a height of 175 is centimetres, not metres) and to
+#: keep the numerics well conditioned, not to judge anthropometry.
+LIMITS: dict[str, Limit] = {
+    "height": Limit(0.2, 3.0, "m"),
+    "mass": Limit(0.5, 700.0, "kg"),
+    "length": Limit(0.001, 3.0, "m"),
+    "segment_mass": Limit(0.001, 700.0, "kg"),
+    "com": Limit(0.0, 3.0, "m"),
+    "inertia": Limit(0.0, 100.0, "kg·m²", low_inclusive=True),
+    "stiffness": Limit(0.0, 1e8, "N/m", low_inclusive=True),
+    "gravity": Limit(0.0, 100.0, "m/s²", low_inclusive=True),
+}
+
 _INERTIA_FACTOR = {"rod": 1.0 / 12.0, "sphere": 1.0 / 10.0}
 _SEGMENT_FIELDS = ("length", "mass", "com", "inertia")
 
@@ -78,7 +106,7 @@ class Segment:
     @property
     def inertia_about_joint(self) -> float:
         """Moment of inertia about the proximal joint, J_G + m a² (kg·m²)."""
-        return self.inertia + self.mass * self.com**2
+        return self.inertia + self.mass * self.com * self.com
 
 
 @dataclass(frozen=True)
@@ -148,16 +176,16 @@ class Subject:
         faults: list[Fault] = []
         sources: dict[str, str] = {}
 
-        def scalar(name: str, value: Any, default: float, *, allow_zero: bool, unit: str) -> float:
+        def scalar(name: str, value: Any, default: float) -> float:
             if value is None:
                 sources[name] = "default"
                 return default
             sources[name] = "given"
-            return _check(faults, f"/{name}", value, allow_zero=allow_zero, unit=unit)
+            return _check(faults, f"/{name}", value, LIMITS[name])
 
-        H = scalar("height", height, DEFAULTS["height"], allow_zero=False, unit="m")
-        M = scalar("mass", mass, DEFAULTS["mass"], allow_zero=False, unit="kg")
-        g = scalar("gravity", gravity, DEFAULTS["gravity"], allow_zero=True, unit="m/s²")
+        H = scalar("height", height, DEFAULTS["height"])
+        M = scalar("mass", mass, DEFAULTS["mass"])
+        g = scalar("gravity", gravity, DEFAULTS["gravity"])
 
         if stiffness is None:
             k = DEFAULTS["stiffness"]
@@ -170,7 +198,7 @@ class Subject:
                                     expected="an array of 3 non-negative numbers"))
                 k = (0.0, 0.0, 0.0)
             else:
-                k = tuple(_check(faults, f"/stiffness/{i}", v, allow_zero=True, unit="N/m")
+                k = tuple(_check(faults, f"/stiffness/{i}", v, LIMITS["stiffness"])
                           for i, v in enumerate(k_list))
 
         overrides = {"trunk": trunk, "neck": neck, "head": head}
@@ -213,24 +241,20 @@ def _resolve_segment(name: str, given: dict[str, Any], H: float, M: float,
     d = DEFAULTS["segments"][name]
     p = f"/{name}"
 
-    def pick(key: str, default: float, how: str, *, allow_zero: bool, unit: str) -> float:
+    def pick(key: str, default: float, how: str, limit: str) -> float:
         value = given.get(key)
         if value is None:
             sources[f"{name}.{key}"] = how
             return default
         sources[f"{name}.{key}"] = "given"
-        return _check(faults, f"{p}/{key}", value, allow_zero=allow_zero, unit=unit)
+        return _check(faults, f"{p}/{key}", value, LIMITS[limit])
 
-    L = pick("length", d["length_fraction"] * H, f"default: {d['length_fraction']} × height",
-             allow_zero=False, unit="m")
-    m = pick("mass", d["mass_fraction"] * M, f"default: {d['mass_fraction']} × body mass",
-             allow_zero=False, unit="kg")
-    a = pick("com", d["com_fraction"] * L, f"default: {d['com_fraction']} × length",
-             allow_zero=False, unit="m")
+    L = pick("length", d["length_fraction"] * H, f"default: {d['length_fraction']} × height", "length")
+    m = pick("mass", d["mass_fraction"] * M, f"default: {d['mass_fraction']} × body mass", "segment_mass")
+    a = pick("com", d["com_fraction"] * L, f"default: {d['com_fraction']} × length", "com")
     shape = d["inertia_model"]
     formula = "m L²/12 (uniform rod)" if shape == "rod" else "m L²/10 (solid sphere of radius L/2)"
-    J = pick("inertia", _INERTIA_FACTOR[shape] * m * L**2, f"default: {formula}",
-             allow_zero=True, unit="kg·m²")
+    J = pick("inertia", _INERTIA_FACTOR[shape] * m * L**2, f"default: {formula}", "inertia")
     if math.isfinite(L) and math.isfinite(a) and L > 0 and a > 0 and not a < L:
         faults.append(Fault(f"the centre of gravity ({a:.6g} m from the proximal joint) is not inside "
                             f"the segment (length {L:.6g} m)", pointer=f"{p}/com",
@@ -238,16 +262,21 @@ def _resolve_segment(name: str, given: dict[str, Any], H: float, M: float,
     return Segment(name, L, m, a, J)
 
 
-def _check(faults: list[Fault], pointer: str, value: Any, *, allow_zero: bool, unit: str) -> float:
-    """Validate one number; record a fault and return NaN when it is impossible."""
+def _check(faults: list[Fault], pointer: str, value: Any, limit: Limit) -> float:
+    """Validate one number against its range; record a fault and return NaN when it is impossible."""
+    unit = limit.unit
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
         faults.append(Fault(f"must be a number ({unit}), got {value!r}", pointer=pointer, expected="a number"))
         return math.nan
     x = float(value)
-    if not math.isfinite(x):
-        faults.append(Fault(f"must be finite, got {x!r}", pointer=pointer, expected=f"a finite number in {unit}"))
-    elif x < 0 or (x == 0 and not allow_zero):
-        need = "non-negative" if allow_zero else "positive"
-        faults.append(Fault(f"must be {need}, got {x:g} {unit}", pointer=pointer,
-                            expected=f"a {need} number in {unit}"))
+    too_low = x < limit.low or (x == limit.low and not limit.low_inclusive)
+    if not math.isfinite(x) or too_low or x > limit.high:
+        hint = ""
+        if pointer == "/height" and 30 <= x <= 300:
+            hint = " (is it in centimetres? give metres)"
+        elif x > limit.high and unit == "kg" and x <= 1000 * limit.high:
+            hint = " (is it in grams? give kilograms)"
+        faults.append(Fault(f"must be {limit.describe()}, got {x:g} {unit}{hint}", pointer=pointer,
+                            expected=f"a number {limit.describe()}"))
+        return math.nan if not math.isfinite(x) else x
     return x

@@ -13,6 +13,7 @@ from typing import Annotated, Any, Literal
 from pydantic import BaseModel, ConfigDict, Field
 
 from hns_core.kinematics import ProcessingSpec
+from hns_core.subject import LIMITS
 
 __all__ = [
     "SegmentIn", "SubjectIn", "ProcessingIn", "InverseDynamicsRequest", "FileOptions",
@@ -21,17 +22,25 @@ __all__ = [
 ]
 
 #: Time units a reader accepts for a unitless time column (hns_core.readers.series.parse_time_unit).
-TIME_UNIT_PATTERN = r"^(s|ms|us|min/100|hour/10000|frames@[0-9]+(\.[0-9]+)?)$"
+#: Empty means "not given" (HTML forms send empty fields).
+TIME_UNIT_PATTERN = r"^(s|ms|us|min/100|hour/10000|frames@[0-9]+(\.[0-9]+)?)?$"
 
 Positive = Annotated[float, Field(gt=0, allow_inf_nan=False)]
 NonNegative = Annotated[float, Field(ge=0, allow_inf_nan=False)]
 Finite = Annotated[float, Field(allow_inf_nan=False)]
+
+
+def _in(kind: str) -> Any:
+    """A float within the core's accepted range for ``kind`` (hns_core.subject.LIMITS)."""
+    lim = LIMITS[kind]
+    low = {"ge": lim.low} if lim.low_inclusive else {"gt": lim.low}
+    return Annotated[float, Field(le=lim.high, allow_inf_nan=False, **low)]
 Matrix3 = Annotated[list[Annotated[list[float], Field(min_length=3, max_length=3)]],
                     Field(min_length=3, max_length=3)]
 
 
 class _In(BaseModel):
-    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, strict=True)
 
 
 # --- subject ----------------------------------------------------------------------------------
@@ -39,15 +48,15 @@ class _In(BaseModel):
 class SegmentIn(_In):
     """Overrides for one segment; every field is optional and defaults from height and mass."""
 
-    length: Positive | None = Field(None, description="Segment length, proximal joint to distal joint "
+    length: _in("length") | None = Field(None, description="Segment length, proximal joint to distal joint "
                                     "(head: to the vertex), in m. Default: 0.288 H (trunk), 0.052 H (neck), "
                                     "0.130 H (head).", examples=[0.504])
-    mass: Positive | None = Field(None, description="Segment mass in kg. Default: 0.497 M (trunk), "
+    mass: _in("segment_mass") | None = Field(None, description="Segment mass in kg. Default: 0.497 M (trunk), "
                                   "0.015 M (neck), 0.066 M (head).", examples=[37.275])
-    com: Positive | None = Field(None, description="Distance of the centre of gravity from the segment's "
+    com: _in("com") | None = Field(None, description="Distance of the centre of gravity from the segment's "
                                  "proximal joint, in m; must be less than the length. Default: half the length.",
                                  examples=[0.252])
-    inertia: NonNegative | None = Field(None, description="Moment of inertia about the segment's own centre of "
+    inertia: _in("inertia") | None = Field(None, description="Moment of inertia about the segment's own centre of "
                                         "gravity for sagittal rotation, in kg·m². Default: m L²/12 (trunk, neck: "
                                         "uniform rods), m L²/10 (head: sphere of radius L/2).", examples=[0.789])
 
@@ -56,37 +65,20 @@ class SubjectIn(_In):
     """The subject. Every field is optional: the defaults are the paper's anthropometry for
     a 1.75 m, 75 kg subject without springs."""
 
-    height: Positive | None = Field(None, description="Body height in m. Default 1.75 m.", examples=[1.75])
-    mass: Positive | None = Field(None, description="Body mass in kg. Default 75 kg.", examples=[75.0])
-    stiffness: Annotated[list[NonNegative], Field(min_length=3, max_length=3)] | None = Field(
+    height: _in("height") | None = Field(None, description="Body height in m. Default 1.75 m.", examples=[1.75])
+    mass: _in("mass") | None = Field(None, description="Body mass in kg. Default 75 kg.", examples=[75.0])
+    stiffness: Annotated[list[_in("stiffness")], Field(min_length=3, max_length=3)] | None = Field(
         None, description="[k1, k2, k3]: stiffness of each of the two identical springs per element, in N/m "
         "(trunk, neck, head). Default [0, 0, 0]: no springs.", examples=[[0.0, 0.0, 0.0]])
-    gravity: NonNegative | None = Field(None, description="Gravitational acceleration in m/s² (acting "
+    gravity: _in("gravity") | None = Field(None, description="Gravitational acceleration in m/s² (acting "
                                         "downward). Default 9.81 m/s².", examples=[9.81])
-    trunk: SegmentIn | None = Field(None, description="Overrides for the trunk (segment 1, base at hip level to C7).")
-    neck: SegmentIn | None = Field(None, description="Overrides for the neck (segment 2, C7 to the head–neck joint).")
-    head: SegmentIn | None = Field(None, description="Overrides for the head (segment 3, head–neck joint to vertex).")
-
-
-class SegmentOut(BaseModel):
-    length: float = Field(description="m", examples=[0.504])
-    mass: float = Field(description="kg", examples=[37.275])
-    com: float = Field(description="Distance of the CG from the proximal joint, m", examples=[0.252])
-    inertia: float = Field(description="About the CG, kg·m²", examples=[0.789])
-
-
-class SubjectOut(BaseModel):
-    """The subject actually used: every value resolved, with where it came from."""
-
-    height: float = Field(description="Body height, m", examples=[1.75])
-    mass: float = Field(description="Body mass, kg", examples=[75.0])
-    gravity: float = Field(description="m/s²", examples=[9.81])
-    stiffness: list[float] = Field(description="[k1, k2, k3], N/m", examples=[[0.0, 0.0, 0.0]])
-    trunk: SegmentOut
-    neck: SegmentOut
-    head: SegmentOut
-    sources: dict[str, str] = Field(description="For each value: \"given\" or how its default was derived.",
-                                    examples=[{"height": "default", "trunk.mass": "default: 0.497 × body mass"}])
+    trunk: SegmentIn | None = Field(None, description="Overrides for the trunk (segment 1, base at hip level to "
+                                    "C7); lengths in m, masses in kg, inertia in kg·m².", examples=[{"mass": 36.0}])
+    neck: SegmentIn | None = Field(None, description="Overrides for the neck (segment 2, C7 to the head–neck "
+                                   "joint); lengths in m, masses in kg, inertia in kg·m².", examples=[{"length": 0.1}])
+    head: SegmentIn | None = Field(None, description="Overrides for the head (segment 3, head–neck joint to "
+                                   "vertex); lengths in m, masses in kg, inertia in kg·m².",
+                                   examples=[{"mass": 4.8, "com": 0.1}])
 
 
 # --- processing ---------------------------------------------------------------------------------
@@ -171,9 +163,11 @@ class _Settings(_In):
     convention: Convention = Field("absolute", description="\"absolute\": segment angles from the upward "
                                    "vertical, positive tipping forward (the paper's θ). \"relative\": joint angles "
                                    "φ1 = θ1, φ2 = θ2 − θ1, φ3 = θ3 − θ2.", examples=["absolute"])
-    subject: SubjectIn = Field(default_factory=SubjectIn, description="The subject; defaults for every field.")
+    subject: SubjectIn = Field(default_factory=SubjectIn, description="The subject (SI units); defaults for "
+                               "every field.", examples=[{"height": 1.75, "mass": 75.0}])
     processing: ProcessingIn = Field(default_factory=ProcessingIn,
-                                     description="Filtering and differentiation; defaults are echoed.")
+                                     description="Filtering and differentiation; defaults are echoed.",
+                                     examples=[{"filter": "whittaker", "derivative": "central"}])
     model: ModelKind = Field("nonlinear", description="\"nonlinear\": exact (Pinocchio RNEA plus springs). "
                              "\"linear\": the paper's small-angle equations M0 θ̈ + K θ, corrected.",
                              examples=["nonlinear"])
@@ -231,223 +225,292 @@ class FileOptions(_Settings):
 
 
 # --- responses ------------------------------------------------------------------------------------
+# Examples are short (two or three frames): enough to show shape and units.
+
+_M3_EXAMPLE = [[4.6993, 0.2528, 0.2838], [0.2528, 0.0441, 0.0512], [0.2838, 0.0512, 0.0897]]
+_K_EXAMPLE = [[-122.19, 0.0, 0.0], [0.0, -4.92, 0.0], [0.0, 0.0, -5.52]]
+_SERIES_NM = [1.52, 1.61, 1.70]
+_SERIES_RAD = [0.0, 0.0017, 0.0035]
+_SEGMENT_EXAMPLE = {"length": 0.504, "mass": 37.275, "com": 0.252, "inertia": 0.789}
+_SUBJECT_EXAMPLE = {"height": 1.75, "mass": 75.0, "gravity": 9.81, "stiffness": [0.0, 0.0, 0.0],
+                    "trunk": _SEGMENT_EXAMPLE, "neck": {"length": 0.091, "mass": 1.125, "com": 0.0455,
+                                                        "inertia": 0.000776},
+                    "head": {"length": 0.2275, "mass": 4.95, "com": 0.11375, "inertia": 0.02562},
+                    "sources": {"height": "default", "trunk.mass": "default: 0.497 × body mass"}}
+_FORCES_EXAMPLE = {"F1": _SERIES_NM, "F2": [0.11, 0.12, 0.12], "F3": [0.31, 0.33, 0.35]}
+_PROBLEM_EXAMPLE = {"type": "urn:hns:problem:unreadable-file", "title": "Unreadable file", "status": 422,
+                    "detail": "trial.csv, line 17, column 2: expected a number, found 'abc'",
+                    "errors": [{"detail": "expected a number, found 'abc'", "file": "trial.csv", "line": 17,
+                                "column": 2}]}
+
+
+def _f(description: str, example: Any, default: Any = ...) -> Any:
+    """A response field with its description (unit included) and one example."""
+    return Field(default, description=description, examples=[example])
+
+
+class SegmentOut(BaseModel):
+    length: float = _f("Proximal to distal joint (head: to the vertex), m", 0.504)
+    mass: float = _f("kg", 37.275)
+    com: float = _f("Distance of the centre of gravity from the proximal joint, m", 0.252)
+    inertia: float = _f("Moment of inertia about the centre of gravity (sagittal rotation), kg·m²", 0.789)
+
+
+class SubjectOut(BaseModel):
+    """The subject actually used: every value resolved, with where it came from."""
+
+    height: float = _f("Body height, m", 1.75)
+    mass: float = _f("Body mass, kg", 75.0)
+    gravity: float = _f("Gravitational acceleration, m/s²", 9.81)
+    stiffness: list[float] = _f("[k1, k2, k3], each of the two springs per element, N/m", [0.0, 0.0, 0.0])
+    trunk: SegmentOut = _f("Segment 1: base at hip level to C7", _SEGMENT_EXAMPLE)
+    neck: SegmentOut = _f("Segment 2: C7 to the head–neck joint", _SUBJECT_EXAMPLE["neck"])
+    head: SegmentOut = _f("Segment 3: head–neck joint to the vertex", _SUBJECT_EXAMPLE["head"])
+    sources: dict[str, str] = _f("For each value: \"given\" or how its default was derived (no unit)",
+                                 _SUBJECT_EXAMPLE["sources"])
+
 
 class Forces3(BaseModel):
-    F1: list[float] = Field(description="Conjugate to θ1, N·m")
-    F2: list[float] = Field(description="Conjugate to θ2, N·m")
-    F3: list[float] = Field(description="Conjugate to θ3, N·m")
+    F1: list[float] = _f("Conjugate to θ1 (trunk), one value per frame, N·m", _FORCES_EXAMPLE["F1"])
+    F2: list[float] = _f("Conjugate to θ2 (neck), one value per frame, N·m", _FORCES_EXAMPLE["F2"])
+    F3: list[float] = _f("Conjugate to θ3 (head), one value per frame, N·m", _FORCES_EXAMPLE["F3"])
 
 
 class Components(BaseModel):
     """The parts of F; they add up to F frame by frame."""
 
-    inertial: Forces3 = Field(description="M(θ) θ̈ (linear model: M0 θ̈), N·m")
-    coriolis: Forces3 = Field(description="Coriolis and centrifugal h(θ, θ̇), N·m (zero in the linear model)")
-    gravity: Forces3 = Field(description="G(θ) = −g (γ1 sin θ1, γ2 sin θ2, γ3 sin θ3) (linear: K_g θ), N·m")
-    spring: Forces3 = Field(description="S(θ), the springs (linear: K_s θ), N·m")
+    inertial: Forces3 = _f("M(θ) θ̈ (linear model: M0 θ̈), N·m", _FORCES_EXAMPLE)
+    coriolis: Forces3 = _f("Coriolis and centrifugal h(θ, θ̇) (zero in the linear model), N·m", _FORCES_EXAMPLE)
+    gravity: Forces3 = _f("G(θ) = −g (γ1 sin θ1, γ2 sin θ2, γ3 sin θ3) (linear model: K_g θ), N·m", _FORCES_EXAMPLE)
+    spring: Forces3 = _f("S(θ), the springs (linear model: K_s θ), N·m", _FORCES_EXAMPLE)
 
 
 class JointMoments(BaseModel):
     """Net moments at the joints: the torques conjugate to the relative joint angles."""
 
-    lumbosacral: list[float] = Field(description="Trunk on the base (hip level), τ1 = F1 + F2 + F3, N·m")
-    cervicothoracic: list[float] = Field(description="Neck on the trunk (C7), τ2 = F2 + F3, N·m")
-    craniocervical: list[float] = Field(description="Head on the neck, τ3 = F3, N·m")
+    lumbosacral: list[float] = _f("Trunk on the base (hip level), τ1 = F1 + F2 + F3, per frame, N·m", _SERIES_NM)
+    cervicothoracic: list[float] = _f("Neck on the trunk (C7), τ2 = F2 + F3, per frame, N·m", [0.42, 0.45, 0.47])
+    craniocervical: list[float] = _f("Head on the neck, τ3 = F3, per frame, N·m", [0.31, 0.33, 0.35])
 
 
 class CGForces(BaseModel):
-    """Equivalent horizontal forces at the three centres of gravity, F = Jx⁻ᵀ Q (N)."""
+    """Equivalent horizontal forces at the three centres of gravity, F_cg = solve(Jxᵀ, F)."""
 
-    F1: list[float | None] = Field(description="At CG1 (trunk), N; null where not defined")
-    F2: list[float | None] = Field(description="At CG2 (neck), N; null where not defined")
-    F3: list[float | None] = Field(description="At CG3 (head), N; null where not defined")
-    singular_frames: int = Field(description="Frames where at least one CG force is null because a segment "
-                                 "is within margin_deg of horizontal", examples=[0])
-    margin_deg: float = Field(description="The margin used, degrees", examples=[5.0])
+    F1: list[float | None] = _f("At CG1 (trunk), per frame, N; null where not defined", [2.1, 2.2, None])
+    F2: list[float | None] = _f("At CG2 (neck), per frame, N; null where not defined", [0.4, 0.4, None])
+    F3: list[float | None] = _f("At CG3 (head), per frame, N; null where not defined", [2.7, 2.9, None])
+    singular_frames: int = _f("Frames where a CG force is null because a segment it depends on is within "
+                              "margin_deg of horizontal (count)", 1)
+    margin_deg: float = _f("The margin used, degrees", 5.0)
 
 
 class KinematicsOut(BaseModel):
     """The kinematics the forces were computed from, in SI units (absolute angles, rad)."""
 
-    theta1: list[float] = Field(description="rad")
-    theta2: list[float] = Field(description="rad")
-    theta3: list[float] = Field(description="rad")
-    theta1_dot: list[float] = Field(description="rad/s")
-    theta2_dot: list[float] = Field(description="rad/s")
-    theta3_dot: list[float] = Field(description="rad/s")
-    theta1_ddot: list[float] = Field(description="rad/s²")
-    theta2_ddot: list[float] = Field(description="rad/s²")
-    theta3_ddot: list[float] = Field(description="rad/s²")
-    theta1_raw: list[float] = Field(description="Input angle on the output time base, before smoothing, rad")
-    theta2_raw: list[float] = Field(description="rad")
-    theta3_raw: list[float] = Field(description="rad")
-    edge: list[bool] = Field(description="Frames whose derivative estimates are unreliable (ends of the record)")
-    interpolated: list[bool] = Field(description="Frames filled by interpolation (gaps, resampling)")
+    theta1: list[float] = _f("Trunk angle, smoothed, rad", _SERIES_RAD)
+    theta2: list[float] = _f("Neck angle, smoothed, rad", _SERIES_RAD)
+    theta3: list[float] = _f("Head angle, smoothed, rad", _SERIES_RAD)
+    theta1_dot: list[float] = _f("Trunk angular velocity, rad/s", [0.10, 0.10, 0.11])
+    theta2_dot: list[float] = _f("Neck angular velocity, rad/s", [0.10, 0.10, 0.11])
+    theta3_dot: list[float] = _f("Head angular velocity, rad/s", [0.10, 0.10, 0.11])
+    theta1_ddot: list[float] = _f("Trunk angular acceleration, rad/s²", [0.5, 0.4, 0.3])
+    theta2_ddot: list[float] = _f("Neck angular acceleration, rad/s²", [0.5, 0.4, 0.3])
+    theta3_ddot: list[float] = _f("Head angular acceleration, rad/s²", [0.5, 0.4, 0.3])
+    theta1_raw: list[float] = _f("Trunk angle on the output time base, before smoothing, rad", _SERIES_RAD)
+    theta2_raw: list[float] = _f("Neck angle on the output time base, before smoothing, rad", _SERIES_RAD)
+    theta3_raw: list[float] = _f("Head angle on the output time base, before smoothing, rad", _SERIES_RAD)
+    edge: list[bool] = _f("Frames whose derivative estimates are unreliable (ends of the record; no unit)",
+                          [True, False, False])
+    interpolated: list[bool] = _f("Frames where an angle was filled by interpolation (gaps, resampling; no unit)",
+                                  [False, False, False])
 
 
 class InputEcho(BaseModel):
     """The input as the pipeline received it. For files the angles arrive converted to radians by
     the reader (`source` says which columns or points were used and the unit each was read in)."""
 
-    angle_unit: AngleUnit = Field(description="Unit of the angles received", examples=["deg"])
-    convention: Convention = Field(description="Convention of the angles received", examples=["absolute"])
-    frames: int = Field(description="Samples received", examples=[1000])
-    derivatives: Literal["given", "estimated"] = Field(description="Whether θ̇ and θ̈ were given or estimated",
-                                                      examples=["estimated"])
-    source: dict[str, Any] | None = Field(None, description="For files: the file, its format, and which columns "
-                                          "or tracked points became θ1..θ3 (with units, facing, y orientation)",
-                                          examples=[{"file": "trial.csv", "kind": "columns"}])
+    angle_unit: AngleUnit = _f("Unit of the angles received", "deg")
+    convention: Convention = _f("Convention of the angles received", "absolute")
+    frames: int = _f("Samples received (count)", 1000)
+    derivatives: Literal["given", "estimated"] = _f("Whether θ̇ and θ̈ were given or estimated", "estimated")
+    source: dict[str, Any] | None = _f("For files: the file, its format, and which columns or tracked points "
+                                       "became θ1..θ3 (with units, facing, y orientation)",
+                                       {"file": "trial.csv", "kind": "columns", "format": "generic-csv"}, None)
 
 
 class InverseDynamicsResult(BaseModel):
     """Generalized forces with everything needed to trust them."""
 
-    time: list[float] = Field(description="s")
-    F1: list[float] = Field(description="Generalized force conjugate to θ1 (trunk), N·m")
-    F2: list[float] = Field(description="Generalized force conjugate to θ2 (neck), N·m")
-    F3: list[float] = Field(description="Generalized force conjugate to θ3 (head), N·m")
-    M: list[Matrix3] | None = Field(description="Mass matrix per frame, absolute coordinates, kg·m²")
-    M0: Matrix3 = Field(description="Mass matrix at upright, kg·m²")
-    K: Matrix3 = Field(description="Stiffness at upright K = K_g + K_s, N·m/rad")
-    K_g: Matrix3 = Field(description="Gravity part of K (negative definite), N·m/rad")
-    K_s: Matrix3 = Field(description="Spring part of K, N·m/rad")
-    joint_moments: JointMoments
-    components: Components
-    cg_forces: CGForces
-    kinematics: KinematicsOut
-    model: ModelKind
-    input: InputEcho
-    subject: SubjectOut
-    processing: dict[str, Any] = Field(description="The processing actually applied, with every default "
-                                       "resolved; enough to reproduce the run.")
-    units: dict[str, str] = Field(description="Unit of every numeric field", examples=[{"F1": "N·m"}])
-    notes: list[str] = Field(description="What the service decided or noticed, in plain words")
-    hns_version: str = Field(examples=["0.1.0"])
+    time: list[float] = _f("Output time base (uniform), s", [0.0, 0.01, 0.02])
+    F1: list[float] = _f("Generalized force conjugate to θ1 (trunk), per frame, N·m", _FORCES_EXAMPLE["F1"])
+    F2: list[float] = _f("Generalized force conjugate to θ2 (neck), per frame, N·m", _FORCES_EXAMPLE["F2"])
+    F3: list[float] = _f("Generalized force conjugate to θ3 (head), per frame, N·m", _FORCES_EXAMPLE["F3"])
+    M: list[Matrix3] | None = _f("Mass matrix per frame, absolute coordinates, kg·m² (null when "
+                                 "include_mass_matrix is false)", [_M3_EXAMPLE])
+    M0: Matrix3 = _f("Mass matrix at upright, kg·m²", _M3_EXAMPLE)
+    K: Matrix3 = _f("Stiffness at upright, K = K_g + K_s, N·m/rad", _K_EXAMPLE)
+    K_g: Matrix3 = _f("Gravity part of K (negative definite), N·m/rad", _K_EXAMPLE)
+    K_s: Matrix3 = _f("Spring part of K, N·m/rad", [[0.0] * 3] * 3)
+    joint_moments: JointMoments = _f("Net joint moments, N·m", {"lumbosacral": _SERIES_NM,
+                                                               "cervicothoracic": [0.42, 0.45, 0.47],
+                                                               "craniocervical": [0.31, 0.33, 0.35]})
+    components: Components = _f("The split of F into inertial, Coriolis, gravity and spring parts, N·m",
+                                {"inertial": _FORCES_EXAMPLE, "coriolis": _FORCES_EXAMPLE,
+                                 "gravity": _FORCES_EXAMPLE, "spring": _FORCES_EXAMPLE})
+    cg_forces: CGForces = _f("Equivalent horizontal forces at the centres of gravity, N",
+                             {"F1": [2.1, 2.2], "F2": [0.4, 0.4], "F3": [2.7, 2.9], "singular_frames": 0,
+                              "margin_deg": 5.0})
+    kinematics: KinematicsOut = _f("θ, θ̇, θ̈ used (rad, rad/s, rad/s²), the raw angles, and frame flags",
+                                   {"theta1": _SERIES_RAD, "edge": [True, False, False]})
+    model: ModelKind = _f("The model used", "nonlinear")
+    input: InputEcho = _f("The input as received", {"angle_unit": "deg", "convention": "absolute",
+                                                    "frames": 3, "derivatives": "estimated"})
+    subject: SubjectOut = _f("The subject used, every value resolved", _SUBJECT_EXAMPLE)
+    processing: dict[str, Any] = _f("The processing actually applied, every default resolved, enough to "
+                                    "reproduce the run (see docs/processing.md)",
+                                    {"spec": {"filter": "whittaker"}, "time": {"sample_rate_hz": 100.0}})
+    units: dict[str, str] = _f("Unit of every numeric field", {"F1": "N·m", "time": "s"})
+    notes: list[str] = _f("What the service decided or noticed, in plain words",
+                          ["the first and last 4 frame(s) (0.04 s) are flagged as edge frames"])
+    hns_version: str = _f("Version of hns that computed this", "0.1.0")
 
 
 class ProblemError(BaseModel):
-    detail: str
-    pointer: str | None = Field(None, description="JSON pointer into the request body")
-    parameter: str | None = Field(None, description="Query parameter or form field")
-    file: str | None = None
-    line: int | None = Field(None, description="1-based")
-    column: int | str | None = Field(None, description="1-based number or the column's name")
-    expected: str | None = None
+    detail: str = _f("What is wrong, in plain words", "must be positive, got -1 kg")
+    pointer: str | None = _f("JSON pointer into the request body (or into the options field)",
+                             "/subject/trunk/mass", None)
+    parameter: str | None = _f("Query parameter, form field or header", "options", None)
+    file: str | None = _f("The uploaded file's name", "trial.csv", None)
+    line: int | None = _f("1-based line (or row) in the file", 17, None)
+    column: int | str | None = _f("1-based column number, or the column's name", 2, None)
+    expected: str | None = _f("What would have been accepted", "a positive number in kg", None)
 
 
 class Problem(BaseModel):
     """RFC 9457 problem details."""
 
     model_config = ConfigDict(extra="allow")
-    type: str = Field(examples=["urn:hns:problem:invalid-subject"])
-    title: str = Field(examples=["Invalid subject"])
-    status: int = Field(examples=[422])
-    detail: str = Field(examples=["/subject/trunk/mass: must be positive, got -1 kg"])
-    instance: str | None = Field(None, examples=["/v1/inverse-dynamics"])
-    errors: list[ProblemError] | None = None
-    available: list[str] | None = Field(None, description="For mapping problems: the columns or points found")
-    file: str | None = None
+    type: str = _f("URI of the problem type", "urn:hns:problem:invalid-subject")
+    title: str = _f("Short summary of the problem type", "Invalid subject")
+    status: int = _f("HTTP status code", 422)
+    detail: str = _f("What went wrong in this case", "/subject/trunk/mass: must be positive, got -1 kg")
+    instance: str | None = _f("The request path", "/v1/inverse-dynamics", None)
+    errors: list[ProblemError] | None = _f("Every fault, with its location",
+                                           [{"detail": "must be positive, got -1 kg",
+                                             "pointer": "/subject/trunk/mass"}], None)
+    available: list[str] | None = _f("For mapping problems: the columns or points the file has",
+                                     ["C7", "Tragus", "Hip", "Vertex"], None)
+    file: str | None = _f("For per-file problems: the file's name", "trial.csv", None)
 
 
 class FileOutcome(BaseModel):
-    filename: str = Field(description="As uploaded; echoed, never used as a path")
-    status: Literal["ok", "error"]
-    format: str | None = Field(None, examples=["kinovea-angular-csv"])
-    source: dict[str, Any] | None = Field(None, description="Which columns or points became θ1..θ3, and how")
-    result: InverseDynamicsResult | None = None
-    problem: Problem | None = None
+    filename: str = _f("As uploaded; echoed, never used as a path", "trial.csv")
+    status: Literal["ok", "error"] = _f("Whether this file has a result or a problem", "ok")
+    format: str | None = _f("The format recognised", "kinovea-trajectory-csv", None)
+    source: dict[str, Any] | None = _f("Which columns or points became θ1..θ3, and how",
+                                       {"kind": "landmarks", "facing": "right"}, None)
+    result: InverseDynamicsResult | None = _f("The result, for status ok", None, None)
+    problem: Problem | None = _f("The problem, for status error", _PROBLEM_EXAMPLE, None)
 
 
 class BatchResult(BaseModel):
-    files: list[FileOutcome] = Field(description="One entry per uploaded file, in upload order")
-    ok: int = Field(description="Files with a result", examples=[1])
-    failed: int = Field(description="Files with a problem", examples=[0])
+    files: list[FileOutcome] = _f("One entry per uploaded file, in upload order",
+                                  [{"filename": "bad.csv", "status": "error", "problem": _PROBLEM_EXAMPLE}])
+    ok: int = _f("Files with a result (count)", 1)
+    failed: int = _f("Files with a problem (count)", 0)
 
 
 class AngleColumnInfo(BaseModel):
-    name: str
-    column: int
-    unit: AngleUnit | None = Field(description="Stated by the file, or null")
+    name: str = _f("The column's header", "Angle 1")
+    column: int = _f("1-based column number", 2)
+    unit: AngleUnit | None = _f("Stated by the file, or null (not stated)", None)
 
 
 class PointInfo(BaseModel):
-    label: str = Field(description="The name to use in `landmarks`")
-    obj: str
-    key: str
-    length_unit: str | None
-    y_up: bool
+    label: str = _f("The name to use in `landmarks`", "C7")
+    obj: str = _f("The object's name in the file", "C7")
+    key: str = _f("The point's key within its object", "0")
+    length_unit: str | None = _f("Unit of the coordinates, when the file states it", "px")
+    y_up: bool = _f("Whether +y points up in the file's coordinates", True)
 
 
 class FileInspection(BaseModel):
-    filename: str
-    status: Literal["ok", "error"]
-    format: str | None = None
-    format_name: str | None = None
-    version: str | None = None
-    kind: Literal["angles", "positions", "mixed", "empty"] | None = None
-    samples: int | None = None
-    duration_s: float | None = None
-    sample_rate_hz: float | None = Field(None, description="Estimated from the time column, Hz")
-    frame_rate_hz: float | None = Field(None, description="Stated by the file, Hz")
-    time_source: str | None = None
-    angles: list[AngleColumnInfo] = []
-    points: list[PointInfo] = []
-    suggested: dict[str, Any] | None = Field(None, description="A mapping the service would use without being "
-                                             "told, when the file makes it unambiguous")
-    encoding: str | None = None
-    separator: str | None = None
-    decimal: str | None = None
-    notes: list[str] = []
-    problem: Problem | None = None
+    filename: str = _f("As uploaded", "trial.csv")
+    status: Literal["ok", "error"] = _f("Whether the file could be read", "ok")
+    format: str | None = _f("The format recognised", "kinovea-trajectory-csv", None)
+    format_name: str | None = _f("The format, for people", "Kinovea Trajectory CSV", None)
+    version: str | None = _f("The version family of the layout", "Kinovea 2023.1+", None)
+    kind: Literal["angles", "positions", "mixed", "empty"] | None = _f("What the file carries", "positions", None)
+    samples: int | None = _f("Rows of samples (count)", 300, None)
+    duration_s: float | None = _f("Last time minus first time, s", 9.97, None)
+    sample_rate_hz: float | None = _f("Estimated from the median time step, Hz", 30.0, None)
+    frame_rate_hz: float | None = _f("Stated by the file, Hz", None, None)
+    time_source: str | None = _f("How the times were read", "column 1 'Time': seconds", None)
+    angles: list[AngleColumnInfo] = _f("Angle columns", [{"name": "Angle 1", "column": 2, "unit": None}], [])
+    points: list[PointInfo] = _f("Tracked points", [{"label": "C7", "obj": "C7", "key": "0", "length_unit": None,
+                                                     "y_up": True}], [])
+    suggested: dict[str, Any] | None = _f("A mapping the service would use without being told, when the file "
+                                          "makes it unambiguous", {"landmarks": {"base": "Hip", "c7": "C7",
+                                                                                 "head_joint": "Tragus",
+                                                                                 "vertex": "Vertex"}}, None)
+    encoding: str | None = _f("Text encoding detected", "UTF-8", None)
+    separator: str | None = _f("Column separator detected", ",", None)
+    decimal: str | None = _f("Decimal mark detected", ".", None)
+    notes: list[str] = _f("What the reader decided", ["encoding: UTF-8"], [])
+    problem: Problem | None = _f("Why the file could not be read", _PROBLEM_EXAMPLE, None)
 
 
 class InspectResult(BaseModel):
-    files: list[FileInspection]
+    files: list[FileInspection] = _f("One entry per uploaded file, in upload order",
+                                     [{"filename": "trial.csv", "status": "ok"}])
 
 
 # --- model -----------------------------------------------------------------------------------------
 
 class ModelRequest(_In):
-    subject: SubjectIn = Field(default_factory=SubjectIn, description="The subject; defaults for every field.")
+    subject: SubjectIn = Field(default_factory=SubjectIn, description="The subject; defaults for every field.",
+                               examples=[{"height": 1.75, "mass": 75.0}])
 
 
 class ModeOut(BaseModel):
-    kind: Literal["oscillatory", "divergent", "neutral"]
-    eigenvalue: float = Field(description="λ of K v = λ M0 v, s⁻²")
-    frequency_hz: float | None = Field(description="Natural frequency of an oscillatory mode, Hz")
-    growth_rate: float | None = Field(description="e-folding rate of a divergent mode, s⁻¹")
-    shape: list[float] = Field(description="(θ1, θ2, θ3) amplitudes, largest = +1")
+    kind: Literal["oscillatory", "divergent", "neutral"] = _f("How the mode moves", "divergent")
+    eigenvalue: float = _f("λ of K v = λ M0 v, 1/s²", -518.3)
+    frequency_hz: float | None = _f("Natural frequency of an oscillatory mode, Hz", None)
+    growth_rate: float | None = _f("e-folding rate of a divergent mode, 1/s", 22.8)
+    shape: list[float] = _f("(θ1, θ2, θ3) amplitudes, largest = +1 (no unit)", [-0.02, 1.0, -0.58])
 
 
 class StabilityOut(BaseModel):
-    stable: bool = Field(description="Upright is passively stable (K positive definite)")
-    modes: list[ModeOut]
-    stiffness_eigenvalues: list[float] = Field(description="Eigenvalues of K, N·m/rad")
-    critical_common_stiffness: float | None = Field(description="Upright is stable for k1 = k2 = k3 above this, N/m")
-    critical_scale: float | None = Field(description="Scaling the given stiffnesses by more than this stabilises "
-                                         "upright; null when some k is zero")
+    stable: bool = _f("Upright is passively stable (K positive definite)", False)
+    modes: list[ModeOut] = _f("The three modes, most unstable first",
+                              [{"kind": "divergent", "eigenvalue": -518.3, "frequency_hz": None,
+                                "growth_rate": 22.8, "shape": [-0.02, 1.0, -0.58]}])
+    stiffness_eigenvalues: list[float] = _f("Eigenvalues of K, N·m/rad", [-122.18, -5.52, -4.92])
+    critical_common_stiffness: float | None = _f("Upright is stable for k1 = k2 = k3 above this, N/m", 8292.2)
+    critical_scale: float | None = _f("Scaling the given stiffnesses by more than this stabilises upright (no "
+                                      "unit); null when some k is zero", None)
 
 
 class ModelResponse(BaseModel):
-    subject: SubjectOut
-    M0: Matrix3 = Field(description="kg·m²")
-    K: Matrix3 = Field(description="N·m/rad")
-    K_g: Matrix3 = Field(description="N·m/rad")
-    K_s: Matrix3 = Field(description="N·m/rad")
-    stability: StabilityOut
-    units: dict[str, str]
-    hns_version: str
+    subject: SubjectOut = _f("The subject, every value resolved", _SUBJECT_EXAMPLE)
+    M0: Matrix3 = _f("Mass matrix at upright, kg·m²", _M3_EXAMPLE)
+    K: Matrix3 = _f("Stiffness at upright, N·m/rad", _K_EXAMPLE)
+    K_g: Matrix3 = _f("Gravity part of K, N·m/rad", _K_EXAMPLE)
+    K_s: Matrix3 = _f("Spring part of K, N·m/rad", [[0.0] * 3] * 3)
+    stability: StabilityOut = _f("Eigen-analysis of (M0, K)", {"stable": False})
+    units: dict[str, str] = _f("Unit of every numeric field", {"M0": "kg·m²", "K": "N·m/rad"})
+    hns_version: str = _f("Version of hns", "0.1.0")
 
 
 class Version(BaseModel):
-    name: str = Field(examples=["hns"])
-    version: str = Field(examples=["0.1.0"])
-    python: str = Field(examples=["3.11.7"])
-    pinocchio: str = Field(examples=["4.1.0"])
-    numpy: str
-    scipy: str
-    fastapi: str
+    name: str = _f("The service", "hns")
+    version: str = _f("hns version", "0.1.0")
+    python: str = _f("Python version", "3.11.7")
+    pinocchio: str = _f("Pinocchio (pin) version", "4.1.0")
+    numpy: str = _f("numpy version", "2.4.6")
+    scipy: str = _f("scipy version", "1.17.1")
+    fastapi: str = _f("FastAPI version", "0.168.0")
 
 
 class Health(BaseModel):
-    status: Literal["ok", "ready", "starting"] = Field(examples=["ok"])
+    status: Literal["ok", "ready", "starting"] = _f("Liveness (ok) or readiness (ready, starting)", "ok")

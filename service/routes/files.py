@@ -65,7 +65,7 @@ async def _read(files: list[UploadFile], request: Request) -> list[tuple[str, by
 
 def _analyse_file(name: str, data: bytes, opts: FileOptions, request: Request) -> Analysis:
     settings = request.app.state.settings
-    recording = read_file(data, name, time_unit=opts.time_unit)
+    recording = read_file(data, name, time_unit=opts.time_unit or None)
     selection = select_angles(
         recording, columns=opts.columns, landmarks=opts.landmarks, facing=opts.facing,
         angle_unit=opts.angle_unit,
@@ -108,8 +108,9 @@ def _outcome(name: str, data: bytes, opts: FileOptions, request: Request) -> tup
 )
 async def inverse_dynamics_files(
     request: Request,
-    files: Annotated[list[UploadFile], File(description=FILES_DESCRIPTION)],
-    options: Annotated[str | None, Form(description=OPTIONS_DESCRIPTION)] = None,
+    files: Annotated[list[UploadFile], File(description=FILES_DESCRIPTION, examples=[["trial.csv"]])],
+    options: Annotated[str | None, Form(description=OPTIONS_DESCRIPTION,
+                                        examples=['{"angle_unit": "deg", "subject": {"height": 1.8}}'])] = None,
 ) -> Response:
     accept = negotiate(request, ("application/json", "text/csv", "application/zip"))
     opts = _options(options)
@@ -153,14 +154,15 @@ async def inverse_dynamics_files(
 )
 async def inspect(
     request: Request,
-    files: Annotated[list[UploadFile], File(description=FILES_DESCRIPTION)],
-    time_unit: Annotated[str | None, Form(description="As in FileOptions.time_unit", pattern=TIME_UNIT_PATTERN)] = None,
+    files: Annotated[list[UploadFile], File(description=FILES_DESCRIPTION, examples=[["trial.csv"]])],
+    time_unit: Annotated[str | None, Form(description="Unit of a unitless time column, as in FileOptions.time_unit",
+                                          pattern=TIME_UNIT_PATTERN, examples=["ms"])] = None,
 ) -> JSONBytes:
     uploads = await _read(files, request)
     out = []
     for name, data in uploads:
         try:
-            rec = await run_in_threadpool(read_file, data, name, time_unit=time_unit)
+            rec = await run_in_threadpool(read_file, data, name, time_unit=time_unit or None)
         except InputError as e:
             out.append({"filename": name, "status": "error", "problem": problem_for(e, file=name)})
             continue

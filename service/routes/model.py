@@ -9,6 +9,7 @@ from fastapi.responses import Response
 
 from hns_core.chain import to_urdf
 from hns_core.stability import upright_stability
+from hns_core.subject import LIMITS
 
 from .. import __version__
 from ..encoding import JSONBytes
@@ -35,8 +36,10 @@ def model(body: ModelRequest, request: Request) -> JSONBytes:
     })
 
 
-def _q(description: str, *, ge: float | None = None, gt: float | None = None) -> object:
-    return Query(description=description, ge=ge, gt=gt, allow_inf_nan=False)
+def _q(description: str, kind: str) -> object:
+    lim = LIMITS[kind]
+    low = {"ge": lim.low} if lim.low_inclusive else {"gt": lim.low}
+    return Query(description=f"{description}, {lim.unit}", le=lim.high, allow_inf_nan=False, **low)
 
 
 @router.get("/urdf", operation_id="model_urdf", summary="The subject's chain as a URDF document",
@@ -45,24 +48,24 @@ def _q(description: str, *, ge: float | None = None, gt: float | None = None) ->
                       "description": "URDF (XML). x forward, z up, joints about +y; load with gravity (0, 0, −g)."},
                 **QUERY_ERRORS})
 def model_urdf(
-    height: Annotated[float | None, _q("Body height, m (default 1.75)", gt=0)] = None,
-    mass: Annotated[float | None, _q("Body mass, kg (default 75)", gt=0)] = None,
-    gravity: Annotated[float | None, _q("m/s² (default 9.81)", ge=0)] = None,
+    height: Annotated[float | None, _q("Body height (default 1.75 m)", "height")] = None,
+    mass: Annotated[float | None, _q("Body mass (default 75 kg)", "mass")] = None,
+    gravity: Annotated[float | None, _q("Gravitational acceleration (default 9.81 m/s²)", "gravity")] = None,
     stiffness: Annotated[list[float] | None, Query(description="k1, k2, k3 in N/m: give the parameter three "
                                                    "times (?stiffness=1000&stiffness=1000&stiffness=500)",
                                                    min_length=3, max_length=3)] = None,
-    trunk_length: Annotated[float | None, _q("m", gt=0)] = None,
-    trunk_mass: Annotated[float | None, _q("kg", gt=0)] = None,
-    trunk_com: Annotated[float | None, _q("CG from the proximal joint, m", gt=0)] = None,
-    trunk_inertia: Annotated[float | None, _q("About the CG, kg·m²", ge=0)] = None,
-    neck_length: Annotated[float | None, _q("m", gt=0)] = None,
-    neck_mass: Annotated[float | None, _q("kg", gt=0)] = None,
-    neck_com: Annotated[float | None, _q("CG from the proximal joint, m", gt=0)] = None,
-    neck_inertia: Annotated[float | None, _q("About the CG, kg·m²", ge=0)] = None,
-    head_length: Annotated[float | None, _q("m", gt=0)] = None,
-    head_mass: Annotated[float | None, _q("kg", gt=0)] = None,
-    head_com: Annotated[float | None, _q("CG from the proximal joint, m", gt=0)] = None,
-    head_inertia: Annotated[float | None, _q("About the CG, kg·m²", ge=0)] = None,
+    trunk_length: Annotated[float | None, _q("Trunk length", "length")] = None,
+    trunk_mass: Annotated[float | None, _q("Trunk mass", "segment_mass")] = None,
+    trunk_com: Annotated[float | None, _q("Trunk CG distance from its proximal joint", "com")] = None,
+    trunk_inertia: Annotated[float | None, _q("Trunk inertia about its CG", "inertia")] = None,
+    neck_length: Annotated[float | None, _q("Neck length", "length")] = None,
+    neck_mass: Annotated[float | None, _q("Neck mass", "segment_mass")] = None,
+    neck_com: Annotated[float | None, _q("Neck CG distance from its proximal joint", "com")] = None,
+    neck_inertia: Annotated[float | None, _q("Neck inertia about its CG", "inertia")] = None,
+    head_length: Annotated[float | None, _q("Head length", "length")] = None,
+    head_mass: Annotated[float | None, _q("Head mass", "segment_mass")] = None,
+    head_com: Annotated[float | None, _q("Head CG distance from its proximal joint", "com")] = None,
+    head_inertia: Annotated[float | None, _q("Head inertia about its CG", "inertia")] = None,
 ) -> Response:
     given = locals()
     segments = {name: SegmentIn(**{f: given[f"{name}_{f}"] for f in ("length", "mass", "com", "inertia")})

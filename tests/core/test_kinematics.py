@@ -402,6 +402,8 @@ def test_given_derivatives_are_used_as_given():
     k = process(t, x, theta_dot=v, theta_ddot=a)
     np.testing.assert_array_equal(k.theta_dot, v)
     np.testing.assert_array_equal(k.theta_ddot, a)
+    np.testing.assert_array_equal(k.theta, x)  # θ is not smoothed when it comes with its derivatives
+    assert k.applied["filter"]["type"] == "none"
     assert k.applied["derivative"]["method"] == "given"
     assert k.applied["given"] == {"theta_dot": True, "theta_ddot": True}
     assert not k.edge.any()

@@ -76,3 +76,20 @@ def test_every_fault_is_reported_at_once() -> None:
 def test_numpy_scalars_are_numbers() -> None:
     s = Subject.create(height=np.float32(1.6), mass=np.int64(60))
     assert s.height == pytest.approx(1.6) and s.mass == 60.0
+
+
+@pytest.mark.parametrize(
+    "kwargs, pointer, hint",
+    [
+        ({"height": 175}, "/height", "centimetres"),
+        ({"mass": 75000}, "/mass", "grams"),
+        ({"trunk": {"length": 1e-300}}, "/trunk/length", ""),
+        ({"stiffness": [1e300, 0, 0]}, "/stiffness/0", ""),
+        ({"gravity": 1e5}, "/gravity", ""),
+    ],
+)
+def test_values_out_of_physical_range_are_refused(kwargs, pointer, hint) -> None:
+    with pytest.raises(SubjectError) as e:
+        Subject.create(**kwargs)
+    fault = next(f for f in e.value.faults if f.pointer == pointer)
+    assert "at most" in fault.expected and hint in fault.detail

@@ -1,0 +1,32 @@
+"""Schemathesis over every operation of the committed OpenAPI document.
+
+Bounded examples per operation; every answer must be a documented status with a documented
+content type whose body matches its schema, and no input may produce a 500. Invalid data
+must be refused (negative_data_rejection). The one default check left out is
+positive_data_acceptance: a JSON schema cannot express the API's cross-field rules (arrays of
+equal length, increasing time, a CG inside its segment), so some schema-valid requests are
+rightly answered with the documented 422.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import schemathesis
+from schemathesis.specs.openapi.checks import positive_data_acceptance
+from hypothesis import HealthCheck, settings
+
+from service.app import create_app
+from service.settings import Settings
+
+DOC = Path(__file__).resolve().parents[2] / "openapi" / "openapi.json"
+
+schema = schemathesis.openapi.from_dict(json.loads(DOC.read_text(encoding="utf-8")))
+schema.app = create_app(Settings())
+
+
+@schema.parametrize()
+@settings(max_examples=100, deadline=None, suppress_health_check=list(HealthCheck), derandomize=True)
+def test_every_operation_conforms(case) -> None:
+    case.call_and_validate(excluded_checks=[positive_data_acceptance])

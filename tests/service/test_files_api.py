@@ -1,0 +1,248 @@
+"""POST /v1/inverse-dynamics/files and POST /v1/inspect: every file accounted for, in order."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from service.app import create_app
+from service.settings import Settings
+
+PROBLEM = "application/problem+json"
+SHARED = Path(__file__).resolve().parents[3] / "shared" / "kinovea"
+FPS = 30.0
+N = 150
+
+
+def motion() -> tuple[np.ndarray, np.ndarray]:
+    """Times and absolute angles (deg) of a gentle flexion."""
+    t = np.arange(N) / FPS
+    w = 2 * np.pi * np.array([0.3, 0.7, 1.1])
+    return t, np.array([5.0, 20.0, 30.0]) * np.sin(w * t[:, None])
+
+
+def generic_csv() -> bytes:
+    t, th = motion()
+    lines = ["time_s,trunk_deg,neck_deg,head_deg"] + [f"{a:.6f},{b:.6f},{c:.6f},{d:.6f}" for a, (b, c, d)
+                                                     in zip(t, th)]
+    return ("\r\n".join(lines) + "\r\n").encode()
+
+
+def kinovea_trajectory_csv() -> tuple[bytes, np.ndarray]:
+    """A Kinovea 2024-style Trajectory CSV (quoted, en-US) of four landmarks in calibrated cm, y up,
+    the subject facing left (forward is −x); also returns the absolute angles (rad) they encode."""
+    t, th = motion()
+    rad = np.radians(th)
+    L = np.array([50.4, 9.1, 22.75])
+    base = np.zeros((N, 2))
+    pts = [base]
+    for j in range(3):  # facing left: a forward tip moves the distal end toward −x
+        step = np.column_stack([-L[j] * np.sin(rad[:, j]), L[j] * np.cos(rad[:, j])])
+        pts.append(pts[-1] + step)
+    names = ["Hip", "C7", "Tragus", "Vertex"]
+    header = ['"Time"'] + [f'"{n}/0/{c}"' for n in names for c in ("X", "Y")]
+    rows = []
+    for i in range(N):
+        cells = [f'"{round(t[i] * 1000) / 1000:g}"'] + [f'"{p[i, c]:.7g}"' for p in pts for c in (0, 1)]
+        rows.append(",".join(cells))
+    return ("\r\n".join([",".join(header)] + rows) + "\r\n").encode(), rad
+
+
+def kinematics_csv_es() -> bytes:
+    """A Kinovea 2023+ angular-kinematics export, Spanish locale: ';' and decimal commas, ms."""
+    t, th = motion()
+    lines = ['"Tiempo (ms)";"Trunk";"Neck";"Head"']
+    for a, (b, c, d) in zip(t, th):
+        lines.append(";".join(f'"{v}"' for v in (int(round(a * 1000)), *(f"{x:.7g}".replace(".", ",")
+                                                                           for x in (b, c, d)))))
+    return ("\r\n".join(lines) + "\r\n").encode()
+
+
+def upload(client, files, options=None, accept=None):
+    data = {"options": json.dumps(options)} if options is not None else {}
+    headers = {"accept": accept} if accept else {}
+    return client.post("/v1/inverse-dynamics/files", files=[("files", f) for f in files], data=data,
+                       headers=headers)
+
+
+def json_forces(client, t, theta_deg, options=None) -> np.ndarray:
+    body = {"time": list(t), **{f"theta{j + 1}": list(theta_deg[:, j]) for j in range(3)}, **(options or {})}
+    r = client.post("/v1/inverse-dynamics", json=body)
+    assert r.status_code == 200, r.text
+    return np.column_stack([r.json()[f"F{j}"] for j in (1, 2, 3)])
+
+
+def forces(result: dict) -> np.ndarray:
+    return np.column_stack([result[f"F{j}"] for j in (1, 2, 3)])
+
+
+def test_generic_csv_gives_the_same_forces_as_the_json_endpoint(client) -> None:
+    r = upload(client, [("trial.csv", generic_csv())], {"subject": {"height": 1.8}})
+    assert r.status_code == 200, r.text
+    out = r.json()["files"][0]
+    assert out["status"] == "ok" and out["format"] == "generic-csv"
+    assert out["source"]["columns"]["theta2"]["name"] == "neck_deg" and out["source"]["guessed"] is True
+    t, th = motion()
+    expected = json_forces(client, np.round(t, 6), np.round(th, 6), {"subject": {"height": 1.8}})
+    np.testing.assert_allclose(forces(out["result"]), expected, rtol=1e-9, atol=1e-9)
+    assert out["result"]["subject"]["height"] == 1.8
+
+
+def test_kinovea_trajectory_csv_landmarks_and_facing(client) -> None:
+    data, rad = kinovea_trajectory_csv()
+    landmarks = {"base": "Hip", "c7": "C7", "head_joint": "Tragus", "vertex": "Vertex"}
+    r = upload(client, [("trial.csv", data)], {"landmarks": landmarks, "facing": "left"})
+    assert r.status_code == 200, r.text
+    out = r.json()["files"][0]
+    assert out["status"] == "ok", out
+    assert out["format"] == "kinovea-trajectory-csv" and out["source"]["facing"] == "left"
+    k = out["result"]["kinematics"]
+    raw = np.column_stack([k[f"theta{j}_raw"] for j in (1, 2, 3)])
+    np.testing.assert_allclose(raw, rad, atol=2e-6)  # 7 significant digits in the file
+    # The same file with the wrong facing mirrors the angles: forces change sign (not just magnitude).
+    mirrored = upload(client, [("trial.csv", data)], {"landmarks": landmarks, "facing": "right"}).json()
+    raw_m = np.column_stack([mirrored["files"][0]["result"]["kinematics"][f"theta{j}_raw"] for j in (1, 2, 3)])
+    np.testing.assert_allclose(raw_m, -rad, atol=2e-6)
+
+
+def test_a_kinematics_export_needs_its_angle_unit_stated(client) -> None:
+    data = kinematics_csv_es()
+    r = upload(client, [("Flexion.csv", data)], {})
+    out = r.json()["files"][0]
+    assert out["status"] == "error" and out["problem"]["type"] == "urn:hns:problem:mapping-required"
+    assert "angle unit" in out["problem"]["detail"]
+    ok = upload(client, [("Flexion.csv", data)], {"angle_unit": "deg"}).json()["files"][0]
+    assert ok["status"] == "ok", ok
+    t, th = motion()
+    expected = json_forces(client, np.round(t * 1000) / 1000, np.array([[float(f"{x:.7g}") for x in row]
+                                                                        for row in th]))
+    np.testing.assert_allclose(forces(ok["result"]), expected, rtol=1e-9, atol=1e-9)
+
+
+def test_one_bad_file_never_hides_the_others(client) -> None:
+    bad = b"time,trunk,neck,head\n0,1,2,3\n0.1,1,abc,3\n"
+    files = [("a.csv", generic_csv()), ("broken.csv", bad), ("c.bin", bytes(range(256))), ("d.csv", generic_csv())]
+    r = upload(client, files, {})
+    assert r.status_code == 200
+    body = r.json()
+    assert [f["filename"] for f in body["files"]] == ["a.csv", "broken.csv", "c.bin", "d.csv"]
+    assert [f["status"] for f in body["files"]] == ["ok", "error", "error", "ok"]
+    assert (body["ok"], body["failed"]) == (2, 2)
+    err = body["files"][1]["problem"]["errors"][0]
+    assert (err["file"], err["line"], err["column"]) == ("broken.csv", 3, 3), err
+
+
+def test_csv_for_one_file_matches_the_json_answer(client) -> None:
+    opts = {"subject": {"stiffness": [100, 200, 300]}}
+    js = upload(client, [("=HYPERLINK(evil).csv", generic_csv())], opts).json()["files"][0]["result"]
+    r = upload(client, [("=HYPERLINK(evil).csv", generic_csv())], opts, accept="text/csv")
+    assert r.status_code == 200 and r.headers["content-type"].startswith("text/csv")
+    lines = r.text.splitlines()
+    meta = [ln for ln in lines if ln.startswith('"#')]
+    assert any("# file: '=HYPERLINK(evil).csv" in ln or "# file: =HYPERLINK(evil).csv" in ln for ln in meta)
+    assert all(ln.startswith('"#') for ln in lines[:len(meta)])  # every echo line is one quoted cell
+    rows = list(csv.DictReader(io.StringIO("\n".join(lines[len(meta):]))))
+    assert len(rows) == len(js["time"])
+    np.testing.assert_allclose([float(r_["F1_Nm"]) for r_ in rows], js["F1"], rtol=1e-15)
+    np.testing.assert_allclose([float(r_["F3_spring_Nm"]) for r_ in rows], js["components"]["spring"]["F3"],
+                               rtol=1e-15)
+    assert {"time_s", "theta1_rad", "moment_lumbosacral_Nm", "Fcg1_N", "M11_kg_m2", "edge"} <= set(rows[0])
+    assert any(ln.startswith('"# subject: ') and '""stiffness"":[100.0,200.0,300.0]' in ln for ln in meta)
+
+
+def test_zip_for_a_batch_accounts_for_every_file(client) -> None:
+    files = [("../../etc/passwd", generic_csv()), ("bad.txt", b"#Kinovea Trajectory data export\n#T X Y\n"),
+             ("dup.csv", generic_csv()), ("dup.csv", generic_csv())]
+    r = upload(client, files, {}, accept="application/zip")
+    assert r.status_code == 200 and r.headers["content-type"] == "application/zip"
+    z = zipfile.ZipFile(io.BytesIO(r.content))
+    names = z.namelist()
+    assert all("/" not in n and ".." not in n for n in names)
+    manifest = json.loads(z.read("manifest.json"))["files"]
+    assert [m["filename"] for m in manifest] == [f for f, _ in files]
+    assert [m["status"] for m in manifest] == ["ok", "error", "ok", "ok"]
+    assert len({m["member"] for m in manifest}) == 4  # duplicate names get distinct members
+    problem = json.loads(z.read(manifest[1]["member"]))
+    assert problem["status"] == 422 and problem["file"] == "bad.txt"
+    assert z.read(manifest[0]["member"]).startswith(b'"# hns ')
+
+
+@pytest.mark.parametrize(
+    "n_files, accept, status",
+    [(2, "text/csv", 406), (1, "image/png", 406), (1, "text/csv;q=0, application/zip", 200),
+     (1, "*/*", 200), (2, "application/*", 200)],
+)
+def test_content_negotiation(client, n_files, accept, status) -> None:
+    r = upload(client, [("a.csv", generic_csv())] * n_files, {}, accept=accept)
+    assert r.status_code == status, r.text
+    if status >= 400:
+        assert r.headers["content-type"] == PROBLEM
+
+
+def test_options_errors(client) -> None:
+    r = client.post("/v1/inverse-dynamics/files", files=[("files", ("a.csv", generic_csv()))],
+                    data={"options": "{not json"})
+    assert r.status_code == 400 and r.json()["errors"][0]["parameter"] == "options"
+    r = client.post("/v1/inverse-dynamics/files", files=[("files", ("a.csv", generic_csv()))],
+                    data={"options": json.dumps({"facing": "up"})})
+    assert r.status_code == 422
+    error = r.json()["errors"][0]
+    assert (error["parameter"], error["pointer"]) == ("options", "/facing")
+    r = client.post("/v1/inverse-dynamics/files", json={"files": []})
+    assert r.status_code == 415
+    r = client.post("/v1/inverse-dynamics/files", data={"options": "{}"},
+                    headers={"content-type": "multipart/form-data; boundary=x"})
+    assert r.status_code in (400, 422) and r.headers["content-type"] == PROBLEM
+
+
+def test_per_file_subject_and_processing_errors_point_into_options(client) -> None:
+    r = upload(client, [("a.csv", generic_csv())], {"processing": {"filter": "butterworth", "cutoff_hz": 20}})
+    p = r.json()["files"][0]["problem"]
+    assert p["type"] == "urn:hns:problem:invalid-processing" and p["errors"][0]["pointer"] == "/processing/cutoff_hz"
+    r = upload(client, [("a.csv", generic_csv())], {"subject": {"head": {"com": 0.3}}})
+    p = r.json()["files"][0]["problem"]
+    assert p["errors"][0]["pointer"] == "/subject/head/com"
+
+
+def test_too_many_files_is_413() -> None:
+    from fastapi.testclient import TestClient
+
+    with TestClient(create_app(Settings(max_files=2))) as small:
+        r = small.post("/v1/inverse-dynamics/files", files=[("files", ("a.csv", generic_csv()))] * 3)
+        assert r.status_code == 413 and r.headers["content-type"] == PROBLEM
+
+
+def test_inspect_reports_what_each_file_holds(client) -> None:
+    traj, _ = kinovea_trajectory_csv()
+    r = client.post("/v1/inspect", files=[("files", ("t.csv", traj)), ("files", ("k.csv", kinematics_csv_es())),
+                                          ("files", ("x.bin", b"\x00\x01\x02"))])
+    assert r.status_code == 200
+    t, k, x = r.json()["files"]
+    assert t["format"] == "kinovea-trajectory-csv" and t["kind"] == "positions"
+    assert [p["label"] for p in t["points"]] == ["Hip", "C7", "Tragus", "Vertex"]
+    assert t["suggested"] == {"landmarks": {"base": "Hip", "c7": "C7", "head_joint": "Tragus", "vertex": "Vertex"}}
+    assert t["sample_rate_hz"] == pytest.approx(FPS, rel=0.03) and t["samples"] == N
+    assert k["separator"] == ";" and k["decimal"] == "," and [a["unit"] for a in k["angles"]] == [None] * 3
+    assert k["suggested"] == {"columns": {"theta1": 2, "theta2": 3, "theta3": 4}}
+    assert x["status"] == "error" and x["problem"]["file"] == "x.bin"
+
+
+@pytest.mark.skipif(not SHARED.is_dir(), reason="shared/kinovea (third-party samples) is not beside the project")
+def test_real_kinovea_samples_through_the_service(client) -> None:
+    sample = SHARED / "samples" / "k2024_angular_kinematics_es_Flexion_K.csv"
+    traj = SHARED / "synthetic" / "S1_trajectory-csv_2024.1_en-US.csv"
+    r = client.post("/v1/inspect", files=[("files", (sample.name, sample.read_bytes())),
+                                          ("files", (traj.name, traj.read_bytes()))])
+    flex, s1 = r.json()["files"]
+    assert flex["status"] == "ok" and flex["separator"] == ";" and flex["angles"][0]["name"] == "Ángulo 2"
+    assert s1["kind"] == "positions" and "C7" in [p["label"] for p in s1["points"]]
+    # One angle column cannot be θ1..θ3: the problem lists what the file has.
+    r = upload(client, [(sample.name, sample.read_bytes())], {"angle_unit": "deg"})
+    p = r.json()["files"][0]["problem"]
+    assert p["type"] == "urn:hns:problem:mapping-required" and p["available"] == ["Ángulo 2"]
