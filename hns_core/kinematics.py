@@ -77,6 +77,7 @@ _GCV_STEP_LOG10 = 0.25
 # 0.0068·fs for m = 4 (1.6 Hz at 240 fps) and 0.0019·fs for m = 3; "most smoothing" in
 # applied.filter.gcv.at_search_bound says when it was reached.
 _CONDITION_MAX = 1e13
+_GCV_COARSE = 4  # the coarse pass of the GCV search takes every 4th λ (1 decade apart)
 _RESIDUAL_POINTS = 64
 _RESIDUAL_TAIL = (0.5, 0.9)  # the residual curve's noise tail, as fractions of Nyquist
 _AUTO_WINDOWS = 4
@@ -961,24 +962,34 @@ def _spectral_trace(gain_fn, lam_grid: np.ndarray, n: int) -> np.ndarray:
 def _gcv_choose(x: np.ndarray, lam_grid: np.ndarray, fit, gain_fn, wins: list[slice]
                 ) -> tuple[np.ndarray, dict[str, Any]]:
     """Minimise GCV(λ) = N·RSS / (N − tr H)² per column over a log-spaced grid, refined by a
-    parabola through the three points around the minimum (in log λ)."""
-    rss = np.zeros((lam_grid.size, x.shape[1]))
-    tr = np.zeros(lam_grid.size)
-    N = 0
-    for w in wins:
-        seg = x[w]
-        nw = seg.shape[0]
-        for i, lam in enumerate(lam_grid):
-            rss[i] += ((seg - fit(seg, lam)) ** 2).sum(axis=0)
-        tr += _spectral_trace(gain_fn, lam_grid, nw)
-        N += nw
+    parabola through the three points around the minimum (in log λ).
+
+    The grid is searched coarse to fine: every ``_GCV_COARSE``-th λ first, then every λ within
+    ``_GCV_COARSE`` steps of each column's coarse minimum. Each λ costs one banded solve per
+    window, so this takes about a third of the solves of the full grid and finds the same
+    minimum wherever GCV(λ) has one basin at the coarse spacing (as on every benchmark case)."""
+    L = lam_grid.size
+    rss = np.full((L, x.shape[1]), np.nan)
+    N = sum(x[w].shape[0] for w in wins)
+    tr = sum(_spectral_trace(gain_fn, lam_grid, x[w].shape[0]) for w in wins)
+
+    def evaluate(indices: np.ndarray) -> None:
+        for i in indices:
+            if np.isnan(rss[i, 0]):
+                rss[i] = sum(((x[w] - fit(x[w], lam_grid[i])) ** 2).sum(axis=0) for w in wins)
+
+    coarse = np.unique(np.r_[np.arange(0, L, _GCV_COARSE), L - 1])
+    evaluate(coarse)
+    for j in range(x.shape[1]):
+        c = coarse[int(np.argmin(rss[coarse, j] / np.maximum(N - tr[coarse], 1e-12) ** 2))]
+        evaluate(np.arange(max(c - _GCV_COARSE, 0), min(c + _GCV_COARSE + 1, L)))
     G = N * rss / np.maximum(N - tr, 1e-12)[:, None] ** 2
     loglam = np.log10(lam_grid)
     chosen = np.empty(x.shape[1])
     at_bound: list[str | None] = []
     for j in range(x.shape[1]):
-        i = int(np.argmin(G[:, j]))
-        if 0 < i < lam_grid.size - 1:
+        i = int(np.nanargmin(G[:, j]))
+        if 0 < i < L - 1:
             y0, y1, y2 = np.log(G[i - 1:i + 2, j])
             den = y0 - 2 * y1 + y2
             shift = 0.5 * (y0 - y2) / den if den > 0 else 0.0
@@ -989,7 +1000,8 @@ def _gcv_choose(x: np.ndarray, lam_grid: np.ndarray, fit, gain_fn, wins: list[sl
             at_bound.append("least smoothing" if i == 0 else "most smoothing")
     info = {"criterion": "generalized cross-validation, N·RSS/(N − tr H)², tr H from the smoother's gain "
                          "at the DCT frequencies", "frames_used": int(N), "windows": len(wins),
-            "grid": f"{lam_grid.size} values of λ, log-spaced by {_GCV_STEP_LOG10} decade"}
+            "grid": f"{L} values of λ, log-spaced by {_GCV_STEP_LOG10} decade, searched coarse to fine "
+                    f"({int(np.count_nonzero(~np.isnan(rss[:, 0])))} evaluated)"}
     info["at_search_bound"] = at_bound
     return chosen, info
 

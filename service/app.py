@@ -19,7 +19,7 @@ from .limits import BodyLimitMiddleware
 from .problems import PROBLEM_TYPES, install_handlers
 from .routes import dynamics, files, health, model
 from .runtime import Runtime
-from .schemas import Problem
+from .schemas import InverseDynamicsRequest, Problem
 from .settings import Settings
 
 __all__ = ["create_app", "app"]
@@ -74,11 +74,14 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             schema = get_openapi(title=app.title, version=app.version, description=app.description,
                                  routes=app.routes)
             components = schema.setdefault("components", {}).setdefault("schemas", {})
-            problem = Problem.model_json_schema(ref_template="#/components/schemas/{model}")
-            components.update(problem.pop("$defs", {}))
-            problem["description"] = "RFC 9457 problem details. `type` is one of: " + ", ".join(
+            # Models the routes reference by hand: problem documents, and bodies parsed by json_body.
+            for model in (Problem, InverseDynamicsRequest):
+                doc = model.model_json_schema(ref_template="#/components/schemas/{model}")
+                components.update(doc.pop("$defs", {}))
+                components[model.__name__] = doc
+            components["Problem"]["description"] = "RFC 9457 problem details. `type` is one of: " + ", ".join(
                 f"`{t.uri}` ({t.status}: {t.title})" for t in PROBLEM_TYPES.values())
-            components["Problem"] = problem
+            schema["components"]["schemas"] = dict(sorted(components.items()))
             app.openapi_schema = schema
         return app.openapi_schema
 

@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+from typing import Annotated
+
 from fastapi import APIRouter, Request
+from fastapi.concurrency import run_in_threadpool
 
 from hns_core.pipeline import analyse
 
-from ..deps import require_media_type
+from ..deps import json_body, json_body_doc, require_media_type
 from ..encoding import JSONBytes
 from ..problems import Problem
 from ..schemas import InverseDynamicsRequest, InverseDynamicsResult
@@ -19,9 +22,16 @@ router = APIRouter(prefix="/v1", tags=["inverse dynamics"])
 @router.post(
     "/inverse-dynamics", operation_id="inverse_dynamics", response_model=InverseDynamicsResult,
     responses=JSON_ERRORS, dependencies=[require_media_type("application/json")],
+    openapi_extra=json_body_doc(InverseDynamicsRequest),
     summary="Generalized forces F1–F3 (with M, K, joint moments, parts, CG forces) from angle trajectories",
 )
-def inverse_dynamics(body: InverseDynamicsRequest, request: Request) -> JSONBytes:
+async def inverse_dynamics(
+    body: Annotated[InverseDynamicsRequest, json_body(InverseDynamicsRequest)], request: Request
+) -> JSONBytes:
+    return await run_in_threadpool(_inverse_dynamics, body, request)
+
+
+def _inverse_dynamics(body: InverseDynamicsRequest, request: Request) -> JSONBytes:
     settings = request.app.state.settings
     if len(body.time) > settings.max_frames:
         raise Problem("body-too-large", f"{len(body.time)} frames; the limit is {settings.max_frames}",

@@ -1,0 +1,214 @@
+"""Speed of the service over HTTP, against a floor measured in the same run.
+
+Starts two uvicorn servers on loopback, each with 2 worker processes:
+  * hns (``service.app:app``), and
+  * a floor: a minimal FastAPI app defined here whose endpoint only parses a body of the same
+    size and shape (the same pydantic model fields) and returns a precomputed answer of the
+    same size as hns's.
+For a 1000-frame ``POST /v1/inverse-dynamics`` with M included it prints the median and
+99th-percentile latency of sequential requests and the requests per second under 8
+concurrent clients, for both servers, and the ratio hns / floor. Then one 100 000-frame
+request (about 17 minutes at 100 Hz): its end-to-end time and the peak memory of the worker
+that served it.
+
+Targets (issue 4): hns's median within 1.5x of the floor; the 100 000-frame request under
+1 s end to end and under 1 GiB.
+
+    .venv/bin/python bench/bench_service.py [--requests 200] [--concurrent-seconds 10]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import socket
+import statistics
+import subprocess
+import sys
+import tempfile
+import textwrap
+import threading
+import time
+from pathlib import Path
+
+import httpx
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+
+FLOOR_APP = textwrap.dedent('''
+    import os
+    from fastapi import FastAPI
+    from fastapi.responses import Response
+    from pydantic import BaseModel, ConfigDict, Field
+
+    ANSWER = open(os.environ["FLOOR_ANSWER"], "rb").read()
+
+    class Body(BaseModel):
+        model_config = ConfigDict(extra="allow", allow_inf_nan=False, strict=True)
+        time: list[float] = Field(min_length=1)
+        theta1: list[float] = Field(min_length=1)
+        theta2: list[float] = Field(min_length=1)
+        theta3: list[float] = Field(min_length=1)
+
+    app = FastAPI()
+
+    @app.post("/v1/inverse-dynamics")
+    def floor(body: Body) -> Response:
+        return Response(ANSWER, media_type="application/json")
+''')
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+class Server:
+    """A uvicorn server with 2 workers in a subprocess."""
+
+    def __init__(self, app: str, *, cwd: Path, env: dict[str, str]) -> None:
+        self.port = free_port()
+        self.url = f"http://127.0.0.1:{self.port}"
+        self.log = tempfile.TemporaryFile()
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "uvicorn", app, "--host", "127.0.0.1", "--port", str(self.port),
+             "--workers", "2", "--log-level", "warning"],
+            cwd=cwd, env={**os.environ, **env}, stdout=self.log, stderr=subprocess.STDOUT)
+        deadline = time.monotonic() + 60
+        while True:
+            try:
+                httpx.get(self.url + "/docs", timeout=1)
+                break
+            except httpx.HTTPError:
+                if self.proc.poll() is not None or time.monotonic() > deadline:
+                    self.log.seek(0)
+                    raise RuntimeError(self.log.read().decode(errors="replace"))
+                time.sleep(0.2)
+
+    def workers(self) -> list[int]:
+        out = subprocess.run(["pgrep", "-P", str(self.proc.pid)], capture_output=True, text=True).stdout
+        return [int(p) for p in out.split()]
+
+    def close(self) -> None:
+        self.proc.terminate()
+        try:
+            self.proc.wait(timeout=15)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+        self.log.close()
+
+
+def body(n: int, fps: float = 100.0) -> bytes:
+    t = np.arange(n) / fps
+    th = np.array([8.0, 25.0, 35.0]) * np.sin(2 * np.pi * np.array([0.4, 0.9, 1.3]) * t[:, None])
+    return json.dumps({"time": t.tolist(), **{f"theta{j + 1}": th[:, j].tolist() for j in range(3)},
+                       "include_mass_matrix": True}).encode()
+
+
+def sequential(url: str, payload: bytes, n: int) -> list[float]:
+    headers = {"content-type": "application/json"}
+    out = []
+    with httpx.Client(timeout=120) as c:
+        for _ in range(5):
+            c.post(url, content=payload, headers=headers)
+        for _ in range(n):
+            t0 = time.perf_counter()
+            r = c.post(url, content=payload, headers=headers)
+            r.read()
+            out.append(time.perf_counter() - t0)
+            assert r.status_code == 200, r.text[:300]
+    return out
+
+
+def concurrent(url: str, payload: bytes, clients: int, seconds: float) -> float:
+    headers = {"content-type": "application/json"}
+    stop = time.monotonic() + seconds
+    counts = [0] * clients
+
+    def run(i: int) -> None:
+        with httpx.Client(timeout=120) as c:
+            while time.monotonic() < stop:
+                r = c.post(url, content=payload, headers=headers)
+                assert r.status_code == 200
+                counts[i] += 1
+
+    threads = [threading.Thread(target=run, args=(i,)) for i in range(clients)]
+    t0 = time.monotonic()
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    return sum(counts) / (time.monotonic() - t0)
+
+
+def peak_rss_mib(pids: list[int]) -> dict[int, float]:
+    out = {}
+    for pid in pids:
+        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+            if line.startswith("VmHWM:"):
+                out[pid] = int(line.split()[1]) / 1024
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--requests", type=int, default=200, help="sequential requests per server")
+    ap.add_argument("--concurrent-seconds", type=float, default=10.0)
+    ap.add_argument("--clients", type=int, default=8)
+    ap.add_argument("--frames", type=int, default=1000)
+    ap.add_argument("--big-frames", type=int, default=100_000)
+    args = ap.parse_args()
+
+    payload = body(args.frames)
+    hns = Server("service.app:app", cwd=ROOT, env={"HNS_RNEA_THREADS": "1"})
+    try:
+        answer = httpx.post(hns.url + "/v1/inverse-dynamics", content=payload,
+                            headers={"content-type": "application/json"}, timeout=60)
+        assert answer.status_code == 200, answer.text[:300]
+        with tempfile.TemporaryDirectory() as tmp:
+            (Path(tmp) / "floor_app.py").write_text(FLOOR_APP)
+            (Path(tmp) / "answer.json").write_bytes(answer.content)
+            floor = Server("floor_app:app", cwd=Path(tmp), env={"FLOOR_ANSWER": str(Path(tmp) / "answer.json")})
+            try:
+                print(f"{args.frames}-frame request: body {len(payload) / 1024:.0f} KiB, answer "
+                      f"{len(answer.content) / 1024:.0f} KiB (M included); 2 workers each; "
+                      f"{os.cpu_count()} CPU(s)")
+                print(f"{'server':8s} {'median ms':>10s} {'p99 ms':>8s} {'req/s x' + str(args.clients):>10s}")
+                res = {}
+                for name, srv in (("floor", floor), ("hns", hns)):
+                    lat = sequential(srv.url + "/v1/inverse-dynamics", payload, args.requests)
+                    rps = concurrent(srv.url + "/v1/inverse-dynamics", payload, args.clients,
+                                     args.concurrent_seconds)
+                    res[name] = (statistics.median(lat), float(np.percentile(lat, 99)), rps)
+                    print(f"{name:8s} {res[name][0] * 1e3:10.2f} {res[name][1] * 1e3:8.2f} {rps:10.1f}")
+                print(f"ratio hns/floor: median {res['hns'][0] / res['floor'][0]:.2f}, "
+                      f"p99 {res['hns'][1] / res['floor'][1]:.2f}, "
+                      f"throughput {res['hns'][2] / res['floor'][2]:.2f} (target: median within 1.5x)")
+            finally:
+                floor.close()
+
+        big = body(args.big_frames)
+        before = peak_rss_mib(hns.workers())
+        times = []
+        for _ in range(3):
+            t0 = time.perf_counter()
+            r = httpx.post(hns.url + "/v1/inverse-dynamics", content=big,
+                           headers={"content-type": "application/json"}, timeout=300)
+            r.read()
+            times.append(time.perf_counter() - t0)
+            assert r.status_code == 200, r.text[:300]
+        after = peak_rss_mib(hns.workers())
+        print(f"{args.big_frames}-frame request: body {len(big) / 2**20:.1f} MiB, answer "
+              f"{len(r.content) / 2**20:.1f} MiB; end to end {min(times):.3f} s best, "
+              f"{statistics.median(times):.3f} s median of 3 (target < 1 s)")
+        print("worker peak RSS (VmHWM) MiB, before -> after: " + ", ".join(
+            f"{before.get(p, 0):.0f} -> {after[p]:.0f}" for p in after) + " (target < 1024)")
+    finally:
+        hns.close()
+
+
+if __name__ == "__main__":
+    main()
