@@ -17,9 +17,9 @@ from fastapi.routing import APIRoute
 from . import __version__
 from .limits import BodyLimitMiddleware
 from .problems import PROBLEM_TYPES, install_handlers
-from .routes import dynamics, files, health, model
+from .routes import dynamics, files, health, model, page
 from .runtime import Runtime
-from .schemas import InverseDynamicsRequest, Problem
+from .schemas import FileOptions, InverseDynamicsRequest, Problem
 from .settings import Settings
 
 __all__ = ["create_app", "app"]
@@ -61,11 +61,11 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     app = FastAPI(title="hns — head–neck–spine inverse dynamics", version=__version__,
                   description=DESCRIPTION, lifespan=lifespan, generate_unique_id_function=_operation_id,
-                  openapi_url="/openapi.json", docs_url="/docs", redoc_url=None)
+                  openapi_url="/openapi.json", docs_url=None, redoc_url=None)  # /docs: routes/page.py
     app.state.runtime = runtime
     app.state.settings = settings
     install_handlers(app)
-    for r in (dynamics.router, files.router, model.router, health.router):
+    for r in (dynamics.router, files.router, model.router, health.router, page.router):
         app.include_router(r)
     app.add_middleware(BodyLimitMiddleware, max_bytes=settings.max_body_bytes)
 
@@ -75,7 +75,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                                  routes=app.routes)
             components = schema.setdefault("components", {}).setdefault("schemas", {})
             # Models the routes reference by hand: problem documents, and bodies parsed by json_body.
-            for model in (Problem, InverseDynamicsRequest):
+            for model in (Problem, InverseDynamicsRequest, FileOptions):
                 doc = model.model_json_schema(ref_template="#/components/schemas/{model}")
                 components.update(doc.pop("$defs", {}))
                 components[model.__name__] = doc

@@ -57,10 +57,16 @@ async def _read(files: list[UploadFile], request: Request) -> list[tuple[str, by
     if len(files) > limit:
         raise Problem("body-too-large", f"{len(files)} files; the limit is {limit} per request",
                       errors=[{"detail": "too many files", "parameter": "files", "in": "form"}])
-    out = []
-    for i, f in enumerate(files):
-        out.append((f.filename or f"file-{i + 1}", await f.read()))
-    return out
+    return [(_upload_name(f.filename, i), await f.read()) for i, f in enumerate(files)]
+
+
+def _upload_name(raw: str | None, index: int) -> str:
+    """The name the user gave the file. Browsers percent-encode exactly three characters in a
+    multipart file name (the double quote, CR and LF: WHATWG HTML, multipart/form-data); decode
+    those and nothing else. The name is only ever echoed."""
+    if not raw:
+        return f"file-{index + 1}"
+    return raw.replace("%22", '"').replace("%0D", "\r").replace("%0A", "\n")
 
 
 def _analyse_file(name: str, data: bytes, opts: FileOptions, request: Request) -> Analysis:

@@ -246,3 +246,21 @@ def test_real_kinovea_samples_through_the_service(client) -> None:
     r = upload(client, [(sample.name, sample.read_bytes())], {"angle_unit": "deg"})
     p = r.json()["files"][0]["problem"]
     assert p["type"] == "urn:hns:problem:mapping-required" and p["available"] == ["Ángulo 2"]
+
+
+def test_file_names_are_echoed_as_the_user_gave_them(client) -> None:
+    # Browsers send a double quote in a multipart file name as %22 (WHATWG): it comes back as ".
+    raw = (b'--b\r\nContent-Disposition: form-data; name="files"; filename="it%22s a trial.csv"\r\n'
+           b"Content-Type: text/csv\r\n\r\n" + generic_csv() + b"\r\n--b--\r\n")
+    r = client.post("/v1/inverse-dynamics/files", content=raw,
+                    headers={"content-type": "multipart/form-data; boundary=b"})
+    assert r.status_code == 200, r.text
+    assert r.json()["files"][0]["filename"] == 'it"s a trial.csv'
+
+
+def test_api_reference_is_served_without_a_cdn(client) -> None:
+    html = client.get("/docs").text
+    assert "/vendor/swagger-ui-bundle.js" in html and "cdn" not in html.lower()
+    js = client.get("/vendor/swagger-ui-bundle.js")
+    assert js.status_code == 200 and js.headers["content-type"].startswith("text/javascript")
+    assert client.get("/vendor/nothing.js").status_code == 404

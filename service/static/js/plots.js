@@ -1,0 +1,118 @@
+// Plots of one result (plotly.js, served by the service): angles, velocities, accelerations in
+// degrees, F1–F3, joint moments and the parts of each F. Edge frames and interpolated frames are
+// shaded; zooming the time axis of one plot zooms them all.
+
+import { h } from "./dom.js";
+
+const DEG = 180 / Math.PI;
+const SEGMENTS = ["θ1 trunk", "θ2 neck", "θ3 head"];
+const COLOURS = ["#1f5fa8", "#c0392b", "#1e8449"];
+const PART_COLOURS = { inertial: "#1f5fa8", coriolis: "#8e44ad", gravity: "#c0392b", spring: "#1e8449" };
+export const SHADES = { edge: "rgba(90, 100, 115, 0.16)", interpolated: "rgba(230, 145, 0, 0.30)" };
+
+const line = (name, x, y, colour, extra = {}) =>
+  ({ type: "scatter", mode: "lines", name, x, y, line: { color: colour, width: 2, ...extra.line }, ...extra.trace });
+const degrees = (values) => values.map((v) => v * DEG);
+
+/** The plots of a result: [{id, title, yTitle, traces}]. */
+function plotSpecs(r) {
+  const t = r.time;
+  const k = r.kinematics;
+  const perSegment = (suffix, convert) => [1, 2, 3].map((i) => line(SEGMENTS[i - 1], t, convert(k[`theta${i}${suffix}`]), COLOURS[i - 1]));
+  const angles = [1, 2, 3].flatMap((i) => [
+    line(`${SEGMENTS[i - 1]} filtered`, t, degrees(k[`theta${i}`]), COLOURS[i - 1]),
+    line(`${SEGMENTS[i - 1]} raw`, t, degrees(k[`theta${i}_raw`]), COLOURS[i - 1],
+      { line: { dash: "dot", width: 1.5 }, trace: { opacity: 0.75 } }),
+  ]);
+  const forces = ["F1", "F2", "F3"].map((f, i) => line(`${f} (${SEGMENTS[i].split(" ")[1]})`, t, r[f], COLOURS[i]));
+  const joints = [["lumbosacral", "lumbosacral (τ1)"], ["cervicothoracic", "cervicothoracic (τ2)"], ["craniocervical", "craniocervical (τ3)"]];
+  const moments = joints.map(([key, name], i) => line(name, t, r.joint_moments[key], COLOURS[i]));
+  const parts = (f) => [
+    ...Object.entries(PART_COLOURS).map(([part, colour]) => line(part, t, r.components[part][f], colour)),
+    line(`${f} total`, t, r[f], "#222", { line: { dash: "dash", width: 1.5 } }),
+  ];
+  return [
+    { id: "angles", title: "Segment angles, raw (dotted) and filtered", yTitle: "angle (deg)", traces: angles },
+    { id: "velocity", title: "Angular velocities", yTitle: "angular velocity (deg/s)", traces: perSegment("_dot", degrees) },
+    { id: "acceleration", title: "Angular accelerations", yTitle: "angular acceleration (deg/s²)", traces: perSegment("_ddot", degrees) },
+    { id: "forces", title: "Generalized forces F1–F3", yTitle: "F (N·m)", traces: forces },
+    { id: "moments", title: "Joint moments", yTitle: "moment (N·m)", traces: moments },
+    ...["F1", "F2", "F3"].map((f, i) => ({ id: `parts-${f}`, title: `Parts of ${f} (${SEGMENTS[i].split(" ")[1]})`,
+      yTitle: `${f} (N·m)`, traces: parts(f) })),
+  ];
+}
+
+/** The stretches of true in `flags`, as [first, last] index pairs. */
+export function spans(flags) {
+  const out = [];
+  flags.forEach((on, i) => {
+    if (on && (i === 0 || !flags[i - 1])) out.push([i, i]);
+    else if (on) out[out.length - 1][1] = i;
+  });
+  return out;
+}
+
+function shadeShapes(r) {
+  const t = r.time;
+  const half = t.length > 1 ? (t[1] - t[0]) / 2 : 0;
+  const band = (kind) => ([a, b]) => ({
+    type: "rect", xref: "x", yref: "paper", x0: t[a] - half, x1: t[b] + half, y0: 0, y1: 1,
+    fillcolor: SHADES[kind], line: { width: 0 }, layer: "below", name: kind,
+  });
+  return [...spans(r.kinematics.edge).map(band("edge")), ...spans(r.kinematics.interpolated).map(band("interpolated"))];
+}
+
+function layout(spec, shapes, narrow) {
+  return {
+    margin: { l: 60, r: 12, t: 8, b: 44 },
+    height: narrow ? 360 : 320,
+    font: { family: "system-ui, -apple-system, 'Segoe UI', Roboto, sans-serif", size: 12, color: "#1d2733" },
+    xaxis: { title: { text: "time (s)" }, zeroline: false, gridcolor: "#e6e9ee" },
+    yaxis: { title: { text: spec.yTitle }, zerolinecolor: "#c9ced6", gridcolor: "#e6e9ee", automargin: true },
+    legend: { orientation: "h", x: 0, y: 1.02, yanchor: "bottom", font: { size: 11 } },
+    hovermode: "x unified",
+    shapes,
+    paper_bgcolor: "#fff",
+    plot_bgcolor: "#fff",
+  };
+}
+
+/** The x-axis part of a relayout event, to pass on to the other plots. */
+function xUpdate(event) {
+  if ("xaxis.range[0]" in event) return { "xaxis.range": [event["xaxis.range[0]"], event["xaxis.range[1]"]] };
+  if (event["xaxis.range"]) return { "xaxis.range": event["xaxis.range"] };
+  if (event["xaxis.autorange"]) return { "xaxis.autorange": true };
+  return null;
+}
+
+function link(divs) {
+  let syncing = false;
+  for (const div of divs) {
+    div.on("plotly_relayout", (event) => {
+      const update = xUpdate(event);
+      if (syncing || !update) return;
+      syncing = true;
+      Promise.all(divs.filter((d) => d !== div).map((d) => window.Plotly.relayout(d, update)))
+        .finally(() => { syncing = false; });
+    });
+  }
+}
+
+/** Draw every plot of `result` into `container` (emptied first); `name` names image downloads. */
+export async function renderPlots(container, result, name) {
+  container.querySelectorAll(".plot").forEach((div) => window.Plotly.purge(div));
+  container.replaceChildren();
+  const shapes = shadeShapes(result);
+  const config = { responsive: true, displaylogo: false, modeBarButtonsToRemove: ["lasso2d", "select2d"],
+    toImageButtonOptions: { filename: name } };
+  const narrow = container.clientWidth < 560;
+  const divs = [];
+  for (const spec of plotSpecs(result)) {
+    const div = h("div", { class: "plot", "data-plot": spec.id, role: "img",
+      "aria-label": `${spec.title}: ${spec.yTitle} against time, ${result.time.length} frames` });
+    container.append(h("figure", { class: "plot-card" }, h("figcaption", {}, spec.title), div));
+    divs.push(div);
+    await window.Plotly.newPlot(div, spec.traces, layout(spec, shapes, narrow), config);
+  }
+  link(divs);
+}

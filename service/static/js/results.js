@@ -1,0 +1,171 @@
+// The results of a run: one status line per file, then for the chosen file a summary, the plots,
+// a keyboard-operable time window, and the downloads (CSV, ZIP, the request and its curl).
+
+import * as api from "./api.js";
+import { field, fmt, h, replace, saveBlob, select } from "./dom.js";
+import { problemBlock, say, sayProblem } from "./messages.js";
+import { flag, parseNumber } from "./numbers.js";
+import { renderPlots, SHADES, spans } from "./plots.js";
+import { acceptFor, repeatDocument } from "./repeat.js";
+
+function statusList(batch) {
+  const items = batch.runs.map(({ file, outcome }) => {
+    if (outcome.status === "ok") {
+      const r = outcome.result;
+      const rate = r.processing.time.sample_rate_hz;
+      return h("li", { class: "ok" }, h("strong", {}, file.name),
+        `: ${r.time.length} frames at ${fmt(rate)} Hz, ${fmt(r.time.at(-1) - r.time[0])} s`);
+    }
+    return h("li", { class: "failed" }, h("strong", {}, file.name), problemBlock(outcome.problem, { role: "none" }));
+  });
+  const skipped = batch.skipped.map(({ file }) => h("li", { class: "failed" },
+    h("strong", {}, file.name), ": skipped, it could not be read (see its card above)."));
+  return h("ul", { class: "status-list" }, items, skipped);
+}
+
+function mappingText(source) {
+  if (source.kind === "landmarks" && source.landmarks) {
+    const lm = source.landmarks;
+    return `points ${lm.base.label} → ${lm.c7.label} → ${lm.head_joint.label} → ${lm.vertex.label}, facing ${source.facing}`;
+  }
+  if (!source.columns) return source.kind;
+  return ["theta1", "theta2", "theta3"].map((k, i) => {
+    const c = source.columns[k];
+    return `θ${i + 1} ← ${c.name} (column ${c.column}, ${c.unit})`;
+  }).join("; ") + `, ${source.convention}`;
+}
+
+function filterText(filter) {
+  const hz = (values) => `${values.map((v) => fmt(v, 3)).join(" / ")} Hz`;
+  if (filter.equivalent_cutoff_hz) return `${filter.type}, equivalent cutoffs θ1–θ3 ${hz(filter.equivalent_cutoff_hz)}`;
+  if (Array.isArray(filter.cutoff_hz)) return `${filter.type}, cutoffs θ1–θ3 ${hz(filter.cutoff_hz)}`;
+  return filter.type;
+}
+
+function summary(outcome) {
+  const r = outcome.result;
+  const p = r.processing;
+  const gaps = p.time.gaps.map((g) =>
+    `${g.angle ? `θ${g.angle} ` : ""}${fmt(g.start_s)}–${fmt(g.end_s)} s (${g.kind}, ${g.frames} frames)`);
+  const rows = [
+    ["Mapping", `${mappingText(outcome.source)}${outcome.source.guessed ? " (chosen by the service)" : ""}`],
+    ["Time base", `${fmt(p.time.sample_rate_hz)} Hz, ${p.time.method}; ${p.time.output_frames} frames`],
+    ["Filter", filterText(p.filter)],
+    ["Derivatives", p.derivative.method],
+    ["Edge frames", `${p.edge.frames_each_end} at each end (${fmt(p.edge.seconds_each_end, 3)} s), shaded grey`],
+    ["Gaps filled", gaps.length ? `${gaps.join("; ")}, shaded amber` : "none"],
+    ["Model", `${r.model}; CG forces undefined in ${r.cg_forces.singular_frames} frames`],
+  ];
+  return h("div", {},
+    h("dl", { class: "facts" }, rows.map(([term, value]) => [h("dt", {}, term), h("dd", {}, value)])),
+    h("details", { class: "disclosure" }, h("summary", {}, `Notes from the service (${r.notes.length})`),
+      h("ul", { class: "notes" }, r.notes.map((n) => h("li", {}, n)))));
+}
+
+function legendKey(result) {
+  const k = result.kinematics;
+  const swatch = (kind, text) => h("span", { class: "key" }, h("span", { class: "swatch", style: `background:${SHADES[kind]}` }), text);
+  return h("p", { class: "plot-key" },
+    swatch("edge", `edge frames: derivatives less reliable (${spans(k.edge).length} regions)`),
+    swatch("interpolated", `interpolated frames (${k.interpolated.filter(Boolean).length})`));
+}
+
+/** From/to inputs applying one time window to every plot: the keyboard's zoom. */
+function timeWindow(plots, result) {
+  const seconds = (t) => String(Number(t.toFixed(3)));
+  const from = h("input", { type: "text", inputmode: "decimal", placeholder: seconds(result.time[0]) });
+  const to = h("input", { type: "text", inputmode: "decimal", placeholder: seconds(result.time.at(-1)) });
+  const relayout = (update) => plots.querySelectorAll(".plot").forEach((div) => window.Plotly.relayout(div, update));
+  const apply = (event) => {
+    event.preventDefault();
+    const a = parseNumber(from.value) ?? result.time[0];
+    const b = parseNumber(to.value) ?? result.time.at(-1);
+    flag(from, Number.isNaN(a) || a >= b);
+    flag(to, Number.isNaN(b) || a >= b);
+    if (a < b) relayout({ "xaxis.range": [a, b] });
+  };
+  const reset = () => {
+    for (const input of [from, to]) {
+      input.value = "";
+      flag(input, false);
+    }
+    relayout({ "xaxis.autorange": true });
+  };
+  return h("form", { class: "time-window", onsubmit: apply },
+    field("From (s)", from), field("To (s)", to),
+    h("button", { type: "submit" }, "Zoom all plots"),
+    h("button", { type: "button", class: "ghost", onclick: reset }, "Show all"));
+}
+
+async function download(button, status, files, options, fallback) {
+  button.disabled = true;
+  say(status, `Preparing ${fallback}…`);
+  try {
+    const response = await api.analyse(files, options, acceptFor(files.length));
+    saveBlob(await response.blob(), api.attachmentName(response, fallback));
+    say(status, `Downloaded ${fallback}.`);
+  } catch (error) {
+    sayProblem(status, api.problemOf(error));
+  } finally {
+    button.disabled = false;
+  }
+}
+
+function downloads(batch, current) {
+  const status = h("div", { class: "download-status", role: "status", "aria-live": "polite" });
+  const csv = h("button", { type: "button" }, "CSV of this file");
+  csv.addEventListener("click", () => download(csv, status, [current().file], current().options, "results.csv"));
+  const zip = h("button", { type: "button", disabled: !batch.shared }, "ZIP of every file");
+  zip.addEventListener("click", () => download(zip, status, batch.files, batch.shared, "hns_results.zip"));
+  const doc = repeatDocument(batch);
+  const request = h("button", { type: "button", class: "ghost" }, "The request (JSON)");
+  request.addEventListener("click", () => saveBlob(new Blob([JSON.stringify(doc, null, 2)], { type: "application/json" }),
+    "hns_request.json"));
+  const curl = h("pre", { class: "curl", tabindex: "0", "aria-label": "curl command" }, doc.requests.map((r) => r.curl).join("\n\n"));
+  const copy = h("button", { type: "button", class: "ghost" }, "Copy the curl command");
+  copy.addEventListener("click", async () => {
+    try {
+      await navigator.clipboard.writeText(curl.textContent);
+      say(status, "Copied.");
+    } catch {
+      say(status, "Copying is not allowed here: select the command and copy it.", "error");
+    }
+  });
+  const zipNote = batch.shared ? null : h("p", { class: "note" },
+    "The files use different mappings and the API applies one set of options per request, so there is no single ZIP: ",
+    "download each file's CSV, or repeat the requests below.");
+  return h("section", { class: "downloads", "aria-labelledby": "downloads-h" },
+    h("h3", { id: "downloads-h" }, "Download and repeat"),
+    h("div", { class: "buttons" }, csv, batch.files.length > 1 ? zip : null, request, copy), zipNote, status,
+    h("details", { class: "disclosure" }, h("summary", {}, "The equivalent curl command"),
+      h("p", { class: "note" }, "Run the same analysis through the API from the folder holding the files:"), curl));
+}
+
+/** Render `batch` ({runs: [{file, options, outcome}], skipped, files, shared}) into `container`. */
+export async function renderResults(container, batch) {
+  const ok = batch.runs.filter((run) => run.outcome.status === "ok");
+  const total = batch.runs.length + batch.skipped.length;
+  const heading = h("p", { class: "lead" }, `${ok.length} of ${total} file${total === 1 ? "" : "s"} computed.`);
+  if (!ok.length) {
+    replace(container, heading, statusList(batch));
+    return;
+  }
+  const chooser = select(ok.map((run, i) => [String(i), run.file.name]));
+  const detail = h("div", { class: "result-summary" });
+  const plots = h("div", { class: "plots" });
+  const windowSlot = h("div");
+  const keySlot = h("div");
+  const current = () => ok[Number(chooser.value)];
+  const show = async () => {
+    const { outcome, file } = current();
+    replace(detail, summary(outcome));
+    replace(keySlot, legendKey(outcome.result));
+    replace(windowSlot, timeWindow(plots, outcome.result));
+    await renderPlots(plots, outcome.result, file.name.replace(/\.[^.]*$/, ""));
+  };
+  chooser.addEventListener("change", show);
+  replace(container, heading, statusList(batch),
+    ok.length > 1 ? h("div", { class: "grid" }, field("Show the results of", chooser)) : null,
+    detail, downloads(batch, current), keySlot, windowSlot, plots);
+  await show();
+}
