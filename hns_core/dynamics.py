@@ -168,7 +168,7 @@ class Chain:
             F = inertial + coriolis + gravity + spring
             cg, singular = self._cg_forces(F, jx_cos, cg_margin_deg)
             moments = joint_moments_from_forces(F)
-        _check_finite(F, parts, moments)
+        _check_finite(F, moments)
         return InverseDynamics(
             model=model, F=F, joint_moments=moments,
             inertial=inertial, coriolis=coriolis, gravity=gravity, spring=spring,
@@ -208,10 +208,12 @@ class Chain:
         return cg, singular
 
 
-def _check_finite(F: np.ndarray, parts: tuple[np.ndarray, ...], moments: np.ndarray) -> None:
+def _check_finite(F: np.ndarray, moments: np.ndarray) -> None:
+    """Refuse forces that overflowed. A finite F means finite parts too: an infinite part
+    makes F infinite or NaN."""
+    if np.isfinite(F).all() and np.isfinite(moments).all():
+        return
     ok = np.isfinite(F).all(axis=1) & np.isfinite(moments).all(axis=1)
-    for p in parts:
-        ok &= np.isfinite(p).all(axis=1)
     if not ok.all():
         frame = int(np.flatnonzero(~ok)[0])
         raise TrajectoryError(
