@@ -185,10 +185,13 @@ def install_handlers(app: FastAPI) -> None:
     async def _validation(request: Request, exc: RequestValidationError) -> Response:
         slug, errors = validation_errors(exc)
         pt = PROBLEM_TYPES[slug]
-        n = len(errors)
-        detail = errors[0]["detail"] if n == 1 else f"{n} invalid fields"
-        if n and "pointer" in errors[0] and n == 1 and slug == "invalid-request":
-            detail = f"{errors[0]['pointer'] or 'body'}: {errors[0]['detail']}"
+        if len(errors) != 1:
+            detail = f"{len(errors)} invalid fields"
+        elif slug == "invalid-request":
+            where = errors[0].get("pointer") or errors[0].get("parameter") or "body"
+            detail = f"{where}: {errors[0]['detail']}"
+        else:
+            detail = errors[0]["detail"]
         return problem_response(_body(pt, detail, request, errors))
 
     @app.exception_handler(StarletteHTTPException)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -34,9 +35,8 @@ def subject_from(spec: SubjectIn | None, *, pointer: str = "/subject") -> Subjec
         return Subject.create(height=spec.height, mass=spec.mass, stiffness=spec.stiffness,
                               gravity=spec.gravity, **segs)
     except InputError as e:
-        for f in e.faults:
-            object.__setattr__(f, "pointer", pointer + (f.pointer or ""))
-        raise
+        faults = [replace(f, pointer=pointer + (f.pointer or "")) for f in e.faults]
+        raise type(e)(e.detail, faults=faults) from None
 
 
 def subject_from_query(spec: SubjectIn) -> Subject:
