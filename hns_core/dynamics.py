@@ -27,6 +27,8 @@ gravity, F_cg = solve(Jxᵀ, F) in N, which do not exist where a segment is hori
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Literal
 
@@ -133,7 +135,8 @@ class Chain:
         cg_margin_deg:
             Angular distance from horizontal within which CG forces are flagged, not computed.
         threads:
-            Threads for Pinocchio's batched RNEA.
+            Threads for Pinocchio's batched RNEA, and for the frame-by-frame numpy work on long
+            trajectories.
 
         Raises
         ------
@@ -149,48 +152,68 @@ class Chain:
         if not (np.isfinite(cg_margin_deg) and 0 <= cg_margin_deg < 90):
             raise TrajectoryError("cg_margin_deg must be within [0, 90) degrees", pointer="/cg_margin_deg")
 
+        if model not in ("nonlinear", "linear"):
+            raise TrajectoryError(f"unknown model {model!r}", pointer="/model",
+                                  expected='"nonlinear" or "linear"')
+        threads = max(1, int(threads))
+        n = th.shape[0]
+        out = {name: np.empty((n, 3)) for name in ("inertial", "coriolis", "gravity", "spring", "F", "cg",
+                                                   "moments")}
+        out["singular"] = np.empty((n, 3), dtype=bool)
+        M = np.empty((n, 3, 3)) if model == "nonlinear" and mass_matrix else None
         # Huge but finite inputs can overflow; the results are checked for that below rather
         # than letting numpy warn (and return inf) along the way.
         with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
-            if model == "nonlinear":
-                sin, cos = np.sin(th), np.cos(th)
-                M = eq._mass_matrix(self.M0, sin, cos)
-                parts = self._nonlinear(th, thd, thdd, M, sin, cos, threads=threads)
-                jx_cos = cos
-            elif model == "linear":
-                parts = (_matvec(self.M0, thdd), np.zeros_like(th), _matvec(self.K_g, th), _matvec(self.K_s, th))
-                M = np.broadcast_to(self.M0, th.shape[:1] + (3, 3)) if mass_matrix else None
-                jx_cos = np.ones_like(th)  # the linearised relation Q = Jx(0)ᵀ F_cg
-            else:
-                raise TrajectoryError(f"unknown model {model!r}", pointer="/model",
-                                      expected='"nonlinear" or "linear"')
-            inertial, coriolis, gravity, spring = parts
-            F = inertial + coriolis + gravity + spring
-            cg, singular = self._cg_forces(F, jx_cos, cg_margin_deg)
-            moments = joint_moments_from_forces(F)
-        _check_finite(F, moments)
+            rigid = self._rigid(th, thd, thdd, threads) if model == "nonlinear" else None
+            _in_chunks(n, threads, lambda sl: self._per_frame(sl, th, thdd, rigid, M, out, cg_margin_deg))
+        _check_finite(out["F"], out["moments"])
+        if model == "linear" and mass_matrix:
+            M = np.broadcast_to(self.M0, (n, 3, 3))
         return InverseDynamics(
-            model=model, F=F, joint_moments=moments,
-            inertial=inertial, coriolis=coriolis, gravity=gravity, spring=spring,
-            M=M if mass_matrix else None, M0=self.M0, K=self.K, K_g=self.K_g, K_s=self.K_s,
-            cg_force=cg, cg_force_singular=singular, cg_margin_deg=float(cg_margin_deg),
+            model=model, F=out["F"], joint_moments=out["moments"],
+            inertial=out["inertial"], coriolis=out["coriolis"], gravity=out["gravity"], spring=out["spring"],
+            M=M, M0=self.M0, K=self.K, K_g=self.K_g, K_s=self.K_s,
+            cg_force=out["cg"], cg_force_singular=out["singular"], cg_margin_deg=float(cg_margin_deg),
         )
 
-    def _nonlinear(self, th: np.ndarray, thd: np.ndarray, thdd: np.ndarray, M: np.ndarray,
-                   sin: np.ndarray, cos: np.ndarray, *, threads: int
-                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    def _rigid(self, th: np.ndarray, thd: np.ndarray, thdd: np.ndarray, threads: int) -> np.ndarray:
+        """M(θ) θ̈ + h + G for every frame, from Pinocchio's batched RNEA (absolute coordinates)."""
         q, v, a = (relative_from_absolute(x) for x in (th, thd, thdd))  # φ = T θ, for Pinocchio
-        threads = max(1, int(threads))
         pool = pin.ModelPool(self.model, threads)  # this call's own Data workspaces
         tau = np.empty_like(q)
         # (n, 3) C-ordered arrays are (3, n) column-major matrices for Eigen: no copies.
         pin.rneaInParallel(threads, pool, q.T, v.T, a.T, tau.T)
-        rigid = forces_from_joint_moments(tau)  # Q_abs = Tᵀ τ_rel
-        inertial = np.einsum("nij,nj->ni", M, thdd)
-        gravity = eq._gravity_vector(self.subject, sin)
-        coriolis = rigid - inertial - gravity
-        spring = eq._spring_vector(self.subject, sin, cos)
-        return inertial, coriolis, gravity, spring
+        return forces_from_joint_moments(tau)  # Q_abs = Tᵀ τ_rel
+
+    def _per_frame(self, sl: slice, th: np.ndarray, thdd: np.ndarray, rigid: np.ndarray | None,
+                M_out: np.ndarray | None, out: dict[str, np.ndarray], margin_deg: float) -> None:
+        """Everything computed frame by frame, for the frames ``sl``, written into ``out``.
+
+        Nonlinear: the parts from the closed-form M(θ), G(θ), S(θ), with Coriolis the rest of
+        the RNEA. Linear: M0 θ̈, K_g θ, K_s θ and no Coriolis term."""
+        t = th[sl]
+        inertial, coriolis, gravity, spring, F = (out[k][sl] for k in ("inertial", "coriolis", "gravity",
+                                                                       "spring", "F"))
+        if rigid is not None:
+            sin, cos = np.sin(t), np.cos(t)
+            M = eq._mass_matrix(self.M0, sin, cos, out=None if M_out is None else M_out[sl])
+            np.einsum("nij,nj->ni", M, thdd[sl], out=inertial)
+            eq._gravity_vector(self.subject, sin, out=gravity)
+            np.subtract(rigid[sl], inertial, out=coriolis)
+            coriolis -= gravity
+            eq._spring_vector(self.subject, sin, cos, out=spring)
+            jx_cos = cos
+        else:
+            np.matmul(thdd[sl], _rows(self.M0), out=inertial)
+            coriolis[...] = 0.0
+            np.matmul(t, _rows(self.K_g), out=gravity)
+            np.matmul(t, _rows(self.K_s), out=spring)
+            jx_cos = np.ones_like(t)  # the linearised relation Q = Jx(0)ᵀ F_cg
+        np.add(inertial, coriolis, out=F)
+        F += gravity
+        F += spring
+        out["cg"][sl], out["singular"][sl] = self._cg_forces(F, jx_cos, margin_deg)
+        np.matmul(F, T_INV, out=out["moments"][sl])  # τ = T⁻ᵀ F in row form
 
     def _cg_forces(self, Q: np.ndarray, c: np.ndarray, margin_deg: float) -> tuple[np.ndarray, np.ndarray]:
         """Solve Jxᵀ F_cg = Q by back-substitution (Jxᵀ is upper triangular)."""
@@ -206,6 +229,22 @@ class Chain:
         singular |= ~np.isfinite(cg)
         cg[singular] = np.nan
         return cg, singular
+
+
+#: Frame-by-frame work runs in threads (numpy releases the GIL in its loops) only for chunks at
+#: least this long; shorter ones cost more in thread hand-offs than they save.
+_MIN_CHUNK_FRAMES = 20_000
+
+
+def _in_chunks(n: int, threads: int, work: Callable[[slice], None]) -> None:
+    """``work(slice)`` over ``range(n)``: in ``threads`` chunks on a thread pool when that pays."""
+    chunks = min(threads, n // _MIN_CHUNK_FRAMES)
+    if chunks <= 1:
+        work(slice(0, n))
+        return
+    bounds = np.linspace(0, n, chunks + 1).astype(int)
+    with ThreadPoolExecutor(chunks) as ex:
+        list(ex.map(work, [slice(lo, hi) for lo, hi in zip(bounds[:-1], bounds[1:])]))
 
 
 def _check_finite(F: np.ndarray, moments: np.ndarray) -> None:
@@ -232,11 +271,10 @@ def joint_moments_from_forces(Q: np.ndarray) -> np.ndarray:
     return Q @ T_INV
 
 
-def _matvec(A: np.ndarray, X: np.ndarray) -> np.ndarray:
-    """A x for every row x of X ``(n, 3)``; A is a constant 3×3 matrix.
-
-    The right operand is made C-contiguous: see the note on OpenBLAS in chain.py."""
-    return X @ np.ascontiguousarray(A.T)
+def _rows(A: np.ndarray) -> np.ndarray:
+    """Aᵀ, C-contiguous, so that ``X @ _rows(A)`` is A x for every row x of X without OpenBLAS's
+    slow path for a transposed right operand (see the note in chain.py)."""
+    return np.ascontiguousarray(A.T)
 
 
 def _frames(x: np.ndarray, name: str) -> np.ndarray:

@@ -112,8 +112,8 @@ def gravity_vector(subject: Subject, theta: np.ndarray) -> np.ndarray:
     return _gravity_vector(subject, np.sin(np.asarray(theta, dtype=float)))
 
 
-def _gravity_vector(subject: Subject, s: np.ndarray) -> np.ndarray:
-    return s * (-subject.gravity * mass_moments(subject))
+def _gravity_vector(subject: Subject, s: np.ndarray, *, out: np.ndarray | None = None) -> np.ndarray:
+    return np.multiply(s, -subject.gravity * mass_moments(subject), out=out)
 
 
 def gravity_stiffness(subject: Subject) -> np.ndarray:
@@ -159,10 +159,11 @@ def spring_vector(subject: Subject, theta: np.ndarray) -> np.ndarray:
     return _spring_vector(subject, *_trig(theta))
 
 
-def _spring_vector(subject: Subject, s: np.ndarray, c: np.ndarray) -> np.ndarray:
+def _spring_vector(subject: Subject, s: np.ndarray, c: np.ndarray, *, out: np.ndarray | None = None) -> np.ndarray:
     k1, k2, k3 = subject.stiffness
-    S = np.zeros(s.shape)
+    S = np.zeros(s.shape) if out is None else out
     if not (k1 or k2 or k3):
+        S[...] = 0.0
         return S
     L, _, a, _ = _params(subject)
     # Horizontal CG coordinates x_i and the rows of 2 Jxᵀ diag(k) x written out
