@@ -12,7 +12,9 @@ For each, prints the best of ``--repeats`` runs of ``read_file`` in rows per sec
 Python-visible allocations (tracemalloc) during one read relative to the file size, and the growth
 of the peak RSS of a fresh process reading it; then the same file through ``numpy.loadtxt`` (plain only: it cannot
 read empty cells) and through the ``csv`` module with ``float()``, and the ratios.
-Targets: >= 1 000 000 rows/s, peak memory < 10 x the file size.
+For the plain file it also times the whole way to θ, θ̇, θ̈: read, landmarks to angles, and
+``kinematics.process`` with the default spec. Targets: >= 1 000 000 rows/s parsing, peak memory
+< 10 x the file size.
 
     .venv/bin/python bench/bench_readers.py [--rows 1000000] [--repeats 3]
 """
@@ -32,6 +34,8 @@ from pathlib import Path
 
 import numpy as np
 
+from hns_core.angles import select_angles
+from hns_core.kinematics import process
 from hns_core.readers import read_file
 
 HEADER = '"Time","C7/0/X","C7/0/Y","Tragus/0/X","Tragus/0/Y","Hip/0/X","Hip/0/Y","Vertex/0/X","Vertex/0/Y"'
@@ -117,6 +121,18 @@ def run(path: Path, name: str, rows: int, repeats: int) -> None:
     rss = rss_growth(path)
     print(f"  peak RSS growth      {rss / 1e6:7.1f} MB = {rss / size:4.1f} x the file "
           "(a fresh process, the file already in memory)")
+    if name == "plain":  # (with holes, Hip is missing for half the file: the time base rightly refuses it)
+        landmarks = {"base": "Hip", "c7": "C7", "head_joint": "Tragus", "vertex": "Vertex"}
+
+        def read_and_process() -> object:
+            sel = select_angles(read_file(data, path.name), landmarks=landmarks, facing="right",
+                                convention="absolute")
+            return process(sel.time, sel.theta)
+
+        whole = best_seconds(read_and_process, repeats)
+        whole_peak = peak_bytes(read_and_process)
+        print(f"  read + landmarks->angles + process (default spec)  {whole:7.3f} s  "
+              f"{rows / whole / 1e6:6.2f} M rows/s, peak memory {whole_peak / size:4.1f} x the file")
     baselines: list[tuple[str, Callable[[bytes], np.ndarray]]] = [("csv module + float()", csv_module)]
     if name == "plain":
         baselines.insert(0, ("numpy.loadtxt", loadtxt))
