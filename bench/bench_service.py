@@ -101,11 +101,17 @@ class Server:
         self.log.close()
 
 
-def body(n: int, fps: float = 100.0) -> bytes:
+def body(n: int, fps: float = 100.0, *, derivatives: bool = False) -> bytes:
+    """A request: angles (deg) only, so the service smooths and differentiates (the default), or
+    with θ̇ and θ̈ given, as a motion-capture system that measures them would send."""
     t = np.arange(n) / fps
-    th = np.array([8.0, 25.0, 35.0]) * np.sin(2 * np.pi * np.array([0.4, 0.9, 1.3]) * t[:, None])
-    return json.dumps({"time": t.tolist(), **{f"theta{j + 1}": th[:, j].tolist() for j in range(3)},
-                       "include_mass_matrix": True}).encode()
+    A, w = np.array([8.0, 25.0, 35.0]), 2 * np.pi * np.array([0.4, 0.9, 1.3])
+    series = {"": A * np.sin(w * t[:, None])}
+    if derivatives:
+        series["_dot"] = A * w * np.cos(w * t[:, None])
+        series["_ddot"] = -A * w**2 * np.sin(w * t[:, None])
+    return json.dumps({"time": t.tolist(), "include_mass_matrix": True,
+                       **{f"theta{j + 1}{k}": v[:, j].tolist() for k, v in series.items() for j in range(3)}}).encode()
 
 
 def sequential(url: str, payload: bytes, n: int) -> list[float]:
@@ -160,9 +166,11 @@ def main() -> None:
     ap.add_argument("--clients", type=int, default=8)
     ap.add_argument("--frames", type=int, default=1000)
     ap.add_argument("--big-frames", type=int, default=100_000)
+    ap.add_argument("--given-derivatives", action="store_true",
+                    help="send θ̇ and θ̈ too (nothing smoothed or differentiated)")
     args = ap.parse_args()
 
-    payload = body(args.frames)
+    payload = body(args.frames, derivatives=args.given_derivatives)
     hns = Server("service.app:app", cwd=ROOT, env={"HNS_RNEA_THREADS": "1"})
     try:
         answer = httpx.post(hns.url + "/v1/inverse-dynamics", content=payload,
@@ -173,7 +181,8 @@ def main() -> None:
             (Path(tmp) / "answer.json").write_bytes(answer.content)
             floor = Server("floor_app:app", cwd=Path(tmp), env={"FLOOR_ANSWER": str(Path(tmp) / "answer.json")})
             try:
-                print(f"{args.frames}-frame request: body {len(payload) / 1024:.0f} KiB, answer "
+                kind = "θ, θ̇, θ̈ given" if args.given_derivatives else "angles only, default processing"
+                print(f"{args.frames}-frame request ({kind}): body {len(payload) / 1024:.0f} KiB, answer "
                       f"{len(answer.content) / 1024:.0f} KiB (M included); 2 workers each; "
                       f"{os.cpu_count()} CPU(s)")
                 print(f"{'server':8s} {'median ms':>10s} {'p99 ms':>8s} {'req/s x' + str(args.clients):>10s}")
@@ -190,7 +199,7 @@ def main() -> None:
             finally:
                 floor.close()
 
-        big = body(args.big_frames)
+        big = body(args.big_frames, derivatives=args.given_derivatives)
         before = peak_rss_mib(hns.workers())
         times = []
         for _ in range(3):
