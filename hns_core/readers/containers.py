@@ -64,7 +64,7 @@ def parse_xml(data: bytes, filename: str, part: str | None = None) -> Element:
     """Parse a whole XML document (DTDs and entities refused)."""
     try:
         return SafeET.fromstring(data, forbid_dtd=True)
-    except (ParseError, defusedxml.DefusedXmlException) as err:
+    except (ParseError, defusedxml.DefusedXmlException, LookupError, ValueError) as err:
         raise _xml_error(err, filename, part) from None
 
 
@@ -75,7 +75,7 @@ def iter_xml(data: bytes, filename: str, part: str | None = None) -> Iterator[tu
     """
     try:
         yield from SafeET.iterparse(io.BytesIO(data), events=("start", "end"), forbid_dtd=True)
-    except (ParseError, defusedxml.DefusedXmlException) as err:
+    except (ParseError, defusedxml.DefusedXmlException, LookupError, ValueError) as err:
         raise _xml_error(err, filename, part) from None
 
 
@@ -85,6 +85,9 @@ def _xml_error(err: Exception, filename: str, part: str | None) -> Exception:
         line, col = err.position
         msg = str(err).split(":")[0]
         return fail(filename, f"{where}malformed XML ({msg})", line=line, column=col + 1, expected="well-formed XML")
+    if isinstance(err, (LookupError, ValueError)):  # expat: an encoding it cannot use (unknown, multi-byte)
+        return fail(filename, f"{where}the XML declares an encoding that cannot be read ({err})", line=1,
+                    expected='an XML declaration with encoding="utf-8" (or none)')
     return fail(filename, f"{where}the XML declares a DTD or entities, which are refused for safety",
                 expected="XML without a DTD")
 

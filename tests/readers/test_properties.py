@@ -15,8 +15,10 @@ from hns_core.readers import read_file
 
 from .conftest import SAMPLES, SYNTHETIC, make_ods, make_xlsx
 
-# HNS_FUZZ_EXAMPLES raises the count for a longer hunt; 200 keeps the suite fast.
-FAST = settings(max_examples=int(os.environ.get("HNS_FUZZ_EXAMPLES", "200")), deadline=None, database=None,
+# HNS_FUZZ_EXAMPLES raises the count for a longer, random hunt; by default 200 examples from a fixed
+# seed keep the suite fast and a CI run reproducible (a failure found by a hunt becomes a test below).
+HUNT = os.environ.get("HNS_FUZZ_EXAMPLES")
+FAST = settings(max_examples=int(HUNT or "200"), deadline=None, database=None, derandomize=HUNT is None,
                 suppress_health_check=[HealthCheck.too_slow])
 
 
@@ -137,3 +139,14 @@ HUGE = "9" * 5000  # longer than int() accepts from a string
 @settings(max_examples=10, deadline=None, database=None)
 def test_huge_numbers_and_unicode_digits(data: bytes) -> None:
     _read(data)
+
+
+def test_an_unknown_xml_encoding_is_an_input_error() -> None:
+    """Found by test_corrupted_files: one flipped byte in encoding="utf-8" made expat raise LookupError."""
+    import pytest
+
+    kva = b'<?xml version="1.0" encoding="uxf-8"?><KinoveaVideoAnalysis></KinoveaVideoAnalysis>'
+    for doc in (kva, kva.replace(b"uxf-8", b"utf-16")):
+        with pytest.raises(InputError) as e:
+            read_file(doc, "x.kva")
+        assert "encoding" in str(e.value)
