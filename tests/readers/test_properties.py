@@ -136,7 +136,7 @@ HUGE = "9" * 5000  # longer than int() accepts from a string
     f'"Time","P/0/X","P/0/Y"\n"1e999","{HUGE}","2"\n'.encode(),
     f'{{"time": [0, 1{HUGE}], "theta1": [1, 2]}}'.encode(),
 ]))
-@settings(max_examples=10, deadline=None, database=None)
+@settings(max_examples=10, deadline=None, database=None, derandomize=True)
 def test_huge_numbers_and_unicode_digits(data: bytes) -> None:
     _read(data)
 
