@@ -213,7 +213,7 @@ class Chain:
         F += gravity
         F += spring
         out["cg"][sl], out["singular"][sl] = self._cg_forces(F, jx_cos, margin_deg)
-        np.matmul(F, T_INV, out=out["moments"][sl])  # τ = T⁻ᵀ F in row form
+        np.matmul(F, T_INV, out=out["moments"][sl])  # τ = T⁻ᵀ F in row form: τ3 = F3, τ2 = F2 + F3, ...
 
     def _cg_forces(self, Q: np.ndarray, c: np.ndarray, margin_deg: float) -> tuple[np.ndarray, np.ndarray]:
         """Solve Jxᵀ F_cg = Q by back-substitution (Jxᵀ is upper triangular)."""
@@ -264,11 +264,6 @@ def _check_finite(F: np.ndarray, moments: np.ndarray) -> None:
 def forces_from_joint_moments(tau: np.ndarray) -> np.ndarray:
     """Q = Tᵀ τ for ``(n, 3)`` rows: Q1 = τ1 − τ2, Q2 = τ2 − τ3, Q3 = τ3 (N·m)."""
     return tau @ T
-
-
-def joint_moments_from_forces(Q: np.ndarray) -> np.ndarray:
-    """τ = T⁻ᵀ Q for ``(n, 3)`` rows: τ3 = Q3, τ2 = Q2 + Q3, τ1 = Q1 + Q2 + Q3 (N·m)."""
-    return Q @ T_INV
 
 
 def _rows(A: np.ndarray) -> np.ndarray:
