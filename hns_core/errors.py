@@ -149,14 +149,3 @@ class ReaderError(InputError):
 class UnsupportedFormatError(ReaderError):
     """A recognised file that hns does not read; the message names the export to use instead."""
 
-
-# A tuple of the classes, for code that wants to enumerate them (the service's table).
-ALL_INPUT_ERRORS: tuple[type[InputError], ...] = (
-    SubjectError,
-    TrajectoryError,
-    ProcessingError,
-    MappingError,
-    UnsupportedFormatError,
-    ReaderError,
-    InputError,
-)

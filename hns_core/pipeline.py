@@ -92,13 +92,13 @@ def analyse(
                               for name, x in zip(SERIES_NAMES, (theta1, theta2, theta3))])
     derivs = [_triple(f"{name}", d, n) for name, d in (("dot", theta_dot), ("ddot", theta_ddot))]
 
-    to_rad = np.pi / 180.0 if angle_unit == "deg" else 1.0
-    notes: list[str] = []
     if angle_unit not in ("deg", "rad"):
         raise TrajectoryError(f"unknown angle unit {angle_unit!r}", pointer="/angle_unit", expected='"deg" or "rad"')
     if convention not in ("absolute", "relative"):
         raise TrajectoryError(f"unknown convention {convention!r}", pointer="/convention",
                               expected='"absolute" or "relative"')
+    to_rad = np.pi / 180.0 if angle_unit == "deg" else 1.0
+    notes: list[str] = []
 
     def absolute(x: np.ndarray | None) -> np.ndarray | None:
         if x is None:

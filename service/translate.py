@@ -20,7 +20,7 @@ from .encoding import dumps, to_csv
 from .problems import Problem
 from .schemas import ProcessingIn, SubjectIn
 
-__all__ = ["subject_from", "subject_from_query", "subject_dict", "stability_dict", "result_dict", "result_csv",
+__all__ = ["subject_from", "subject_from_query", "stability_dict", "result_dict", "result_csv",
            "processing_from", "inspection_dict", "MATRIX_UNITS", "RESULT_UNITS"]
 
 MATRIX_UNITS = {"M": "kg·m²", "M0": "kg·m²", "K": "N·m/rad", "K_g": "N·m/rad", "K_s": "N·m/rad"}
@@ -52,10 +52,6 @@ def subject_from_query(spec: SubjectIn) -> Subject:
             errors.append({"detail": f.detail, "parameter": name, "in": "query",
                            **({"expected": f.expected} if f.expected else {})})
         raise Problem("invalid-subject", str(e.detail), errors=errors) from None
-
-
-def subject_dict(subject: Subject) -> dict[str, Any]:
-    return subject.as_dict()
 
 
 def stability_dict(st: Stability) -> dict[str, Any]:
@@ -109,7 +105,7 @@ def result_dict(analysis: Analysis) -> dict[str, Any]:
         "kinematics": kin,
         "model": d.model,
         "input": analysis.input,
-        "subject": subject_dict(analysis.chain.subject),
+        "subject": analysis.chain.subject.as_dict(),
         "processing": k.applied,
         "units": RESULT_UNITS,
         "notes": list(analysis.notes),
@@ -149,7 +145,7 @@ def result_csv(analysis: Analysis, *, filename: str | None = None) -> bytes:
         header.append(f"file: {filename}")
     header += [
         "input: " + dumps(analysis.input).decode(),
-        "subject: " + dumps(subject_dict(analysis.chain.subject)).decode(),
+        "subject: " + dumps(analysis.chain.subject.as_dict()).decode(),
         "processing: " + dumps(k.applied).decode(),
         "K_Nm_per_rad: " + dumps(d.K).decode(),
         "M0_kg_m2: " + dumps(d.M0).decode(),

@@ -14,7 +14,7 @@ from hns_core.subject import LIMITS
 from .. import __version__
 from ..encoding import JSONBytes
 from ..schemas import ModelRequest, ModelResponse, SegmentIn, SubjectIn
-from ..translate import MATRIX_UNITS, stability_dict, subject_dict, subject_from, subject_from_query
+from ..translate import MATRIX_UNITS, stability_dict, subject_from, subject_from_query
 from ._docs import JSON_ERRORS, QUERY_ERRORS
 
 router = APIRouter(prefix="/v1/model", tags=["model"])
@@ -26,7 +26,7 @@ def model(body: ModelRequest, request: Request) -> JSONBytes:
     subject = subject_from(body.subject)
     chain = request.app.state.runtime.chain(subject)
     return JSONBytes({
-        "subject": subject_dict(subject),
+        "subject": subject.as_dict(),
         "M0": chain.M0, "K": chain.K, "K_g": chain.K_g, "K_s": chain.K_s,
         "stability": stability_dict(upright_stability(subject)),
         "units": {**MATRIX_UNITS, "stability.modes.eigenvalue": "1/s²", "stability.modes.frequency_hz": "Hz",

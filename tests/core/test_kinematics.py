@@ -56,24 +56,16 @@ def three(f) -> np.ndarray:
 # Accuracy targets for the default spec (the issue's acceptance criteria)
 # --------------------------------------------------------------------------------------------
 
-@pytest.mark.parametrize("fps, limit", [(30, 0.5), (60, 0.2)])
+@pytest.mark.parametrize("noise, metric, fps, limit", [(0.0, "f_worst", 30, 0.5), (0.0, "f_worst", 60, 0.2),
+                                                       (0.3, "f_rms", 30, 6.0), (0.3, "f_rms", 60, 5.0)])
 @pytest.mark.parametrize("seed", SEEDS)
-def test_default_noise_free_kinovea_export_within_target(fps, limit, seed):
+def test_default_kinovea_export_within_target(noise, metric, fps, limit, seed):
+    """Noise-free: worst F error within 0.5 % (30 fps) / 0.2 % (60 fps) of peak; 0.3° noise: RMS
+    within 6 % / 5 %."""
     mv = bench.reference_movement(seed)
-    _, t_written, theta = bench.kinovea_export(mv, fps, 0.0, seed)
-    k = process(t_written, theta)
-    e = bench.evaluate(mv, k)
-    assert np.all(e.f_worst < limit), e.f_worst
-
-
-@pytest.mark.parametrize("fps, limit", [(30, 6.0), (60, 5.0)])
-@pytest.mark.parametrize("seed", SEEDS)
-def test_default_noisy_kinovea_export_within_target(fps, limit, seed):
-    mv = bench.reference_movement(seed)
-    _, t_written, theta = bench.kinovea_export(mv, fps, 0.3, seed)
-    k = process(t_written, theta)
-    e = bench.evaluate(mv, k)
-    assert np.all(e.f_rms < limit), e.f_rms
+    _, t_written, theta = bench.kinovea_export(mv, fps, noise, seed)
+    err = getattr(bench.evaluate(mv, process(t_written, theta)), metric)
+    assert np.all(err < limit), err
 
 
 def test_default_edge_flags_follow_the_rule():
