@@ -33,14 +33,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, fields
-from functools import lru_cache
-from math import comb
 from typing import Any
 
 import numpy as np
 from scipy import interpolate, linalg, signal
 
 from .errors import Fault, ProcessingError, TrajectoryError
+from .whittaker import Whittaker
 
 __all__ = [
     "ProcessingSpec",
@@ -907,34 +906,6 @@ def _residual_cutoffs(x: np.ndarray, fs: float, spec: ProcessingSpec) -> tuple[n
 
 # --- Whittaker smoother ------------------------------------------------------------------------
 
-@lru_cache(maxsize=16)
-def _penalty_band(n: int, m: int) -> np.ndarray:
-    """DᵀD for the m-th difference matrix D ((n−m)×n), in LAPACK upper banded form (m+1, n).
-
-    Only differences between measured frames are penalised, so the ends are "natural": a
-    polynomial of degree < m passes unchanged.
-    """
-    c = np.array([(-1) ** (m - i) * comb(m, i) for i in range(m + 1)], dtype=float)
-    ab = np.zeros((m + 1, n))
-    rows = n - m
-    for off in range(m + 1):
-        j = np.arange(n - off)
-        acc = np.zeros(n - off)
-        for i in range(m + 1 - off):
-            r = j - i
-            acc += np.where((r >= 0) & (r < rows), c[i] * c[i + off], 0.0)
-        ab[m - off, off:] = acc
-    ab.setflags(write=False)
-    return ab
-
-
-def _whittaker(y: np.ndarray, lam: float, m: int) -> np.ndarray:
-    """argmin_z |y − z|² + λ |D_m z|² for each column of y (n, k)."""
-    ab = lam * _penalty_band(y.shape[0], m)
-    ab[m] += 1.0
-    return linalg.solveh_banded(ab, y, check_finite=False)
-
-
 def _whittaker_gain(lam: np.ndarray | float, m: int, omega: np.ndarray) -> np.ndarray:
     """The smoother's gain at ω (rad/frame) away from the ends: 1 / (1 + λ (2 sin(ω/2))^(2m))."""
     return 1.0 / (1.0 + np.multiply.outer(lam, (2.0 * np.sin(omega / 2.0)) ** (2 * m)))
@@ -959,37 +930,40 @@ def _spectral_trace(gain_fn, lam_grid: np.ndarray, n: int) -> np.ndarray:
     return np.array([gain_fn(lam, omega).sum() for lam in lam_grid])
 
 
-def _gcv_choose(x: np.ndarray, lam_grid: np.ndarray, fit, gain_fn, wins: list[slice]
+def _gcv_choose(curve, lam_grid: np.ndarray, wins: list[slice], trace_note: str
                 ) -> tuple[np.ndarray, dict[str, Any]]:
     """Minimise GCV(λ) = N·RSS / (N − tr H)² per column over a log-spaced grid, refined by a
     parabola through the three points around the minimum (in log λ).
 
-    The grid is searched coarse to fine: every ``_GCV_COARSE``-th λ first, then every λ within
-    ``_GCV_COARSE`` steps of each column's coarse minimum. Each λ costs one banded solve per
-    window, so this takes about a third of the solves of the full grid and finds the same
-    minimum wherever GCV(λ) has one basin at the coarse spacing (as on every benchmark case)."""
+    ``curve(lam)`` gives RSS (len(lam), 3) and tr H (len(lam),) summed over the windows. The
+    grid is searched coarse to fine: every ``_GCV_COARSE``-th λ first, then every λ within
+    ``_GCV_COARSE`` steps of each column's coarse minimum, so that about a third of the grid
+    is evaluated; this finds the same minimum as the full grid wherever GCV(λ) has one basin
+    at the coarse spacing (as on every benchmark case)."""
     L = lam_grid.size
-    rss = np.full((L, x.shape[1]), np.nan)
-    N = sum(x[w].shape[0] for w in wins)
-    tr = sum(_spectral_trace(gain_fn, lam_grid, x[w].shape[0]) for w in wins)
+    N = sum(w.stop - w.start for w in wins)
+    rss = np.full((L, 3), np.nan)
+    tr = np.full(L, np.nan)
 
     def evaluate(indices: np.ndarray) -> None:
-        for i in indices:
-            if np.isnan(rss[i, 0]):
-                rss[i] = sum(((x[w] - fit(x[w], lam_grid[i])) ** 2).sum(axis=0) for w in wins)
+        todo = indices[np.isnan(tr[indices])]
+        if todo.size:
+            rss[todo], tr[todo] = curve(lam_grid[todo])
 
     coarse = np.unique(np.r_[np.arange(0, L, _GCV_COARSE), L - 1])
     evaluate(coarse)
-    for j in range(x.shape[1]):
+    fine = set()
+    for j in range(3):
         c = coarse[int(np.argmin(rss[coarse, j] / np.maximum(N - tr[coarse], 1e-12) ** 2))]
-        evaluate(np.arange(max(c - _GCV_COARSE, 0), min(c + _GCV_COARSE + 1, L)))
+        fine.update(range(max(c - _GCV_COARSE, 0), min(c + _GCV_COARSE + 1, L)))
+    evaluate(np.array(sorted(fine)))
     G = N * rss / np.maximum(N - tr, 1e-12)[:, None] ** 2
     loglam = np.log10(lam_grid)
-    chosen = np.empty(x.shape[1])
+    chosen = np.empty(3)
     at_bound: list[str | None] = []
-    for j in range(x.shape[1]):
+    for j in range(3):
         i = int(np.nanargmin(G[:, j]))
-        if 0 < i < L - 1:
+        if 0 < i < L - 1 and not np.isnan(G[i - 1:i + 2, j]).any():
             y0, y1, y2 = np.log(G[i - 1:i + 2, j])
             den = y0 - 2 * y1 + y2
             shift = 0.5 * (y0 - y2) / den if den > 0 else 0.0
@@ -998,10 +972,10 @@ def _gcv_choose(x: np.ndarray, lam_grid: np.ndarray, fit, gain_fn, wins: list[sl
         else:
             chosen[j] = lam_grid[i]
             at_bound.append("least smoothing" if i == 0 else "most smoothing")
-    info = {"criterion": "generalized cross-validation, N·RSS/(N − tr H)², tr H from the smoother's gain "
-                         "at the DCT frequencies", "frames_used": int(N), "windows": len(wins),
+    info = {"criterion": f"generalized cross-validation, N·RSS/(N − tr H)², {trace_note}",
+            "frames_used": int(N), "windows": len(wins),
             "grid": f"{L} values of λ, log-spaced by {_GCV_STEP_LOG10} decade, searched coarse to fine "
-                    f"({int(np.count_nonzero(~np.isnan(rss[:, 0])))} evaluated)"}
+                    f"({int(np.count_nonzero(~np.isnan(tr)))} evaluated)"}
     info["at_search_bound"] = at_bound
     return chosen, info
 
@@ -1024,11 +998,20 @@ def _whittaker_stage(x: np.ndarray, fs: float, spec: ProcessingSpec, notes: list
     info: dict[str, Any] = {"type": "whittaker", "order": m,
                             "penalty": f"λ·Σ(Δ^{m} θ)², the discrete counterpart of a degree-{2 * m - 1} "
                                        "smoothing spline with natural ends", "zero_lag": True}
+    wins = _windows(n, spec.auto_max_frames)
+    parts = [Whittaker(x[w], m) for w in wins]
     if spec.whittaker_lambda == "gcv":
         grid = _auto_lambda_grid(lambda f: _whittaker_lambda_for(f, fs, m), fs, _CONDITION_MAX / 4.0 ** m)
-        lam, gcv = _gcv_choose(x, grid, lambda seg, lam_: _whittaker(seg, lam_, m),
-                               lambda lam_, om: _whittaker_gain(lam_, m, om),
-                               _windows(n, spec.auto_max_frames))
+
+        def curve(lam_: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            rss, tr = parts[0].gcv(lam_)
+            for part in parts[1:]:
+                r, t = part.gcv(lam_)
+                rss, tr = rss + r, tr + t
+            return rss, tr
+
+        lam, gcv = _gcv_choose(curve, grid, wins, "RSS and tr H exact (solved in the sine basis, "
+                                                  "hns_core/whittaker.py)")
         info["lambda_source"] = "gcv"
         info["gcv"] = gcv
         quiet = [ANGLE_NAMES[j] for j, b in enumerate(gcv["at_search_bound"]) if b == "least smoothing"]
@@ -1044,12 +1027,7 @@ def _whittaker_stage(x: np.ndarray, fs: float, spec: ProcessingSpec, notes: list
     else:
         lam = np.full(3, float(spec.whittaker_lambda))
         info["lambda_source"] = "given"
-    y = np.empty_like(x)
-    if np.all(lam == lam[0]):
-        y[:] = _whittaker(x, float(lam[0]), m)
-    else:
-        for j in range(3):
-            y[:, j] = _whittaker(x[:, j], float(lam[j]), m)
+    y = (parts[0] if len(wins) == 1 else Whittaker(x, m)).smooth(lam)
     fc = [_whittaker_cutoff(float(v), fs, m) for v in lam]
     fc_min = min((f for f in fc if f is not None), default=fs / 2.0)
     info.update({"lambda": lam.tolist(), "equivalent_cutoff_hz": fc,
@@ -1184,8 +1162,15 @@ def _spline_stage(x: np.ndarray, dt: float, spec: ProcessingSpec) -> _Derivative
                             "ends": "natural: θ̈ = 0 at the first and last frame, so θ̈ is pulled toward 0 there"}
     if spec.spline_lambda == "gcv":
         grid = _auto_lambda_grid(lambda f: _spline_lambda_for(f, fs), fs, _CONDITION_MAX * dt ** 3 / 24.0)
-        lam, gcv = _gcv_choose(x, grid, lambda seg, lam_: _reinsch(seg, dt, lam_)[0],
-                               lambda lam_, om: _reinsch_gain(lam_, dt, om), _windows(n, spec.auto_max_frames))
+        wins = _windows(n, spec.auto_max_frames)
+        trace = sum(_spectral_trace(lambda lam_, om: _reinsch_gain(lam_, dt, om), grid, w.stop - w.start)
+                    for w in wins)
+
+        def curve(lam_: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            rss = np.array([sum(((x[w] - _reinsch(x[w], dt, v)[0]) ** 2).sum(axis=0) for w in wins) for v in lam_])
+            return rss, trace[np.searchsorted(grid, lam_)]
+
+        lam, gcv = _gcv_choose(curve, grid, wins, "tr H from the smoother's gain at the DCT frequencies")
         info["lambda_source"] = "gcv"
         info["gcv"] = gcv
     else:

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from scipy import linalg, signal
+from scipy import signal
 from scipy.interpolate import make_smoothing_spline
 
 from hns_core import kinematics as kin
@@ -517,14 +517,21 @@ def test_result_arrays_are_read_only_and_shaped():
 # Numerics behind GCV, and speed
 # --------------------------------------------------------------------------------------------
 
-@pytest.mark.parametrize("m", [2, 3])
-def test_spectral_trace_is_within_one_of_the_exact_trace(m):
-    n = 200
-    mu = linalg.eig_banded(kin._penalty_band(n, m), eigvals_only=True)
-    for lam in (1e-2, 1.0, 1e2, 1e4, 1e6):
-        exact = np.sum(1.0 / (1.0 + lam * mu))
-        approx = kin._spectral_trace(lambda lam_, om: kin._whittaker_gain(lam_, m, om), np.array([lam]), n)[0]
-        assert abs(exact - approx) < m
+@pytest.mark.parametrize("fs", [30.0, 240.0])
+def test_spline_spectral_trace_is_within_one_of_the_exact_trace(fs):
+    """The cubic spline's GCV uses tr H from its gain at the DCT frequencies; the exact trace
+    is that of the dense hat matrix (I + λ Q R⁻¹ Qᵀ)⁻¹ (Green & Silverman 1994, §2.3)."""
+    n, h = 200, 1.0 / fs
+    Q = np.zeros((n, n - 2))
+    for i in range(n - 2):
+        Q[i:i + 3, i] = np.array([1.0, -2.0, 1.0]) / h
+    R = np.diag(np.full(n - 2, 2 * h / 3)) + np.diag(np.full(n - 3, h / 6), 1) + np.diag(np.full(n - 3, h / 6), -1)
+    K = Q @ np.linalg.solve(R, Q.T)
+    for f in (0.3, 1.0, 3.0, 10.0):
+        lam = float(kin._spline_lambda_for(f, fs))
+        exact = np.trace(np.linalg.inv(np.eye(n) + lam * K))
+        approx = kin._spectral_trace(lambda lam_, om: kin._reinsch_gain(lam_, h, om), np.array([lam]), n)[0]
+        assert abs(exact - approx) < 1.0
 
 
 def test_gcv_smooths_more_when_there_is_more_noise():

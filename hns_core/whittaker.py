@@ -1,0 +1,244 @@
+"""The Whittaker smoother, solved exactly in the sine basis, and its GCV curve.
+
+The smoother of order m fits z to the samples y (n of them) by
+
+    minimise |y − z|² + λ |D z|²,   D the (n−m)×n matrix of m-th differences,
+
+so z = (I + λDᵀD)⁻¹ y. Writing the residual through D (the push-through identity
+D(I + λDᵀD)⁻¹ = (I + λDDᵀ)⁻¹D) gives
+
+    y − z = λ Dᵀ w,   (I + λG) w = D y,   G = DDᵀ,
+
+and G, unlike DᵀD, is a pure banded Toeplitz matrix of size p = n − m (every row of D
+holds the whole difference stencil). G differs from Sᵐ, the m-th power of the tridiagonal
+(−1, 2, −1) matrix, only in two (m−1)×(m−1) corner blocks: G = Sᵐ + U C Uᵀ, with U the
+corner columns of the identity. Sᵐ is diagonal in the orthonormal DST-I basis Φ (eigenvalues
+sₖᵐ, sₖ = 4 sin²(πk / 2(p+1))), so with B = I + λSᵐ and the Woodbury identity
+
+    w = B⁻¹b − B⁻¹U K (I + UᵀB⁻¹U K)⁻¹ UᵀB⁻¹b,   K = λC,   b = D y,
+
+where B⁻¹ = Φ diag(gₖ) Φ, gₖ = 1 / (1 + λsₖᵐ), and UᵀB⁻¹U is a 2(m−1)×2(m−1) matrix. One
+DST of D y serves every λ: the residual sum of squares and the trace of the hat matrix
+
+    RSS(λ) = |y − z|² = λ² wᵀGw,   tr H(λ) = m + tr (I + λG)⁻¹,
+
+are then sums over the p sine coefficients, so the whole GCV curve on a grid of λ costs a
+few matrix products instead of one banded factorisation per λ, and it is exact: no
+approximation is made anywhere. It is also more accurate than a banded Cholesky solve of
+I + λDᵀD, whose condition number reaches λ·4ᵐ: against exact rational arithmetic
+(tests/core/test_whittaker.py) the residual sum of squares here is good to about 1e-9
+relative at λ = 4e10 where the banded solve's is good to 1e-5.
+
+Everything is numpy and scipy.fft; no loop runs over samples.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+from math import comb
+
+import numpy as np
+from scipy import fft
+
+__all__ = ["Whittaker", "difference_stencil"]
+
+
+def difference_stencil(m: int) -> np.ndarray:
+    """The m-th forward difference's coefficients, (−1)^(m−i) C(m, i), i = 0..m (as numpy.diff)."""
+    return np.array([(-1) ** (m - i) * comb(m, i) for i in range(m + 1)], dtype=float)
+
+
+@dataclass(frozen=True, eq=False)
+class _Basis:
+    """What depends only on the length p = n − m and the order m, split by parity.
+
+    G and Sᵐ commute with reversing the order of the samples, so the problem splits into a
+    symmetric half (odd k, sine modes symmetric about the middle) and an antisymmetric half
+    (even k), each with only the top corner's m−1 columns: u± = (U_top ± J U_top)/√2, whose
+    sine coefficients are √2·U_top on their own parity and zero on the other. Both halves are
+    stored side by side along a leading axis of 2 and padded to the same length."""
+
+    p: int
+    order: np.ndarray  # (2, h): sine index (0-based) of each slot, p for a pad slot
+    s_m: np.ndarray  # (2, h) sₖᵐ (0 in the pad slot)
+    U: np.ndarray  # (2, h, q) √2 · sine coefficients of the top corner columns (0 in pad slots)
+    UU: np.ndarray  # (2, h, q·q) Uₖₐ·Uₖᵦ
+    E: np.ndarray  # (q, q) the top corner block of G − Sᵐ
+
+
+def _g_minus_s_m(p: int, m: int) -> np.ndarray:
+    """G − Sᵐ for size p, dense, exact (small integers)."""
+    c = difference_stencil(m)
+    D = np.zeros((p, p + m))
+    for i in range(m + 1):
+        D[np.arange(p), np.arange(p) + i] = c[i]
+    S = 2.0 * np.eye(p) - np.eye(p, k=1) - np.eye(p, k=-1)
+    return D @ D.T - np.linalg.matrix_power(S, m)
+
+
+@lru_cache(maxsize=32)
+def _basis(p: int, m: int) -> _Basis:
+    q = m - 1
+    # The corners: G − Sᵐ is zero but for E in the top-left q×q block and its reverse in the
+    # bottom-right one, for every p ≥ m + 2 (tested); E does not depend on p.
+    E = _g_minus_s_m(4 * m + 2, m)[:q, :q]
+    h = (p + 1) // 2
+    order = np.full((2, h), p)
+    order[0, :(p + 1) // 2] = np.arange(0, p, 2)  # k = 1, 3, 5, …: symmetric modes
+    order[1, :p // 2] = np.arange(1, p, 2)  # k = 2, 4, …: antisymmetric modes
+    k = order + 1.0
+    pad = order == p
+    s_m = np.where(pad, 0.0, (4.0 * np.sin(np.pi * k / (2.0 * (p + 1))) ** 2) ** m)
+    U = np.sqrt(2.0) * np.sqrt(2.0 / (p + 1)) * np.sin(np.pi * k[:, :, None] * np.arange(1, q + 1) / (p + 1))
+    U[pad] = 0.0
+    UU = (U[:, :, :, None] * U[:, :, None, :]).reshape(2, h, q * q)
+    for a in (order, s_m, U, UU, E):
+        a.setflags(write=False)
+    return _Basis(p, order, s_m, U, UU, E)
+
+
+class _SineTransform:
+    """The orthonormal DST-I of length p along axis 0 (its own inverse).
+
+    pocketfft computes it through a real FFT of length 2(p+1), fast when p + 1 has only small
+    prime factors; for other lengths it is several times slower (2 s instead of 0.17 s for three
+    columns of a million samples here), so those go through Bluestein's algorithm: with
+    N = p + 1, X_c = Σ_a x_a sin(πac/N) = Im[χ_c Σ_a x_a χ_a χ̄_(c−a)], χ_t = exp(iπt²/2N), since
+    2ac = a² + c² − (c − a)², a convolution done by FFTs of a fast length M ≥ 2p − 1."""
+
+    def __init__(self, p: int) -> None:
+        self.p = p
+        self.direct = _smooth_number(p + 1)
+        if self.direct:
+            return
+        N = p + 1
+        self.M = M = fft.next_fast_len(2 * p - 1)
+        t = np.arange(p + 1, dtype=np.int64)
+        chi = np.exp(1j * np.pi * ((t * t) % (4 * N)) / (2 * N))  # χ_0..χ_p (t² mod 4N keeps the phase exact)
+        kernel = np.zeros(M, dtype=complex)  # χ̄_d, d = −(p−1)..p−1, cyclically
+        kernel[:p] = np.conj(chi[:p])
+        kernel[M - p + 1:] = np.conj(chi[1:p][::-1])
+        self.chirp = chi[1:, None]
+        self.kernel = fft.fft(kernel)[:, None]
+
+    def __call__(self, x: np.ndarray) -> np.ndarray:
+        if self.direct:
+            return fft.dst(x, type=1, norm="ortho", axis=0)
+        u = fft.fft(x * self.chirp, n=self.M, axis=0)
+        u *= self.kernel
+        r = fft.ifft(u, axis=0, overwrite_x=True)[:self.p]
+        r *= self.chirp
+        return r.imag * np.sqrt(2.0 / (self.p + 1))
+
+
+def _smooth_number(n: int) -> bool:
+    """Whether n has no prime factor above 11 (pocketfft's fast radices)."""
+    for f in (2, 3, 5, 7, 11):
+        while n % f == 0:
+            n //= f
+    return n == 1
+
+
+_CACHE_MAX = 1 << 16  # longer transforms are not kept between calls (their chirps take tens of MB)
+_sine_transform_cached = lru_cache(maxsize=16)(_SineTransform)
+
+
+def _sine_transform(p: int) -> _SineTransform:
+    return _sine_transform_cached(p) if p <= _CACHE_MAX else _SineTransform(p)
+
+
+def _dst(x: np.ndarray) -> np.ndarray:
+    """Orthonormal DST-I along axis 0."""
+    return _sine_transform(x.shape[0])(x)
+
+
+class Whittaker:
+    """The order-m Whittaker smoother on the columns of y (n, k): its GCV curve over any grid
+    of λ (:meth:`gcv`) and its smoothed signal for any λ per column (:meth:`smooth`), from one
+    sine transform of D y.
+
+    For each λ, (I + λG) w = D y is solved in the sine basis: per parity, the capacitance
+    system (I + UᵀB⁻¹U K) t = UᵀB⁻¹b (size m−1) gives v = K t and ŵ = g ∘ (b̂ − U v)."""
+
+    def __init__(self, y: np.ndarray, m: int) -> None:
+        n, k = y.shape
+        if n < m + 2 + m:
+            raise ValueError(f"the order-{m} Whittaker smoother needs at least {2 * m + 2} samples, got {n}")
+        self.y, self.m, self.k, self.q = y, m, k, m - 1
+        self.basis = basis = _basis(n - m, m)
+        self._dst = _sine_transform(n - m)  # kept: smooth() transforms back with the same plan
+        b_hat = self._dst(np.diff(y, n=m, axis=0))
+        self.b = np.concatenate([b_hat, np.zeros((1, k))])[basis.order]  # (2, h, k), parity layout
+        self._cols: tuple[np.ndarray, np.ndarray] | None = None
+
+    def _columns(self) -> tuple[np.ndarray, np.ndarray]:
+        """b̂ₖ·Uₖₐ and b̂ₖ² next to Uₖₐ·Uₖᵦ: every sum over k in :meth:`gcv` is one matrix product
+        with these (built on first use, once for all λ)."""
+        if self._cols is None:
+            basis, k, q = self.basis, self.k, self.q
+            BU = (self.b[:, :, :, None] * basis.U[:, :, None, :]).reshape(2, -1, k * q)
+            self._cols = (np.concatenate([basis.UU, BU], axis=2),
+                          np.concatenate([self.b * self.b, BU, basis.UU], axis=2))
+        return self._cols
+
+    def _solve(self, lam: np.ndarray) -> tuple[np.ndarray, ...]:
+        """g (2, L, h), UᵀB⁻¹U (2, L, q, q), UᵀB⁻¹b (2, L, k, q), K (L, q, q), the capacitance
+        matrices (2, L, q, q) and v (2, L, k, q), for each λ."""
+        basis, k, q = self.basis, self.k, self.q
+        g = lam[None, :, None] * basis.s_m[:, None, :]
+        g += 1.0
+        np.reciprocal(g, out=g)
+        if basis.p % 2:  # the antisymmetric half has one slot fewer; its pad slot holds nothing
+            g[1, :, -1] = 0.0
+        # UᵀB⁻¹U and UᵀB⁻¹b, as sums over k (one product with b̂ₖUₖₐ for a few λ; a grid uses the columns)
+        if lam.size > 4 or self._cols is not None:
+            prod = g @ self._columns()[0]  # (2, L, q² + k·q)
+            P = prod[..., :q * q].reshape(2, -1, q, q)
+            rhs = prod[..., q * q:].reshape(2, -1, k, q)
+        else:
+            P = (g @ basis.UU).reshape(2, -1, q, q)
+            rhs = np.swapaxes(g[:, :, :, None] * self.b[:, None], 2, 3) @ basis.U[:, None]
+        K = lam[:, None, None] * basis.E
+        Mc = np.eye(q) + P @ K
+        v = np.swapaxes(K @ np.linalg.solve(Mc, np.swapaxes(rhs, 2, 3)), 2, 3)
+        return g, P, rhs, K, Mc, v
+
+    def gcv(self, lam: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """RSS(λ) per column (L, k) and tr H(λ) (L,), exactly, for each λ of lam (L,)."""
+        lam = np.asarray(lam, dtype=float)
+        basis, k, q = self.basis, self.k, self.q
+        g, P, rhs, K, Mc, v = self._solve(lam)
+        hw = g * g
+        P2 = (hw @ basis.UU).reshape(2, -1, q, q)  # UᵀB⁻²U
+        hw *= basis.s_m[:, None, :]  # sₖᵐgₖ², the weights of ŵᵀSᵐŵ
+        # wᵀGw = ŵᵀSᵐŵ + (Uᵀŵ)ᵀE(Uᵀŵ) per parity, with ŵ = g ∘ (b̂ − U v) expanded into sums over k
+        quad = hw @ self._columns()[1]  # (2, L, k + k·q + q²)
+        q_bu = quad[..., k:k + k * q].reshape(2, -1, k, q)
+        q_uu = quad[..., k + k * q:].reshape(2, -1, q, q)
+        wsw = quad[..., :k] - np.einsum("slja,slja->slj", v, 2.0 * q_bu - v @ q_uu)
+        Uw = rhs - v @ P  # Uᵀŵ = UᵀB⁻¹b − UᵀB⁻¹U v (P is symmetric)
+        wew = np.einsum("slja,slja->slj", Uw @ basis.E, Uw)
+        rss = (lam * lam)[:, None] * np.maximum((wsw + wew).sum(axis=0), 0.0)
+        # tr H = m + tr (I + λG)⁻¹, and tr (I + λG)⁻¹ = Σ gₖ − tr(K Mc⁻¹ UᵀB⁻²U) per parity
+        tr_inv = g.sum(axis=2) - np.einsum("lab,slba->sl", K, np.linalg.solve(Mc, P2))
+        return rss, self.m + tr_inv.sum(axis=0)
+
+    def smooth(self, lam: np.ndarray | float) -> np.ndarray:
+        """argmin_z |y − z|² + λ|Dₘz|² per column, with lam one λ or one per column (k,)."""
+        basis, k, m, p = self.basis, self.k, self.m, self.basis.p
+        lam = np.broadcast_to(np.asarray(lam, dtype=float), (k,))
+        distinct, which = np.unique(lam, return_inverse=True)
+        g, _, _, _, _, v = self._solve(distinct)
+        cols = np.arange(k)
+        # ŵ for column j at its own λ: g ∘ (b̂ − U v), in parity layout (2, h, k)
+        corr = basis.U @ np.swapaxes(v[:, which, cols], 1, 2)  # (2, h, k)
+        w2 = g[:, which, :].transpose(0, 2, 1) * (self.b - corr)
+        w_hat = np.empty((p + 1, k))
+        w_hat[basis.order] = w2
+        w = self._dst(w_hat[:p]) * lam  # λ w
+        c = difference_stencil(m)
+        resid = np.zeros_like(self.y)  # λ Dᵀ w = y − z
+        for i in range(m + 1):
+            resid[i:i + p] += c[i] * w
+        return self.y - resid
