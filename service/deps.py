@@ -46,9 +46,10 @@ def require_media_type(*media_types: str) -> object:
     """A dependency answering 415 unless the request's Content-Type is one of ``media_types``.
 
     It runs before the body is validated, so a wrong media type is never reported as a
-    validation error."""
+    validation error. It is a coroutine so that FastAPI runs it on the event loop instead of
+    sending it to the thread pool (a sync dependency costs a thread hop per request)."""
 
-    def check(request: Request) -> None:
+    async def check(request: Request) -> None:
         raw = request.headers.get("content-type", "")
         mt = raw.split(";", 1)[0].strip().lower()
         if mt not in media_types:

@@ -26,7 +26,9 @@ _OPTS = orjson.OPT_SERIALIZE_NUMPY | orjson.OPT_NON_STR_KEYS
 def _default(obj: Any) -> Any:
     if isinstance(obj, np.generic):
         return obj.item()
-    if isinstance(obj, np.ndarray):  # non-contiguous or unusual dtypes
+    if isinstance(obj, np.ndarray):  # orjson serialises C-contiguous arrays of plain dtypes natively
+        if obj.dtype.kind in "fb" and not obj.flags.c_contiguous:  # a column of an (n, 3) array
+            return np.ascontiguousarray(obj)
         return np.ascontiguousarray(obj, dtype=float if obj.dtype.kind in "fc" else obj.dtype).tolist()
     if isinstance(obj, (tuple, set, frozenset)):
         return list(obj)
