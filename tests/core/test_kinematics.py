@@ -10,7 +10,6 @@ from __future__ import annotations
 import importlib.util
 import json
 import sys
-import time as _time
 from dataclasses import FrozenInstanceError
 from pathlib import Path
 
@@ -553,13 +552,21 @@ def test_long_recordings_choose_the_smoothing_on_windows():
     assert g["windows"] == 4 and g["frames_used"] == 8000
 
 
-def test_a_million_frames_take_seconds_not_minutes():
+def test_a_million_frames_are_snapped_smoothed_and_differentiated():
+    """The whole pipeline at full length (its speed is measured by bench/bench_differentiation.py,
+    not here): GCV on windows, then the whole recording smoothed and differentiated."""
     n = 1_000_000
     rng = np.random.default_rng(2)
     t = np.rint(uniform(n, 240.0) * 1000) / 1000
     x = three(np.sin(0.7 * t)) + rng.normal(0, 0.005, (n, 3))
-    t0 = _time.perf_counter()
     k = process(t, x)
-    elapsed = _time.perf_counter() - t0
     assert k.n_frames == n and k.applied["time"]["method"] == "snapped"
-    assert elapsed < 10.0  # about 1 s on a laptop; see bench/bench_differentiation.py
+    assert k.applied["filter"]["gcv"]["windows"] == 4
+    # A 0.11 Hz movement at 240 fps wants more smoothing than float64 allows (the search bound):
+    # said so, and the noise (0.005 rad) is still cut nearly tenfold in θ.
+    assert k.applied["filter"]["gcv"]["at_search_bound"] == ["most smoothing"] * 3
+    assert any("GCV wanted more smoothing" in note for note in k.notes)
+    inner = ~k.edge
+    truth = three(np.sin(0.7 * k.time))[inner]
+    assert np.all(np.sqrt(np.mean((k.theta[inner] - truth) ** 2, axis=0)) < 0.001)
+    assert np.all(np.sqrt(np.mean((k.theta_ddot[inner] + 0.49 * truth) ** 2, axis=0)) < 0.05)
