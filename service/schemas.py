@@ -16,7 +16,7 @@ from hns_core.kinematics import ProcessingSpec
 from hns_core.subject import LIMITS
 
 __all__ = [
-    "SegmentIn", "SubjectIn", "ProcessingIn", "InverseDynamicsRequest", "FileOptions",
+    "SegmentIn", "SubjectIn", "ProcessingIn", "InverseDynamicsRequest", "FileOptions", "FileOverride",
     "SubjectOut", "ModelRequest", "ModelResponse", "InverseDynamicsResult", "BatchResult",
     "InspectResult", "Problem", "Version", "Health",
 ]
@@ -222,6 +222,49 @@ class FileOptions(_Settings):
         None, description="Unit of angle columns whose file does not state it (Kinovea's kinematics CSV does "
         "not): \"deg\" or \"rad\". Required for such files: a unit is never guessed. Must agree with a unit the "
         "file states. Not used for tracked points.", examples=["deg"])
+
+    per_file: list[FileOverride | None] | None = Field(
+        None, description="Settings for individual files of a batch, one entry per uploaded file in upload "
+        "order (null or {} for a file that uses the shared settings). Each field an entry gives replaces the "
+        "shared one for that file only (a field left out or null keeps the shared value); subject and processing "
+        "are replaced whole. Its length must equal the number of files. For batches whose files "
+        "were tracked with different names, in different units, or of different subjects.",
+        examples=[[None, {"columns": {"theta1": "Trunk", "theta2": "Cou", "theta3": "Tete"},
+                          "subject": {"height": 1.62, "mass": 58.0}}]])
+
+
+class FileOverride(_In):
+    """One file's own settings within a batch (``FileOptions.per_file``): any of the shared settings;
+    a field left out keeps the shared value."""
+
+    angle_unit: AngleUnit | None = Field(None, description="As FileOptions.angle_unit.", examples=["rad"])
+    convention: Convention | None = Field(None, description="As FileOptions.convention.", examples=["relative"])
+    subject: SubjectIn | None = Field(None, description="This file's subject, replacing the shared one whole "
+                                      "(SI units; defaults for every field left out).",
+                                      examples=[{"height": 1.62, "mass": 58.0}])
+    processing: ProcessingIn | None = Field(None, description="This file's processing, replacing the shared one "
+                                            "whole.", examples=[{"sample_rate_hz": 50.0}])
+    model: ModelKind | None = Field(None, description="As FileOptions.model.", examples=["linear"])
+    include_mass_matrix: bool | None = Field(None, description="As FileOptions.include_mass_matrix.",
+                                             examples=[False])
+    cg_margin_deg: float | None = Field(None, ge=0, lt=90, allow_inf_nan=False,
+                                        description="As FileOptions.cg_margin_deg, degrees.", examples=[10.0])
+    columns: dict[Literal["theta1", "theta2", "theta3"], str | int] | None = Field(
+        None, description="As FileOptions.columns.", examples=[{"theta1": "Trunk", "theta2": "Neck", "theta3": "Head"}])
+    landmarks: dict[Literal["base", "c7", "head_joint", "vertex"], str] | None = Field(
+        None, description="As FileOptions.landmarks.",
+        examples=[{"base": "Hip", "c7": "C7", "head_joint": "Tragus", "vertex": "Vertex"}])
+    facing: Literal["left", "right"] | None = Field(None, description="As FileOptions.facing.", examples=["left"])
+    time_unit: Annotated[str, Field(pattern=TIME_UNIT_PATTERN)] | None = Field(
+        None, description="As FileOptions.time_unit.", examples=["ms"])
+
+    def given(self) -> set[str]:
+        """The fields this entry sets (null counts as left out)."""
+        return {name for name in self.model_fields_set if getattr(self, name) is not None}
+
+    def applied_to(self, shared: "FileOptions") -> "FileOptions":
+        """The shared options with this file's fields in their place."""
+        return shared.model_copy(update={**{name: getattr(self, name) for name in self.given()}, "per_file": None})
 
 
 # --- responses ------------------------------------------------------------------------------------
@@ -514,3 +557,6 @@ class Version(BaseModel):
 
 class Health(BaseModel):
     status: Literal["ok", "ready", "starting"] = _f("Liveness (ok) or readiness (ready, starting)", "ok")
+
+
+FileOptions.model_rebuild()

@@ -31,7 +31,8 @@ MULTIPART = require_media_type("multipart/form-data")
 FILES_DESCRIPTION = "One or more exported files (Kinovea CSV/TXT/JSON/XLSX/ODS/KVA/XML, generic CSV or JSON)."
 OPTIONS_DESCRIPTION = ("A JSON object: the JSON body's settings without the arrays (angle_unit, convention, subject, "
                        "processing, model, include_mass_matrix, cg_margin_deg) plus `columns` (angle files) or "
-                       "`landmarks` and `facing` (position files) and `time_unit`. See the FileOptions schema.")
+                       "`landmarks` and `facing` (position files) and `time_unit`, for every file; `per_file` "
+                       "overrides any of them for single files. See the FileOptions schema.")
 
 
 def _options(raw: str | None) -> FileOptions:
@@ -89,11 +90,32 @@ def _analyse_file(name: str, data: bytes, opts: FileOptions, request: Request) -
     )
 
 
-def _outcome(name: str, data: bytes, opts: FileOptions, request: Request) -> tuple[dict[str, Any], Analysis | None]:
+def _per_file(opts: FileOptions, n_files: int) -> list[tuple[FileOptions, tuple[int, set[str]] | None]]:
+    """Each file's options: the shared ones, or with its ``per_file`` entry applied (and which
+    fields that entry gave, so that faults in them point into it)."""
+    if opts.per_file is None:
+        return [(opts, None)] * n_files
+    if len(opts.per_file) != n_files:
+        raise Problem("invalid-request", f"options/per_file has {len(opts.per_file)} entries for {n_files} file(s); "
+                      "give one per file, in upload order (null for the shared settings)",
+                      errors=[{"detail": f"expected {n_files} entries", "parameter": "options", "in": "form",
+                               "pointer": "/per_file"}])
+    return [(opts, None) if entry is None or not entry.given() else (entry.applied_to(opts), (i, entry.given()))
+            for i, entry in enumerate(opts.per_file)]
+
+
+def _outcome(name: str, data: bytes, opts: FileOptions, request: Request,
+             given: tuple[int, set[str]] | None = None) -> tuple[dict[str, Any], Analysis | None]:
     try:
         analysis = _analyse_file(name, data, opts, request)
     except InputError as e:
         body = problem_for(e, file=name)
+        if given is not None:  # a fault in a field this file's own entry set points into that entry
+            index, fields = given
+            for err in body["errors"]:
+                pointer = err.get("pointer")
+                if pointer and pointer.split("/")[1] in fields:
+                    err["pointer"] = f"/per_file/{index}{pointer}"
         return {"filename": name, "status": "error", "problem": body}, None
     except Problem as p:
         body = {"type": p.type.uri, "title": p.type.title, "status": p.type.status, "detail": p.detail,
@@ -125,7 +147,9 @@ async def inverse_dynamics_files(
         raise Problem("not-acceptable", f"text/csv answers one file; this request has {len(uploads)}: "
                       "ask for application/zip", errors=[{"detail": "one CSV per file", "parameter": "Accept",
                                                           "in": "header", "expected": "application/zip"}])
-    outcomes = [await run_in_threadpool(_outcome, name, data, opts, request) for name, data in uploads]
+    per_file = _per_file(opts, len(uploads))
+    outcomes = [await run_in_threadpool(_outcome, name, data, file_opts, request, given)
+                for (name, data), (file_opts, given) in zip(uploads, per_file)]
 
     if accept == "text/csv":
         outcome, analysis = outcomes[0]

@@ -264,3 +264,60 @@ def test_api_reference_is_served_without_a_cdn(client) -> None:
     js = client.get("/vendor/swagger-ui-bundle.js")
     assert js.status_code == 200 and js.headers["content-type"].startswith("text/javascript")
     assert client.get("/vendor/nothing.js").status_code == 404
+
+
+def renamed_csv(names: tuple[str, str, str, str], scale: float = 1.0) -> bytes:
+    """The generic CSV's motion under other column names (no unit in them), angles × scale."""
+    t, th = motion()
+    lines = [",".join(names)] + [f"{a:.6f},{b * scale:.6f},{c * scale:.6f},{d * scale:.6f}"
+                                 for a, (b, c, d) in zip(t, th)]
+    return ("\r\n".join(lines) + "\r\n").encode()
+
+
+def test_per_file_options_map_and_describe_each_file_of_a_batch(client) -> None:
+    """One batch, three files: shared settings, other column names and another subject, and
+    angles in radians. Each result equals the JSON endpoint's for that file's own settings."""
+    files = [("a.csv", generic_csv()), ("b.csv", renamed_csv(("t", "Rumpf", "Hals", "Kopf"))),
+             ("c.csv", renamed_csv(("t", "A", "B", "C"), scale=np.pi / 180))]
+    shared = {"subject": {"height": 1.8}, "angle_unit": "deg"}
+    per_file = [None,
+                {"columns": {"theta1": "Rumpf", "theta2": "Hals", "theta3": "Kopf"},
+                 "subject": {"height": 1.62, "mass": 58.0}},
+                {"columns": {"theta1": 2, "theta2": 3, "theta3": 4}, "angle_unit": "rad", "model": None}]
+    r = upload(client, files, {**shared, "per_file": per_file})
+    assert r.status_code == 200, r.text
+    out = r.json()["files"]
+    assert [f["status"] for f in out] == ["ok", "ok", "ok"], out
+    t, th = motion()
+    t, deg, rad = np.round(t, 6), np.round(th, 6), np.round(th * np.pi / 180, 6)  # as the files hold them
+    own = [(deg, {"subject": {"height": 1.8}}), (deg, {"subject": {"height": 1.62, "mass": 58.0}}),
+           (rad, {"subject": {"height": 1.8}, "angle_unit": "rad"})]
+    for f, (angles, opts) in zip(out, own):
+        np.testing.assert_allclose(forces(f["result"]), json_forces(client, t, angles, opts), rtol=1e-9, atol=1e-9)
+    assert [f["result"]["subject"]["height"] for f in out] == [1.8, 1.62, 1.8]
+    assert out[1]["result"]["subject"]["mass"] == 58.0 and out[0]["result"]["subject"]["mass"] == 75.0
+    assert out[1]["source"]["columns"]["theta2"]["name"] == "Hals"
+    # A ZIP of the same batch has each file's own CSV.
+    z = zipfile.ZipFile(io.BytesIO(upload(client, files, {**shared, "per_file": per_file},
+                                          accept="application/zip").content))
+    manifest = json.loads(z.read("manifest.json"))["files"]
+    assert [m["status"] for m in manifest] == ["ok", "ok", "ok"]
+    assert b'""height"":1.62' in z.read(manifest[1]["member"])
+
+
+def test_per_file_options_must_match_the_files_and_point_into_their_entry(client) -> None:
+    files = [("a.csv", generic_csv()), ("b.csv", generic_csv())]
+    r = upload(client, files, {"per_file": [{}]})
+    assert r.status_code == 422 and r.headers["content-type"] == PROBLEM
+    assert r.json()["errors"][0]["pointer"] == "/per_file" and "1 entries for 2 file(s)" in r.json()["detail"]
+    r = upload(client, files, {"per_file": [{"facing": "up"}, None]})
+    assert r.status_code == 422 and r.json()["errors"][0]["pointer"] == "/per_file/0/facing"
+    # A subject fault in one file's entry fails that file only, and says where.
+    r = upload(client, files, {"subject": {"height": 1.7}, "per_file": [None, {"subject": {"height": 170}}]})
+    assert r.status_code == 422 and r.json()["errors"][0]["pointer"] == "/per_file/1/subject/height"
+    r = upload(client, files, {"subject": {"height": 1.7}, "per_file": [None, {"subject": {"head": {"com": 0.3}}}]})
+    body = r.json()
+    assert r.status_code == 200 and [f["status"] for f in body["files"]] == ["ok", "error"]
+    err = body["files"][1]["problem"]["errors"][0]
+    assert err["pointer"] == "/per_file/1/subject/head/com" and err["file"] == "b.csv"
+    assert body["files"][0]["result"]["subject"]["height"] == 1.7
