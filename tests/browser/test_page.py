@@ -251,6 +251,39 @@ def test_a_malformed_file_is_explained_and_the_rest_of_the_batch_still_computes(
 
 
 @pytest.mark.browser
+def test_files_mapped_differently_still_make_one_zip_and_one_request(open_page, server) -> None:
+    """The same movement in two files whose columns are in different orders: each mapped in its own
+    card, one ZIP and one repeatable request (per_file) for both, and the same forces from each."""
+    page = open_page()
+    permuted = "\n".join(",".join(row[i] for i in (0, 3, 1, 2)) for row in
+                         (line.split(",") for line in angles_csv().decode().splitlines())) + "\n"
+    add_files(page, upload("a.csv", angles_csv()), upload("b.csv", permuted.encode()))
+    map_angle_columns(page, "a.csv")
+    b = card(page, "b.csv")
+    for label, column in (("θ1 trunk", "3"), ("θ2 neck", "4"), ("θ3 head", "2")):
+        b.get_by_label(label).select_option(column)
+    b.get_by_label("Angle unit").select_option("deg")
+    compute(page)
+
+    doc = json.loads(download(page, "The request (JSON)"))
+    (request,) = doc["requests"]
+    assert request["files"] == ["a.csv", "b.csv"] and request["accept"] == "application/zip"
+    per_file = request["options"]["per_file"]
+    assert [entry["columns"] for entry in per_file] == [{"theta1": 2, "theta2": 3, "theta3": 4},
+                                                       {"theta1": 3, "theta2": 4, "theta3": 2}]
+    archive = zipfile.ZipFile(io.BytesIO(download(page, "ZIP of every file")))
+    manifest = json.loads(archive.read("manifest.json"))["files"]
+    assert [(m["filename"], m["status"]) for m in manifest] == [("a.csv", "ok"), ("b.csv", "ok")]
+    tables = [csv_columns(archive.read(m["member"]).decode()) for m in manifest]
+    assert tables[0]["F1_Nm"] == tables[1]["F1_Nm"] and tables[0]["F3_Nm"] == tables[1]["F3_Nm"]
+    again = httpx.post(server + "/v1/inverse-dynamics/files", headers={"Accept": "application/zip"},
+                       files=[("files", ("a.csv", angles_csv())), ("files", ("b.csv", permuted.encode()))],
+                       data={"options": json.dumps(request["options"])})
+    repeated = zipfile.ZipFile(io.BytesIO(again.content))
+    assert [csv_columns(repeated.read(m["member"]).decode()) for m in manifest] == tables
+
+
+@pytest.mark.browser
 def test_a_hostile_file_name_stays_text(open_page) -> None:
     page = open_page()
     name = "<img src=x onerror=window.__pwned=1>.csv"  # no quotes: browsers send " in a file name as %22

@@ -59,14 +59,21 @@ function collect() {
       continue;
     }
     errors.push(...mapping.errors.map((e) => ({ ...e, message: `${entry.file.name}: ${e.message}` })));
-    runs.push({ file: entry.file, options: { ...mapping.options, ...common } });
+    runs.push({ file: entry.file, options: { ...mapping.options, ...common }, own: mapping.options });
   }
-  return { runs, skipped, errors };
+  return { runs, skipped, errors, common };
 }
 
-function sameOptions(runs) {
+/**
+ * The options of one request for every file: the shared ones when all runs agree, else the shared
+ * subject and processing with each file's mapping in `per_file` (null for a file that cannot be
+ * used, which the service then reports with its own problem).
+ */
+function batchOptions(runs, common) {
   const first = JSON.stringify(runs[0]?.options);
-  return runs.every((r) => JSON.stringify(r.options) === first) ? runs[0]?.options ?? null : null;
+  if (runs.every((r) => JSON.stringify(r.options) === first)) return runs[0]?.options ?? null;
+  const own = new Map(runs.map((r) => [r.file, r.own]));
+  return { ...common, per_file: entries.map((e) => own.get(e.file) ?? null) };
 }
 
 async function run() {
@@ -76,7 +83,7 @@ async function run() {
     $("drop-zone").focus();
     return;
   }
-  const { runs, skipped, errors } = collect();
+  const { runs, skipped, errors, common } = collect();
   if (errors.length) {
     say(status, h("div", { class: "problem", role: "alert" },
       h("p", { class: "problem-title" }, "Before computing, complete these (or remove the file):"),
@@ -100,7 +107,7 @@ async function run() {
       }
     }));
     $("results-section").hidden = false;
-    await renderResults($("results"), { runs, skipped, files: entries.map((e) => e.file), shared: sameOptions(runs) });
+    await renderResults($("results"), { runs, skipped, files: entries.map((e) => e.file), shared: batchOptions(runs, common) });
     const ok = runs.filter((r) => r.outcome.status === "ok").length;
     say(status, `Done: ${ok} of ${runs.length + skipped.length} computed.`, ok === runs.length ? "info" : "error");
     $("results-h").focus();

@@ -21,13 +21,11 @@ export function curlCommand(files, options, accept) {
 export const acceptFor = (count) => (count === 1 ? "text/csv" : "application/zip");
 
 /**
- * The repeatable description of a run: one request for the whole batch when every file has the
- * same options, else one request per file (the options apply to every file of a request).
+ * The repeatable description of a run: one request for the whole batch, its options shared, with
+ * each file's own mapping in `per_file` when the files differ.
  */
 export function repeatDocument(batch) {
-  const requests = batch.shared
-    ? [{ files: batch.files.map((f) => f.name), options: batch.shared, accept: acceptFor(batch.files.length) }]
-    : batch.runs.map((run) => ({ files: [run.file.name], options: run.options, accept: "text/csv" }));
+  const requests = [{ files: batch.files.map((f) => f.name), options: batch.shared, accept: acceptFor(batch.files.length) }];
   return {
     service: location.origin,
     endpoint: `POST ${FILES_ENDPOINT}`,

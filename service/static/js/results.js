@@ -131,12 +131,9 @@ function downloads(batch, current) {
       say(status, "Copying is not allowed here: select the command and copy it.", "error");
     }
   });
-  const zipNote = batch.shared ? null : h("p", { class: "note" },
-    "The files use different mappings and the API applies one set of options per request, so there is no single ZIP: ",
-    "download each file's CSV, or repeat the requests below.");
   return h("section", { class: "downloads", "aria-labelledby": "downloads-h" },
     h("h3", { id: "downloads-h" }, "Download and repeat"),
-    h("div", { class: "buttons" }, csv, batch.files.length > 1 ? zip : null, request, copy), zipNote, status,
+    h("div", { class: "buttons" }, csv, batch.files.length > 1 ? zip : null, request, copy), status,
     h("details", { class: "disclosure" }, h("summary", {}, "The equivalent curl command"),
       h("p", { class: "note" }, "Run the same analysis through the API from the folder holding the files:"), curl));
 }
