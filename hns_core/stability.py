@@ -22,7 +22,8 @@ import numpy as np
 import scipy.linalg
 
 from . import equations as eq
-from .subject import Subject
+from .errors import SubjectError
+from .subject import SEGMENT_NAMES, Subject
 
 __all__ = ["Mode", "Stability", "upright_stability"]
 
@@ -77,7 +78,10 @@ def upright_stability(subject: Subject) -> Stability:
     K_g = eq.gravity_stiffness(subject)
     K_s = eq.spring_stiffness(subject)
     K = K_g + K_s
-    lam, vecs = scipy.linalg.eigh(K, M0)
+    try:
+        lam, vecs = scipy.linalg.eigh(K, M0)
+    except np.linalg.LinAlgError:  # M0 not positive definite to rounding
+        raise _no_rotational_inertia(subject) from None
     scale = max(float(np.max(np.abs(lam))), np.finfo(float).tiny)
     modes = tuple(_mode(float(l), vecs[:, i], scale) for i, l in enumerate(lam))
 
@@ -98,13 +102,31 @@ def upright_stability(subject: Subject) -> Stability:
 def _critical_scale(K_g: np.ndarray, K_s: np.ndarray) -> float | None:
     """The smallest s with K_g + s K_s positive definite, or None when no s suffices.
 
-    With K_s v = μ (−K_g) v (−K_g is positive definite when g > 0), K_g + s K_s ≻ 0 exactly when
-    s μ > 1 for every μ, i.e. s > 1/μ_min. A μ_min that is zero to rounding means K_s is singular
-    in some direction gravity destabilises: no finite s."""
-    mu = scipy.linalg.eigh(K_s, -K_g, eigvals_only=True)
-    if mu[0] <= 1e-12 * max(abs(mu[-1]), np.finfo(float).tiny):
+    K_g + s K_s ≻ 0 exactly when s K_s ≻ −K_g, i.e. s > ν_max, the largest eigenvalue of
+    (−K_g) v = ν K_s v. K_s is positive definite when every spring is stiff (both callers), and
+    −K_g only semi-definite to rounding when gravity or a CG offset is tiny, so K_s is the
+    pencil's right-hand matrix. A K_s singular to rounding (condition over 1e12) means some
+    direction has no spring: no finite s makes K_g + s K_s positive definite there."""
+    w = np.linalg.eigvalsh(K_s)
+    if not w[0] > 1e-12 * abs(w[-1]):
         return None
-    return float(1.0 / mu[0])
+    try:
+        nu = scipy.linalg.eigh(-K_g, K_s, eigvals_only=True)
+    except np.linalg.LinAlgError:
+        return None
+    if not np.all(np.isfinite(nu)):
+        return None
+    return float(max(nu[-1], 0.0))
+
+
+def _no_rotational_inertia(subject: Subject) -> SubjectError:
+    """The fault when M0 is singular: the segment with the least inertia about its own joint."""
+    about_joint = [s.mass * s.com ** 2 + s.inertia for s in subject.segments]
+    i = int(np.argmin(about_joint))
+    name = SEGMENT_NAMES[i]
+    return SubjectError(f"the {name} has no rotational inertia about its joint to rounding (mass × com² + "
+                        f"inertia = {about_joint[i]:.3g} kg·m²), so the upright modes are undefined",
+                        pointer=f"/{name}/inertia", expected="an inertia or a CG offset that is not vanishingly small")
 
 
 def _mode(lam: float, v: np.ndarray, scale: float) -> Mode:

@@ -64,3 +64,32 @@ def test_zero_gravity_without_springs_is_neutral() -> None:
     st = upright_stability(Subject.create(gravity=0))
     assert [m.kind for m in st.modes] == ["neutral"] * 3
     assert st.critical_common_stiffness is None and not st.stable
+
+
+@pytest.mark.parametrize("scale", [1e-300, 1.0, 1e3])
+def test_critical_scale_is_the_threshold_for_the_subjects_own_springs(scale) -> None:
+    """Scaling the subject's own stiffnesses just past critical_scale stabilises upright, just short
+    of it does not, whatever the size of the stiffnesses (the pencil is solved against K_s)."""
+    k = np.array([100.0, 200.0, 300.0]) * scale
+    st = upright_stability(Subject.create(stiffness=list(k)))
+    for factor, stable in ((1.001, True), (0.999, False)):
+        s = Subject.create(stiffness=list(k * st.critical_scale * factor))
+        assert bool(np.linalg.eigvalsh(eq.gravity_stiffness(s) + eq.spring_stiffness(s))[0] > 0) == stable
+
+
+def test_vanishing_gravity_gives_a_vanishing_threshold_not_an_error() -> None:
+    """A denormal g makes −K_g singular to rounding; the threshold is then ~0, not a LinAlgError."""
+    st = upright_stability(Subject.create(gravity=5e-324))
+    assert 0 <= st.critical_common_stiffness < 1e-300
+
+
+def test_a_spring_of_zero_stiffness_to_rounding_has_no_critical_scale() -> None:
+    assert upright_stability(Subject.create(stiffness=[1e8, 5e-324, 1e8])).critical_scale is None
+
+
+def test_a_segment_without_rotational_inertia_is_refused_with_its_pointer() -> None:
+    from hns_core.errors import SubjectError
+
+    with pytest.raises(SubjectError) as info:
+        upright_stability(Subject.create(head={"com": 5e-324, "inertia": 0.0}))
+    assert info.value.fault.pointer == "/head/inertia"
