@@ -114,7 +114,8 @@ def body(n: int, fps: float = 100.0, *, derivatives: bool = False) -> bytes:
                        **{f"theta{j + 1}{k}": v[:, j].tolist() for k, v in series.items() for j in range(3)}}).encode()
 
 
-def sequential(url: str, payload: bytes, n: int) -> list[float]:
+def sequential(url: str, payload: bytes, n: int, stages: dict[str, list[float]] | None = None) -> list[float]:
+    """Latencies (s) of n sequential requests; the Server-Timing stages (ms) go into ``stages``."""
     headers = {"content-type": "application/json"}
     out = []
     with httpx.Client(timeout=120) as c:
@@ -126,6 +127,10 @@ def sequential(url: str, payload: bytes, n: int) -> list[float]:
             r.read()
             out.append(time.perf_counter() - t0)
             assert r.status_code == 200, r.text[:300]
+            if stages is not None and "server-timing" in r.headers:
+                for part in r.headers["server-timing"].split(", "):
+                    name, dur = part.split(";dur=")
+                    stages.setdefault(name, []).append(float(dur))
     return out
 
 
@@ -187,12 +192,19 @@ def main() -> None:
                       f"{os.cpu_count()} CPU(s)")
                 print(f"{'server':8s} {'median ms':>10s} {'p99 ms':>8s} {'req/s x' + str(args.clients):>10s}")
                 res = {}
+                stages: dict[str, list[float]] = {}
                 for name, srv in (("floor", floor), ("hns", hns)):
-                    lat = sequential(srv.url + "/v1/inverse-dynamics", payload, args.requests)
+                    lat = sequential(srv.url + "/v1/inverse-dynamics", payload, args.requests,
+                                     stages if name == "hns" else None)
                     rps = concurrent(srv.url + "/v1/inverse-dynamics", payload, args.clients,
                                      args.concurrent_seconds)
                     res[name] = (statistics.median(lat), float(np.percentile(lat, 99)), rps)
                     print(f"{name:8s} {res[name][0] * 1e3:10.2f} {res[name][1] * 1e3:8.2f} {rps:10.1f}")
+                medians = {k: statistics.median(v) for k, v in stages.items()}
+                print("hns stages from Server-Timing, median ms: "
+                      + ", ".join(f"{k} {v:.2f}" for k, v in medians.items())
+                      + f"; the rest of the median latency (HTTP, thread hand-off): "
+                        f"{res['hns'][0] * 1e3 - sum(medians.values()):.2f}")
                 print(f"ratio hns/floor: median {res['hns'][0] / res['floor'][0]:.2f}, "
                       f"p99 {res['hns'][1] / res['floor'][1]:.2f}, "
                       f"throughput {res['hns'][2] / res['floor'][2]:.2f} (target: median within 1.5x)")

@@ -13,8 +13,10 @@ and records what was done.
 from __future__ import annotations
 
 import re
+from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
-from typing import Any, Literal, Sequence
+from time import perf_counter
+from typing import Any, Literal
 
 import numpy as np
 
@@ -44,6 +46,9 @@ class Analysis:
     chain: Chain
     input: dict[str, Any]
     notes: tuple[str, ...] = field(default=())
+    #: Wall time of each stage, s: ``process`` (time base, smoothing, derivatives) and ``dynamics``.
+    #: Not part of the result (it varies run to run); the service reports it in Server-Timing.
+    timings: dict[str, float] = field(default_factory=dict)
 
 
 def analyse(
@@ -109,13 +114,16 @@ def analyse(
     if convention == "relative":
         notes.append("relative joint angles converted to absolute segment angles: θ1 = φ1, θ2 = φ1 + φ2, "
                      "θ3 = φ1 + φ2 + φ3 (the same for the derivatives)")
+    started = perf_counter()
     try:
         kin = process(t, absolute(angles), processing or ProcessingSpec(),
                       theta_dot=absolute(derivs[0]), theta_ddot=absolute(derivs[1]))
     except InputError as e:
         raise _renamed(e) from None
+    processed = perf_counter()
     dyn = chain.inverse_dynamics(kin.theta, kin.theta_dot, kin.theta_ddot, model=model, mass_matrix=mass_matrix,
                                  cg_margin_deg=cg_margin_deg, threads=threads)
+    timings = {"process": processed - started, "dynamics": perf_counter() - processed}
     singular = int(dyn.cg_force_singular.any(axis=1).sum())
     if singular:
         notes.append(f"{singular} frame(s) have a segment within {cg_margin_deg:g}° of horizontal: the CG forces "
@@ -125,7 +133,7 @@ def analyse(
                             "derivatives": given}
     if source is not None:
         echo["source"] = source
-    return Analysis(kin, dyn, chain, echo, tuple(notes) + tuple(kin.notes))
+    return Analysis(kin, dyn, chain, echo, tuple(notes) + tuple(kin.notes), timings)
 
 
 _ARRAY_POINTER = re.compile(r"^/(theta|theta_dot|theta_ddot)(?:/(\d+)(?:/([0-2]))?)?$")

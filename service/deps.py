@@ -9,6 +9,7 @@ from fastapi.exceptions import RequestValidationError
 from pydantic import BaseModel, ValidationError
 
 from .problems import Problem
+from .timing import timings_of
 
 __all__ = ["require_media_type", "negotiate", "json_body", "json_body_doc"]
 
@@ -27,7 +28,8 @@ def json_body(model: type[M]) -> Any:
     async def parse(request: Request) -> M:
         raw = await request.body()
         try:
-            return model.model_validate_json(raw)
+            with timings_of(request).stage("parse"):
+                return model.model_validate_json(raw)
         except ValidationError as e:
             raise RequestValidationError([{**err, "loc": ("body", *err["loc"])}
                                           for err in e.errors(include_url=False)]) from None

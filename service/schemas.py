@@ -262,7 +262,7 @@ class FileOverride(_In):
         """The fields this entry sets (null counts as left out)."""
         return {name for name in self.model_fields_set if getattr(self, name) is not None}
 
-    def applied_to(self, shared: "FileOptions") -> "FileOptions":
+    def applied_to(self, shared: FileOptions) -> FileOptions:
         """The shared options with this file's fields in their place."""
         return shared.model_copy(update={**{name: getattr(self, name) for name in self.given()}, "per_file": None})
 

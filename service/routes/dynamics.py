@@ -13,6 +13,7 @@ from ..deps import json_body, json_body_doc, require_media_type
 from ..encoding import JSONBytes
 from ..problems import Problem
 from ..schemas import InverseDynamicsRequest, InverseDynamicsResult
+from ..timing import HEADER, HEADER_DOC, timings_of
 from ..translate import processing_from, result_dict, subject_from
 from ._docs import JSON_ERRORS
 
@@ -21,7 +22,7 @@ router = APIRouter(prefix="/v1", tags=["inverse dynamics"])
 
 @router.post(
     "/inverse-dynamics", operation_id="inverse_dynamics", response_model=InverseDynamicsResult,
-    responses=JSON_ERRORS, dependencies=[require_media_type("application/json")],
+    responses={200: {"headers": HEADER_DOC}, **JSON_ERRORS}, dependencies=[require_media_type("application/json")],
     openapi_extra=json_body_doc(InverseDynamicsRequest),
     summary="Generalized forces F1–F3 (with M, K, joint moments, parts, CG forces) from angle trajectories",
 )
@@ -45,4 +46,10 @@ def _inverse_dynamics(body: InverseDynamicsRequest, request: Request) -> JSONByt
         theta_ddot=(body.theta1_ddot, body.theta2_ddot, body.theta3_ddot),
         threads=settings.rnea_threads,
     )
-    return JSONBytes(result_dict(analysis))
+    timings = timings_of(request)
+    for stage, seconds in analysis.timings.items():
+        timings.add(stage, seconds)
+    with timings.stage("encode"):
+        response = JSONBytes(result_dict(analysis))
+    response.headers[HEADER] = timings.header()
+    return response

@@ -22,7 +22,14 @@ from ..deps import negotiate, require_media_type
 from ..encoding import JSONBytes, dumps, safe_stem, to_zip
 from ..problems import Problem, problem_for, problem_response
 from ..schemas import TIME_UNIT_PATTERN, BatchResult, FileOptions, InspectResult
-from ..translate import inspection_dict, processing_from, result_csv, result_dict, subject_from
+from ..timing import HEADER, HEADER_DOC, timings_of
+from ..translate import (
+    inspection_dict,
+    processing_from,
+    result_csv,
+    result_dict,
+    subject_from,
+)
 from ._docs import FILE_ERRORS, JSON_ERRORS
 
 router = APIRouter(prefix="/v1", tags=["files"])
@@ -72,22 +79,27 @@ def _upload_name(raw: str | None, index: int) -> str:
 
 def _analyse_file(name: str, data: bytes, opts: FileOptions, request: Request) -> Analysis:
     settings = request.app.state.settings
-    recording = read_file(data, name, time_unit=opts.time_unit or None)
-    selection = select_angles(
-        recording, columns=opts.columns, landmarks=opts.landmarks, facing=opts.facing,
-        angle_unit=opts.angle_unit,
-        convention=opts.convention,
-    )
+    timings = timings_of(request)
+    with timings.stage("read"):
+        recording = read_file(data, name, time_unit=opts.time_unit or None)
+        selection = select_angles(
+            recording, columns=opts.columns, landmarks=opts.landmarks, facing=opts.facing,
+            angle_unit=opts.angle_unit,
+            convention=opts.convention,
+        )
     if selection.time.shape[0] > settings.max_frames:
         raise Problem("body-too-large", f"{name}: {selection.time.shape[0]} frames; the limit is {settings.max_frames}")
     chain = request.app.state.runtime.chain(subject_from(opts.subject))
     theta = selection.theta
-    return analyse(
+    analysis = analyse(
         selection.time, theta[:, 0], theta[:, 1], theta[:, 2], chain=chain,
         angle_unit="rad", convention=selection.convention, processing=processing_from(opts.processing),
         model=opts.model, mass_matrix=opts.include_mass_matrix, cg_margin_deg=opts.cg_margin_deg,
         threads=settings.rnea_threads, source={"file": name, **selection.source}, allow_missing=True,
     )
+    for stage, seconds in analysis.timings.items():
+        timings.add(stage, seconds)
+    return analysis
 
 
 def _per_file(opts: FileOptions, n_files: int) -> list[tuple[FileOptions, tuple[int, set[str]] | None]]:
@@ -122,15 +134,17 @@ def _outcome(name: str, data: bytes, opts: FileOptions, request: Request,
                 "file": name, "errors": p.errors}
         return {"filename": name, "status": "error", "problem": body}, None
     source = analysis.input.get("source", {})
+    with timings_of(request).stage("encode"):
+        result = result_dict(analysis)
     return {"filename": name, "status": "ok", "format": source.get("format"), "source": source,
-            "result": result_dict(analysis)}, analysis
+            "result": result}, analysis
 
 
 @router.post(
     "/inverse-dynamics/files", operation_id="inverse_dynamics_files", dependencies=[MULTIPART],
     summary="Forces for each uploaded file; JSON, or CSV for one file, or a ZIP of CSVs for a batch",
     response_model=BatchResult,
-    responses={200: {"description": "One outcome per file, in upload order.", "content": {
+    responses={200: {"description": "One outcome per file, in upload order.", "headers": HEADER_DOC, "content": {
         "application/json": {}, "text/csv": {"schema": {"type": "string"}},
         "application/zip": {"schema": {"type": "string", "format": "binary"}}}}, **FILE_ERRORS},
 )
@@ -151,6 +165,18 @@ async def inverse_dynamics_files(
     outcomes = [await run_in_threadpool(_outcome, name, data, file_opts, request, given)
                 for (name, data), (file_opts, given) in zip(uploads, per_file)]
 
+    response = await run_in_threadpool(_answer, request, accept, outcomes)
+    response.headers[HEADER] = timings_of(request).header()
+    return response
+
+
+def _answer(request: Request, accept: str, outcomes: list[tuple[dict[str, Any], Analysis | None]]) -> Response:
+    """The batch's answer in the negotiated representation."""
+    with timings_of(request).stage("encode"):
+        return _encode(request, accept, outcomes)
+
+
+def _encode(request: Request, accept: str, outcomes: list[tuple[dict[str, Any], Analysis | None]]) -> Response:
     if accept == "text/csv":
         outcome, analysis = outcomes[0]
         if analysis is None:

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import re
+import time
+
 import numpy as np
 import pytest
 
@@ -11,6 +14,7 @@ from hns_core.subject import Subject
 from service.app import create_app
 from service.schemas import InverseDynamicsResult
 from service.settings import Settings
+from tests.service.test_files_api import generic_csv, upload
 
 PROBLEM = "application/problem+json"
 
@@ -193,3 +197,39 @@ def test_too_many_frames_is_413() -> None:
         r = small.post("/v1/inverse-dynamics", json={"time": [i / 10 for i in range(11)],
                                                      **{f"theta{j}": [0.0] * 11 for j in (1, 2, 3)}})
         assert r.status_code == 413 and r.json()["errors"][0]["pointer"] == "/time"
+
+
+SERVER_TIMING = re.compile(r"^([a-z]+);dur=(\d+\.\d{3})$")
+
+
+def server_timing(response) -> dict[str, float]:
+    """The stages of a Server-Timing header (W3C: name;dur=milliseconds, comma-separated)."""
+    out = {}
+    for part in response.headers["server-timing"].split(", "):
+        match = SERVER_TIMING.match(part)
+        assert match, part
+        out[match.group(1)] = float(match.group(2))
+    return out
+
+
+def test_server_timing_names_each_stage_and_leaves_the_body_alone(client) -> None:
+    tr = trajectory()
+    body = {"time": tr["t"].tolist(), "angle_unit": "rad",
+            **{f"theta{j + 1}": tr["theta"][:, j].tolist() for j in range(3)}}  # smoothed and differentiated
+    started = time.perf_counter()
+    r = client.post("/v1/inverse-dynamics", json=body)
+    elapsed_ms = (time.perf_counter() - started) * 1e3
+    stages = server_timing(r)
+    assert list(stages) == ["parse", "process", "dynamics", "encode"]
+    assert all(v >= 0 for v in stages.values()) and sum(stages.values()) <= elapsed_ms
+    again = client.post("/v1/inverse-dynamics", json=body)
+    assert again.content == r.content and again.headers["server-timing"] != ""
+
+
+def test_server_timing_of_a_batch_sums_its_files(client) -> None:
+    for accept in (None, "application/zip"):
+        r = upload(client, [("a.csv", generic_csv()), ("b.csv", b"not,a\nfile")], {}, accept=accept)
+        assert r.status_code == 200
+        assert list(server_timing(r)) == ["read", "process", "dynamics", "encode"]
+    r = upload(client, [("a.csv", generic_csv())], {}, accept="text/csv")
+    assert set(server_timing(r)) == {"read", "process", "dynamics", "encode"}
