@@ -6,11 +6,15 @@ must be refused (negative_data_rejection). The one default check left out is
 positive_data_acceptance: a JSON schema cannot express the API's cross-field rules (arrays of
 equal length, increasing time, a CG inside its segment), so some schema-valid requests are
 rightly answered with the documented 422.
+
+The examples are drawn from a fixed seed, so CI is repeatable; HNS_CONTRACT_EXAMPLES=N draws N
+random examples per operation instead (a hunt: HNS_CONTRACT_EXAMPLES=2000).
 """
 
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 
 import schemathesis
@@ -24,9 +28,10 @@ DOC = Path(__file__).resolve().parents[2] / "openapi" / "openapi.json"
 
 schema = schemathesis.openapi.from_dict(json.loads(DOC.read_text(encoding="utf-8")))
 schema.app = create_app(Settings())
+HUNT = os.environ.get("HNS_CONTRACT_EXAMPLES")
 
 
 @schema.parametrize()
-@settings(max_examples=100, deadline=None, suppress_health_check=list(HealthCheck), derandomize=True)
+@settings(max_examples=int(HUNT or 100), deadline=None, suppress_health_check=list(HealthCheck), derandomize=not HUNT)
 def test_every_operation_conforms(case) -> None:
     case.call_and_validate(excluded_checks=[positive_data_acceptance])
