@@ -70,11 +70,12 @@ _SPLINE_END_FRAMES = 4  # a natural cubic spline's end condition decays by 2 −
 _AUTO_F_MIN = 1.0 / 500.0
 _AUTO_F_MAX = 0.45
 _GCV_STEP_LOG10 = 0.25
-# The banded systems I + λDᵀD (and R + λQᵀQ) have condition numbers up to about λ·4^m, and the
-# relative error of θ̈ from a float64 solve is about 1e-17 times that (measured), so the GCV search
-# stops at 1e13 (θ̈ within 1e-4). This floors the equivalent cutoff the search can reach at about
-# 0.0068·fs for m = 4 (1.6 Hz at 240 fps) and 0.0019·fs for m = 3; "most smoothing" in
-# applied.filter.gcv.at_search_bound says when it was reached.
+# The systems I + λDᵀD (and R + λQᵀQ) have condition numbers up to about λ·4^m. The GCV search stops
+# at λ·4^m = 1e13: there the Whittaker smoother's θ̈ (solved in the sine basis) is within 2e-5 of
+# exact rational arithmetic on 300 frames, while at λ = 1e15 it is off by 5 % (measured), and the
+# spline's banded solve loses about 1e-17·λ·4^m. This floors the equivalent cutoff the search can
+# reach at about 0.0068·fs for m = 4 (1.6 Hz at 240 fps) and 0.0019·fs for m = 3; "most smoothing"
+# in applied.filter.gcv.at_search_bound says when it was reached.
 _CONDITION_MAX = 1e13
 _GCV_COARSE = 4  # the coarse pass of the GCV search takes every 4th λ (1 decade apart)
 _RESIDUAL_POINTS = 64
