@@ -284,6 +284,28 @@ def test_files_mapped_differently_still_make_one_zip_and_one_request(open_page, 
 
 
 @pytest.mark.browser
+def test_a_long_recording_is_drawn_from_its_extremes(open_page, server, screenshot) -> None:
+    """30,000 frames: every line is thinned to the minimum and maximum of each time bucket, so the
+    page stays responsive and every peak is still drawn; a note says so."""
+    page = open_page()
+    frames = 30_000
+    data = angles_csv(frames=frames)
+    add_files(page, upload("long.csv", data))
+    map_angle_columns(page, "long.csv")
+    compute(page)
+    plots = {p["id"]: p for p in page.evaluate(PLOTS_JS)}
+    assert all(len(t["x"]) == len(t["y"]) <= 4000 for p in plots.values() for t in p["traces"])
+    expected = api_result(server, "long.csv", data, {"columns": {"theta1": 2, "theta2": 3, "theta3": 4},
+                                                     "angle_unit": "deg", "convention": "absolute"})
+    for i, f in enumerate(("F1", "F2", "F3")):
+        drawn = plots["forces"]["traces"][i]
+        assert max(drawn["y"]) == max(expected[f]) and min(drawn["y"]) == min(expected[f])
+        assert drawn["x"] == sorted(drawn["x"]) and set(drawn["y"]) <= set(expected[f])
+    assert f"{frames} frames" in page.locator("#results .note.thinned").inner_text()
+    screenshot(page, "long_recording")
+
+
+@pytest.mark.browser
 def test_a_hostile_file_name_stays_text(open_page) -> None:
     page = open_page()
     name = "<img src=x onerror=window.__pwned=1>.csv"  # no quotes: browsers send " in a file name as %22

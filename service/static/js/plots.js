@@ -10,8 +10,43 @@ const COLOURS = ["#1f5fa8", "#c0392b", "#1e8449"];
 const PART_COLOURS = { inertial: "#1f5fa8", coriolis: "#8e44ad", gravity: "#c0392b", spring: "#1e8449" };
 export const SHADES = { edge: "rgba(90, 100, 115, 0.16)", interpolated: "rgba(230, 145, 0, 0.30)" };
 
+/** Above this many frames a trace is drawn from the minimum and maximum of each of
+ *  MAX_POINTS / 2 time buckets: every peak and trough stays, the browser stays responsive. */
+export const MAX_POINTS = 4000;
+
+/** x and y thinned to the extremes of each bucket, in time order (unchanged when short). */
+export function thin(x, y) {
+  const n = y.length;
+  if (n <= MAX_POINTS) return { x, y };
+  const buckets = MAX_POINTS / 2;
+  const xs = [];
+  const ys = [];
+  for (let b = 0; b < buckets; b++) {
+    const start = Math.floor((b * n) / buckets);
+    const stop = Math.floor(((b + 1) * n) / buckets);
+    let lo = -1;
+    let hi = -1;
+    for (let i = start; i < stop; i++) {
+      const v = y[i];
+      if (v === null || Number.isNaN(v)) continue;
+      if (lo < 0 || v < y[lo]) lo = i;
+      if (hi < 0 || v > y[hi]) hi = i;
+    }
+    if (lo < 0) { // a bucket with no value (null CG forces): keep the gap in the line
+      xs.push(x[start]);
+      ys.push(null);
+      continue;
+    }
+    for (const i of lo === hi ? [lo] : [Math.min(lo, hi), Math.max(lo, hi)]) {
+      xs.push(x[i]);
+      ys.push(y[i]);
+    }
+  }
+  return { x: xs, y: ys };
+}
+
 const line = (name, x, y, colour, extra = {}) =>
-  ({ type: "scatter", mode: "lines", name, x, y, line: { color: colour, width: 2, ...extra.line }, ...extra.trace });
+  ({ type: "scatter", mode: "lines", name, ...thin(x, y), line: { color: colour, width: 2, ...extra.line }, ...extra.trace });
 const degrees = (values) => values.map((v) => v * DEG);
 
 /** The plots of a result: [{id, title, yTitle, traces}]. */
@@ -109,10 +144,16 @@ export async function renderPlots(container, result, name) {
   const divs = [];
   for (const spec of plotSpecs(result)) {
     const div = h("div", { class: "plot", "data-plot": spec.id, role: "img",
-      "aria-label": `${spec.title}: ${spec.yTitle} against time, ${result.time.length} frames` });
+      "aria-label": `${spec.title}: ${spec.yTitle} against time, ${result.time.length} frames` +
+        (result.time.length > MAX_POINTS ? ` (drawn from the extremes of ${MAX_POINTS / 2} time buckets)` : "") });
     container.append(h("figure", { class: "plot-card" }, h("figcaption", {}, spec.title), div));
     divs.push(div);
     await window.Plotly.newPlot(div, spec.traces, layout(spec, shapes, narrow), config);
   }
   link(divs);
+  if (result.time.length > MAX_POINTS) {
+    container.prepend(h("p", { class: "note thinned" }, `${result.time.length} frames: each line is drawn from the `,
+      `lowest and highest value in each of ${MAX_POINTS / 2} time buckets, so every peak is shown. `,
+      "The CSV and ZIP downloads have every frame."));
+  }
 }
