@@ -101,7 +101,7 @@ class Server:
         self.log.close()
 
 
-def body(n: int, fps: float = 100.0, *, derivatives: bool = False) -> bytes:
+def body(n: int, fps: float = 100.0, *, derivatives: bool = False, omit: list[str] | None = None) -> bytes:
     """A request: angles (deg) only, so the service smooths and differentiates (the default), or
     with θ̇ and θ̈ given, as a motion-capture system that measures them would send."""
     t = np.arange(n) / fps
@@ -110,7 +110,7 @@ def body(n: int, fps: float = 100.0, *, derivatives: bool = False) -> bytes:
     if derivatives:
         series["_dot"] = A * w * np.cos(w * t[:, None])
         series["_ddot"] = -A * w**2 * np.sin(w * t[:, None])
-    return json.dumps({"time": t.tolist(), "include_mass_matrix": True,
+    return json.dumps({"time": t.tolist(), "include_mass_matrix": True, **({"omit": omit} if omit else {}),
                        **{f"theta{j + 1}{k}": v[:, j].tolist() for k, v in series.items() for j in range(3)}}).encode()
 
 
@@ -173,9 +173,12 @@ def main() -> None:
     ap.add_argument("--big-frames", type=int, default=100_000)
     ap.add_argument("--given-derivatives", action="store_true",
                     help="send θ̇ and θ̈ too (nothing smoothed or differentiated)")
+    ap.add_argument("--omit", default="", help="comma-separated parts to leave out of the answer "
+                    "(joint_moments,components,cg_forces,kinematics); the floor answers the same size")
     args = ap.parse_args()
 
-    payload = body(args.frames, derivatives=args.given_derivatives)
+    omit = [p for p in args.omit.split(",") if p]
+    payload = body(args.frames, derivatives=args.given_derivatives, omit=omit)
     hns = Server("service.app:app", cwd=ROOT, env={"HNS_RNEA_THREADS": "1"})
     try:
         answer = httpx.post(hns.url + "/v1/inverse-dynamics", content=payload,
@@ -186,7 +189,8 @@ def main() -> None:
             (Path(tmp) / "answer.json").write_bytes(answer.content)
             floor = Server("floor_app:app", cwd=Path(tmp), env={"FLOOR_ANSWER": str(Path(tmp) / "answer.json")})
             try:
-                kind = "θ, θ̇, θ̈ given" if args.given_derivatives else "angles only, default processing"
+                kind = ("θ, θ̇, θ̈ given" if args.given_derivatives else "angles only, default processing") + (
+                    f", omitting {', '.join(omit)}" if omit else "")
                 print(f"{args.frames}-frame request ({kind}): body {len(payload) / 1024:.0f} KiB, answer "
                       f"{len(answer.content) / 1024:.0f} KiB (M included); 2 workers each; "
                       f"{os.cpu_count()} CPU(s)")
@@ -211,7 +215,7 @@ def main() -> None:
             finally:
                 floor.close()
 
-        big = body(args.big_frames, derivatives=args.given_derivatives)
+        big = body(args.big_frames, derivatives=args.given_derivatives, omit=omit)
         before = peak_rss_mib(hns.workers())
         times = []
         for _ in range(3):

@@ -151,6 +151,7 @@ class ProcessingIn(_In):
 # --- inverse dynamics -----------------------------------------------------------------------------
 
 AngleUnit = Literal["deg", "rad"]
+Omittable = Literal["joint_moments", "components", "cg_forces", "kinematics"]
 Convention = Literal["absolute", "relative"]
 ModelKind = Literal["nonlinear", "linear"]
 
@@ -172,6 +173,10 @@ class _Settings(_In):
                              "\"linear\": the paper's small-angle equations M0 θ̈ + K θ, corrected.",
                              examples=["nonlinear"])
     include_mass_matrix: bool = Field(True, description="Return M, one 3×3 matrix per frame.", examples=[True])
+    omit: list[Omittable] = Field(default_factory=list, description="Parts of the answer to leave out, for "
+                                  "clients that need only some (a smaller answer is faster to encode and send): "
+                                  "any of joint_moments, components, cg_forces, kinematics. Default: none; the "
+                                  "answer's `omitted` lists what was left out.", examples=[["components", "kinematics"]])
     cg_margin_deg: float = Field(5.0, ge=0, lt=90, allow_inf_nan=False,
                                  description="CG forces are not computed (null) where a segment they depend "
                                  "on is within this many degrees of horizontal, where they do not exist.",
@@ -249,6 +254,7 @@ class FileOverride(_In):
                                              examples=[False])
     cg_margin_deg: float | None = Field(None, ge=0, lt=90, allow_inf_nan=False,
                                         description="As FileOptions.cg_margin_deg, degrees.", examples=[10.0])
+    omit: list[Omittable] | None = Field(None, description="As FileOptions.omit.", examples=[["kinematics"]])
     columns: dict[Literal["theta1", "theta2", "theta3"], str | int] | None = Field(
         None, description="As FileOptions.columns.", examples=[{"theta1": "Trunk", "theta2": "Neck", "theta3": "Head"}])
     landmarks: dict[Literal["base", "c7", "head_joint", "vertex"], str] | None = Field(
@@ -394,17 +400,20 @@ class InverseDynamicsResult(BaseModel):
     K: Matrix3 = _f("Stiffness at upright, K = K_g + K_s, N·m/rad", _K_EXAMPLE)
     K_g: Matrix3 = _f("Gravity part of K (negative definite), N·m/rad", _K_EXAMPLE)
     K_s: Matrix3 = _f("Spring part of K, N·m/rad", [[0.0] * 3] * 3)
-    joint_moments: JointMoments = _f("Net joint moments, N·m", {"lumbosacral": _SERIES_NM,
-                                                               "cervicothoracic": [0.42, 0.45, 0.47],
-                                                               "craniocervical": [0.31, 0.33, 0.35]})
-    components: Components = _f("The split of F into inertial, Coriolis, gravity and spring parts, N·m",
-                                {"inertial": _FORCES_EXAMPLE, "coriolis": _FORCES_EXAMPLE,
-                                 "gravity": _FORCES_EXAMPLE, "spring": _FORCES_EXAMPLE})
-    cg_forces: CGForces = _f("Equivalent horizontal forces at the centres of gravity, N",
-                             {"F1": [2.1, 2.2], "F2": [0.4, 0.4], "F3": [2.7, 2.9], "singular_frames": 0,
-                              "margin_deg": 5.0})
-    kinematics: KinematicsOut = _f("θ, θ̇, θ̈ used (rad, rad/s, rad/s²), the raw angles, and frame flags",
-                                   {"theta1": _SERIES_RAD, "edge": [True, False, False]})
+    joint_moments: JointMoments | None = _f("Net joint moments, N·m (absent when omitted)",
+                                            {"lumbosacral": _SERIES_NM, "cervicothoracic": [0.42, 0.45, 0.47],
+                                             "craniocervical": [0.31, 0.33, 0.35]}, None)
+    components: Components | None = _f("The split of F into inertial, Coriolis, gravity and spring parts, N·m "
+                                       "(absent when omitted)",
+                                       {"inertial": _FORCES_EXAMPLE, "coriolis": _FORCES_EXAMPLE,
+                                        "gravity": _FORCES_EXAMPLE, "spring": _FORCES_EXAMPLE}, None)
+    cg_forces: CGForces | None = _f("Equivalent horizontal forces at the centres of gravity, N (absent when "
+                                    "omitted)", {"F1": [2.1, 2.2], "F2": [0.4, 0.4], "F3": [2.7, 2.9],
+                                                 "singular_frames": 0, "margin_deg": 5.0}, None)
+    kinematics: KinematicsOut | None = _f("θ, θ̇, θ̈ used (rad, rad/s, rad/s²), the raw angles, and frame flags "
+                                          "(absent when omitted)", {"theta1": _SERIES_RAD, "edge": [True, False, False]},
+                                          None)
+    omitted: list[Omittable] = _f("The parts left out at the request's `omit`", [])
     model: ModelKind = _f("The model used", "nonlinear")
     input: InputEcho = _f("The input as received", {"angle_unit": "deg", "convention": "absolute",
                                                     "frames": 3, "derivatives": "estimated"})

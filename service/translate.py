@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import replace
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -77,32 +78,41 @@ RESULT_UNITS: dict[str, str] = {
 }
 
 JOINTS = ("lumbosacral", "cervicothoracic", "craniocervical")
+OMITTABLE = ("joint_moments", "components", "cg_forces", "kinematics")  # in the answer's order
 
 
 def _forces3(a: Any) -> dict[str, Any]:
     return {"F1": a[:, 0], "F2": a[:, 1], "F3": a[:, 2]}
 
 
-def result_dict(analysis: Analysis) -> dict[str, Any]:
-    """The JSON answer for one analysis (numpy arrays inside; encoding.dumps serialises them)."""
+def result_dict(analysis: Analysis, omit: Sequence[str] = ()) -> dict[str, Any]:
+    """The JSON answer for one analysis (numpy arrays inside; encoding.dumps serialises them),
+    without the parts named in ``omit``."""
     k, d = analysis.kinematics, analysis.dynamics
-    kin: dict[str, Any] = {}
-    for suffix, arr in (("", k.theta), ("_dot", k.theta_dot), ("_ddot", k.theta_ddot), ("_raw", k.theta_raw)):
-        for j in range(3):
-            kin[f"theta{j + 1}{suffix}"] = arr[:, j]
-    kin["edge"] = k.edge
-    kin["interpolated"] = k.interpolated
+    parts: dict[str, Any] = {}
+    if "joint_moments" not in omit:
+        parts["joint_moments"] = {name: d.joint_moments[:, j] for j, name in enumerate(JOINTS)}
+    if "components" not in omit:
+        parts["components"] = {"inertial": _forces3(d.inertial), "coriolis": _forces3(d.coriolis),
+                               "gravity": _forces3(d.gravity), "spring": _forces3(d.spring)}
+    if "cg_forces" not in omit:
+        parts["cg_forces"] = {**_forces3(d.cg_force), "singular_frames": int(d.cg_force_singular.any(axis=1).sum()),
+                              "margin_deg": d.cg_margin_deg}
+    if "kinematics" not in omit:
+        kin: dict[str, Any] = {}
+        for suffix, arr in (("", k.theta), ("_dot", k.theta_dot), ("_ddot", k.theta_ddot), ("_raw", k.theta_raw)):
+            for j in range(3):
+                kin[f"theta{j + 1}{suffix}"] = arr[:, j]
+        kin["edge"] = k.edge
+        kin["interpolated"] = k.interpolated
+        parts["kinematics"] = kin
     return {
         "time": k.time,
         **_forces3(d.F),
         "M": d.M,
         "M0": d.M0, "K": d.K, "K_g": d.K_g, "K_s": d.K_s,
-        "joint_moments": {name: d.joint_moments[:, j] for j, name in enumerate(JOINTS)},
-        "components": {"inertial": _forces3(d.inertial), "coriolis": _forces3(d.coriolis),
-                       "gravity": _forces3(d.gravity), "spring": _forces3(d.spring)},
-        "cg_forces": {**_forces3(d.cg_force), "singular_frames": int(d.cg_force_singular.any(axis=1).sum()),
-                      "margin_deg": d.cg_margin_deg},
-        "kinematics": kin,
+        **parts,
+        "omitted": [name for name in OMITTABLE if name in omit],
         "model": d.model,
         "input": analysis.input,
         "subject": analysis.chain.subject.as_dict(),
@@ -113,28 +123,34 @@ def result_dict(analysis: Analysis) -> dict[str, Any]:
     }
 
 
-def result_csv(analysis: Analysis, *, filename: str | None = None) -> bytes:
-    """One row per frame, a unit in every column name; subject and processing in # lines."""
+def result_csv(analysis: Analysis, *, filename: str | None = None, omit: Sequence[str] = ()) -> bytes:
+    """One row per frame, a unit in every column name; subject and processing in # lines. The
+    columns of the parts named in ``omit`` are left out (θ, θ̇, θ̈ and raw θ for "kinematics";
+    the edge and interpolated flags stay, as they qualify every row)."""
     k, d = analysis.kinematics, analysis.dynamics
     cols: list[tuple[str, Any]] = [("time_s", k.time)]
-    for j in range(3):
-        cols.append((f"theta{j + 1}_rad", k.theta[:, j]))
-    for j in range(3):
-        cols.append((f"theta{j + 1}_dot_rad_per_s", k.theta_dot[:, j]))
-    for j in range(3):
-        cols.append((f"theta{j + 1}_ddot_rad_per_s2", k.theta_ddot[:, j]))
-    for j in range(3):
-        cols.append((f"theta{j + 1}_raw_rad", k.theta_raw[:, j]))
+    if "kinematics" not in omit:
+        for j in range(3):
+            cols.append((f"theta{j + 1}_rad", k.theta[:, j]))
+        for j in range(3):
+            cols.append((f"theta{j + 1}_dot_rad_per_s", k.theta_dot[:, j]))
+        for j in range(3):
+            cols.append((f"theta{j + 1}_ddot_rad_per_s2", k.theta_ddot[:, j]))
+        for j in range(3):
+            cols.append((f"theta{j + 1}_raw_rad", k.theta_raw[:, j]))
     for j in range(3):
         cols.append((f"F{j + 1}_Nm", d.F[:, j]))
-    for j, name in enumerate(JOINTS):
-        cols.append((f"moment_{name}_Nm", d.joint_moments[:, j]))
-    for part in ("inertial", "coriolis", "gravity", "spring"):
-        arr = getattr(d, part)
+    if "joint_moments" not in omit:
+        for j, name in enumerate(JOINTS):
+            cols.append((f"moment_{name}_Nm", d.joint_moments[:, j]))
+    if "components" not in omit:
+        for part in ("inertial", "coriolis", "gravity", "spring"):
+            arr = getattr(d, part)
+            for j in range(3):
+                cols.append((f"F{j + 1}_{part}_Nm", arr[:, j]))
+    if "cg_forces" not in omit:
         for j in range(3):
-            cols.append((f"F{j + 1}_{part}_Nm", arr[:, j]))
-    for j in range(3):
-        cols.append((f"Fcg{j + 1}_N", d.cg_force[:, j]))
+            cols.append((f"Fcg{j + 1}_N", d.cg_force[:, j]))
     if d.M is not None:
         for i in range(3):
             for j in range(3):
@@ -149,7 +165,8 @@ def result_csv(analysis: Analysis, *, filename: str | None = None) -> bytes:
         "processing: " + dumps(k.applied).decode(),
         "K_Nm_per_rad: " + dumps(d.K).decode(),
         "M0_kg_m2: " + dumps(d.M0).decode(),
-    ] + [f"note: {n}" for n in analysis.notes]
+    ] + ([f"omitted: {', '.join(name for name in OMITTABLE if name in omit)}"] if omit else []) + [
+        f"note: {n}" for n in analysis.notes]
     return to_csv(cols, header)
 
 

@@ -50,6 +50,6 @@ def _inverse_dynamics(body: InverseDynamicsRequest, request: Request) -> JSONByt
     for stage, seconds in analysis.timings.items():
         timings.add(stage, seconds)
     with timings.stage("encode"):
-        response = JSONBytes(result_dict(analysis))
+        response = JSONBytes(result_dict(analysis, body.omit))
     response.headers[HEADER] = timings.header()
     return response

@@ -135,7 +135,7 @@ def _outcome(name: str, data: bytes, opts: FileOptions, request: Request,
         return {"filename": name, "status": "error", "problem": body}, None
     source = analysis.input.get("source", {})
     with timings_of(request).stage("encode"):
-        result = result_dict(analysis)
+        result = result_dict(analysis, opts.omit)
     return {"filename": name, "status": "ok", "format": source.get("format"), "source": source,
             "result": result}, analysis
 
@@ -181,7 +181,8 @@ def _encode(request: Request, accept: str, outcomes: list[tuple[dict[str, Any], 
         outcome, analysis = outcomes[0]
         if analysis is None:
             return problem_response({**outcome["problem"], "instance": request.url.path})
-        return Response(result_csv(analysis, filename=outcome["filename"]), media_type="text/csv; charset=utf-8",
+        return Response(result_csv(analysis, filename=outcome["filename"], omit=outcome["result"]["omitted"]),
+                        media_type="text/csv; charset=utf-8",
                         headers={"Content-Disposition": f'attachment; filename="{safe_stem(outcome["filename"], 1)}.csv"'})
     if accept == "application/zip":
         members: list[tuple[str, bytes]] = []
@@ -193,7 +194,8 @@ def _encode(request: Request, accept: str, outcomes: list[tuple[dict[str, Any], 
                 members.append((member, dumps(outcome["problem"])))
             else:
                 member = f"{stem}.csv"
-                members.append((member, result_csv(analysis, filename=outcome["filename"])))
+                members.append((member, result_csv(analysis, filename=outcome["filename"],
+                                                   omit=outcome["result"]["omitted"])))
             manifest.append({"filename": outcome["filename"], "status": outcome["status"], "member": member})
         members.insert(0, ("manifest.json", dumps({"files": manifest})))
         return Response(to_zip(members), media_type="application/zip",

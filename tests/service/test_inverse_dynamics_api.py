@@ -233,3 +233,37 @@ def test_server_timing_of_a_batch_sums_its_files(client) -> None:
         assert list(server_timing(r)) == ["read", "process", "dynamics", "encode"]
     r = upload(client, [("a.csv", generic_csv())], {}, accept="text/csv")
     assert set(server_timing(r)) == {"read", "process", "dynamics", "encode"}
+
+
+def test_omitted_parts_are_left_out_and_the_rest_is_unchanged(client) -> None:
+    tr = trajectory()
+    body = {"time": tr["t"].tolist(), "angle_unit": "rad",
+            **{f"theta{j + 1}": tr["theta"][:, j].tolist() for j in range(3)}}
+    full = client.post("/v1/inverse-dynamics", json=body).json()
+    assert full["omitted"] == []
+    r = client.post("/v1/inverse-dynamics", json={**body, "omit": ["kinematics", "components", "kinematics"]})
+    assert r.status_code == 200, r.text
+    lean = r.json()
+    assert lean["omitted"] == ["components", "kinematics"]  # in the answer's order, once each
+    assert "components" not in lean and "kinematics" not in lean
+    assert {k: v for k, v in full.items() if k not in ("components", "kinematics", "omitted")} == \
+           {k: v for k, v in lean.items() if k != "omitted"}
+    assert len(r.content) < 0.6 * len(client.post("/v1/inverse-dynamics", json=body).content)
+    bad = client.post("/v1/inverse-dynamics", json={**body, "omit": ["F1"]})
+    assert bad.status_code == 422 and bad.json()["errors"][0]["pointer"] == "/omit/0"
+
+
+def test_omitted_parts_leave_the_csv_too(client) -> None:
+    opts = {"omit": ["kinematics", "cg_forces"]}
+    r = upload(client, [("a.csv", generic_csv())], opts, accept="text/csv")
+    assert r.status_code == 200
+    lines = r.text.splitlines()
+    header = next(line for line in lines if not line.startswith('"#')).split(",")
+    assert not any(c.startswith(("theta", "Fcg")) for c in header)
+    assert {"time_s", "F1_Nm", "moment_lumbosacral_Nm", "F2_gravity_Nm", "M33_kg_m2", "edge"} <= set(header)
+    assert any(line.startswith('"# omitted: cg_forces, kinematics') for line in lines)
+    # per file: the second file keeps everything
+    body = upload(client, [("a.csv", generic_csv()), ("b.csv", generic_csv())],
+                  {**opts, "per_file": [None, {"omit": []}]}).json()
+    assert [("kinematics" in f["result"], f["result"]["omitted"]) for f in body["files"]] == [
+        (False, ["cg_forces", "kinematics"]), (True, [])]
