@@ -163,7 +163,7 @@ class Whittaker:
 
     def __init__(self, y: np.ndarray, m: int) -> None:
         n, k = y.shape
-        if n < m + 2 + m:
+        if n < 2 * m + 2:  # p = n − m ≥ m + 2: the two corner blocks apart
             raise ValueError(f"the order-{m} Whittaker smoother needs at least {2 * m + 2} samples, got {n}")
         self.y, self.m, self.k, self.q = y, m, k, m - 1
         self.basis = basis = _basis(n - m, m)
