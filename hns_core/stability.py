@@ -57,12 +57,14 @@ class Stability:
     modes:           the three modes, most unstable first (ascending λ).
     stiffness_eigenvalues: eigenvalues of K alone (N·m/rad), ascending.
     critical_common_stiffness: k* (N/m): upright is passively stable for k1 = k2 = k3 > k*.
-                     None when gravity is zero (any positive stiffness then suffices).
+                     None when gravity is zero (any positive stiffness then suffices), or
+                     when the springs cannot hold some direction at all (K_s singular to
+                     rounding, e.g. a segment whose CG is at its joint).
     critical_scale:  s* such that scaling the subject's own stiffnesses by any s > s*
                      stabilises upright; None when some k_i is zero (then scaling may never
                      suffice) or gravity is zero.
 
-    Both thresholds come from K_s v = μ (−K_g) v: the threshold is 1/μ_min.
+    Both thresholds are ν_max of (−K_g) v = ν K_s v (see _critical_scale).
     """
 
     stable: bool
