@@ -538,7 +538,9 @@ class StabilityOut(BaseModel):
                               [{"kind": "divergent", "eigenvalue": -518.3, "frequency_hz": None,
                                 "growth_rate": 22.8, "shape": [-0.02, 1.0, -0.58]}])
     stiffness_eigenvalues: list[float] = _f("Eigenvalues of K, N·m/rad", [-122.18, -5.52, -4.92])
-    critical_common_stiffness: float | None = _f("Upright is stable for k1 = k2 = k3 above this, N/m", 8292.2)
+    critical_common_stiffness: float | None = _f("Upright is stable for k1 = k2 = k3 above this, N/m; null "
+                                                 "without gravity, or when springs cannot hold some "
+                                                 "direction (a segment with its CG at its joint)", 8292.2)
     critical_scale: float | None = _f("Scaling the given stiffnesses by more than this stabilises upright (no "
                                       "unit); null when some k is zero", None)
 
