@@ -148,11 +148,6 @@ def _sine_transform(p: int) -> _SineTransform:
     return _sine_transform_cached(p) if p <= _CACHE_MAX else _SineTransform(p)
 
 
-def _dst(x: np.ndarray) -> np.ndarray:
-    """Orthonormal DST-I along axis 0."""
-    return _sine_transform(x.shape[0])(x)
-
-
 class Whittaker:
     """The order-m Whittaker smoother on the columns of y (n, k): its GCV curve over any grid
     of λ (:meth:`gcv`) and its smoothed signal for any λ per column (:meth:`smooth`), from one

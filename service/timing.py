@@ -35,6 +35,11 @@ class Timings:
     def add(self, name: str, seconds: float) -> None:
         self.stages[name] = self.stages.get(name, 0.0) + seconds
 
+    def merge(self, stages: dict[str, float]) -> None:
+        """Add stages timed elsewhere (``Analysis.timings``)."""
+        for name, seconds in stages.items():
+            self.add(name, seconds)
+
     @contextmanager
     def stage(self, name: str) -> Iterator[None]:
         started = perf_counter()

@@ -47,8 +47,7 @@ def _inverse_dynamics(body: InverseDynamicsRequest, request: Request) -> JSONByt
         threads=settings.rnea_threads,
     )
     timings = timings_of(request)
-    for stage, seconds in analysis.timings.items():
-        timings.add(stage, seconds)
+    timings.merge(analysis.timings)
     with timings.stage("encode"):
         response = JSONBytes(result_dict(analysis, body.omit))
     response.headers[HEADER] = timings.header()

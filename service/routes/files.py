@@ -97,8 +97,7 @@ def _analyse_file(name: str, data: bytes, opts: FileOptions, request: Request) -
         model=opts.model, mass_matrix=opts.include_mass_matrix, cg_margin_deg=opts.cg_margin_deg,
         threads=settings.rnea_threads, source={"file": name, **selection.source}, allow_missing=True,
     )
-    for stage, seconds in analysis.timings.items():
-        timings.add(stage, seconds)
+    timings.merge(analysis.timings)
     return analysis
 
 

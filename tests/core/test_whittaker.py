@@ -140,8 +140,9 @@ def test_sine_transform_matches_pocketfft_for_any_length(p):
     """Lengths whose p + 1 has a large prime factor (997, 4997, 70001 = 7·10001) go through
     Bluestein's algorithm; the others through pocketfft itself."""
     x = np.random.default_rng(p).normal(size=(p, 3))
-    np.testing.assert_allclose(wh._dst(x), fft.dst(x, type=1, norm="ortho", axis=0), rtol=0, atol=1e-12)
-    np.testing.assert_allclose(wh._dst(wh._dst(x)), x, rtol=0, atol=1e-12)
+    dst = wh._sine_transform(p)
+    np.testing.assert_allclose(dst(x), fft.dst(x, type=1, norm="ortho", axis=0), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(dst(dst(x)), x, rtol=0, atol=1e-12)
 
 
 def test_the_stencil_is_numpy_diff():
