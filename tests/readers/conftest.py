@@ -1,9 +1,13 @@
 """Shared helpers for the reader tests: the third-party samples (read in place, skipped when absent)
-and small builders for spreadsheet fixtures written by these tests themselves."""
+and small builders for spreadsheet fixtures written by these tests themselves.
+
+The samples are read from ``../shared`` beside the project, or from ``$HNS_SHARED_DIR`` when set (a
+git worktree in a subfolder does not have ``shared/`` beside it)."""
 
 from __future__ import annotations
 
 import io
+import os
 import zipfile
 from collections.abc import Sequence
 from pathlib import Path
@@ -11,7 +15,7 @@ from xml.sax.saxutils import escape
 
 import pytest
 
-SHARED = Path(__file__).resolve().parents[2].parent / "shared"
+SHARED = Path(os.environ.get("HNS_SHARED_DIR") or Path(__file__).resolve().parents[2].parent / "shared")
 SAMPLES = SHARED / "kinovea" / "samples"
 SYNTHETIC = SHARED / "kinovea" / "synthetic"
 
