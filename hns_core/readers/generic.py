@@ -21,25 +21,47 @@ from hns_core.recording import Recording
 
 __all__ = ["is_time_name", "read_json", "read_table"]
 
-_TIME_NAME = re.compile(
-    r"\s*(?:time|times|t|timestamp|zeit|tiempo|temps|tempo|czas|tijd|tid|aika)"
-    r"(?:\s*[_\s(\[]\s*(?P<unit>[^()\[\]]*?)\s*[)\]]?)?\s*",
-    re.IGNORECASE,
-)
-_FRAME_NAME = re.compile(r"\s*frames?(?:[_\s]?(?:no|nr|number|index|idx))?\s*", re.IGNORECASE)
+_TIME_WORDS = ("timestamp", "tiempo", "times", "tempo", "temps", "time", "zeit", "czas", "tijd", "aika", "tid", "t")
+_FRAME_NAME = re.compile(r"frames?(?:[_\s]?(?:no|nr|number|index|idx))?", re.IGNORECASE)  # on the stripped name
 _TIME_HELP = "a column named 'time' (or 't', 'time_s', 'Time (s)', 'time (ms)', 'frame')"
+
+
+def _time_name_unit(name: str) -> tuple[bool, str | None]:
+    """Whether ``name`` is a time word with an optional unit: ``time``, ``time_s``, ``Time (s)``, ``t [ms]``.
+
+    The word, then a separator (spaces, or one of ``_ ( [`` with optional spaces around it), the unit
+    (no brackets inside) and an optional closing ``)`` or ``]``. Returns (matched, unit or None).
+    Linear in the name: the regex this replaces backtracked for minutes on 500 spaces.
+    """
+    s = name.strip()
+    for word in _TIME_WORDS:
+        if s[: len(word)].lower() != word:
+            continue
+        rest = s[len(word):]
+        if not rest:
+            return True, None
+        t = rest.lstrip()
+        if t[:1] in ("_", "(", "["):
+            t = t[1:].lstrip()
+        elif len(t) == len(rest):
+            continue  # no separator: "times" is not "time" + "s"
+        if t.endswith((")", "]")):
+            t = t[:-1]
+        t = t.rstrip()
+        if not any(c in t for c in "()[]"):
+            return True, t or None
+    return False, None
 
 
 def _time_column(name: str) -> tuple[bool, str | None]:
     """(is a time column, the unit its name states)."""
-    m = _TIME_NAME.fullmatch(name)
-    if m:
-        unit = m.group("unit")
+    matched, unit = _time_name_unit(name)
+    if matched:
         if not unit:
             return True, None
         if parse_time_unit(unit) is not None:
             return True, unit
-    if _FRAME_NAME.fullmatch(name):
+    if _FRAME_NAME.fullmatch(name.strip()):
         return True, "frames"
     return False, None
 

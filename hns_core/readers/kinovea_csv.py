@@ -46,11 +46,10 @@ KINEMATICS_TIME_TITLES = frozenset({
 Used only to recognise unquoted 0.8.26-0.9.5 files; quoted 2023.1+ files are recognised by their
 quoting and a ``(ms)``-like ending whatever the language (FORMATS.md §14.6)."""
 
-_MS_TITLE = re.compile(r".*\((?:ms|мс|毫秒|milliseconds?)\)\s*", re.IGNORECASE)
-_TIME_WITH_UNIT = re.compile(r"(?:Time|t) \((?P<unit>[^)]+)\)")
-_AXIS = re.compile(r"(?P<axis>[XYxy]) \((?P<unit>[^)]*)\)")
-_WITH_UNIT = re.compile(r".+ \(.+\)")
-_CHRONO_ROW = re.compile(r".* \((?:Duration|Cumulative|Tag)\)")
+_MS_ENDINGS = ("(ms)", "(мс)", "(毫秒)", "(millisecond)", "(milliseconds)")
+_TIME_WITH_UNIT = re.compile(r"(?:Time|t) \((?P<unit>[^)]+)\)")  # fullmatch: linear ([^)] cannot overlap '\)')
+_AXIS = re.compile(r"(?P<axis>[XYxy]) \((?P<unit>[^)]*)\)")       # fullmatch: linear, as above
+_CHRONO_ENDINGS = (" (Duration)", " (Cumulative)", " (Tag)")
 _Y_NOTE = ("coordinates taken as Kinovea's calibrated world coordinates, Y up (the default export mode); "
            "with the 'pixels' export mode Y points down")
 USE_INSTEAD = ("Tools > Angular kinematics > Export data > Save to file (angles), or File > Export spreadsheet > "
@@ -83,7 +82,7 @@ def read_csv(tf: TextFile, *, time_unit: str | None = None) -> Recording:
     header = [c.strip() for c in split_cells(lines[hi], dialect.separator, tf.filename, hi + 1)]
     fi = next((i for i in range(hi + 1, len(lines)) if lines[i].strip()), None)
     first_row = split_cells(lines[fi], dialect.separator, tf.filename, fi + 1) if fi is not None else []
-    if header[0] == "" and first_row and _CHRONO_ROW.fullmatch(first_row[0].strip()):
+    if header[0] == "" and first_row and first_row[0].strip().endswith(_CHRONO_ENDINGS):
         raise fail(tf.filename, "this is a Kinovea chronometer export: stopwatch times, no angles or positions",
                    line=hi + 1, expected=USE_INSTEAD, unsupported=True)
     if header[0] == "Time" and any(c.endswith(("/X", "/Y")) for c in header[1:]):
@@ -91,15 +90,26 @@ def read_csv(tf: TextFile, *, time_unit: str | None = None) -> Recording:
     if len(header) == 3 and (t := _TIME_WITH_UNIT.fullmatch(header[0])) and (x := _AXIS.fullmatch(header[1])) \
             and _AXIS.fullmatch(header[2]):
         return _read_scatter(tf, hi, dialect, header, (t.group("unit"), x.group("unit") or None), time_unit)
-    if len(header) == 2 and all(_WITH_UNIT.fullmatch(c) for c in header) and not generic.is_time_name(header[0]):
+    if len(header) == 2 and all(_with_unit(c) for c in header) and not generic.is_time_name(header[0]):
         raise fail(tf.filename, "this is a Kinovea angle-angle diagram export: two angles against each other, "
                    "without time", line=hi + 1, unsupported=True,
                    expected="Tools > Angular kinematics > Export data > Save to file, which keeps the time")
-    kinematics = (header[0] == "Time" or _MS_TITLE.fullmatch(header[0])) if dialect.quoted \
+    kinematics = (header[0] == "Time" or _ms_title(header[0])) if dialect.quoted \
         else header[0] in KINEMATICS_TIME_TITLES
     if kinematics:
         return _read_kinematics(tf, hi, dialect, header, time_unit)
     return generic.read_table(tf, hi, dialect, header, time_unit=time_unit)
+
+
+def _with_unit(cell: str) -> bool:
+    """``<name> (<unit>)``: a name, `` (``, something, and ``)`` at the end (linear; no regex)."""
+    i = cell.find(" (", 1)
+    return cell.endswith(")") and 0 < i <= len(cell) - 4
+
+
+def _ms_title(cell: str) -> bool:
+    """A title ending in ``(ms)`` in any of the spellings Kinovea's translations use."""
+    return cell.rstrip().lower().endswith(_MS_ENDINGS)
 
 
 def _version(dialect: Dialect) -> str:

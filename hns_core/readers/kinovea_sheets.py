@@ -51,7 +51,8 @@ _ODS_MIME = "application/vnd.oasis.opendocument.spreadsheet"
 _TIME_HEADER = re.compile(r"\s*Time \((?P<unit>[^)]*)\)\s*", re.IGNORECASE)
 _AXIS_HEADER = re.compile(r"\s*(?P<axis>[XY]) \((?P<unit>[^)]*)\)\s*")
 _ANGLE_HEADER = re.compile(r"\s*Angle \((?P<unit>[^)]*)\)\s*", re.IGNORECASE)
-_LEGACY_UNIT = re.compile(r"\(\s*x\s*,\s*y\s*:\s*(?P<unit>[^;)]+?)\s*;")
+_LEGACY_UNIT = re.compile(r"\(\s*x\s*,\s*y\s*:\s*(?P<unit>[^;)]+?)\s*;")  # backtracks: on bounded text only
+_LEGACY_UNIT_CHARS = 256  # "Coordinates (x,y: px; t:time)" is 30 characters
 _KEY_IMAGE_TITLES = {"key images", "positions", "distances", "angles", "times", "points", "lines", "stopwatches"}
 _Y_NOTE = ("coordinates taken as Kinovea's calibrated world coordinates, Y up (the default export mode); "
            "with the 'pixels' export mode Y points down")
@@ -373,7 +374,7 @@ def _legacy(grid: Grid, r: int, filename: str) -> _Table:
     above = [grid.get(r - k, {}) for k in (1, 2, 3)]
     label = next((row for row in above if _text(row.get(1)).lower().startswith("label")), {})
     title = _text(label.get(2)) or f"Track at row {r}"
-    unit = next((m.group("unit") for row in above if (m := _LEGACY_UNIT.search(_text(row.get(1))))), None)
+    unit = next((m.group("unit") for row in above if (m := _legacy_unit(_text(row.get(1))))), None)
     rows_x: list[float] = []
     rows_y: list[float] = []
     times: list[Cell] = []
@@ -385,6 +386,11 @@ def _legacy(grid: Grid, r: int, filename: str) -> _Table:
         times.append(cells.get(3, ""))
         rr += 1
     return _Table(title, r, times, [rows_x, rows_y], ["0"], None, unit, None, True)
+
+
+def _legacy_unit(text: str) -> re.Match[str] | None:
+    """The length unit of a 0.9.5 ``Coords (x,y:cm; t:time)`` row, searched in its first 256 characters only."""
+    return _LEGACY_UNIT.search(text[:_LEGACY_UNIT_CHARS])
 
 
 def _rows(grid: Grid, r: int, ncols: int, filename: str) -> tuple[list[Cell], list[list[float]]]:

@@ -37,6 +37,7 @@ __all__ = [
     "parse_time_unit",
     "parse_timecode",
     "resolve_time",
+    "strip_frame_suffix",
 ]
 
 
@@ -216,7 +217,20 @@ def _infer_unit(values: np.ndarray, what: str, filename: str) -> tuple[TimeUnit,
 
 _TC_CLASSIC = re.compile(r"(\d{1,9}):(\d{1,2}):(\d{1,2}):(\d{2,3})", re.ASCII)        # 0.8.x h:mm:ss:cc[c]
 _TC_DECIMAL = re.compile(r"(?:(?:(\d{1,9}):)?(\d{1,2}):)?(\d{1,9})[.,](\d{1,9})", re.ASCII)  # 0.9.x [h:][m]m:ss.cc
-_TC_FRAME = re.compile(r"\s*\(-?\d+\)\s*$")                                       # TimeAndFrames "(1762)"
+_TC_MAX_CHARS = 64
+"""The longest text read as a timecode: ``- 999999999:59:59.999999999 (-999999999)`` is 42 characters."""
+
+
+def strip_frame_suffix(text: str) -> str:
+    """``text`` without a TimeAndFrames `` (1762)`` suffix, stripped (linear: no regex)."""
+    s = text.strip()
+    if s.endswith(")"):
+        i = s.rfind("(")
+        inner = s[i + 1 : -1]
+        digits = inner[1:] if inner.startswith("-") else inner
+        if i >= 0 and digits.isascii() and digits.isdigit():
+            s = s[:i].rstrip()
+    return s
 
 
 def parse_timecode(text: str) -> float | None:
@@ -224,9 +238,12 @@ def parse_timecode(text: str) -> float | None:
 
     Accepts ``h:mm:ss:cc`` (0.8.x: the last field is hundredths, or thousandths with three
     digits), ``[h:][m]m:ss.cc[c]`` and plain ``ss.ccc`` (0.9.x), an optional leading ``-`` or
-    ``- `` and an optional `` (frame)`` suffix (TimeAndFrames).
+    ``- `` and an optional `` (frame)`` suffix (TimeAndFrames). Text longer than any timecode
+    (64 characters) is not one.
     """
-    s = _TC_FRAME.sub("", text).strip()
+    if len(text) > _TC_MAX_CHARS:
+        return None
+    s = strip_frame_suffix(text)
     sign = 1.0
     if s.startswith("-"):
         sign, s = -1.0, s[1:].lstrip()
@@ -244,17 +261,30 @@ def parse_timecode(text: str) -> float | None:
 # --------------------------------------------------------------------------------------------
 # angle units stated in a column name
 
-_ANGLE_UNIT_SUFFIX = re.compile(
-    r"(?:^|[\s_\-(\[])(?P<u>deg|degs|degrees?|°|rad|rads|radians?)\s*[)\]]?\s*$", re.IGNORECASE
+_ANGLE_UNIT_WORDS: tuple[tuple[str, AngleUnit], ...] = (  # longest first
+    ("radians", "rad"), ("degrees", "deg"), ("radian", "rad"), ("degree", "deg"), ("degs", "deg"), ("rads", "rad"),
+    ("deg", "deg"), ("rad", "rad"), ("°", "deg"),
 )
+_UNIT_LEADS = "_-(["
 
 
 def angle_unit_in(name: str) -> AngleUnit | None:
-    """The angle unit a column name states at its end (``theta1_deg``, ``neck (rad)``, ``Angle (°)``)."""
-    m = _ANGLE_UNIT_SUFFIX.search(name.strip())
-    if m is None:
-        return None
-    return "rad" if m.group("u").lower().startswith("rad") else "deg"
+    """The angle unit a column name states at its end (``theta1_deg``, ``neck (rad)``, ``Angle (°)``).
+
+    The name ends with the unit, then optionally spaces and one ``)`` or ``]``; the unit is the whole
+    name or follows a space, ``_``, ``-``, ``(`` or ``[``. Linear in the name (no regex: a
+    backtracking pattern took seconds on a 40,000-character header).
+    """
+    s = name.strip()
+    if s.endswith((")", "]")):
+        s = s[:-1].rstrip()
+    for word, unit in _ANGLE_UNIT_WORDS:
+        if len(s) >= len(word) and s[len(s) - len(word):].lower() == word:
+            before = s[: len(s) - len(word)]
+            if not before or before[-1].isspace() or before[-1] in _UNIT_LEADS:
+                return unit
+            return None
+    return None
 
 
 # --------------------------------------------------------------------------------------------

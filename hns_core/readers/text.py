@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from hns_core.errors import ReaderError, UnsupportedFormatError
+from hns_core.readers import limits
 
 __all__ = [
     "SNIFF_LINES",
@@ -64,6 +65,7 @@ _NUMBER = re.compile(
 )
 _COMMA_TO_POINT = bytes.maketrans(b",", b".")
 _NON_SPACE = re.compile(rb"\S")
+_LINE_END = re.compile(r"[\r\n]")
 _EMPTY_CELL_PROBE = 65536
 
 
@@ -219,12 +221,28 @@ def split_lines(text: str) -> list[str]:
 
 
 def first_lines(tf: TextFile, n: int) -> list[str]:
-    """The first ``n`` lines (CRLF, CR or LF), without splitting (or decoding) the rest of a large file."""
-    limit = 1 << 20
-    head = tf.head(limit)
+    """The first ``n`` lines (CRLF, CR or LF), without splitting (or decoding) the rest of a large file.
+
+    Only the first :data:`~hns_core.readers.limits.TEXT_MAX_HEADER_LINE_CHARS` characters are
+    split; a line cut there is left out.
+
+    Raises
+    ------
+    ReaderError
+        When no complete non-blank line fits in them (the header line is longer than the cap).
+    """
+    limit = limits.TEXT_MAX_HEADER_LINE_CHARS
+    head = tf.head(limit + 1)
     lines = split_lines(head)
-    if len(head) == limit:
+    if len(head) > limit:
         lines.pop()  # may be cut mid-line
+        if not any(ln.strip() for ln in lines):
+            number = len(lines) + 1
+            start = max(head.rfind("\n"), head.rfind("\r")) + 1  # the lines before it are blank
+            end = _LINE_END.search(tf.text, start)
+            length = (end.start() if end else len(tf.text)) - start
+            raise limits.exceeded(tf.filename, "TEXT_MAX_HEADER_LINE_CHARS", limit,
+                                  f"the line is {length:,} characters long", line=number, unit=" characters")
     return lines[:n]
 
 

@@ -1,0 +1,129 @@
+"""Hostile header cells and names: every pattern the readers apply to file text is linear.
+
+The regexes these functions replace backtracked quadratically or worse (measured before the fix:
+``angle_unit_in`` 6.9 s on 40,000 characters, the generic time-column pattern 83 s on 507, the legacy
+unit pattern 5.4 s on 40,000). The hostile inputs below are a megabyte long: a quadratic pattern
+would take hours on them, so the suite would never finish. Each test asserts the *result*; the
+differential tests check that the rewrites answer as the old patterns did on short inputs.
+"""
+
+from __future__ import annotations
+
+import re
+
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from hns_core.errors import ReaderError
+from hns_core.readers import generic, kinovea_csv, read_file
+from hns_core.readers.series import angle_unit_in, parse_timecode, strip_frame_suffix
+
+from .test_properties import FAST
+
+MB = 1 << 20
+
+# The patterns as they were (applied here only to short inputs).
+OLD_ANGLE_UNIT = re.compile(r"(?:^|[\s_\-(\[])(?P<u>deg|degs|degrees?|°|rad|rads|radians?)\s*[)\]]?\s*$",
+                            re.IGNORECASE)
+OLD_TIME_NAME = re.compile(r"\s*(?:time|times|t|timestamp|zeit|tiempo|temps|tempo|czas|tijd|tid|aika)"
+                           r"(?:\s*[_\s(\[]\s*(?P<unit>[^()\[\]]*?)\s*[)\]]?)?\s*", re.IGNORECASE)
+OLD_WITH_UNIT = re.compile(r".+ \(.+\)")
+OLD_TC_FRAME = re.compile(r"\s*\(-?\d+\)\s*$")
+
+NAME_ALPHABET = st.sampled_from(list(" _-([])°sdegradiantmfx1(") + ["deg", "rad", "time", "Time", " (", "ms", "\t"])
+NAMES = st.lists(NAME_ALPHABET, max_size=10).map("".join)
+
+
+def _old_angle_unit(name: str) -> str | None:
+    m = OLD_ANGLE_UNIT.search(name.strip())
+    return None if m is None else ("rad" if m.group("u").lower().startswith("rad") else "deg")
+
+
+@FAST
+@given(NAMES)
+def test_angle_unit_agrees_with_the_old_pattern(name: str) -> None:
+    assert angle_unit_in(name) == _old_angle_unit(name)
+
+
+@FAST
+@given(NAMES)
+def test_time_name_agrees_with_the_old_pattern(name: str) -> None:
+    m = OLD_TIME_NAME.fullmatch(name)
+    old = (m is not None, (m.group("unit") or None) if m else None)
+    assert generic._time_name_unit(name) == old
+
+
+@FAST
+@given(NAMES)
+def test_with_unit_agrees_with_the_old_pattern(cell: str) -> None:
+    assert kinovea_csv._with_unit(cell) == bool(OLD_WITH_UNIT.fullmatch(cell))
+
+
+@settings(max_examples=200, deadline=None, database=None, derandomize=True)
+@given(st.lists(st.sampled_from(list(" ()-0123x") + ["(12)", " (-3)"]), max_size=10).map("".join))
+def test_frame_suffix_agrees_with_the_old_pattern(text: str) -> None:
+    assert strip_frame_suffix(text) == OLD_TC_FRAME.sub("", text).strip()
+
+
+@pytest.mark.parametrize(
+    ("name", "unit"),
+    [("deg" + " " * MB + "x", None), ("Angle" + " " * MB + "(deg)", "deg"), ("(deg " * (MB // 5) + "x", None),
+     ("x" * MB + "_rad", "rad"), (" " * MB + "degrees ]", "deg")],
+    ids=["spaces-then-text", "spaces-then-unit", "repeated-units", "long-name", "leading-spaces"],
+)
+def test_angle_unit_on_megabyte_names(name: str, unit: str | None) -> None:
+    assert angle_unit_in(name) == unit
+
+
+@pytest.mark.parametrize(
+    ("name", "expected"),
+    [("time (" + " " * MB + "(", (False, None)), ("time" + " " * MB + "ms", (True, "ms")),
+     ("time_" + "a " * (MB // 2) + "(", (False, None)), ("t [" + " " * MB + "ms ]", (True, "ms"))],
+    ids=["spaces-then-bracket", "spaces-then-unit", "words-then-bracket", "bracketed"],
+)
+def test_time_name_on_megabyte_names(name: str, expected: tuple[bool, str | None]) -> None:
+    assert generic._time_name_unit(name) == expected
+
+
+def test_timecodes_and_frame_suffixes_on_megabyte_text() -> None:
+    assert parse_timecode(" " * MB + "x") is None
+    assert parse_timecode("1:10.48" + " " * MB + "(1762)") is None  # longer than any timecode
+    assert strip_frame_suffix("1:10.48" + " " * MB + "(1762)") == "1:10.48"
+    assert strip_frame_suffix(" " * MB + "x") == "x"
+
+
+def _csv_with_header(*cells: str) -> bytes:
+    return (",".join(cells) + "\n0,1\n0.5,2\n").encode()
+
+
+@pytest.mark.parametrize(
+    "cells",
+    [('"' + " (" * (MB // 4) + '"', '"b"'), ("time (" + " " * (MB // 2) + "(", "x"),
+     ("time", "deg" + " " * (MB // 2) + "x")],
+    ids=["angle-angle-check", "time-column-check", "angle-unit-check"],
+)
+def test_csv_with_hostile_header_cells(cells: tuple[str, ...]) -> None:
+    """The whole reader on such headers: a result or a located refusal, promptly."""
+    try:
+        r = read_file(_csv_with_header(*cells), "h.csv")
+    except ReaderError as e:
+        assert e.fault.line == 1
+    else:
+        assert r.format == "generic-csv" and r.angles[0].unit is None
+
+
+def test_a_first_line_longer_than_the_cap_is_named() -> None:
+    """Was: "no header in the first 0 lines"."""
+    with pytest.raises(ReaderError, match=r"the line is 2,097,154 characters long") as e:
+        read_file(b"a" * (2 * MB) + b",b\n1,2\n", "long.csv")
+    assert e.value.fault.line == 1
+    assert "TEXT_MAX_HEADER_LINE_CHARS = 1,048,576" in str(e.value)
+
+
+def test_legacy_unit_row_on_megabyte_text() -> None:
+    from hns_core.readers import kinovea_sheets
+
+    assert kinovea_sheets._legacy_unit("(x,y:" * (MB // 5)) is None
+    assert kinovea_sheets._legacy_unit("(x,y:a" + " " * MB) is None
+    assert kinovea_sheets._legacy_unit("Coordinates (x,y: px; t:time)" + " " * MB).group("unit") == "px"
