@@ -14,14 +14,23 @@ import io
 import zipfile
 import zlib
 from collections.abc import Iterator
+from typing import TYPE_CHECKING
 from xml.etree.ElementTree import Element, ParseError
 
 import defusedxml
 import defusedxml.ElementTree as SafeET
 
+from hns_core.readers.registry import FormatInfo, Probe, Reader
 from hns_core.readers.text import fail
 
-__all__ = ["MAX_MEMBER_BYTES", "iter_xml", "local", "open_zip", "parse_xml", "read_member"]
+if TYPE_CHECKING:
+    from hns_core.recording import Recording
+
+__all__ = ["MAX_MEMBER_BYTES", "OTHER_XML_READER", "ZIP_READER", "iter_xml", "local", "open_zip", "parse_xml",
+           "read_member"]
+
+ZIP_ARCHIVE = FormatInfo("zip-archive", "A zip archive of several files (not one spreadsheet)", ("any",),
+                         "nothing usable", False, "one export file at a time: unzip the archive and upload its files")
 
 MAX_MEMBER_BYTES = 256 * 1024 * 1024
 """Largest uncompressed size of one archive member (256 MiB): far above any Kinovea export."""
@@ -39,25 +48,26 @@ def open_zip(data: bytes, filename: str) -> zipfile.ZipFile:
                    expected="a complete XLSX or ODS file") from None
 
 
-def read_member(zf: zipfile.ZipFile, name: str, filename: str) -> bytes:
-    """The uncompressed bytes of one member, at most :data:`MAX_MEMBER_BYTES`."""
+def read_member(zf: zipfile.ZipFile, name: str, filename: str, cap: int = MAX_MEMBER_BYTES) -> bytes:
+    """The uncompressed bytes of one member, at most ``cap`` (and :data:`MAX_MEMBER_BYTES`)."""
+    cap = min(cap, MAX_MEMBER_BYTES)
     try:
         info = zf.getinfo(name)
-        if info.file_size > MAX_MEMBER_BYTES:
-            raise _too_big(filename, name)
+        if info.file_size > cap:
+            raise _too_big(filename, name, cap)
         with zf.open(info) as f:
-            data = f.read(MAX_MEMBER_BYTES + 1)
+            data = f.read(cap + 1)
     except _ZIP_ERRORS as err:
         raise fail(filename, f"cannot read '{name}' from the archive ({err})",
                    expected="a complete, unencrypted XLSX or ODS file") from None
-    if len(data) > MAX_MEMBER_BYTES:
-        raise _too_big(filename, name)
+    if len(data) > cap:
+        raise _too_big(filename, name, cap)
     return data
 
 
-def _too_big(filename: str, name: str) -> Exception:
-    return fail(filename, f"'{name}' would uncompress to more than {MAX_MEMBER_BYTES // 2**20} MiB",
-                expected=f"an archive whose parts are smaller than {MAX_MEMBER_BYTES // 2**20} MiB")
+def _too_big(filename: str, name: str, cap: int) -> Exception:
+    return fail(filename, f"'{name}' would uncompress to more than {cap:,} bytes",
+                expected=f"an archive whose parts are smaller than {cap:,} bytes")
 
 
 def parse_xml(data: bytes, filename: str, part: str | None = None) -> Element:
@@ -95,3 +105,27 @@ def _xml_error(err: Exception, filename: str, part: str | None) -> Exception:
 def local(tag: str) -> str:
     """An element's or attribute's name without its namespace (``{urn:...}row`` -> ``row``)."""
     return tag.rpartition("}")[2]
+
+
+def _refuse_zip(probe: Probe, *, time_unit: str | None = None) -> Recording:
+    raise fail(probe.filename, "this zip archive is neither an XLSX nor an ODS spreadsheet", unsupported=True,
+               expected=ZIP_ARCHIVE.use_instead)
+
+
+def _refuse_xml(probe: Probe, *, time_unit: str | None = None) -> Recording:
+    raise fail(probe.filename, "an XML file that is neither a Kinovea project (.kva) nor a Kinovea spreadsheet export",
+               unsupported=True, expected="a .kva file or a Kinovea export")
+
+
+def _is_xml(probe: Probe) -> bool:
+    return probe.xml_head() is not None
+
+
+def _is_zip(probe: Probe) -> bool:
+    return probe.is_zip
+
+
+ZIP_READER = Reader("zip_archive", (ZIP_ARCHIVE,), _is_zip, _refuse_zip)
+"""Any zip the spreadsheet readers declined: refused, naming what to upload instead."""
+OTHER_XML_READER = Reader("other_xml", (), _is_xml, _refuse_xml)
+"""Any XML document the KVA and spreadsheet readers declined: refused."""

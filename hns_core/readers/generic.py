@@ -15,11 +15,23 @@ from typing import Any
 
 import numpy as np
 
+from hns_core.readers.registry import FormatInfo, Probe, Reader
 from hns_core.readers.series import AngleTrack, angle_unit_in, assemble, parse_time_unit, resolve_time
-from hns_core.readers.text import Dialect, TextFile, data_line_number, fail, json_number, parse_numeric_rows
+from hns_core.readers.text import (
+    Dialect,
+    TextFile,
+    data_line_number,
+    fail,
+    json_number,
+    parse_numeric_rows,
+    read_header,
+)
 from hns_core.recording import Recording
 
-__all__ = ["is_time_name", "read_json", "read_table"]
+__all__ = ["CSV", "CSV_READER", "JSON", "JSON_READER", "is_time_name", "read_json", "read_table"]
+
+CSV = FormatInfo("generic-csv", "CSV with a time column and angle columns", ("any",), "angles")
+JSON = FormatInfo("generic-json", "JSON with a time array and angle arrays", ("any",), "angles")
 
 _TIME_WORDS = ("timestamp", "tiempo", "times", "tempo", "temps", "time", "zeit", "czas", "tijd", "aika", "tid", "t")
 _FRAME_NAME = re.compile(r"frames?(?:[_\s]?(?:no|nr|number|index|idx))?", re.IGNORECASE)  # on the stripped name
@@ -112,7 +124,7 @@ def read_table(tf: TextFile, hi: int, dialect: Dialect, header: list[str], *, ti
               for j, n in enumerate(header) if j not in skip]
     out = assemble(angles=tracks)
     return Recording(
-        filename=tf.filename, format="generic-csv", format_name="CSV with a time column", version="generic",
+        filename=tf.filename, format=CSV.id, format_name=CSV.name, version="generic",
         time=out.time, time_source=rt.source, angles=out.angles, encoding=tf.encoding,
         separator=dialect.separator, decimal=decimal,
         notes=(*tf.notes, dialect.how, f"decimal mark '{decimal}'", *notes, *_angle_notes(tracks), *out.notes),
@@ -154,7 +166,7 @@ def read_json(obj: Any, tf: TextFile, json_notes: tuple[str, ...], *, time_unit:
               for j, name in enumerate(names) if j not in skip]
     out = assemble(angles=tracks)
     return Recording(
-        filename=tf.filename, format="generic-json", format_name="JSON with a time array", version="generic",
+        filename=tf.filename, format=JSON.id, format_name=JSON.name, version="generic",
         time=out.time, time_source=rt.source, angles=out.angles, encoding=tf.encoding,
         notes=(*tf.notes, *json_notes, *notes, *time_notes, *_angle_notes(tracks), *out.notes),
         extra={"time_unit": rt.unit.name, "time_unit_from": rt.origin},
@@ -179,3 +191,25 @@ def _json_columns(obj: Any, filename: str) -> tuple[dict[str, list[tuple[Any, st
             keys.update(dict.fromkeys(row))
         return {k: [(row.get(k), f"/{i}/{k}") for i, row in enumerate(obj)] for k in keys}, []
     raise fail(filename, "the JSON holds neither an object of arrays nor a list of rows", pointer="", expected=shape)
+
+
+def _read_csv(probe: Probe, *, time_unit: str | None = None) -> Recording:
+    tf = probe.text()
+    h = read_header(tf)
+    return read_table(tf, h.index, h.dialect, h.cells, time_unit=time_unit)
+
+
+def _read_json(probe: Probe, *, time_unit: str | None = None) -> Recording:
+    obj, notes = probe.json()
+    return read_json(obj, probe.text(), notes, time_unit=time_unit)
+
+
+def _always(probe: Probe) -> bool:
+    return True
+
+
+JSON_READER = Reader("generic_json", (JSON,), Probe.looks_like_json, _read_json)
+"""Any JSON document (after the Kinovea JSON reader has declined it)."""
+
+CSV_READER = Reader("generic_csv", (CSV,), _always, _read_csv)
+"""The fallback: any other file is read as delimited text with a time column (or refused, saying why)."""

@@ -19,23 +19,23 @@ import re
 
 import numpy as np
 
+from hns_core.errors import ReaderError
 from hns_core.readers import generic
+from hns_core.readers.registry import FormatInfo, Probe, Reader
 from hns_core.readers.series import AngleTrack, PointTrack, angle_unit_in, assemble, drop_backing_tracks, resolve_time
 from hns_core.readers.text import (
-    SNIFF_LINES,
     Dialect,
+    Header,
     TextFile,
     data_line_number,
     fail,
-    first_lines,
     parse_numeric_rows,
+    read_header,
     shown,
-    sniff_dialect,
-    split_cells,
 )
 from hns_core.recording import Recording
 
-__all__ = ["KINEMATICS_TIME_TITLES", "USE_INSTEAD", "read_csv"]
+__all__ = ["FORMATS", "KINEMATICS_TIME_TITLES", "READER", "USE_INSTEAD", "read", "sniff"]
 
 KINEMATICS_TIME_TITLES = frozenset({
     "Time (ms)", "Tiempo (ms)", "Zeit (ms)", "Temps (ms)", "Czas (ms)", "Tempo (ms)", "Tijd (ms)",
@@ -56,16 +56,60 @@ USE_INSTEAD = ("Tools > Angular kinematics > Export data > Save to file (angles)
                "Trajectory CSV (positions)")
 """The exports that carry angles or positions, named in refusals."""
 
+KINEMATICS = FormatInfo("kinovea-kinematics-csv",
+                        "Kinovea kinematics-dialog CSV (Angular / Linear kinematics > Save to file)",
+                        ("0.8.26-0.9.5 (unquoted)", "2023.1+ (quoted)"), "angles")
+TRAJECTORY = FormatInfo("kinovea-trajectory-csv", "Kinovea Trajectory CSV",
+                        ("2023.1+", "2025.1+ (hidden duplicates dropped)"), "positions")
+SCATTER = FormatInfo("kinovea-scatter-csv", "Kinovea scatter-diagram CSV (one point)", ("0.8.26-0.9.5", "2023.1+"),
+                     "positions")
+CHRONOMETER = FormatInfo("kinovea-chronometer-csv", "Kinovea Chronometer CSV", ("2023.1+",), "nothing usable", False,
+                         USE_INSTEAD)
+ANGLE_ANGLE = FormatInfo("kinovea-angle-angle-csv", "Kinovea angle-angle diagram CSV", ("0.8.26+",),
+                         "nothing usable", False,
+                         "Tools > Angular kinematics > Export data > Save to file (keeps the time column)")
+FORMATS = (KINEMATICS, TRAJECTORY, SCATTER, CHRONOMETER, ANGLE_ANGLE)
 
-def read_csv(tf: TextFile, *, time_unit: str | None = None) -> Recording:
-    """Read a delimited text file: a Kinovea CSV export, else a generic CSV.
+
+def _classify(h: Header, filename: str) -> FormatInfo | None:
+    """Which Kinovea CSV a header (and the first row) is, or None for any other delimited text."""
+    header, dialect = h.cells, h.dialect
+    if header[0] == "":
+        first_row = h.first_row(filename)
+        if first_row and first_row[0].strip().endswith(_CHRONO_ENDINGS):
+            return CHRONOMETER
+    if header[0] == "Time" and any(c.endswith(("/X", "/Y")) for c in header[1:]):
+        return TRAJECTORY
+    if len(header) == 3 and _TIME_WITH_UNIT.fullmatch(header[0]) and _AXIS.fullmatch(header[1]) \
+            and _AXIS.fullmatch(header[2]):
+        return SCATTER
+    if len(header) == 2 and all(_with_unit(c) for c in header) and not generic.is_time_name(header[0]):
+        return ANGLE_ANGLE
+    kinematics = (header[0] == "Time" or _ms_title(header[0])) if dialect.quoted \
+        else header[0] in KINEMATICS_TIME_TITLES
+    return KINEMATICS if kinematics else None
+
+
+def sniff(probe: Probe) -> bool:
+    """True for a delimited text file whose header is one of Kinovea's CSV exports."""
+    if probe.text_head() is None:
+        return False
+    try:
+        tf = probe.text()
+        return _classify(read_header(tf), tf.filename) is not None
+    except ReaderError:
+        return False  # not readable as a Kinovea CSV: the generic reader will say why
+
+
+def read(probe: Probe, *, time_unit: str | None = None) -> Recording:
+    """Read one of Kinovea's CSV exports.
 
     Parameters
     ----------
-    tf:
-        The decoded file.
+    probe:
+        The upload (``sniff(probe)`` is True).
     time_unit:
-        The caller's unit for a unitless time column (Trajectory CSV, generic CSV).
+        The caller's unit for a unitless time column (Trajectory CSV).
 
     Raises
     ------
@@ -74,31 +118,25 @@ def read_csv(tf: TextFile, *, time_unit: str | None = None) -> Recording:
     ReaderError
         For anything that cannot be read, with its line and column.
     """
-    lines = first_lines(tf, 2 * SNIFF_LINES)
-    hi = next((i for i, ln in enumerate(lines) if ln.strip()), None)
-    if hi is None:
-        raise fail(tf.filename, f"no header in the first {len(lines)} lines", expected="a header line")
-    dialect = sniff_dialect(lines, hi, tf.filename)
-    header = [c.strip() for c in split_cells(lines[hi], dialect.separator, tf.filename, hi + 1)]
-    fi = next((i for i in range(hi + 1, len(lines)) if lines[i].strip()), None)
-    first_row = split_cells(lines[fi], dialect.separator, tf.filename, fi + 1) if fi is not None else []
-    if header[0] == "" and first_row and first_row[0].strip().endswith(_CHRONO_ENDINGS):
+    tf = probe.text()
+    h = read_header(tf)
+    kind = _classify(h, tf.filename)
+    hi, dialect, header = h.index, h.dialect, h.cells
+    if kind is CHRONOMETER:
         raise fail(tf.filename, "this is a Kinovea chronometer export: stopwatch times, no angles or positions",
                    line=hi + 1, expected=USE_INSTEAD, unsupported=True)
-    if header[0] == "Time" and any(c.endswith(("/X", "/Y")) for c in header[1:]):
+    if kind is TRAJECTORY:
         return _read_trajectory(tf, hi, dialect, header, time_unit)
-    if len(header) == 3 and (t := _TIME_WITH_UNIT.fullmatch(header[0])) and (x := _AXIS.fullmatch(header[1])) \
-            and _AXIS.fullmatch(header[2]):
+    if kind is SCATTER:
+        t, x = _TIME_WITH_UNIT.fullmatch(header[0]), _AXIS.fullmatch(header[1])
+        assert t is not None and x is not None
         return _read_scatter(tf, hi, dialect, header, (t.group("unit"), x.group("unit") or None), time_unit)
-    if len(header) == 2 and all(_with_unit(c) for c in header) and not generic.is_time_name(header[0]):
+    if kind is ANGLE_ANGLE:
         raise fail(tf.filename, "this is a Kinovea angle-angle diagram export: two angles against each other, "
-                   "without time", line=hi + 1, unsupported=True,
-                   expected="Tools > Angular kinematics > Export data > Save to file, which keeps the time")
-    kinematics = (header[0] == "Time" or _ms_title(header[0])) if dialect.quoted \
-        else header[0] in KINEMATICS_TIME_TITLES
-    if kinematics:
+                   "without time", line=hi + 1, unsupported=True, expected=ANGLE_ANGLE.use_instead)
+    if kind is KINEMATICS:
         return _read_kinematics(tf, hi, dialect, header, time_unit)
-    return generic.read_table(tf, hi, dialect, header, time_unit=time_unit)
+    raise fail(tf.filename, "not a Kinovea CSV export", line=hi + 1, expected="a Kinovea CSV export")
 
 
 def _with_unit(cell: str) -> bool:
@@ -143,7 +181,7 @@ def _read_kinematics(tf: TextFile, hi: int, dialect: Dialect, header: list[str],
                  "speed for Linear kinematics) nor their unit; Kinovea computed them from filtered coordinates")
     out = assemble(angles=angles)
     return Recording(
-        filename=tf.filename, format="kinovea-kinematics-csv", format_name="Kinovea kinematics-dialog CSV",
+        filename=tf.filename, format=KINEMATICS.id, format_name=KINEMATICS.name,
         version=_version(dialect), time=out.time, time_source=rt.source, angles=out.angles,
         encoding=tf.encoding, separator=dialect.separator, decimal=decimal,
         notes=(*tf.notes, *notes, *out.notes), extra={"time_unit": rt.unit.name, "time_unit_from": rt.origin},
@@ -183,7 +221,7 @@ def _read_trajectory(tf: TextFile, hi: int, dialect: Dialect, header: list[str],
     out = assemble(points=tracks)
     notes += [*dropped, _Y_NOTE, "the file states no length unit; coordinates are raw (unfiltered)"]
     return Recording(
-        filename=tf.filename, format="kinovea-trajectory-csv", format_name="Kinovea Trajectory CSV",
+        filename=tf.filename, format=TRAJECTORY.id, format_name=TRAJECTORY.name,
         version="Kinovea 2025.1+" if dropped else "Kinovea 2023.1+", time=out.time, time_source=rt.source,
         points=out.points, encoding=tf.encoding, separator=dialect.separator, decimal=decimal,
         notes=(*tf.notes, *notes, *out.notes), extra={"time_unit": rt.unit.name, "time_unit_from": rt.origin},
@@ -205,8 +243,11 @@ def _read_scatter(tf: TextFile, hi: int, dialect: Dialect, header: list[str], un
     out = assemble(points=[track])
     notes += ["a scatter-diagram export names no point: it was labelled 'Scatter diagram'", _Y_NOTE]
     return Recording(
-        filename=tf.filename, format="kinovea-scatter-csv", format_name="Kinovea scatter-diagram CSV",
+        filename=tf.filename, format=SCATTER.id, format_name=SCATTER.name,
         version=_version(dialect), time=out.time, time_source=rt.source, points=out.points,
         encoding=tf.encoding, separator=dialect.separator, decimal=decimal,
         notes=(*tf.notes, *notes, *out.notes), extra={"time_unit": rt.unit.name, "time_unit_from": rt.origin},
     )
+
+
+READER = Reader("kinovea_csv", FORMATS, sniff, read)

@@ -13,11 +13,15 @@ from typing import Any
 
 import numpy as np
 
+from hns_core.readers.registry import FormatInfo, Probe, Reader
 from hns_core.readers.series import PointTrack, assemble, drop_backing_tracks, resolve_time
 from hns_core.readers.text import TextFile, fail, json_number
 from hns_core.recording import Recording
 
-__all__ = ["is_kinovea_json", "read_json"]
+__all__ = ["FORMATS", "READER", "is_kinovea_json", "read", "read_json", "sniff"]
+
+KINOVEA_JSON = FormatInfo("kinovea-json", "Kinovea JSON export", ("2023.1+", "2025.2 (videoFramerate)"), "positions")
+FORMATS = (KINOVEA_JSON,)
 
 _Y_NOTE = ("coordinates taken as Kinovea's calibrated world coordinates, Y up (the default export mode); "
            "with the 'pixels' export mode Y points down")
@@ -73,7 +77,7 @@ def read_json(obj: dict[str, Any], tf: TextFile, json_notes: tuple[str, ...], *,
     version = producer.replace("Kinovea.", "Kinovea ", 1) if producer else "Kinovea 2023.1+"
     distinct = list(dict.fromkeys(sources))
     return Recording(
-        filename=tf.filename, format="kinovea-json", format_name="Kinovea JSON export", version=version,
+        filename=tf.filename, format=KINOVEA_JSON.id, format_name=KINOVEA_JSON.name, version=version,
         time=out.time, time_source=distinct[0] if len(distinct) == 1 else "; ".join(distinct),
         points=out.points, frame_rate_hz=capture or video, encoding=tf.encoding,
         notes=(*tf.notes, *notes, *out.notes),
@@ -118,3 +122,17 @@ def _series(
         out.append(PointTrack(name, str(key), index, n_before + len(out) + 1, rt.seconds, xy[:, 0], xy[:, 1],
                               length_unit, True))
     return out, f"the time series' 'time' arrays: {rt.how}"
+
+
+def sniff(probe: Probe) -> bool:
+    """True for JSON shaped as Kinovea writes it (parsing it: raises ReaderError for invalid JSON)."""
+    return probe.looks_like_json() and is_kinovea_json(probe.json()[0])
+
+
+def read(probe: Probe, *, time_unit: str | None = None) -> Recording:
+    """Read a Kinovea JSON export (``sniff(probe)`` is True); see :func:`read_json`."""
+    obj, notes = probe.json()
+    return read_json(obj, probe.text(), notes, time_unit=time_unit)
+
+
+READER = Reader("kinovea_json", FORMATS, sniff, read)

@@ -19,14 +19,16 @@ Zip members are size-bounded and XML is parsed with entity protection (:mod:`.co
 from __future__ import annotations
 
 import re
-import zipfile
 from collections.abc import Sequence
 from dataclasses import dataclass
 from xml.etree.ElementTree import Element
 
 import numpy as np
 
-from hns_core.readers.containers import iter_xml, local, open_zip, parse_xml, read_member
+from hns_core.errors import ReaderError
+from hns_core.readers import limits
+from hns_core.readers.containers import iter_xml, local, parse_xml
+from hns_core.readers.registry import FormatInfo, Probe, Reader
 from hns_core.readers.series import (
     AngleTrack,
     PointTrack,
@@ -39,7 +41,16 @@ from hns_core.readers.series import (
 from hns_core.readers.text import fail, shown
 from hns_core.recording import Recording
 
-__all__ = ["MAX_CELLS", "read_msxml", "read_ods", "read_xlsx"]
+__all__ = ["MAX_CELLS", "MSXML_READER", "ODS_READER", "XHTML_READER", "XLSX_READER", "read_msxml", "read_ods",
+           "read_xlsx"]
+
+XLSX = FormatInfo("kinovea-xlsx", "Kinovea XLSX export", ("2023.1+",), "positions")
+ODS = FormatInfo("kinovea-ods", "Kinovea ODS export", ("0.8.15-0.9.5 (ODF)", "2023.1+", "2025.1+ (Angle column)"),
+                 "angles and positions")
+MSXML = FormatInfo("kinovea-msxml", "Kinovea Microsoft Excel (MS-XML, SpreadsheetML 2003)", ("0.8.15-0.9.5",),
+                   "positions")
+XHTML = FormatInfo("kinovea-xhtml", "Kinovea Web (.html) export", ("0.8.15-0.9.5",), "nothing usable", False,
+                   "the .kva project file, or the 'Gnuplot (.txt)' or 'Microsoft Excel (.xml)' export")
 
 MAX_CELLS = 20_000_000
 """Most non-empty cells a spreadsheet may hold (far above Excel's own row limit for 4 points)."""
@@ -62,44 +73,74 @@ _Y_NOTE = ("coordinates taken as Kinovea's calibrated world coordinates, Y up (t
 # public readers
 
 
-def read_xlsx(data: bytes, filename: str, *, time_unit: str | None = None) -> Recording:
+def read_xlsx(probe: Probe, *, time_unit: str | None = None) -> Recording:
     """Read a Kinovea 2023.1+ XLSX export (also after a re-save by Excel)."""
-    zf = open_zip(data, filename)
-    sheet = _first_sheet_path(zf, filename)
-    shared = _shared_strings(zf, filename)
-    grid = _xlsx_grid(read_member(zf, sheet, filename), shared, filename, sheet)
-    return _from_grid(grid, filename, time_unit, fmt=("kinovea-xlsx", "Kinovea XLSX export"), float32=True)
+    filename = probe.filename
+    sheet = _first_sheet_path(probe)
+    shared = _shared_strings(probe)
+    grid = _xlsx_grid(probe.zip_member(sheet, limits.ZIP_MEMBER_BYTES["worksheet"]), shared, filename, sheet)
+    return _from_grid(grid, filename, time_unit, fmt=XLSX, float32=True)
 
 
-def read_ods(data: bytes, filename: str, *, time_unit: str | None = None) -> Recording:
+def read_ods(probe: Probe, *, time_unit: str | None = None) -> Recording:
     """Read a Kinovea ODS export: the 2023.1+ block layout or the 0.8.15-0.9.5 ODF layout.
 
-    ``data`` is a zip archive, or a flat ODF document (``<office:document>``, ``.fods``).
+    The file is a zip archive, or a flat ODF document (``<office:document>``, ``.fods``).
     """
-    if data.startswith(b"PK"):
-        zf = open_zip(data, filename)
-        if "content.xml" not in zf.namelist():
+    filename = probe.filename
+    if probe.is_zip:
+        if "content.xml" not in probe.zip_names():
             raise fail(filename, "the archive has no content.xml", expected="an ODS spreadsheet")
-        grid = _ods_grid(read_member(zf, "content.xml", filename), filename, "content.xml")
+        grid = _ods_grid(probe.zip_member("content.xml", limits.ZIP_MEMBER_BYTES["content.xml"]), filename,
+                         "content.xml")
     else:
-        grid = _ods_grid(data, filename, None)
-    return _from_grid(grid, filename, time_unit, fmt=("kinovea-ods", "Kinovea ODS export"), float32=False)
+        grid = _ods_grid(probe.data, filename, None)
+    return _from_grid(grid, filename, time_unit, fmt=ODS, float32=False)
 
 
-def read_msxml(data: bytes, filename: str, *, time_unit: str | None = None) -> Recording:
+def read_msxml(probe: Probe, *, time_unit: str | None = None) -> Recording:
     """Read a Kinovea 0.8.15-0.9.5 "Microsoft Excel (MS-XML)" export (SpreadsheetML 2003)."""
-    grid, n_sheets = _msxml_grid(parse_xml(data, filename), filename)
+    filename = probe.filename
+    grid, n_sheets = _msxml_grid(parse_xml(probe.data, filename), filename)
     notes = [f"the workbook has {n_sheets} worksheets: only the first was read"] if n_sheets > 1 else []
-    return _from_grid(grid, filename, time_unit, fmt=("kinovea-msxml", "Kinovea MS-XML (SpreadsheetML 2003) export"),
-                      float32=False, notes=notes)
+    return _from_grid(grid, filename, time_unit, fmt=MSXML, float32=False, notes=notes)
 
 
-def is_ods(zf: zipfile.ZipFile) -> bool:
-    """True for an OpenDocument spreadsheet archive (its ``mimetype`` member)."""
-    try:
-        return "mimetype" in zf.namelist() and zf.read("mimetype")[:100].decode("ascii", "replace").strip() == _ODS_MIME
-    except (zipfile.BadZipFile, NotImplementedError, RuntimeError, OSError, EOFError, ValueError):
+def is_ods(probe: Probe) -> bool:
+    """True for an OpenDocument spreadsheet archive: its ``mimetype`` member says so (read only if tiny)."""
+    cap = limits.ZIP_MEMBER_BYTES["mimetype"]
+    if "mimetype" not in probe.zip_names() or probe.zip().getinfo("mimetype").file_size > cap:
         return False
+    try:
+        return probe.zip_member("mimetype", cap)[:100].decode("ascii", "replace").strip() == _ODS_MIME
+    except ReaderError:
+        return False
+
+
+def _sniff_ods(probe: Probe) -> bool:
+    if probe.is_zip:
+        return is_ods(probe) or ("content.xml" in probe.zip_names() and probe.extension == ".ods")
+    return "<office:document" in (probe.xml_head() or "")
+
+
+def _sniff_xlsx(probe: Probe) -> bool:
+    names = probe.zip_names()
+    return "[Content_Types].xml" in names or any(n.startswith("xl/") for n in names)
+
+
+def _sniff_msxml(probe: Probe) -> bool:
+    head = probe.xml_head() or ""
+    return 'progid="excel.sheet"' in head or "urn:schemas-microsoft-com:office:spreadsheet" in head
+
+
+def _sniff_xhtml(probe: Probe) -> bool:
+    head = probe.xml_head() or ""
+    return "<html" in head or "<!doctype html" in head
+
+
+def _refuse_xhtml(probe: Probe, *, time_unit: str | None = None) -> Recording:
+    raise fail(probe.filename, "this is a Kinovea Web (.html) export, which hns does not read", unsupported=True,
+               expected=XHTML.use_instead)
 
 
 # --------------------------------------------------------------------------------------------
@@ -126,13 +167,16 @@ class _Cells:
         self.grid.setdefault(row, {})[col] = value
 
 
-def _first_sheet_path(zf: zipfile.ZipFile, filename: str) -> str:
-    names = set(zf.namelist())
+def _first_sheet_path(probe: Probe) -> str:
+    names, filename = probe.zip_names(), probe.filename
     if "xl/workbook.xml" in names and "xl/_rels/workbook.xml.rels" in names:
-        book = parse_xml(read_member(zf, "xl/workbook.xml", filename), filename, "xl/workbook.xml")
+        book = parse_xml(probe.zip_member("xl/workbook.xml", limits.ZIP_MEMBER_BYTES["xl/workbook.xml"]), filename,
+                         "xl/workbook.xml")
         rid = next((v for el in book.iter() if local(el.tag) == "sheet"
                     for k, v in el.attrib.items() if local(k) == "id" and k.startswith("{")), None)
-        rels = parse_xml(read_member(zf, "xl/_rels/workbook.xml.rels", filename), filename, "workbook.xml.rels")
+        rels = parse_xml(probe.zip_member("xl/_rels/workbook.xml.rels",
+                                          limits.ZIP_MEMBER_BYTES["xl/_rels/workbook.xml.rels"]),
+                         filename, "workbook.xml.rels")
         target = next((el.get("Target", "") for el in rels.iter() if el.get("Id") == rid), None)
         if target:
             path = target.lstrip("/") if target.startswith("/") else f"xl/{target}"
@@ -144,10 +188,11 @@ def _first_sheet_path(zf: zipfile.ZipFile, filename: str) -> str:
     raise fail(filename, "the workbook has no worksheet", expected="an XLSX spreadsheet with a worksheet")
 
 
-def _shared_strings(zf: zipfile.ZipFile, filename: str) -> list[str]:
-    if "xl/sharedStrings.xml" not in zf.namelist():
+def _shared_strings(probe: Probe) -> list[str]:
+    if "xl/sharedStrings.xml" not in probe.zip_names():
         return []
-    root = parse_xml(read_member(zf, "xl/sharedStrings.xml", filename), filename, "xl/sharedStrings.xml")
+    root = parse_xml(probe.zip_member("xl/sharedStrings.xml", limits.ZIP_MEMBER_BYTES["xl/sharedStrings.xml"]),
+                     probe.filename, "xl/sharedStrings.xml")
     out = []
     for si in root:
         parts = []
@@ -435,9 +480,9 @@ def _undo_float32(a: np.ndarray) -> tuple[np.ndarray, bool]:
     return out, bool(np.any(out[close] != a[close]))
 
 
-def _from_grid(grid: Grid, filename: str, time_unit: str | None, *, fmt: tuple[str, str], float32: bool,
+def _from_grid(grid: Grid, filename: str, time_unit: str | None, *, fmt: FormatInfo, float32: bool,
                notes: Sequence[str] = ()) -> Recording:
-    """The Recording of every track table in ``grid``; ``fmt`` = (format id, name); ``float32`` for XLSX."""
+    """The Recording of every track table in ``grid``, as format ``fmt``; ``float32`` for XLSX."""
     tables, skipped = _scan(grid, filename)
     tables = [t for t in tables if t.time_values]
     if not tables:
@@ -477,7 +522,7 @@ def _from_grid(grid: Grid, filename: str, time_unit: str | None, *, fmt: tuple[s
     distinct = list(dict.fromkeys(sources))
     version = "Kinovea 0.8.15-0.9.5" if legacy else "Kinovea 2025.1+" if (angles or dropped) else "Kinovea 2023.1+"
     return Recording(
-        filename=filename, format=fmt[0], format_name=fmt[1], version=version, time=out.time,
+        filename=filename, format=fmt.id, format_name=fmt.name, version=version, time=out.time,
         time_source=distinct[0] if len(distinct) == 1 else "; ".join(distinct),
         angles=out.angles, points=out.points, notes=(*notes, *out.notes),
         extra={"tables": [t.title for t in tables]},
@@ -505,3 +550,10 @@ def _legacy_time(v: Cell, t: _Table, k: int, filename: str) -> float:
                    line=row, column=3, expected="a Kinovea timecode")
     return seconds
 
+
+
+ODS_READER = Reader("kinovea_ods", (ODS,), _sniff_ods, read_ods)
+"""A zip whose ``mimetype`` is an ODS spreadsheet's (or a ``.ods`` with a ``content.xml``), or a flat ODF document."""
+XLSX_READER = Reader("kinovea_xlsx", (XLSX,), _sniff_xlsx, read_xlsx)
+MSXML_READER = Reader("kinovea_msxml", (MSXML,), _sniff_msxml, read_msxml)
+XHTML_READER = Reader("kinovea_xhtml", (XHTML,), _sniff_xhtml, _refuse_xhtml)

@@ -22,14 +22,19 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from hns_core.readers.registry import FormatInfo, Probe, Reader
 from hns_core.readers.series import PointTrack, assemble, drop_backing_tracks, parse_timecode, resolve_time
 from hns_core.readers.text import TextFile, fail, parse_number, parse_whitespace_block, shown, split_lines
 from hns_core.recording import Recording
 
-__all__ = ["MAGIC", "read_txt"]
+__all__ = ["FORMATS", "MAGIC", "READER", "read", "read_txt", "sniff"]
 
 MAGIC = "#Kinovea Trajectory data export"
 """The first line of every trajectory text export."""
+
+TRAJECTORY_TXT = FormatInfo("kinovea-trajectory-txt", "Kinovea trajectory text (gnuplot)",
+                            ("0.8.15-0.8.25", "0.8.26-0.9.5", "2025.1+"), "positions")
+FORMATS = (TRAJECTORY_TXT,)
 
 _ROW = re.compile(r"\s*(?P<time>-\s?\S+|\S+)(?P<frame>\s+\(-?\d+\))?(?P<rest>(?:\s+\S+)*)\s*")
 
@@ -88,7 +93,7 @@ def read_txt(tf: TextFile, *, time_unit: str | None = None) -> Recording:
     version = ("Kinovea 0.8.15-0.8.25" if not named else "Kinovea 0.8.26-0.9.5" if xslt else "Kinovea 2025.1+")
     notes += _notes(tf, parsed, named, multi, xslt)
     return Recording(
-        filename=tf.filename, format="kinovea-trajectory-txt", format_name="Kinovea trajectory text export",
+        filename=tf.filename, format=TRAJECTORY_TXT.id, format_name=TRAJECTORY_TXT.name,
         version=version, time=out.time, time_source=rt.source, points=out.points, encoding=tf.encoding,
         separator="space", decimal=_decimal(parsed), notes=(*tf.notes, *notes, *dropped, *out.notes),
         extra={"time_unit": rt.unit.name, "time_unit_from": rt.origin},
@@ -185,3 +190,17 @@ def _notes(tf: TextFile, parsed: list[tuple[_Block, _Parsed]], named: bool, mult
         notes.append("coordinates taken as Kinovea's calibrated world coordinates, Y up (the default export mode); "
                      "with the 'pixels' export mode Y points down")
     return notes
+
+
+def sniff(probe: Probe) -> bool:
+    """True when the text starts with ``#Kinovea Trajectory data export`` (any case)."""
+    head = probe.text_head()
+    return head is not None and head.lstrip()[: len(MAGIC)].lower() == MAGIC.lower()
+
+
+def read(probe: Probe, *, time_unit: str | None = None) -> Recording:
+    """Read a trajectory text export (``sniff(probe)`` is True); see :func:`read_txt`."""
+    return read_txt(probe.text(), time_unit=time_unit)
+
+
+READER = Reader("kinovea_txt", FORMATS, sniff, read)

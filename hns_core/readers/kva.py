@@ -34,11 +34,17 @@ from xml.etree.ElementTree import Element
 import numpy as np
 
 from hns_core.readers.containers import local, parse_xml
+from hns_core.readers.registry import FormatInfo, Probe, Reader
 from hns_core.readers.series import PointTrack, assemble, parse_timecode, resolve_time
 from hns_core.readers.text import fail, shown
 from hns_core.recording import Recording
 
-__all__ = ["read_kva"]
+__all__ = ["FORMATS", "READER", "read", "read_kva", "sniff"]
+
+KVA = FormatInfo("kinovea-kva", "Kinovea project file (KVA)",
+                 ("0.8.x (UserX values)", "0.9.x", "2023.1-2024.1 (trackable drawings)", "2025.1+ (Trackability tracks)"),
+                 "positions")
+FORMATS = (KVA,)
 
 _EMPTY_GUID = "00000000-0000-0000-0000-000000000000"
 Transform = Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]
@@ -122,7 +128,7 @@ def read_kva(data: bytes, filename: str, *, time_unit: str | None = None) -> Rec
         if _version(producer) <= (0, 8, 16):
             notes.append("Kinovea 0.8.16 and older wrote each track's times from the track's own start")
     return Recording(
-        filename=filename, format="kinovea-kva", format_name="Kinovea project file (KVA)",
+        filename=filename, format=KVA.id, format_name=KVA.name,
         version=producer.replace("Kinovea.", "Kinovea ", 1) or "Kinovea (unknown version)",
         time=out.time, time_source=f"the KVA's {'timecodes' if legacy_only else 'timestamps'}: {rt.how}",
         points=out.points, frame_rate_hz=timing.fps, encoding="UTF-8", notes=(*notes, *out.notes),
@@ -332,3 +338,16 @@ def _line_space(line: Element, unit: str | None, notes: list[str], filename: str
     return _Space(transform, True, unit, tuple(notes),
                   {"kind": "line", "applied": True, "axis": axis, "units_per_pixel": scale, "unit": unit,
                    "tilt_deg": round(tilt, 3)})
+
+
+def sniff(probe: Probe) -> bool:
+    """True for an XML document whose root is ``<KinoveaVideoAnalysis>``."""
+    return probe.xml_root() == "KinoveaVideoAnalysis" or "<kinoveavideoanalysis" in (probe.xml_head() or "")
+
+
+def read(probe: Probe, *, time_unit: str | None = None) -> Recording:
+    """Read a KVA project file (``sniff(probe)`` is True); see :func:`read_kva`."""
+    return read_kva(probe.data, probe.filename, time_unit=time_unit)
+
+
+READER = Reader("kva", FORMATS, sniff, read)

@@ -30,6 +30,7 @@ from hns_core.readers import limits
 __all__ = [
     "SNIFF_LINES",
     "Dialect",
+    "Header",
     "TextFile",
     "data_line_number",
     "decode",
@@ -40,6 +41,7 @@ __all__ = [
     "parse_number",
     "parse_numeric_rows",
     "parse_whitespace_block",
+    "read_header",
     "shown",
     "sniff_dialect",
     "split_cells",
@@ -158,7 +160,7 @@ def decode(data: bytes, filename: str) -> TextFile:
     ReaderError
         For an empty file or bytes that are not text in any of these encodings.
     """
-    if not data.strip():
+    if not data or data.isspace():  # (not data.strip(), which copies the whole file)
         raise fail(filename, "the file is empty", expected="a Kinovea export or a CSV/JSON file with data")
     for bom, codec, name, note in _BOMS:
         if data.startswith(bom):
@@ -302,6 +304,49 @@ def sniff_dialect(lines: Sequence[str], header_index: int, filename: str) -> Dia
             expected="a header and data lines with the same number of cells",
         )
     return Dialect(best[1], False, f"column separator {_name(best[1])} (the same number of cells on every line)")
+
+
+@dataclass(frozen=True)
+class Header:
+    """The header of a delimited text file.
+
+    index:   0-based line index of the header (the first non-blank line).
+    dialect: how the cells are separated.
+    cells:   the header's cells, unquoted and stripped.
+    lines:   the file's first lines (the header and up to ``2 * SNIFF_LINES`` more), for sniffing.
+    """
+
+    index: int
+    dialect: Dialect
+    cells: list[str]
+    lines: list[str]
+
+    def first_row(self, filename: str) -> list[str]:
+        """The cells of the first non-blank line after the header (``[]`` when there is none)."""
+        fi = next((i for i in range(self.index + 1, len(self.lines)) if self.lines[i].strip()), None)
+        return split_cells(self.lines[fi], self.dialect.separator, filename, fi + 1) if fi is not None else []
+
+
+def read_header(tf: TextFile) -> Header:
+    """Find the header line of a delimited text file, its separator and its cells.
+
+    Raises
+    ------
+    ReaderError
+        No non-blank line, a header line longer than the cap, a separator that cannot be told,
+        or more cells than :data:`~hns_core.readers.limits.TEXT_MAX_COLUMNS`.
+    """
+    lines = first_lines(tf, 2 * SNIFF_LINES)
+    hi = next((i for i, ln in enumerate(lines) if ln.strip()), None)
+    if hi is None:
+        raise fail(tf.filename, f"no header in the first {len(lines)} lines", expected="a header line")
+    dialect = sniff_dialect(lines, hi, tf.filename)
+    n = lines[hi].count(dialect.separator) + 1
+    if n > limits.TEXT_MAX_COLUMNS:
+        raise limits.exceeded(tf.filename, "TEXT_MAX_COLUMNS", limits.TEXT_MAX_COLUMNS,
+                              f"the header has {n:,} cells", line=hi + 1, unit=" columns")
+    cells = [c.strip() for c in split_cells(lines[hi], dialect.separator, tf.filename, hi + 1)]
+    return Header(hi, dialect, cells, lines)
 
 
 def _name(sep: str) -> str:

@@ -69,7 +69,7 @@ def test_supported_formats_table() -> None:
         assert set(d) == {"id", "name", "versions", "carries", "supported", "use_instead"}
         assert (d["use_instead"] is None) == d["supported"]
     refused = {f.id for f in SUPPORTED_FORMATS if not f.supported}
-    assert refused == {"kinovea-chronometer-csv", "kinovea-angle-angle-csv", "kinovea-xhtml"}
+    assert refused == {"kinovea-chronometer-csv", "kinovea-angle-angle-csv", "kinovea-xhtml", "zip-archive"}
 
 
 def test_unsupported_is_a_reader_error() -> None:

@@ -32,6 +32,8 @@ def _valid_files() -> list[tuple[str, bytes]]:
             {"name": "P", "timeUnit": "s", "dataUnit": "px", "time": [0.0, 0.033],
              "data": {"0": [[1.0, 2.0], ["NaN", 3.0]]}}]}}).encode()),
         ("g.json", b'[{"time": 0, "theta1": 1}, {"time": 0.01, "theta1": 2}]'),
+        ("g.csv", b"time,theta1_deg,neck\n0,1,2\n0.01,1.5,2.5\n"),
+        ("s.csv", b'"Time (s)","X (cm)","Y (cm)"\r\n"0","1","2"\r\n"0.04","3","4"\r\n'),
         ("a.xlsx", make_xlsx([(1, ["P"]), (2, [None, "0"]), (3, ["Time (s)", "X (px)", "Y (px)"]),
                               (4, [0.0, 1.0, 2.0]), (5, [0.02, 1.5, 2.5])])),
         ("a.ods", make_ods([["P"], [None, "0"], ["Time (s)", "X (px)", "Y (px)"], [0.0, 1.0, 2.0]])),

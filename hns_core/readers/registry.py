@@ -1,0 +1,268 @@
+"""The reader registry: what an upload is, and which reader reads it.
+
+:class:`Probe` is made once per upload and handed to every reader's ``sniff`` in turn; the first
+that says yes ``read``\\ s it. What the sniffs need to look at is computed once and cached on the
+probe (the start of the text, the zip's member names, the parsed JSON), so asking ten readers costs
+about as much as asking one.
+
+A :class:`Reader` is a record: its name, the catalogue entries (:class:`FormatInfo`) it produces or
+recognises and refuses, and its two functions::
+
+    sniff(probe: Probe) -> bool                                   # is this file mine?
+    read(probe: Probe, *, time_unit: str | None) -> Recording     # read it (or refuse it)
+
+A sniff looks at ``probe.head`` (the first 64 KiB), ``probe.filename`` and the cached helpers; it
+does not read the whole file unless its format cannot be told otherwise (JSON). It returns False
+for a file that is not its own, and may raise a :class:`~hns_core.errors.ReaderError` only when
+the bytes are unmistakably of its family but unreadable (a damaged zip, invalid JSON): that is
+then the answer. ``read`` raises :class:`~hns_core.errors.InputError`\\ s only.
+
+Adding a reader is one module that defines ``READER = Reader(...)`` (or ``FORMATS``, ``sniff`` and
+``read``) and one line in :data:`hns_core.readers.READERS`.
+"""
+
+from __future__ import annotations
+
+import os
+import types
+import zipfile
+from collections import Counter
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import asdict, dataclass, field
+from functools import cached_property
+from typing import TYPE_CHECKING, Any, Literal
+
+from hns_core.readers.text import TextFile, decode, load_json
+
+if TYPE_CHECKING:
+    from hns_core.recording import Recording
+
+__all__ = ["HEAD_BYTES", "FormatInfo", "Probe", "Reader", "as_reader", "catalogue", "formats_markdown"]
+
+HEAD_BYTES = 64 * 1024
+"""How much of the file :attr:`Probe.head` holds."""
+
+_ZIP_MAGICS = (b"PK\x03\x04", b"PK\x05\x06", b"PK\x07\x08")  # a member, an empty archive, a spanned archive
+_UTF16_BOMS = (b"\xff\xfe", b"\xfe\xff")
+
+
+@dataclass(frozen=True)
+class FormatInfo:
+    """One file family, for the docs and the service's ``/v1/inspect``.
+
+    id:          the :attr:`Recording.format` it produces (or would produce).
+    name:        for people; also the :attr:`Recording.format_name` of what it produces.
+    versions:    the version families it covers.
+    carries:     "angles", "positions", "angles and positions" or "nothing usable".
+    supported:   False for formats recognised and refused.
+    use_instead: for refused formats, the export to use instead.
+    """
+
+    id: str
+    name: str
+    versions: tuple[str, ...]
+    carries: Literal["angles", "positions", "angles and positions", "nothing usable"]
+    supported: bool = True
+    use_instead: str | None = None
+
+    def as_dict(self) -> dict[str, Any]:
+        """A JSON-serialisable copy."""
+        d = asdict(self)
+        d["versions"] = list(self.versions)
+        return d
+
+
+@dataclass(frozen=True, eq=False)
+class Probe:
+    """One upload, as the sniffs see it.
+
+    data:     the whole file.
+    filename: its name as the caller gave it (echoed in messages, used to break ties, never opened).
+    head:     ``data[:HEAD_BYTES]``.
+
+    The methods compute what several sniffs ask for, once (they are cached on the probe).
+    """
+
+    data: bytes
+    filename: str
+    head: bytes = field(repr=False)
+
+    @classmethod
+    def of(cls, data: bytes, filename: str) -> Probe:
+        return cls(data, filename, data[:HEAD_BYTES])
+
+    @cached_property
+    def extension(self) -> str:
+        """The name's extension, lowercase, with its dot (``".ods"``), or ``""``."""
+        return os.path.splitext(self.filename)[1].lower()
+
+    @cached_property
+    def is_zip(self) -> bool:
+        """True when the file starts like a zip archive (XLSX, ODS, or any other zip)."""
+        return self.head.startswith(_ZIP_MAGICS)
+
+    def zip(self) -> zipfile.ZipFile:
+        """The archive, opened with a bounded central directory (:func:`containers.open_zip`).
+
+        Raises
+        ------
+        ReaderError
+            For a damaged archive or one whose directory exceeds the caps.
+        """
+        return self._zip
+
+    @cached_property
+    def _zip(self) -> zipfile.ZipFile:
+        from hns_core.readers.containers import open_zip  # (containers imports this module)
+
+        return open_zip(self.data, self.filename)
+
+    def zip_names(self) -> frozenset[str]:
+        """The archive's member names (empty when the file is not a zip); see :meth:`zip` for errors."""
+        return self._zip_names
+
+    @cached_property
+    def _zip_names(self) -> frozenset[str]:
+        return frozenset(self.zip().namelist()) if self.is_zip else frozenset()
+
+    def zip_member(self, name: str, cap: int) -> bytes:
+        """One member's bytes, refused beyond ``cap`` bytes (declared or streamed) or an implausible ratio."""
+        from hns_core.readers.containers import read_member
+
+        return read_member(self.zip(), name, self.filename, cap)
+
+    def text_head(self) -> str | None:
+        """About the first 64 KiB as text, for sniffing; None when the file is not text (never raises)."""
+        return self._text_head
+
+    @cached_property
+    def _text_head(self) -> str | None:
+        head = self.head
+        if head.startswith(b"\xef\xbb\xbf"):
+            head = head[3:]
+        elif head.startswith(_UTF16_BOMS):
+            return head.decode("utf-16", errors="replace")
+        if b"\x00" in head:
+            odd, even = head[1:2000:2], head[0:2000:2]
+            if len(odd) >= 2 and odd.count(0) > 0.9 * len(odd) and even.count(0) < 0.1 * len(even):
+                return head.decode("utf-16-le", errors="replace")
+            return None
+        return head.decode("utf-8", errors="replace")
+
+    def xml_head(self) -> str | None:
+        """The lowercased start of the text when it is an XML document (starts with ``<``), else None."""
+        return self._xml_head
+
+    @cached_property
+    def _xml_head(self) -> str | None:
+        text = self.text_head()
+        if text is None or not text.lstrip().startswith("<"):
+            return None
+        return text[:4096].lower()
+
+    def xml_root(self) -> str | None:
+        """The root element's name as written (``"KinoveaVideoAnalysis"``, ``"office:document"``), or None.
+
+        Found in the head, after the XML declaration, processing instructions, comments and a
+        DOCTYPE; None when the file is not XML or the root does not start in the head.
+        """
+        return self._xml_root
+
+    @cached_property
+    def _xml_root(self) -> str | None:
+        text = self.text_head()
+        if text is None:
+            return None
+        n = len(text)
+        i = n - len(text.lstrip())
+        while text.startswith("<", i):
+            for opener, closer in (("<?", "?>"), ("<!--", "-->"), ("<!", ">")):
+                if text.startswith(opener, i):
+                    j = text.find(closer, i + len(opener))
+                    if j < 0:
+                        return None
+                    i = j + len(closer)
+                    while i < n and text[i].isspace():
+                        i += 1
+                    break
+            else:
+                j = i + 1
+                while j < n and not text[j].isspace() and text[j] not in "/>":
+                    j += 1
+                return text[i + 1 : j] or None
+        return None
+
+    def text(self) -> TextFile:
+        """The whole file decoded (:func:`text.decode`; cached). Raises ReaderError for binary or empty data."""
+        return self._text
+
+    @cached_property
+    def _text(self) -> TextFile:
+        return decode(self.data, self.filename)
+
+    def looks_like_json(self) -> bool:
+        """True when the text starts with ``{`` or ``[`` (parse it with :meth:`json`)."""
+        head = self.text_head()
+        return head is not None and head.lstrip().startswith(("{", "["))
+
+    def json(self) -> tuple[Any, tuple[str, ...]]:
+        """The parsed JSON and the notes of parsing it (:func:`text.load_json`; cached). Raises ReaderError."""
+        return self._json
+
+    @cached_property
+    def _json(self) -> tuple[Any, tuple[str, ...]]:
+        return load_json(self.text())
+
+
+@dataclass(frozen=True)
+class Reader:
+    """One reader: what it recognises and how it reads it.
+
+    name:    for people and messages (``"kinovea_csv"``).
+    formats: the catalogue entries it produces, or recognises and refuses.
+    sniff:   ``sniff(probe) -> bool``: is this file mine?
+    read:    ``read(probe, *, time_unit) -> Recording``.
+    """
+
+    name: str
+    formats: tuple[FormatInfo, ...]
+    sniff: Callable[[Probe], bool]
+    read: Callable[..., Recording]
+
+
+def as_reader(obj: Reader | types.ModuleType) -> Reader:
+    """A :class:`Reader` as is, a module's ``READER``, or one built from a module's ``FORMATS``, ``sniff``, ``read``."""
+    if isinstance(obj, Reader):
+        return obj
+    reader = getattr(obj, "READER", None)
+    if isinstance(reader, Reader):
+        return reader
+    name = obj.__name__.rpartition(".")[2]
+    return Reader(name, tuple(obj.FORMATS), obj.sniff, obj.read)
+
+
+def catalogue(readers: Iterable[Reader]) -> tuple[FormatInfo, ...]:
+    """Every reader's formats, supported ones first, in reader order.
+
+    Raises
+    ------
+    ValueError
+        When two entries share an id (a programming error, caught by the tests).
+    """
+    out: list[FormatInfo] = []
+    for r in readers:
+        out += r.formats
+    dup = sorted(i for i, n in Counter(f.id for f in out).items() if n > 1)
+    if dup:
+        raise ValueError(f"format ids listed twice in the reader registry: {dup}")
+    return tuple(sorted(out, key=lambda f: not f.supported))
+
+
+def formats_markdown(formats: Sequence[FormatInfo]) -> str:
+    """The catalogue as the Markdown tables of ``docs/formats.md`` (``python -m hns_core.readers``)."""
+    lines = ["| `format` id | Name | Versions | Carries |", "|---|---|---|---|"]
+    lines += [f"| `{f.id}` | {f.name} | {', '.join(f.versions)} | {f.carries} |" for f in formats if f.supported]
+    lines += ["", "| `format` id | Name | Versions | Use instead |", "|---|---|---|---|"]
+    lines += [f"| `{f.id}` | {f.name} | {', '.join(f.versions)} | {f.use_instead} |"
+              for f in formats if not f.supported]
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,107 @@
+"""The reader registry: one ordered tuple of readers, the catalogue generated from it, the docs tested against it."""
+
+from __future__ import annotations
+
+import re
+import types
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hns_core.errors import InputError, UnsupportedFormatError
+from hns_core.readers import READERS, SUPPORTED_FORMATS, FormatInfo, Probe, Reader, formats_markdown, read_file
+from hns_core.readers import registry
+from hns_core.recording import Recording
+
+from .conftest import SAMPLES
+from .test_properties import VALID
+
+DOCS = Path(__file__).resolve().parents[2] / "docs" / "formats.md"
+
+
+def _reader_for(data: bytes, name: str) -> Reader:
+    probe = Probe.of(data, name)
+    return next(r for r in READERS if r.sniff(probe))
+
+
+def test_every_sample_is_read_as_a_format_its_reader_lists() -> None:
+    """The real samples (and the suite's own fixtures): the Recording's format is one of its reader's ids,
+    with that entry's name; a refused file is refused by a reader that lists a refused format."""
+    seen: set[str] = set()
+    for name, data in VALID:
+        reader = _reader_for(data, name)
+        try:
+            rec = read_file(data, name)
+        except UnsupportedFormatError:
+            assert any(not f.supported for f in reader.formats), (name, reader.name)
+            seen.add(reader.name)
+            continue
+        except InputError:
+            continue  # a sample hns refuses for its content (a KVA without tracks)
+        info = {f.id: f for f in reader.formats}
+        assert rec.format in info, (name, reader.name, rec.format)
+        assert info[rec.format].supported and rec.format_name == info[rec.format].name
+        seen.add(rec.format)
+    # every reading format of the catalogue was exercised by a real or fixture file (MS-XML by a real one only)
+    missing = {f.id for f in SUPPORTED_FORMATS if f.supported} - seen
+    assert not missing or (not SAMPLES.is_dir() and missing == {"kinovea-msxml"}), missing
+
+
+def test_the_catalogue_is_generated_from_the_readers_without_duplicates() -> None:
+    ids = [f.id for f in SUPPORTED_FORMATS]
+    assert len(ids) == len(set(ids))
+    assert set(SUPPORTED_FORMATS) == {f for r in READERS for f in r.formats}
+    assert [f.supported for f in SUPPORTED_FORMATS] == sorted((f.supported for f in SUPPORTED_FORMATS), reverse=True)
+    twin = Reader("twin", (SUPPORTED_FORMATS[0],), lambda p: False, lambda p, *, time_unit: None)
+    with pytest.raises(ValueError, match=SUPPORTED_FORMATS[0].id):
+        registry.catalogue((*READERS, twin))
+
+
+def test_the_last_reader_is_the_fallback() -> None:
+    assert READERS[-1].sniff(Probe.of(b"anything at all", "x.bin"))
+    assert READERS[-1].formats[0].id == "generic-csv"
+
+
+def test_a_new_reader_is_one_module_and_one_line(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A module with FORMATS, sniff and read, inserted before the fallback, reads what it sniffs."""
+    import hns_core.readers as readers
+
+    mod = types.ModuleType("hns_core.readers.trc")
+    mod.FORMATS = (FormatInfo("trc", "OpenSim TRC", ("any",), "positions"),)
+    mod.sniff = lambda probe: probe.head.startswith(b"PathFileType") and probe.filename.endswith(".trc")
+    mod.read = lambda probe, *, time_unit: Recording(probe.filename, "trc", "OpenSim TRC", "4", np.zeros(1), "test")
+    reader = registry.as_reader(mod)
+    assert (reader.name, reader.formats) == ("trc", mod.FORMATS)
+    monkeypatch.setattr(readers, "READERS", (*READERS[:-1], reader, READERS[-1]))
+    assert read_file(b"PathFileType\t4\t(X/Y/Z)\tm.trc\n", "m.trc").format == "trc"
+    assert read_file(b"time,theta1\n0,1\n", "m.csv").format == "generic-csv"
+    assert "trc" in {f.id for f in registry.catalogue(readers.READERS)}
+
+
+def test_probe_helpers() -> None:
+    kva = Probe.of(b'\xef\xbb\xbf<?xml version="1.0"?>\r\n<!-- c -->\r\n<KinoveaVideoAnalysis>', "a.kva")
+    assert kva.xml_root() == "KinoveaVideoAnalysis" and not kva.is_zip and kva.zip_names() == frozenset()
+    assert Probe.of(b"<?mso-application progid='x'?><ss:Workbook xmlns:ss='u'/>", "a").xml_root() == "ss:Workbook"
+    assert Probe.of(b"PK,theta1\n0,1\n", "pk.csv").is_zip is False  # "PK" alone is no zip signature
+    assert Probe.of(b"\x00\x01\x02" * 10, "b.bin").text_head() is None
+    assert Probe.of("time;θ\n".encode("utf-16"), "u.csv").text_head().startswith("time;θ")
+    assert Probe.of(b"  [1, 2]", "a.json").looks_like_json()
+    p = Probe.of(b'{"time": [0, 1], "a": [1, 2]}', "g.json")
+    assert p.json() is p.json()  # parsed once
+
+
+def _docs_ids() -> set[str]:
+    text = DOCS.read_text(encoding="utf-8")
+    return set(re.findall(r"\(`([a-z0-9-]+)`\)", text)) | set(re.findall(r"^\| `([a-z0-9-]+)` \|", text, re.M))
+
+
+def test_docs_formats_list_is_the_registry() -> None:
+    """docs/formats.md holds the generated catalogue; every format id it names is one the readers have."""
+    text = DOCS.read_text(encoding="utf-8")
+    begin, end = "<!-- catalogue: generated by `python -m hns_core.readers`; do not edit -->", "<!-- /catalogue -->"
+    assert begin in text and end in text, "docs/formats.md lost its generated catalogue"
+    block = text.split(begin, 1)[1].split(end, 1)[0].strip("\n") + "\n"
+    assert block == formats_markdown(SUPPORTED_FORMATS), (
+        "docs/formats.md is out of date: paste the output of `.venv/bin/python -m hns_core.readers` between the markers")
+    assert _docs_ids() == {f.id for f in SUPPORTED_FORMATS}
