@@ -8,6 +8,10 @@ differentiation).
 
 Arrays are float64 of shape ``(n_samples,)``; NaN marks a sample the file does not have
 (an empty cell, a track that starts later). Time is in seconds.
+
+Every sample can be traced back to the file: ``channel.lines[row]`` is the 1-based line (text
+formats) or sheet row (spreadsheets; :attr:`Recording.line_kind` says which) it was read from, and
+:meth:`Recording.locate` answers the same question for messages ("line 17, column 3 'C7/0/X'").
 """
 
 from __future__ import annotations
@@ -20,6 +24,7 @@ import numpy as np
 __all__ = ["AngleChannel", "PointChannel", "Recording"]
 
 AngleUnit = Literal["deg", "rad"]
+LineKind = Literal["line", "row"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -30,12 +35,16 @@ class AngleChannel:
     column: 1-based position of the column in the file (or in the file's own ordering of series).
     values: ``(n_samples,)`` angle values in ``unit``; NaN where the file has none.
     unit:   "deg" or "rad" when the file states it, None when it does not (most Kinovea CSVs).
+    lines:  ``(n_samples,)`` int64: the 1-based line or sheet row each sample was read from (an empty
+            cell counts: its line is given), 0 where this channel has no sample on that row (a time
+            only other tracks have, after merging); None for formats without lines (JSON).
     """
 
     name: str
     column: int
     values: np.ndarray
     unit: AngleUnit | None = None
+    lines: np.ndarray | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -52,6 +61,8 @@ class PointChannel:
     length_unit: "px", "cm", "m", ... when the file states it, else None.
     y_up:   True when +y points up (Kinovea's calibrated "world" export, the default),
             False for image pixels (KVA files, Kinovea's "pixels" export mode).
+    lines:  as :attr:`AngleChannel.lines`: where each sample's x and y were read (one line, or one
+            sheet row, holds both).
     """
 
     label: str
@@ -62,6 +73,7 @@ class PointChannel:
     y: np.ndarray
     length_unit: str | None = None
     y_up: bool = True
+    lines: np.ndarray | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -83,6 +95,9 @@ class Recording:
     encoding, separator, decimal: what the reader detected (None where not applicable).
     notes:        every decision the reader made that a user should know about.
     extra:        format-specific facts worth echoing (JSON-serialisable values only).
+    line_kind:    what the channels' ``lines`` count: "line" (1-based lines of a text file: CSV, TXT,
+                  KVA) or "row" (1-based sheet rows: XLSX, ODS, MS-XML). JSON files have no lines
+                  (``lines`` is None: their samples are located by JSON pointer).
     """
 
     filename: str
@@ -99,6 +114,7 @@ class Recording:
     decimal: str | None = None
     notes: tuple[str, ...] = ()
     extra: dict[str, Any] = field(default_factory=dict)
+    line_kind: LineKind = "line"
 
     @property
     def n_samples(self) -> int:
@@ -114,3 +130,45 @@ class Recording:
         if self.points:
             return "positions"
         return "empty"
+
+    def locate(self, row: int, channel: AngleChannel | PointChannel | int | str) -> int | None:
+        """The 1-based line (or sheet row, per :attr:`line_kind`) of sample ``row`` of ``channel``.
+
+        Parameters
+        ----------
+        row:
+            0-based index into :attr:`time` and the channels' arrays.
+        channel:
+            The channel itself, its 1-based ``column``, or its name: a point's ``label``, an angle
+            column's ``name`` (when no other channel has it).
+
+        Returns
+        -------
+        int or None
+            None when the format has no lines (JSON) or the channel has no sample on that row (a
+            time only other tracks have).
+
+        Raises
+        ------
+        IndexError
+            ``row`` is not a row of the recording.
+        KeyError
+            ``channel`` names no channel, or a name more than one channel has.
+        """
+        if not 0 <= row < self.n_samples:
+            raise IndexError(f"row {row} is not a row of {self.filename} (0 to {self.n_samples - 1})")
+        chan = channel if isinstance(channel, (AngleChannel, PointChannel)) else self._channel(channel)
+        if chan.lines is None:
+            return None
+        line = int(chan.lines[row])
+        return line if line > 0 else None
+
+    def _channel(self, key: int | str) -> AngleChannel | PointChannel:
+        chans: tuple[AngleChannel | PointChannel, ...] = (*self.points, *self.angles)
+        if isinstance(key, int):
+            found = [c for c in chans if c.column == key]
+        else:
+            found = [c for c in chans if (c.label if isinstance(c, PointChannel) else c.name) == key]
+        if len(found) != 1:
+            raise KeyError(f"{key!r} names {'no' if not found else 'more than one'} channel of {self.filename}")
+        return found[0]

@@ -15,16 +15,18 @@ from typing import Any
 
 import numpy as np
 
+from hns_core.readers import limits
 from hns_core.readers.registry import FormatInfo, Probe, Reader
 from hns_core.readers.series import AngleTrack, angle_unit_in, assemble, parse_time_unit, resolve_time
 from hns_core.readers.text import (
     Dialect,
     TextFile,
-    data_line_number,
     fail,
     json_number,
+    json_pointer,
     parse_numeric_rows,
     read_header,
+    shown,
 )
 from hns_core.recording import Recording
 
@@ -110,19 +112,19 @@ def read_table(tf: TextFile, hi: int, dialect: Dialect, header: list[str], *, ti
         No time column, a cell that is not a number, an empty time cell, or no data rows.
     """
     tj, stated, notes = _pick_time(header, tf.filename, hi + 1)
-    values, decimal = parse_numeric_rows(tf, hi, dialect, header)
+    values, decimal, lines = parse_numeric_rows(tf, hi, dialect, header)
     if values.shape[0] == 0:
         raise fail(tf.filename, "the file has a header but no data rows", line=hi + 1, expected="data rows")
     bad = np.flatnonzero(np.isnan(values[:, tj]))
     if bad.size:
-        raise fail(tf.filename, f"the time cell is empty (column '{header[tj]}')",
-                   line=data_line_number(tf, hi, int(bad[0])), column=tj + 1, expected="a time value on every row")
-    rt = resolve_time(values[:, tj], what=f"column {tj + 1} '{header[tj]}'", filename=tf.filename, stated=stated,
-                      stated_by=f"the header '{header[tj]}'", user=time_unit)
+        raise fail(tf.filename, f"the time cell is empty (column {shown(header[tj])})",
+                   line=int(lines[bad[0]]), column=tj + 1, expected="a time value on every row")
+    rt = resolve_time(values[:, tj], what=f"column {tj + 1} {shown(header[tj])}", filename=tf.filename,
+                      stated=stated, stated_by=f"the header {shown(header[tj])}", user=time_unit, lines=lines)
     skip = {tj} | {j for j, n in enumerate(header) if is_time_name(n)}
-    tracks = [AngleTrack(n, j + 1, rt.seconds, values[:, j], angle_unit_in(n))
+    tracks = [AngleTrack(n, j + 1, rt.seconds, values[:, j], angle_unit_in(n), lines)
               for j, n in enumerate(header) if j not in skip]
-    out = assemble(angles=tracks)
+    out = assemble(angles=tracks, filename=tf.filename)
     return Recording(
         filename=tf.filename, format=CSV.id, format_name=CSV.name, version="generic",
         time=out.time, time_source=rt.source, angles=out.angles, encoding=tf.encoding,
@@ -139,32 +141,25 @@ def read_json(obj: Any, tf: TextFile, json_notes: tuple[str, ...], *, time_unit:
     ------
     ReaderError
         For any other shape, arrays of unequal length, no time key, or a value that is not a number
-        (naming its JSON pointer).
+        (naming its JSON pointer); list rows whose keys barely overlap (the table they make is capped
+        like a merge, :data:`~limits.MERGE_MAX_AMPLIFICATION`).
     """
-    columns, notes = _json_columns(obj, tf.filename)
-    names = list(columns)
+    names, values, notes = _json_columns(obj, tf.filename)
     tj, stated, time_notes = _pick_time(names, tf.filename, None)
-    n = len(columns[names[tj]])
-    if n == 0:
-        raise fail(tf.filename, f"/{names[tj]}: the time array is empty", pointer=f"/{names[tj]}",
+    t = values[tj]
+    if t.size == 0:
+        raise fail(tf.filename, f"{json_pointer(names[tj])}: the time array is empty", pointer=json_pointer(names[tj]),
                    expected="at least one sample")
-    values: dict[str, np.ndarray] = {}
-    for name, items in columns.items():
-        if len(items) != n:
-            raise fail(tf.filename, f"/{name} has {len(items)} values, /{names[tj]} has {n}", pointer=f"/{name}",
-                       expected=f"{n} values, one per time")
-        values[name] = np.array([json_number(v, p, tf.filename) for v, p in items], dtype=np.float64)
-    t = values[names[tj]]
     if np.isnan(t).any():
         k = int(np.flatnonzero(np.isnan(t))[0])
-        raise fail(tf.filename, f"{columns[names[tj]][k][1]}: the time is missing", pointer=columns[names[tj]][k][1],
-                   expected="a time value for every sample")
-    rt = resolve_time(t, what=f"key '{names[tj]}'", filename=tf.filename, stated=stated,
-                      stated_by=f"the key '{names[tj]}'", user=time_unit)
+        where = json_pointer(names[tj], k) if isinstance(obj, dict) else json_pointer(k, names[tj])
+        raise fail(tf.filename, f"{where}: the time is missing", pointer=where, expected="a time value for every sample")
+    rt = resolve_time(t, what=f"key {shown(names[tj])}", filename=tf.filename, stated=stated,
+                      stated_by=f"the key {shown(names[tj])}", user=time_unit)
     skip = {tj} | {j for j, name in enumerate(names) if is_time_name(name)}
-    tracks = [AngleTrack(name, j + 1, rt.seconds, values[name], angle_unit_in(name))
+    tracks = [AngleTrack(name, j + 1, rt.seconds, values[j], angle_unit_in(name))
               for j, name in enumerate(names) if j not in skip]
-    out = assemble(angles=tracks)
+    out = assemble(angles=tracks, filename=tf.filename)
     return Recording(
         filename=tf.filename, format=JSON.id, format_name=JSON.name, version="generic",
         time=out.time, time_source=rt.source, angles=out.angles, encoding=tf.encoding,
@@ -173,24 +168,63 @@ def read_json(obj: Any, tf: TextFile, json_notes: tuple[str, ...], *, time_unit:
     )
 
 
-def _json_columns(obj: Any, filename: str) -> tuple[dict[str, list[tuple[Any, str]]], list[str]]:
-    """Column name -> [(value, JSON pointer)], from either supported shape."""
-    shape = 'an object of arrays ({"time": [...], "theta1": [...]}) or a list of row objects'
+_SHAPE = 'an object of arrays ({"time": [...], "theta1": [...]}) or a list of row objects'
+
+
+def _json_columns(obj: Any, filename: str) -> tuple[list[str], list[np.ndarray], list[str]]:
+    """Column names and their values (NaN where a row lacks the key), from either supported shape.
+
+    Linear in the document: each value is read once, and a list of rows is checked before its table
+    is built (rows that share few keys make a table of rows x keys cells).
+    """
     if isinstance(obj, dict):
-        cols = {k: [(v, f"/{k}/{i}") for i, v in enumerate(vs)] for k, vs in obj.items() if isinstance(vs, list)}
+        cols = {k: v for k, v in obj.items() if isinstance(v, list)}
         ignored = [k for k, v in obj.items() if not isinstance(v, list)]
-        notes = [f"keys that are not arrays were ignored: {', '.join(repr(k) for k in ignored[:8])}"] if ignored else []
+        notes = [f"keys that are not arrays were ignored: {', '.join(shown(k) for k in ignored[:8])}"] if ignored \
+            else []
         if not cols:
-            raise fail(filename, "the JSON object holds no arrays", pointer="", expected=shape)
-        return cols, notes
+            raise fail(filename, "the JSON object holds no arrays", pointer="", expected=_SHAPE)
+        _check_channels(len(cols), filename)
+        names = list(cols)
+        lengths = {len(v) for v in cols.values()}
+        if len(lengths) > 1:
+            time = next((k for k in names if is_time_name(k)), names[0])
+            n = len(cols[time])
+            k = next(k for k in names if len(cols[k]) != n)
+            raise fail(filename, f"{json_pointer(k)} has {len(cols[k])} values, {json_pointer(time)} has {n}", pointer=json_pointer(k),
+                       expected=f"{n} values, one per time")
+        values = [np.array([json_number(v, None, filename, (k, i)) for i, v in enumerate(cols[k])], dtype=np.float64)
+                  for k in names]
+        return names, values, notes
     if isinstance(obj, list) and obj:
         keys: dict[str, None] = {}
+        present = 0
         for i, row in enumerate(obj):
             if not isinstance(row, dict):
-                raise fail(filename, f"/{i}: expected an object (one row)", pointer=f"/{i}", expected=shape)
+                raise fail(filename, f"{json_pointer(i)}: expected an object (one row)", pointer=json_pointer(i), expected=_SHAPE)
             keys.update(dict.fromkeys(row))
-        return {k: [(row.get(k), f"/{i}/{k}") for i, row in enumerate(obj)] for k in keys}, []
-    raise fail(filename, "the JSON holds neither an object of arrays nor a list of rows", pointer="", expected=shape)
+            present += len(row)
+        _check_channels(len(keys), filename)
+        cells, allowed = len(obj) * len(keys), max(limits.MERGE_FLOOR_CELLS, limits.MERGE_MAX_AMPLIFICATION * present)
+        if cells > allowed:
+            raise limits.exceeded(filename, "MERGE_MAX_AMPLIFICATION", limits.MERGE_MAX_AMPLIFICATION,
+                                  f"{len(obj):,} rows with {len(keys):,} different keys make {cells:,} cells for "
+                                  f"{present:,} values ({cells / max(present, 1):,.0f} cells per value: the rows "
+                                  "share almost no key)", pointer="", unit=" cells per value read")
+        names = list(keys)
+        index = {k: j for j, k in enumerate(names)}
+        table = np.full((len(names), len(obj)), np.nan)
+        for i, row in enumerate(obj):
+            for k, v in row.items():
+                table[index[k], i] = json_number(v, None, filename, (i, k))
+        return names, list(table), []
+    raise fail(filename, "the JSON holds neither an object of arrays nor a list of rows", pointer="", expected=_SHAPE)
+
+
+def _check_channels(n: int, filename: str) -> None:
+    if n > limits.MAX_CHANNELS:
+        raise limits.exceeded(filename, "MAX_CHANNELS", limits.MAX_CHANNELS, f"the JSON has {n:,} keys", pointer="",
+                              unit=" channels")
 
 
 def _read_csv(probe: Probe, *, time_unit: str | None = None) -> Recording:

@@ -27,7 +27,6 @@ from hns_core.readers.text import (
     Dialect,
     Header,
     TextFile,
-    data_line_number,
     fail,
     parse_numeric_rows,
     read_header,
@@ -154,32 +153,35 @@ def _version(dialect: Dialect) -> str:
     return "Kinovea 2023.1+" if dialect.quoted else "Kinovea 0.8.26-0.9.5"
 
 
-def _numbers(tf: TextFile, hi: int, dialect: Dialect, header: list[str]) -> tuple[np.ndarray, str, list[str]]:
-    values, decimal = parse_numeric_rows(tf, hi, dialect, header)
+def _numbers(tf: TextFile, hi: int, dialect: Dialect,
+             header: list[str]) -> tuple[np.ndarray, str, np.ndarray, list[str]]:
+    """The data rows, the decimal mark, each row's line, and the notes on how they were read."""
+    values, decimal, lines = parse_numeric_rows(tf, hi, dialect, header)
     if values.shape[0] == 0:
         raise fail(tf.filename, "the file has a header but no data rows", line=hi + 1, expected="data rows")
     bad = np.flatnonzero(np.isnan(values[:, 0]))
     if bad.size:
-        raise fail(tf.filename, f"the time cell is empty (column '{header[0]}')",
-                   line=data_line_number(tf, hi, int(bad[0])), column=1, expected="a time value on every row")
+        raise fail(tf.filename, f"the time cell is empty (column {shown(header[0])})",
+                   line=int(lines[bad[0]]), column=1, expected="a time value on every row")
     notes = [dialect.how, f"decimal mark '{decimal}'"]
-    return values, decimal, notes
+    return values, decimal, lines, notes
 
 
 def _read_kinematics(tf: TextFile, hi: int, dialect: Dialect, header: list[str], time_unit: str | None) -> Recording:
-    values, decimal, notes = _numbers(tf, hi, dialect, header)
+    values, decimal, lines, notes = _numbers(tf, hi, dialect, header)
     t = values[:, 0]
     if header[0] == "Time" and t.min() >= 0.0 and t.max() <= 1.0:
         raise fail(tf.filename, "the time column is normalized (0 to 1), not in milliseconds", line=hi + 1,
                    column=1, unsupported=True,
                    expected="an export with the kinematics dialog's time model set to Absolute or Relative")
-    rt = resolve_time(t, what=f"column 1 '{header[0]}'", filename=tf.filename, stated="ms",
-                      stated_by="the format (Kinovea's kinematics exports are in milliseconds)", user=time_unit)
-    angles = [AngleTrack(name, j + 1, rt.seconds, values[:, j], angle_unit_in(name))
+    rt = resolve_time(t, what=f"column 1 {shown(header[0])}", filename=tf.filename, stated="ms",
+                      stated_by="the format (Kinovea's kinematics exports are in milliseconds)", user=time_unit,
+                      lines=lines)
+    angles = [AngleTrack(name, j + 1, rt.seconds, values[:, j], angle_unit_in(name), lines)
               for j, name in enumerate(header) if j > 0]
     notes.append("the file does not say which quantity its columns hold (angle, angular velocity, or a distance or "
                  "speed for Linear kinematics) nor their unit; Kinovea computed them from filtered coordinates")
-    out = assemble(angles=angles)
+    out = assemble(angles=angles, filename=tf.filename)
     return Recording(
         filename=tf.filename, format=KINEMATICS.id, format_name=KINEMATICS.name,
         version=_version(dialect), time=out.time, time_source=rt.source, angles=out.angles,
@@ -213,12 +215,12 @@ def _trajectory_columns(tf: TextFile, hi: int, header: list[str]) -> list[tuple[
 
 def _read_trajectory(tf: TextFile, hi: int, dialect: Dialect, header: list[str], time_unit: str | None) -> Recording:
     columns = _trajectory_columns(tf, hi, header)
-    values, decimal, notes = _numbers(tf, hi, dialect, header)
-    rt = resolve_time(values[:, 0], what="column 1 'Time'", filename=tf.filename, user=time_unit)
-    tracks = [PointTrack(obj, key, inst, j + 1, rt.seconds, values[:, j], values[:, j + 1], None, True)
+    values, decimal, lines, notes = _numbers(tf, hi, dialect, header)
+    rt = resolve_time(values[:, 0], what="column 1 'Time'", filename=tf.filename, user=time_unit, lines=lines)
+    tracks = [PointTrack(obj, key, inst, j + 1, rt.seconds, values[:, j], values[:, j + 1], None, True, lines)
               for obj, key, inst, j in columns]
     tracks, dropped = drop_backing_tracks(tracks)
-    out = assemble(points=tracks)
+    out = assemble(points=tracks, filename=tf.filename)
     notes += [*dropped, _Y_NOTE, "the file states no length unit; coordinates are raw (unfiltered)"]
     return Recording(
         filename=tf.filename, format=TRAJECTORY.id, format_name=TRAJECTORY.name,
@@ -231,16 +233,16 @@ def _read_trajectory(tf: TextFile, hi: int, dialect: Dialect, header: list[str],
 def _read_scatter(tf: TextFile, hi: int, dialect: Dialect, header: list[str], units: tuple[str, str | None],
                   time_unit: str | None) -> Recording:
     """One point's ``Time (u) | X (u) | Y (u)`` rows; ``units`` = (time unit, length unit) from the header."""
-    values, decimal, notes = _numbers(tf, hi, dialect, header)
+    values, decimal, lines, notes = _numbers(tf, hi, dialect, header)
     t_unit, length_unit = units
     if np.any(np.diff(values[:, 0]) < 0):
         raise fail(tf.filename, "this scatter-diagram export mixes several points (its time goes back), and it does "
                    "not name them", line=hi + 1, unsupported=True,
                    expected="File > Export spreadsheet > Trajectory CSV")
-    rt = resolve_time(values[:, 0], what=f"column 1 '{header[0]}'", filename=tf.filename, stated=t_unit,
-                      stated_by=f"the header '{header[0]}'", user=time_unit)
-    track = PointTrack("Scatter diagram", "0", 0, 2, rt.seconds, values[:, 1], values[:, 2], length_unit, True)
-    out = assemble(points=[track])
+    rt = resolve_time(values[:, 0], what=f"column 1 {shown(header[0])}", filename=tf.filename, stated=t_unit,
+                      stated_by=f"the header {shown(header[0])}", user=time_unit, lines=lines)
+    track = PointTrack("Scatter diagram", "0", 0, 2, rt.seconds, values[:, 1], values[:, 2], length_unit, True, lines)
+    out = assemble(points=[track], filename=tf.filename)
     notes += ["a scatter-diagram export names no point: it was labelled 'Scatter diagram'", _Y_NOTE]
     return Recording(
         filename=tf.filename, format=SCATTER.id, format_name=SCATTER.name,

@@ -13,9 +13,10 @@ from typing import Any
 
 import numpy as np
 
+from hns_core.readers import limits
 from hns_core.readers.registry import FormatInfo, Probe, Reader
 from hns_core.readers.series import PointTrack, assemble, drop_backing_tracks, resolve_time
-from hns_core.readers.text import TextFile, fail, json_number
+from hns_core.readers.text import TextFile, fail, json_number, json_pointer, shown
 from hns_core.recording import Recording
 
 __all__ = ["FORMATS", "READER", "is_kinovea_json", "read", "read_json", "sniff"]
@@ -61,14 +62,14 @@ def read_json(obj: dict[str, Any], tf: TextFile, json_notes: tuple[str, ...], *,
     tracks: list[PointTrack] = []
     sources: list[str] = []
     for i, s in enumerate(series):
-        new, source = _series(s, f"/data/timeseries/{i}", i, len(tracks), tf.filename, time_unit, capture or video)
+        new, source = _series(s, i, len(tracks), tf.filename, time_unit, capture or video)
         tracks += new
         sources.append(source)
     if not tracks:
         raise fail(tf.filename, "the JSON export holds no tracked time series (data.timeseries is empty)",
                    pointer="/data/timeseries", expected="a Kinovea JSON export of tracked points or drawings")
     tracks, dropped = drop_backing_tracks(tracks)
-    out = assemble(points=tracks)
+    out = assemble(points=tracks, filename=tf.filename)
     notes = [*json_notes, *dropped, _Y_NOTE]
     skipped = [k for k in ("positions", "angles", "distances") if data.get(k)]
     if skipped:
@@ -90,9 +91,14 @@ def _rate(value: Any) -> float | None:
 
 
 def _series(
-    s: Any, p: str, index: int, n_before: int, filename: str, time_unit: str | None, rate: float | None
+    s: Any, index: int, n_before: int, filename: str, time_unit: str | None, rate: float | None
 ) -> tuple[list[PointTrack], str]:
-    """The point tracks of one ``data.timeseries`` entry at JSON pointer ``p``, and how its time was read."""
+    """The point tracks of ``data.timeseries[index]``, and how its time was read.
+
+    JSON pointers are built only for a value that is refused (reading a large export builds none).
+    """
+    base = ("data", "timeseries", index)
+    p = json_pointer(*base)
     if not isinstance(s, dict):
         raise fail(filename, f"{p}: expected an object", pointer=p, expected="a time series object")
     name = s["name"] if isinstance(s.get("name"), str) else f"Object {index + 1}"
@@ -100,25 +106,30 @@ def _series(
     if not isinstance(times, list) or not isinstance(points, dict):
         raise fail(filename, f"{p}: expected 'time' (an array) and 'data' (an object)", pointer=p,
                    expected="a time series with 'time' and 'data'")
-    t = np.array([json_number(v, f"{p}/time/{k}", filename) for k, v in enumerate(times)], dtype=np.float64)
+    t = np.array([json_number(v, None, filename, (*base, "time", k)) for k, v in enumerate(times)], dtype=np.float64)
     if np.isnan(t).any():
-        k = int(np.flatnonzero(np.isnan(t))[0])
-        raise fail(filename, f"{p}/time/{k}: the time is missing", pointer=f"{p}/time/{k}", expected="a time value")
+        where = json_pointer(*base, "time", int(np.flatnonzero(np.isnan(t))[0]))
+        raise fail(filename, f"{where}: the time is missing", pointer=where, expected="a time value")
     unit = s.get("timeUnit") if isinstance(s.get("timeUnit"), str) else None
-    rt = resolve_time(t, what=f"the time of '{name}'", filename=filename, stated=unit,
-                      stated_by=f"the timeUnit '{unit}'", user=time_unit, frame_rate=rate)
+    rt = resolve_time(t, what=f"the time of {shown(name)}", filename=filename, stated=unit,
+                      stated_by=f"the timeUnit {shown(unit or '')}", user=time_unit, frame_rate=rate)
     length_unit = s["dataUnit"] if isinstance(s.get("dataUnit"), str) else None
     out: list[PointTrack] = []
+    if len(points) > limits.MAX_CHANNELS:
+        raise limits.exceeded(filename, "MAX_CHANNELS", limits.MAX_CHANNELS, f"{p}/data has {len(points):,} points",
+                              pointer=f"{p}/data", unit=" channels")
     for key, pts in points.items():
-        q = f"{p}/data/{key}"
+        q = (*base, "data", key)
         if not isinstance(pts, list) or len(pts) != t.size:
-            raise fail(filename, f"{q}: expected {t.size} [x, y] pairs, one per time", pointer=q,
+            where = json_pointer(*q)
+            raise fail(filename, f"{where}: expected {t.size} [x, y] pairs, one per time", pointer=where,
                        expected=f"{t.size} [x, y] pairs")
         xy = np.empty((t.size, 2))
         for k, pair in enumerate(pts):
             if not isinstance(pair, list) or len(pair) != 2:
-                raise fail(filename, f"{q}/{k}: expected an [x, y] pair", pointer=f"{q}/{k}", expected="[x, y]")
-            xy[k] = (json_number(pair[0], f"{q}/{k}/0", filename), json_number(pair[1], f"{q}/{k}/1", filename))
+                where = json_pointer(*q, k)
+                raise fail(filename, f"{where}: expected an [x, y] pair", pointer=where, expected="[x, y]")
+            xy[k] = (json_number(pair[0], None, filename, (*q, k, 0)), json_number(pair[1], None, filename, (*q, k, 1)))
         out.append(PointTrack(name, str(key), index, n_before + len(out) + 1, rt.seconds, xy[:, 0], xy[:, 1],
                               length_unit, True))
     return out, f"the time series' 'time' arrays: {rt.how}"

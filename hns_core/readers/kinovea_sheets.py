@@ -508,7 +508,7 @@ def _from_grid(grid: Grid, filename: str, time_unit: str | None, *, fmt: FormatI
             unit = angle_unit_in(f"({t.angle_unit})")
             angles.append(AngleTrack(t.title, len(angles) + 1, seconds, cols[-1], unit))
     points, dropped = drop_backing_tracks(points)
-    out = assemble(points=points, angles=angles)
+    out = assemble(points=points, angles=angles, filename=filename)
     legacy = all(t.legacy for t in tables)
     notes = [*notes, *dropped, _Y_NOTE if not legacy else "coordinates are Kinovea's calibrated values (Y up)"]
     if skipped:

@@ -22,6 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from hns_core.readers import limits
 from hns_core.readers.registry import FormatInfo, Probe, Reader
 from hns_core.readers.series import PointTrack, assemble, drop_backing_tracks, parse_timecode, resolve_time
 from hns_core.readers.text import TextFile, fail, parse_number, parse_whitespace_block, shown, split_lines
@@ -62,7 +63,7 @@ def read_txt(tf: TextFile, *, time_unit: str | None = None) -> Recording:
         Naming the line and the token that cannot be read, or when the file has no data rows.
     """
     lines = split_lines(tf.text)
-    blocks, named = _blocks(lines)
+    blocks, named = _blocks(lines, tf.filename)
     parsed = [(b, _parse_block(b, tf.filename)) for b in blocks if b.rows]
     if not parsed:
         raise fail(tf.filename, "the file has no trajectory rows", expected="'t x y' rows after the header")
@@ -71,24 +72,27 @@ def read_txt(tf: TextFile, *, time_unit: str | None = None) -> Recording:
     if len(kinds) > 1:
         raise fail(tf.filename, "some blocks give textual timecodes and others plain numbers",
                    expected="one kind of time in the whole file")
+    n_points = sum(p.coords.shape[1] // 2 for _, p in parsed)
+    if n_points > limits.MAX_CHANNELS:
+        raise limits.exceeded(tf.filename, "MAX_CHANNELS", limits.MAX_CHANNELS,
+                              f"the file has {n_points:,} tracked points", unit=" channels")
     all_times = np.concatenate([p.times for _, p in parsed])
-    if kinds == {True}:
-        rt = resolve_time(all_times, what="the time column", filename=tf.filename, stated="s",
-                          stated_by="the textual timecodes", user=time_unit)
-    else:
-        rt = resolve_time(all_times, what="the time column", filename=tf.filename, user=time_unit)
+    block_lines = [np.fromiter((no for no, _ in b.rows), dtype=np.int64, count=len(b.rows)) for b, _ in parsed]
+    stated = {"stated": "s", "stated_by": "the textual timecodes"} if kinds == {True} else {}
+    rt = resolve_time(all_times, what="the time column", filename=tf.filename, user=time_unit,
+                      lines=np.concatenate(block_lines), **stated)
     per_block = np.split(rt.seconds, np.cumsum([p.times.size for _, p in parsed])[:-1])
     tracks: list[PointTrack] = []
     multi = False
-    for n, ((b, p), seconds) in enumerate(zip(parsed, per_block, strict=True)):
+    for n, ((b, p), seconds, lines) in enumerate(zip(parsed, per_block, block_lines, strict=True)):
         obj = b.name if b.name is not None else f"Track {n + 1}"
         k = p.coords.shape[1] // 2
         multi = multi or k > 1
         for i in range(k):
             tracks.append(PointTrack(obj, str(i), n, len(tracks) + 1, seconds, p.coords[:, 2 * i],
-                                     p.coords[:, 2 * i + 1], None, True))
+                                     p.coords[:, 2 * i + 1], None, True, lines))
     tracks, dropped = drop_backing_tracks(tracks, keys_known=False)
-    out = assemble(points=tracks)
+    out = assemble(points=tracks, filename=tf.filename)
     xslt = any(text.endswith(" ") for b, _ in parsed for _, text in b.rows)
     version = ("Kinovea 0.8.15-0.8.25" if not named else "Kinovea 0.8.26-0.9.5" if xslt else "Kinovea 2025.1+")
     notes += _notes(tf, parsed, named, multi, xslt)
@@ -100,13 +104,17 @@ def read_txt(tf: TextFile, *, time_unit: str | None = None) -> Recording:
     )
 
 
-def _blocks(lines: list[str]) -> tuple[list[_Block], bool]:
+def _blocks(lines: list[str], filename: str) -> tuple[list[_Block], bool]:
     """Split the lines after the magic line into blocks: at ``# name`` lines if any, else at blank lines."""
-    body = list(enumerate(lines[1:], start=2))
-    named = any(ln.startswith("#") and not ln.startswith("#T") for _, ln in body)
+    cap = limits.TEXT_MAX_LINE_CHARS
+    long = next((i for i, ln in enumerate(lines) if len(ln) > cap), None)
+    if long is not None:
+        raise limits.exceeded(filename, "TEXT_MAX_LINE_CHARS", cap, f"the line is {len(lines[long]):,} characters long",
+                              line=long + 1, unit=" characters")
+    named = any(ln.startswith("#") and not ln.startswith("#T") for ln in lines[1:])
     blocks: list[_Block] = []
     current: _Block | None = None
-    for no, ln in body:
+    for no, ln in enumerate(lines[1:], start=2):
         if ln.startswith("#T"):
             continue
         if ln.startswith("#"):

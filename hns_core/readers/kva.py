@@ -117,7 +117,7 @@ def read_kva(data: bytes, filename: str, *, time_unit: str | None = None) -> Rec
                       stated="s", user=time_unit,
                       stated_by="the UserTime timecodes" if legacy_only else
                       "the timestamps, TimeOrigin, AverageTimeStampsPerFrame and CaptureFramerate")
-    out = assemble(points=points)
+    out = assemble(points=points, filename=filename)
     if any(not s.legacy for s in samples):
         notes.append(f"times: frame = round((timestamp - {timing.origin:g}) / {timing.per_frame:g}), seconds = "
                      f"frame / {timing.fps:g} (TimeOrigin, AverageTimeStampsPerFrame, CaptureFramerate)")

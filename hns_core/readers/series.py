@@ -22,7 +22,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from hns_core.errors import InputError
-from hns_core.readers.text import fail
+from hns_core.readers import limits
+from hns_core.readers.text import fail, shown
 from hns_core.recording import AngleChannel, AngleUnit, PointChannel
 
 __all__ = [
@@ -124,6 +125,7 @@ def resolve_time(
     stated_by: str = "the file",
     user: str | None = None,
     frame_rate: float | None = None,
+    lines: np.ndarray | None = None,
 ) -> ResolvedTime:
     """Convert a time column to seconds.
 
@@ -142,6 +144,9 @@ def resolve_time(
         replaces the inference.
     frame_rate:
         The frame rate the file states, for times in frames.
+    lines:
+        ``(n,)`` the line (or sheet row) of each value, to locate a bad one; None when the format
+        has none.
 
     Raises
     ------
@@ -178,7 +183,9 @@ def resolve_time(
         origin = "inferred"
     assert unit is not None
     if not np.all(np.isfinite(values)):
-        raise fail(filename, f"{what} holds a value that is not a finite number (row {_first_bad(values) + 1})",
+        bad = _first_bad(values)
+        line = int(lines[bad]) if lines is not None and lines[bad] > 0 else None
+        raise fail(filename, f"{what} holds a value that is not a finite number (sample {bad + 1})", line=line,
                    expected="a finite time on every row")
     if unit.seconds is None:
         if unit.name == "timestamps":
@@ -300,6 +307,8 @@ class PointTrack:
     column:    1-based column of the X coordinate in the file, or the point's order in the file.
     time:      ``(m,)`` seconds. Tracks of one table share the same array object.
     x, y:      ``(m,)`` coordinates, NaN where not tracked.
+    lines:     ``(m,)`` int64, the 1-based line or sheet row of each sample; None for formats without
+               lines. Tracks of one table share the same array object.
     """
 
     obj: str
@@ -311,17 +320,19 @@ class PointTrack:
     y: np.ndarray
     length_unit: str | None
     y_up: bool
+    lines: np.ndarray | None = None
 
 
 @dataclass(frozen=True, eq=False)
 class AngleTrack:
-    """One column of angle (or other kinematic) values on its own time axis, before assembly."""
+    """One column of angle (or other kinematic) values on its own time axis, before assembly (as PointTrack)."""
 
     name: str
     column: int
     time: np.ndarray
     values: np.ndarray
     unit: AngleUnit | None = None
+    lines: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -346,40 +357,53 @@ def drop_backing_tracks(
     keys_of: dict[str, set[str]] = {}
     for t in tracks:
         keys_of.setdefault(t.obj, set()).add(t.key)
-    dropped: list[str] = []
+    dropped: dict[str, None] = {}
     kept: list[PointTrack] = []
     for t in tracks:
         base, dot, key = t.obj.rpartition(".")
         if dot and base in keys_of and keys_of[t.obj] == {"0"} and (not keys_known or key in keys_of[base]):
-            if t.obj not in dropped:
-                dropped.append(t.obj)
+            dropped[t.obj] = None
             continue
         kept.append(t)
     if not dropped:
         return kept, ()
-    names = ", ".join(f"'{d}'" for d in dropped)
-    return kept, (f"dropped {len(dropped)} hidden backing track(s) {names}: Kinovea 2025.1+ exports each tracked "
-                  "point a second time under '<drawing>.<point>'; the drawing's own columns were kept",)
+    return kept, (f"dropped {len(dropped)} hidden backing track(s) {_names(list(dropped))}: Kinovea 2025.1+ exports "
+                  "each tracked point a second time under '<drawing>.<point>'; the drawing's own columns were kept",)
 
 
-def assemble(points: Sequence[PointTrack] = (), angles: Sequence[AngleTrack] = ()) -> Assembled:
+def assemble(points: Sequence[PointTrack] = (), angles: Sequence[AngleTrack] = (), *, filename: str) -> Assembled:
     """Put tracks on one time axis and build the channels.
 
     When every track has the same times (a wide table, or the points of one drawing) those times
     are the axis, in file order. Otherwise the axis is the sorted union of all tracks' times:
     times closer than a quarter of the smallest step are one instant, and a time a track repeats
     (0:00:00:12 twice) gives as many rows (the k-th repeat of each track on the k-th row), so no
-    sample is lost.
+    sample is lost. Each track's ``lines`` go with its samples (0 on the rows it does not have).
+
+    Raises
+    ------
+    ReaderError
+        More channels than :data:`~limits.MAX_CHANNELS`, or a merged table far larger than the
+        samples it holds (:data:`~limits.MERGE_MAX_AMPLIFICATION`): checked before it is built.
     """
     tracks: list[PointTrack | AngleTrack] = [*points, *angles]
+    if len(tracks) > limits.MAX_CHANNELS:
+        raise limits.exceeded(filename, "MAX_CHANNELS", limits.MAX_CHANNELS,
+                              f"the file has {len(tracks):,} tracked points and angle columns", unit=" channels")
     axes: list[np.ndarray] = []
     axis_of: list[int] = []
+    by_id: dict[int, int] = {}
+    by_content: dict[tuple[int, int], list[int]] = {}
     for t in tracks:
-        k = next((i for i, a in enumerate(axes) if t.time is a or (a.shape == t.time.shape
-                                                                  and np.array_equal(a, t.time))), None)
+        k = by_id.get(id(t.time))
         if k is None:
-            k = len(axes)
-            axes.append(t.time)
+            key = (t.time.size, hash(t.time.tobytes()))
+            k = next((i for i in by_content.get(key, ()) if np.array_equal(axes[i], t.time)), None)
+            if k is None:
+                k = len(axes)
+                axes.append(t.time)
+                by_content.setdefault(key, []).append(k)
+            by_id[id(t.time)] = k
         axis_of.append(k)
     if not axes:
         return Assembled(np.empty(0), (), (), ())
@@ -389,10 +413,13 @@ def assemble(points: Sequence[PointTrack] = (), angles: Sequence[AngleTrack] = (
         time, rows = axes[0], [None]
     else:
         time, union_rows = _union(axes)
+        _check_merge(time.size, points, angles, filename)
         rows = list(union_rows)
         notes.append(f"{len(axes)} different time axes merged onto one of {time.size} instants; samples a track "
                      "does not have are NaN")
-    owners = [[_owner(t) for t, k in zip(tracks, axis_of, strict=True) if k == i] for i in range(len(axes))]
+    owners: list[list[str]] = [[] for _ in axes]
+    for t, k in zip(tracks, axis_of, strict=True):
+        owners[k].append(_owner(t))
     notes += _repeat_notes(axes, owners, merged=len(axes) > 1)
 
     def place(k: int, values: np.ndarray) -> np.ndarray:
@@ -402,14 +429,45 @@ def assemble(points: Sequence[PointTrack] = (), angles: Sequence[AngleTrack] = (
         out[rows[k]] = values
         return _frozen(out)
 
+    placed_lines: dict[tuple[int, int], np.ndarray] = {}
+
+    def place_lines(k: int, lines: np.ndarray | None) -> np.ndarray | None:
+        if lines is None:
+            return None
+        key = (k, id(lines))
+        if key not in placed_lines:
+            if rows[k] is None:
+                out = np.asarray(lines, dtype=np.int64)
+            else:
+                out = np.zeros(time.size, dtype=np.int64)
+                out[rows[k]] = lines
+            out.flags.writeable = False
+            placed_lines[key] = out
+        return placed_lines[key]
+
     labels, label_notes = _labels(points)
     point_channels = tuple(
-        PointChannel(label, t.obj, t.key, t.column, place(k, t.x), place(k, t.y), t.length_unit, t.y_up)
+        PointChannel(label, t.obj, t.key, t.column, place(k, t.x), place(k, t.y), t.length_unit, t.y_up,
+                     place_lines(k, t.lines))
         for label, t, k in zip(labels, points, axis_of[: len(points)], strict=True)
     )
-    angle_channels = tuple(AngleChannel(a.name, a.column, place(k, a.values), a.unit)
+    angle_channels = tuple(AngleChannel(a.name, a.column, place(k, a.values), a.unit, place_lines(k, a.lines))
                            for a, k in zip(angles, axis_of[len(points):], strict=True))
     return Assembled(_frozen(time), point_channels, angle_channels, tuple(notes + label_notes))
+
+
+def _check_merge(n_rows: int, points: Sequence[PointTrack], angles: Sequence[AngleTrack], filename: str) -> None:
+    """Refuse a merged table that would be much larger than the samples it holds (before building it)."""
+    arrays = 2 * len(points) + len(angles)
+    cells = n_rows * arrays
+    samples = sum(2 * t.time.size for t in points) + sum(a.time.size for a in angles)
+    allowed = max(limits.MERGE_FLOOR_CELLS, limits.MERGE_MAX_AMPLIFICATION * samples)
+    if cells > allowed:
+        raise limits.exceeded(
+            filename, "MERGE_MAX_AMPLIFICATION", limits.MERGE_MAX_AMPLIFICATION,
+            f"merging {len(points) + len(angles):,} tracks onto one time axis would make {n_rows:,} rows x "
+            f"{arrays:,} columns = {cells:,} cells for {samples:,} values read, {cells / max(samples, 1):,.0f} "
+            "cells per value (the tracks share almost no time)", unit=" cells per value read")
 
 
 def _owner(t: PointTrack | AngleTrack) -> str:
@@ -460,7 +518,7 @@ def _occurrence(cluster: np.ndarray) -> np.ndarray:
 
 def _names(owners: list[str]) -> str:
     unique = list(dict.fromkeys(owners))
-    return ", ".join(f"'{o}'" for o in unique[:5]) + (f" and {len(unique) - 5} more" if len(unique) > 5 else "")
+    return ", ".join(shown(o) for o in unique[:5]) + (f" and {len(unique) - 5} more" if len(unique) > 5 else "")
 
 
 def _repeat_notes(axes: Sequence[np.ndarray], owners: list[list[str]], *, merged: bool) -> list[str]:
@@ -495,6 +553,7 @@ def _labels(points: Sequence[PointTrack]) -> tuple[list[str], list[str]]:
             order.append((t.obj, t.instance))
         keys[t.instance].append(t.key)
     seen: dict[str, int] = {}
+    next_n: dict[str, int] = {}  # per name, the suffix to try next: each suffix is tried once (linear)
     display: dict[int, str] = {}
     renamed: list[str] = []
     taken = {obj for obj, _ in order}
@@ -502,15 +561,16 @@ def _labels(points: Sequence[PointTrack]) -> tuple[list[str], list[str]]:
         seen[obj] = seen.get(obj, 0) + 1
         name = obj
         if seen[obj] > 1:
-            n = seen[obj]
+            n = max(seen[obj], next_n.get(obj, 2))
             while f"{obj} #{n}" in taken:
                 n += 1
+            next_n[obj] = n + 1
             name = f"{obj} #{n}"
             taken.add(name)
-            renamed.append(f"'{name}'")
+            renamed.append(name)
         display[inst] = name
     labels = [display[t.instance] if keys[t.instance] == ["0"] else f"{display[t.instance]}/{t.key}" for t in points]
     notes = []
     if renamed:
-        notes.append(f"object names repeat in the file; later ones were labelled {', '.join(renamed)} in file order")
+        notes.append(f"object names repeat in the file; later ones were labelled {_names(renamed)} in file order")
     return labels, notes

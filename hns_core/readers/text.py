@@ -32,11 +32,11 @@ __all__ = [
     "Dialect",
     "Header",
     "TextFile",
-    "data_line_number",
     "decode",
     "fail",
     "first_lines",
     "json_number",
+    "json_pointer",
     "load_json",
     "parse_number",
     "parse_numeric_rows",
@@ -406,7 +406,7 @@ def parse_numeric_rows(
     header_index: int,
     dialect: Dialect,
     columns: Sequence[str],
-) -> tuple[np.ndarray, str]:
+) -> tuple[np.ndarray, str, np.ndarray]:
     """Parse every line after the header as numbers.
 
     Empty cells are NaN, blank lines are skipped. In a cell, ``.`` or ``,`` is the decimal mark
@@ -429,6 +429,8 @@ def parse_numeric_rows(
         ``(n_rows, len(columns))`` float64.
     decimal:
         The decimal mark seen: ``","`` when any number uses a comma, else ``"."``.
+    lines:
+        ``(n_rows,)`` int64: the 1-based line each row was read from.
 
     Raises
     ------
@@ -440,18 +442,48 @@ def parse_numeric_rows(
     return fast if fast is not None else _exact_numeric(tf, header_index, dialect, columns)
 
 
+_LINE_BREAK = re.compile(rb"\r\n|\r|\n")
+
+
 def _body_start(buf: bytes, start: int, lines: int) -> int | None:
-    """Offset in ``buf`` after ``lines`` LF-terminated lines from ``start``; None if line ends are CR only."""
+    """Offset in ``buf`` after ``lines`` lines from ``start`` (as :func:`split_lines` counts them).
+
+    None when one of those lines ends with a lone CR: the vectorised parser would count lines
+    differently, so the exact parser must decide.
+    """
     pos = start
     for _ in range(lines):
-        nl = buf.find(b"\n", pos)
-        if nl < 0:
-            return None if b"\r" in buf else len(buf)
-        pos = nl + 1
+        m = _LINE_BREAK.search(buf, pos)
+        if m is None:
+            return len(buf)
+        if m.group() == b"\r":
+            return None
+        pos = m.end()
     return pos
 
 
-def _fast_numeric(tf: TextFile, header_index: int, sep: str, ncols: int) -> tuple[np.ndarray, str] | None:
+def _row_lines(buf: bytes, start: int, first_line: int, n_rows: int) -> np.ndarray | None:
+    """The 1-based lines of the ``n_rows`` rows ``numpy.loadtxt`` read from ``buf[start:]``, or None if unsure.
+
+    ``loadtxt`` skips empty lines (nothing, or a lone CR before the LF) and fails on anything else
+    it cannot read, so the rows are the non-empty LF-separated lines. Without empty lines (the
+    usual case, found by counting line feeds) they are consecutive.
+    """
+    breaks = buf.count(b"\n", start)
+    segments = breaks + 1 - (buf.endswith(b"\n") or len(buf) == start)
+    if segments == n_rows:
+        return np.arange(first_line, first_line + n_rows, dtype=np.int64)
+    body = np.frombuffer(buf, dtype=np.uint8, offset=start)
+    nl = np.flatnonzero(body == 10)
+    begins = np.concatenate(([0], nl + 1))
+    ends = np.concatenate((nl, [body.size]))
+    length = ends - begins
+    lone_cr = (length == 1) & (body[np.minimum(begins, max(body.size - 1, 0))] == 13) if body.size else length < 0
+    rows = np.flatnonzero((length > 0) & ~lone_cr)
+    return rows.astype(np.int64) + first_line if rows.size == n_rows else None
+
+
+def _fast_numeric(tf: TextFile, header_index: int, sep: str, ncols: int) -> tuple[np.ndarray, str, np.ndarray] | None:
     """``numpy.loadtxt`` on the raw bytes after the header; None whenever the exact parser must decide.
 
     Empty cells are first written as ``nan``: with the replacements the first 64 KiB need (for a
@@ -465,24 +497,24 @@ def _fast_numeric(tf: TextFile, header_index: int, sep: str, ncols: int) -> tupl
     if start is None:
         return None
     if _NON_SPACE.search(raw, start) is None:
-        return np.empty((0, ncols)), "."
+        return np.empty((0, ncols)), ".", np.empty(0, dtype=np.int64)
     decimal = "."
     if sep != "," and raw.find(b",", start) >= 0:
         raw, decimal = raw.translate(_COMMA_TO_POINT), ","  # one byte for one: offsets are kept
     bsep = sep.encode("ascii")
     probe = raw[start : start + _EMPTY_CELL_PROBE]
     plan = _fill_plan(probe, bsep)
+    values = None
     if not plan:
         values = _loadtxt(raw, start, sep, ncols)
-        if values is not None:
-            return values, decimal
     for replacements in (plan, _all_empty_cells(bsep)):
-        if replacements:
+        if values is None and replacements:
             filled = _fill(raw, replacements, bsep)
             values = _loadtxt(filled, _body_start(filled, tf.raw_start, skip) or 0, sep, ncols)
-            if values is not None:
-                return values, decimal
-    return None
+    if values is None:
+        return None
+    lines = _row_lines(tf.raw, start, header_index + 2, values.shape[0])  # filling keeps the line structure
+    return (values, decimal, lines) if lines is not None else None
 
 
 def _loadtxt(data: bytes, start: int, sep: str, ncols: int) -> np.ndarray | None:
@@ -535,15 +567,17 @@ def _fill(buf: bytes, replacements: list[tuple[bytes, bytes]], sep: bytes) -> by
 
 def _exact_numeric(
     tf: TextFile, header_index: int, dialect: Dialect, columns: Sequence[str]
-) -> tuple[np.ndarray, str]:
+) -> tuple[np.ndarray, str, np.ndarray]:
     lines = split_lines(tf.text)
     ncols, sep = len(columns), dialect.separator
     rows: list[list[float]] = []
+    numbers: list[int] = []
     comma = False
     for i in range(header_index + 1, len(lines)):
         line = lines[i]
         if not line.strip():
             continue
+        numbers.append(i + 1)
         cells = split_cells(line, sep, tf.filename, i + 1)
         if len(cells) != ncols:
             raise fail(tf.filename, f"expected {ncols} cells as in the header, found {len(cells)}",
@@ -557,19 +591,7 @@ def _exact_numeric(
             row.append(v)
         comma = comma or any("," in c for c in cells)
         rows.append(row)
-    return np.array(rows, dtype=np.float64).reshape(-1, ncols), ("," if comma else ".")
-
-
-def data_line_number(tf: TextFile, header_index: int, row: int) -> int:
-    """The 1-based line of the ``row``-th (0-based) non-blank line after the header, for messages."""
-    lines = split_lines(tf.text)
-    seen = -1
-    for i in range(header_index + 1, len(lines)):
-        if lines[i].strip():
-            seen += 1
-            if seen == row:
-                return i + 1
-    return len(lines)
+    return np.array(rows, dtype=np.float64).reshape(-1, ncols), ("," if comma else "."), np.array(numbers, np.int64)
 
 
 def parse_whitespace_block(lines: Sequence[str]) -> np.ndarray | None:
@@ -623,14 +645,24 @@ def load_json(tf: TextFile) -> tuple[Any, tuple[str, ...]]:
     return obj, notes
 
 
-def json_number(value: Any, pointer: str, filename: str) -> float:
+def json_pointer(*parts: str | int) -> str:
+    """A JSON pointer to ``parts`` (RFC 6901: ``~`` and ``/`` in keys escaped): ``json_pointer("a/b", 3)`` is ``/a~1b/3``."""
+    return "".join("/" + str(p).replace("~", "~0").replace("/", "~1") for p in parts)
+
+
+def json_number(value: Any, pointer: str | None, filename: str, parts: tuple[str | int, ...] = ()) -> float:
     """A JSON value as a number: numbers, ``null`` (NaN) and numeric strings such as ``"NaN"``.
+
+    ``pointer`` locates the value in messages; when None it is built from ``parts`` (only if the
+    value is refused, so that reading a million numbers builds no pointer).
 
     Raises
     ------
     ReaderError
         For anything else (booleans, objects, other strings), naming the JSON pointer.
     """
+    if type(value) is float:
+        return value
     if isinstance(value, (int, float)) and not isinstance(value, bool):
         return float(value)
     if value is None:
@@ -641,5 +673,6 @@ def json_number(value: Any, pointer: str, filename: str) -> float:
             return v
     found = shown(value) if isinstance(value, str) else {bool: "true/false", list: "a list", dict: "an object"}.get(
         type(value), type(value).__name__)
-    raise fail(filename, f"{pointer}: expected a number, found {found}", pointer=pointer,
+    where = pointer if pointer is not None else json_pointer(*parts)
+    raise fail(filename, f"{where}: expected a number, found {found}", pointer=where,
                expected='a number, null or "NaN"')

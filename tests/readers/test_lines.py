@@ -1,0 +1,161 @@
+"""Every sample knows where it came from: ``channel.lines`` and ``Recording.locate``.
+
+Each test reads a real (or synthetic) export, then for every channel and every row opens the file
+*independently* of the readers (``csv`` module, ``str.split``, ``zipfile`` + ``ElementTree``) at the
+line or sheet row the Recording names, and checks that it holds that sample's value in that column
+-- and that a row the Recording says the channel has no sample on is a NaN it made up.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+
+import numpy as np
+import pytest
+
+from hns_core.readers import read_file
+from hns_core.recording import AngleChannel, PointChannel, Recording
+
+CSV_SAMPLES = [
+    ("sample", "k2024_angular_kinematics_es_Flexion_K.csv"),
+    ("sample", "k2024_angular_kinematics_es_Extension_K.csv"),
+    ("sample", "k08x-09x_linear_kinematics_v1.csv"),
+    ("synthetic", "S1_trajectory-csv_2024.1_en-US.csv"),
+    ("synthetic", "S2_trajectory-csv_2025.x_fr-FR_with-backing-tracks.csv"),
+    ("synthetic", "S3_angular-kinematics-csv_2025.2_en-US.csv"),
+]
+TXT_SAMPLES = [
+    ("sample", "k08x_gnuplot_trajectories_MCinta.txt"),
+    ("sample", "k09x_gnuplot_trajectories_pas_camera_01.txt"),
+    ("sample", "k09x_gnuplot_trajectories_pas_camera_06.txt"),
+    ("synthetic", "S4_trajectory-txt_2025.1_en-US.txt"),
+]
+
+
+def _file_lines(data: bytes, encoding: str) -> list[str]:
+    codec = {"UTF-8": "utf-8-sig", "Windows-1252 (cp1252)": "cp1252"}[encoding]
+    return data.decode(codec).replace("\r\n", "\n").replace("\r", "\n").split("\n")
+
+
+def _number(cell: str) -> float:
+    cell = cell.strip()
+    return math.nan if not cell else float(cell.replace(",", "."))
+
+
+def _same(a: float, b: float) -> bool:
+    return (math.isnan(a) and math.isnan(b)) or a == pytest.approx(b, rel=1e-12, abs=0)
+
+
+def _channels(rec: Recording) -> list[tuple[AngleChannel | PointChannel, list[np.ndarray], int]]:
+    """(channel, its value arrays, the 1-based column of the first) for every channel."""
+    return [*((p, [p.x, p.y], p.column) for p in rec.points), *((a, [a.values], a.column) for a in rec.angles)]
+
+
+def _load(kind: str, name: str, sample, synthetic) -> tuple[bytes, Recording]:
+    data, name = (sample if kind == "sample" else synthetic)(name)
+    return data, read_file(data, name)
+
+
+@pytest.mark.parametrize(("kind", "name"), CSV_SAMPLES, ids=[n for _, n in CSV_SAMPLES])
+def test_csv_lines_hold_the_values(kind: str, name: str, sample, synthetic) -> None:
+    data, rec = _load(kind, name, sample, synthetic)
+    assert rec.line_kind == "line"
+    lines = _file_lines(data, rec.encoding)
+    scale = {"ms": 1e-3, "s": 1.0}[rec.extra["time_unit"]]
+    checked = 0
+    for chan, arrays, column in _channels(rec):
+        assert chan.lines is not None and chan.lines.dtype == np.int64 and not chan.lines.flags.writeable
+        for row in range(rec.n_samples):
+            line = rec.locate(row, chan)
+            assert line is not None and line == chan.lines[row]  # one table: every row is on a line
+            cells = next(csv.reader([lines[line - 1]], delimiter=rec.separator))
+            assert rec.time[row] == pytest.approx(_number(cells[0]) * scale, abs=1e-12)
+            for k, values in enumerate(arrays):
+                assert _same(values[row], _number(cells[column - 1 + k])), (name, chan, row, line)
+            checked += 1
+    assert checked == rec.n_samples * (len(rec.points) + len(rec.angles))
+    header = next(i for i, ln in enumerate(lines) if ln.strip())
+    assert (rec.points[0] if rec.points else rec.angles[0]).lines[0] == header + 2  # no blank line after the header
+
+
+def _txt_tokens(line: str) -> tuple[str, list[str]]:
+    """A text-export row: its time text and its coordinate tokens (the time may hold spaces: '- 0:01.10 (33)')."""
+    tokens = line.split()
+    n_coords = len(tokens) - 1
+    while n_coords % 2 or any(c in tokens[len(tokens) - n_coords] for c in ":()"):
+        n_coords -= 1
+    return " ".join(tokens[: len(tokens) - n_coords]), tokens[len(tokens) - n_coords:]
+
+
+@pytest.mark.parametrize(("kind", "name"), TXT_SAMPLES, ids=[n for _, n in TXT_SAMPLES])
+def test_txt_lines_hold_the_values(kind: str, name: str, sample, synthetic) -> None:
+    from hns_core.readers.series import parse_timecode
+
+    data, rec = _load(kind, name, sample, synthetic)
+    lines = _file_lines(data, rec.encoding)
+    scale = {"ms": 1e-3, "s": 1.0}[rec.extra["time_unit"]]
+    for p in rec.points:
+        k = int(p.key) if p.key.isdigit() else 0
+        located = 0
+        for row in range(rec.n_samples):
+            line = rec.locate(row, p)
+            if line is None:  # a time only other blocks have: the reader made up a NaN
+                assert np.isnan(p.x[row]) and np.isnan(p.y[row]) and p.lines[row] == 0
+                continue
+            located += 1
+            time_text, coords = _txt_tokens(lines[line - 1])
+            t = parse_timecode(time_text) if ":" in time_text else _number(time_text) * scale
+            assert rec.time[row] == pytest.approx(t, abs=1e-9), (name, p.label, row, line)
+            assert (p.x[row], p.y[row]) == (_number(coords[2 * k]), _number(coords[2 * k + 1])), (name, p.label, line)
+        # every row of the block, and only those, were read: the block's lines are consecutive after its header
+        block = p.lines[p.lines > 0]
+        assert located == block.size and np.all(np.diff(np.sort(block)) >= 1)
+        above = lines[int(block.min()) - 2].strip()
+        assert above.startswith("#") or above == "" or block.min() == 3  # a '# name' line or a blank line opens it
+
+
+def test_merged_blocks_have_zeros_where_a_track_has_no_sample(sample) -> None:
+    """pas_camera_06: 'tarse #2' starts at 0.308 s, 'métatarses' at 0.608 s: before that, no line."""
+    rec = read_file(*sample("k09x_gnuplot_trajectories_pas_camera_06.txt"))
+    met = rec.points[0]
+    first = int(np.flatnonzero(met.lines)[0])
+    assert rec.time[first] == pytest.approx(0.608) and np.all(met.lines[:first] == 0)
+    assert rec.locate(0, met) is None and rec.locate(first, "métatarses") == met.lines[first]
+
+
+def test_json_has_no_lines(synthetic) -> None:
+    rec = read_file(*synthetic("S5_export-json_2024.1.json"))
+    assert all(p.lines is None for p in rec.points) and rec.locate(0, rec.points[0]) is None
+
+
+def test_locate_arguments() -> None:
+    rec = read_file(b'"Time","C7/0/X","C7/0/Y"\r\n\r\n"0","1","2"\r\n"0.04","3",\r\n', "t.csv")
+    assert rec.locate(1, rec.points[0]) == 4 and rec.locate(0, "C7") == 3 and rec.locate(0, 2) == 3
+    with pytest.raises(IndexError):
+        rec.locate(2, "C7")
+    with pytest.raises(KeyError):
+        rec.locate(0, "Tragus")
+
+
+@pytest.mark.parametrize(
+    "data",
+    [b"time,a\r\n0,1\r\n\r\n0.5,2\r\n\r\n\r\n1,3\r\n",          # blank lines (the vectorised path)
+     b"time,a\n0,1\n  \n0.5,2\n1,3",                            # a whitespace line (the exact path), no final LF
+     b"time,a\r\r0,1\r0.5,2\r1,3\r",                            # CR only (the exact path)
+     b"\r\ntime,a\r\n0,1\r\n0.5,,\r\n1,3\r\n".replace(b",,", b",")],
+    ids=["blank-lines", "whitespace-line", "cr-only", "leading-blank"],
+)
+def test_csv_lines_with_blank_lines(data: bytes) -> None:
+    rec = read_file(data, "g.csv")
+    lines = data.decode().replace("\r\n", "\n").replace("\r", "\n").split("\n")
+    for row in range(rec.n_samples):
+        line = rec.locate(row, "a")
+        assert _same(_number(lines[line - 1].split(",")[1]), rec.angles[0].values[row])
+
+
+def test_a_lone_cr_before_the_header_does_not_lose_a_row() -> None:
+    """Found while adding lines: the vectorised path counted only LFs to skip the header."""
+    rec = read_file(b"\rtime,a\n0,1\n0.5,2\n1,3\n", "g.csv")
+    np.testing.assert_array_equal(rec.angles[0].values, [1, 2, 3])
+    assert rec.angles[0].lines.tolist() == [3, 4, 5]
