@@ -23,9 +23,11 @@ Zip archives (XLSX, ODS)
 ``ZIP_MEMBER_BYTES``                (per member)  largest uncompressed size of each member read, below
 XML (KVA, MS-XML, XLSX and ODS parts)
 ``XML_MAX_DEPTH``                   64            Kinovea's deepest nesting is 9 (KVA drawings)
-``XML_MAX_ATTRIBUTES``              64            per element; an ODS cell has 6, a KVA track point 6
+``XML_MAX_ATTRIBUTES``              256           per element; an ODS cell has 6, LibreOffice's root element
+                                                  declares about 40 namespaces
 ``XML_MAX_ATTRIBUTE_CHARS``         65,536        one attribute value (names, ``office:string-value``)
-``XML_MAX_TEXT_CHARS``              1 MiB         the text of one element that is kept (a cell, a KVA value)
+``XML_MAX_TEXT_CHARS``              1 MiB         the text of one element (a cell, a KVA value or comment)
+``XML_MAX_NAMES``                   10,000        distinct element and attribute names: a KVA uses about 150
 Spreadsheets (XLSX, ODS, MS-XML)
 ``SHEET_MAX_ROWS``                  1,048,576     Excel's and LibreOffice's own row limit
 ``SHEET_MAX_COLUMNS``               16,384        Excel's and LibreOffice's own column limit (XFD)
@@ -76,6 +78,7 @@ __all__ = [
     "XML_MAX_ATTRIBUTES",
     "XML_MAX_ATTRIBUTE_CHARS",
     "XML_MAX_DEPTH",
+    "XML_MAX_NAMES",
     "XML_MAX_TEXT_CHARS",
     "ZIP_MAX_DIRECTORY_BYTES",
     "ZIP_MAX_ENTRIES",
@@ -106,9 +109,10 @@ ZIP_MEMBER_BYTES: dict[str, int] = {
 
 # XML
 XML_MAX_DEPTH = 64
-XML_MAX_ATTRIBUTES = 64
+XML_MAX_ATTRIBUTES = 256
 XML_MAX_ATTRIBUTE_CHARS = 65_536
 XML_MAX_TEXT_CHARS = 1 * MiB
+XML_MAX_NAMES = 10_000
 
 # spreadsheets
 SHEET_MAX_ROWS = 1_048_576

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from hns_core.errors import ReaderError, UnsupportedFormatError
-from hns_core.readers import containers, read_file
+from hns_core.readers import limits, read_file
 
 from .conftest import MARGIN, make_ods, make_xlsx, ods_content
 
@@ -142,17 +142,17 @@ def test_spreadsheet_without_track_tables() -> None:
 
 
 def test_zip_bomb_is_bounded(monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setattr(containers, "MAX_MEMBER_BYTES", 1000)
+    monkeypatch.setitem(limits.ZIP_MEMBER_BYTES, "content.xml", 1000)
     buf = io.BytesIO()
     with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as z:
         z.writestr("mimetype", "application/vnd.oasis.opendocument.spreadsheet")
         z.writestr("content.xml", b"<a>" + b" " * 10_000 + b"</a>")
-    with pytest.raises(ReaderError, match="would uncompress to more than"):
+    with pytest.raises(ReaderError, match="'content.xml' declares 10,007 bytes, which exceeds the cap ZIP_MEMBER_BYTES"):
         read_file(buf.getvalue(), "bomb.ods")
 
 
 def test_understated_member_size_is_still_bounded(monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setattr(containers, "MAX_MEMBER_BYTES", 1000)
+    monkeypatch.setitem(limits.ZIP_MEMBER_BYTES, "content.xml", 1000)
     data = bytearray(make_ods([["P" * 5000]]))
     entry = data.rfind(b"content.xml") - 46  # its central-directory record; the size is at offset 24
     data[entry + 24 : entry + 28] = (10).to_bytes(4, "little")

@@ -159,3 +159,88 @@ def test_a_lone_cr_before_the_header_does_not_lose_a_row() -> None:
     rec = read_file(b"\rtime,a\n0,1\n0.5,2\n1,3\n", "g.csv")
     np.testing.assert_array_equal(rec.angles[0].values, [1, 2, 3])
     assert rec.angles[0].lines.tolist() == [3, 4, 5]
+
+
+# --- spreadsheets: sheet rows ------------------------------------------------------------------
+
+X_NS = "{http://schemas.openxmlformats.org/spreadsheetml/2006/main}"
+SS_NS = "{urn:schemas-microsoft-com:office:spreadsheet}"
+
+
+def _xlsx_cells(data: bytes) -> dict[tuple[int, int], float | str]:
+    """Every cell of the first sheet, read with zipfile and ElementTree: (row, column) -> number or text."""
+    import io
+    import re
+    import zipfile
+    import xml.etree.ElementTree as ET
+
+    z = zipfile.ZipFile(io.BytesIO(data))
+    strings = ["".join(t.text or "" for t in si.iter(f"{X_NS}t"))
+               for si in ET.fromstring(z.read("xl/sharedStrings.xml")).iter(f"{X_NS}si")]
+    cells: dict[tuple[int, int], float | str] = {}
+    for c in ET.fromstring(z.read("xl/worksheets/sheet1.xml")).iter(f"{X_NS}c"):
+        letters, row = re.fullmatch(r"([A-Z]+)([0-9]+)", c.get("r")).groups()
+        col = 0
+        for ch in letters:
+            col = col * 26 + ord(ch) - 64
+        v = c.find(f"{X_NS}v")
+        if v is not None:
+            cells[int(row), col] = strings[int(v.text)] if c.get("t") == "s" else float(v.text)
+    return cells
+
+
+def test_xlsx_rows_hold_the_values(sample) -> None:
+    data, name = sample("k2024_xlsx_01_01_G1_C.xlsx")
+    rec = read_file(data, name)
+    assert rec.line_kind == "row"
+    cells = _xlsx_cells(data)
+    f32 = np.float32
+    for p in rec.points:
+        rows = p.lines[p.lines > 0]
+        first = int(rows.min())
+        assert cells[first - 1, 1] == "Time (s)" and cells[first - 3, 1] == p.obj  # header row, title row
+        col = next(c for (r, c), v in cells.items() if r == first - 2 and v == p.key)  # the point-name row
+        for row in range(rec.n_samples):
+            r = rec.locate(row, p)
+            if r is None:
+                assert np.isnan(p.x[row])
+                continue
+            assert f32(cells[r, 1]) == f32(rec.time[row])  # single precision, as Kinovea wrote them
+            assert (f32(cells[r, col]), f32(cells[r, col + 1])) == (f32(p.x[row]), f32(p.y[row])), (p.label, r)
+
+
+def test_msxml_rows_hold_the_values(sample) -> None:
+    """Rows counted independently, honouring ss:Index, in the real 0.8.x MS-XML export (repeated times too)."""
+    import xml.etree.ElementTree as ET
+
+    from hns_core.readers.series import parse_timecode
+
+    data, name = sample("k08x_msxml_box_jump_with_missing_frames.xml")
+    rec = read_file(data, name)
+    table = ET.fromstring(data).find(f"{SS_NS}Worksheet").find(f"{SS_NS}Table")
+    rows: dict[int, list[str]] = {}
+    r = 0
+    for row in table.iter(f"{SS_NS}Row"):
+        r = int(row.get(f"{SS_NS}Index") or r + 1)
+        rows[r] = [(c.findtext(f"{SS_NS}Data") or "") for c in row.iter(f"{SS_NS}Cell")]
+    n = 0
+    for p in rec.points:
+        for row in np.flatnonzero(p.lines):
+            x, y, t = rows[int(p.lines[row])][:3]
+            assert (float(x), float(y)) == (p.x[row], p.y[row]) and parse_timecode(t) == rec.time[row]
+            n += 1
+        assert np.isnan(p.x[p.lines == 0]).all()
+    assert n == sum(np.isfinite(p.x).sum() for p in rec.points) > 200
+
+
+def test_ods_rows_count_repeated_rows() -> None:
+    from .conftest import MARGIN, make_ods
+
+    rows = [["Key images"], MARGIN, ["P"], [None, "0"], ["Time (s)", "X (px)", "Y (px)"], [0.0, 1.0, 2.0],
+            '<table:table-row table:number-rows-repeated="2"><table:table-cell office:value-type="float" '
+            'office:value="0.5"/><table:table-cell table:number-columns-repeated="2" office:value-type="float" '
+            'office:value="7"/></table:table-row>']
+    rec = read_file(make_ods(rows), "r.ods")
+    # Key images = row 1, the margin rows 2-3, P = 4, names 5, header 6, data 7, then the repeated row 8 and 9
+    assert rec.line_kind == "row" and rec.points[0].lines.tolist() == [7, 8, 9]
+    assert rec.locate(2, "P") == 9 and rec.points[0].x.tolist() == [1.0, 7.0, 7.0]
