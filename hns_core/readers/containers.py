@@ -263,8 +263,14 @@ def _in(part: str | None) -> str:
 def parse_xml(data: bytes, filename: str, part: str | None = None) -> Element:
     """A whole (small) XML document as an element tree, parsed by :func:`stream_xml` (local names)."""
     builder = TreeBuilder()
+    count = 0
 
     def start(name: str, attrs: dict[str, str], line: int) -> None:
+        nonlocal count
+        count += 1
+        if count > limits.XML_MAX_TREE_ELEMENTS:
+            raise limits.exceeded(filename, "XML_MAX_TREE_ELEMENTS", limits.XML_MAX_TREE_ELEMENTS,
+                                  f"{_in(part)}the document has more elements", line=line, unit=" elements")
         builder.start(name, attrs)
 
     stream_xml(data, filename, part, start, builder.end, builder.data)

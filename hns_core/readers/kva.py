@@ -27,15 +27,17 @@ from __future__ import annotations
 
 import math
 import re
+from array import array
 from collections.abc import Callable
-from dataclasses import dataclass
-from xml.etree.ElementTree import Element
+from dataclasses import dataclass, field
+from xml.etree.ElementTree import Element, TreeBuilder
 
 import numpy as np
 
-from hns_core.readers.containers import local, parse_xml
+from hns_core.readers import limits
+from hns_core.readers.containers import local, stream_xml
 from hns_core.readers.registry import FormatInfo, Probe, Reader
-from hns_core.readers.series import PointTrack, assemble, parse_timecode, resolve_time
+from hns_core.readers.series import PointTrack, assemble, check_frame_rate, parse_timecode, resolve_time
 from hns_core.readers.text import fail, shown
 from hns_core.recording import Recording
 
@@ -70,19 +72,69 @@ class _Timing:
 
 @dataclass
 class _Samples:
+    """One tracked point's samples, as read (raw pixels and timestamps, or legacy calibrated values)."""
+
     obj: str
     key: str
     instance: int
-    time: list[float]
-    x: list[float]
-    y: list[float]
-    legacy: bool  # UserXInvariant/UserYInvariant/UserTime values (calibrated, Y up, seconds)
+    time: np.ndarray
+    x: np.ndarray
+    y: np.ndarray
+    lines: np.ndarray             # the line of each sample's <TrackPoint> or <Frame>
+    legacy: bool                  # UserXInvariant/UserYInvariant/UserTime values (calibrated, Y up, seconds)
     unit: str | None = None
 
-    def add(self, t: float, x: float, y: float) -> None:
-        self.time.append(t)
-        self.x.append(x)
-        self.y.append(y)
+
+@dataclass
+class _Column:
+    """Numbers read one by one, with the first one that could not be read (reported only if it is used)."""
+
+    values: array = field(default_factory=lambda: array("d"))
+    bad: tuple[int, str, str, str] | None = None   # (index, what, text, what was expected)
+
+    def add(self, value: float | None, what: str, text: str, want: str = "x;y") -> None:
+        if value is None:
+            if self.bad is None:
+                self.bad = (len(self.values), what, text, want)
+            value = math.nan
+        self.values.append(value)
+
+
+@dataclass
+class _Track:
+    """A ``<Track>``: its names, and its points read both ways (raw ``x;y;t`` and legacy ``User*``)."""
+
+    index: int
+    id: str | None
+    name: str | None
+    label: str | None = None
+    start: str = ""                                     # <TimePosition>
+    unit: str | None = None                             # <TrackPointList UserUnitLength>
+    raw: list[_Column] = field(default_factory=lambda: [_Column(), _Column(), _Column()])      # x, y, t
+    user: list[_Column] = field(default_factory=lambda: [_Column(), _Column(), _Column()])     # x, y, t
+    all_user: bool = True                               # every point has the three User* attributes
+    lines: array = field(default_factory=lambda: array("q"))
+
+
+@dataclass
+class _TrackablePoint:
+    drawing: int                  # index of its <TrackableDrawing>
+    key: str
+    track_id: str = ""            # <TrackId> (2025.1+)
+    frames: list[_Column] = field(default_factory=lambda: [_Column(), _Column(), _Column()])   # time, x, y
+    lines: array = field(default_factory=lambda: array("q"))
+
+
+@dataclass
+class _Project:
+    """What a KVA holds that the reader uses, collected in one streaming pass."""
+
+    head: dict[str, str] = field(default_factory=dict)          # leaf children of the root
+    calibration: Element | None = None
+    names: dict[str, str] = field(default_factory=dict)         # drawing id -> name
+    tracks: list[_Track] = field(default_factory=list)
+    drawings: list[tuple[str | None, str | None]] = field(default_factory=list)   # (id, name) per TrackableDrawing
+    points: list[_TrackablePoint] = field(default_factory=list)
 
 
 def read_kva(data: bytes, filename: str, *, time_unit: str | None = None) -> Recording:
@@ -94,19 +146,16 @@ def read_kva(data: bytes, filename: str, *, time_unit: str | None = None) -> Rec
         For malformed XML, a malformed point or timestamp (naming the track), a file without a
         frame rate, or one without any tracked point.
     """
-    root = parse_xml(data, filename)
-    if local(root.tag) != "KinoveaVideoAnalysis":
-        raise fail(filename, f"the XML root is <{local(root.tag)}>, not <KinoveaVideoAnalysis>",
-                   expected="a Kinovea .kva project file")
-    head = {local(el.tag): (el.text or "").strip() for el in root if len(el) == 0}
+    project = _collect(data, filename)
+    head = project.head
     producer = head.get("Producer", "")
     timing = _Timing(_float(head.get("AverageTimeStampsPerFrame")),
                      _float(head.get("CaptureFramerate")) or _float(head.get("VideoFramerate") or
                                                                     head.get("UserFramerate")),
                      _float(head.get("TimeOrigin")) or 0.0)
-    space = _space(root, filename)
-    samples = _trackables(root, filename) + _tracks(root, filename, _version(producer) <= (0, 8, 16))
-    samples = [s for s in samples if s.time]
+    space = _space(project.calibration, filename)
+    samples = _samples(project, filename, relative=_version(producer) <= (0, 8, 16))
+    samples = [s for s in samples if s.time.size]
     if not samples:
         raise fail(filename, "the project has no tracked trajectory or tracked drawing",
                    expected="a .kva with at least one tracked point")
@@ -114,7 +163,7 @@ def read_kva(data: bytes, filename: str, *, time_unit: str | None = None) -> Rec
     points = [_point_track(s, n, timing, space, filename) for n, s in enumerate(samples)]
     legacy_only = all(s.legacy for s in samples)
     rt = resolve_time(np.concatenate([p.time for p in points]), what="the KVA's time", filename=filename,
-                      stated="s", user=time_unit,
+                      stated="s", user=time_unit, lines=np.concatenate([s.lines for s in samples]),
                       stated_by="the UserTime timecodes" if legacy_only else
                       "the timestamps, TimeOrigin, AverageTimeStampsPerFrame and CaptureFramerate")
     out = assemble(points=points, filename=filename)
@@ -137,6 +186,218 @@ def read_kva(data: bytes, filename: str, *, time_unit: str | None = None) -> Rec
     )
 
 
+def _collect(data: bytes, filename: str) -> _Project:
+    """One pass over the document: the header values, the calibration (a small tree), drawing names,
+    every ``<Track>``'s points and every ``<TrackablePoint>``'s frames (numbers and their lines).
+
+    Linear in the document: each point is read once, whoever refers to it.
+    """
+    project = _Project()
+    stack: list[str] = []
+    leaf: list[str] | None = None       # the text of the open child of the root, while it has no child
+    builder: TreeBuilder | None = None  # inside <Calibration>
+    built = 0
+    track: _Track | None = None
+    tpoint: _TrackablePoint | None = None
+    text: list[str] | None = None       # where character data goes
+    sink = ""                           # what that text is: "TrackPoint", "TimePosition", "TrackId"
+    point_attrs: dict[str, str] = {}
+    point_line = 0
+
+    def start(name: str, attrs: dict[str, str], line: int) -> None:
+        nonlocal leaf, builder, built, track, tpoint, text, sink, point_attrs, point_line
+        stack.append(name)
+        depth = len(stack)
+        if depth == 1:
+            if name != "KinoveaVideoAnalysis":
+                raise fail(filename, f"the XML root is <{shown(name)}>, not <KinoveaVideoAnalysis>", line=line,
+                           expected="a Kinovea .kva project file")
+            return
+        if depth == 2:
+            leaf = []
+        elif depth == 3:
+            leaf = None  # the root's child has children: not a header value
+        if builder is not None:
+            built += 1
+            if built > limits.XML_MAX_TREE_ELEMENTS:
+                raise limits.exceeded(filename, "XML_MAX_TREE_ELEMENTS", limits.XML_MAX_TREE_ELEMENTS,
+                                      "the <Calibration> has more elements", line=line, unit=" elements")
+            builder.start(name, attrs)
+            return
+        if depth == 2 and name == "Calibration" and project.calibration is None:
+            builder = TreeBuilder()
+            builder.start(name, attrs)
+            return
+        if attrs.get("id") and attrs.get("name"):
+            project.names[attrs["id"]] = attrs["name"]
+        if name == "Track":
+            track = _Track(len(project.tracks), attrs.get("id"), attrs.get("name"))
+            project.tracks.append(track)
+        elif name == "TrackableDrawing":
+            project.drawings.append((attrs.get("id"), attrs.get("name")))
+        elif track is not None and stack[-2] == "Track":
+            if name == "MainLabel" and track.label is None:
+                track.label = attrs.get("Text")
+            elif name == "TimePosition":
+                text, sink = [], name
+            elif name == "TrackPointList":
+                track.unit = attrs.get("UserUnitLength") or None
+        elif track is not None and name == "TrackPoint" and stack[-2] == "TrackPointList" and stack[-3] == "Track":
+            text, sink, point_attrs, point_line = [], name, attrs, line
+        elif name == "TrackablePoint" and stack[-2] == "TrackableDrawing":
+            tpoint = _TrackablePoint(len(project.drawings) - 1, attrs.get("key") or "0")
+            project.points.append(tpoint)
+        elif tpoint is not None and name == "TrackId" and stack[-2] == "TrackablePoint":
+            text, sink = [], name
+        elif tpoint is not None and name == "Frame" and stack[-2] == "Timeline" and stack[-3] == "TrackablePoint":
+            what = f"point '{tpoint.key}'"
+            time_col, x_col, y_col = tpoint.frames
+            t = _numbers(attrs.get("time"), 1)
+            time_col.add(t[0] if t else None, f"{what}, frame time", attrs.get("time") or "")
+            xy = _numbers(attrs.get("location"), 2)
+            x_col.add(xy[0] if xy else None, f"{what}, frame location", attrs.get("location") or "")
+            y_col.add(xy[1] if xy else None, f"{what}, frame location", attrs.get("location") or "")
+            tpoint.lines.append(line)
+
+    def end(name: str) -> None:
+        nonlocal leaf, builder, track, tpoint, text, sink
+        depth = len(stack)
+        stack.pop()
+        if builder is not None:
+            builder.end(name)
+            if depth == 2:
+                project.calibration = builder.close()
+                builder = None
+            return
+        if depth == 2 and leaf is not None:
+            project.head[name] = "".join(leaf).strip()
+            leaf = None
+        if text is not None and name == sink:
+            value = "".join(text)
+            if sink == "TrackPoint" and track is not None:
+                _track_point(track, value, point_attrs, point_line)
+            elif sink == "TimePosition" and track is not None:
+                track.start = value.strip()
+            elif sink == "TrackId" and tpoint is not None:
+                tpoint.track_id = value.strip()
+            text, sink = None, ""
+        if name == "Track":
+            track = None
+        elif name == "TrackablePoint":
+            tpoint = None
+
+    def chars(data: str) -> None:
+        if leaf is not None and len(stack) == 2:
+            leaf.append(data)
+        if builder is not None:
+            builder.data(data)
+        elif text is not None:
+            text.append(data)
+
+    stream_xml(data, filename, None, start, end, chars)
+    return project
+
+
+_USER = ("UserXInvariant", "UserYInvariant", "UserTime")
+
+
+def _track_point(track: _Track, value: str, attrs: dict[str, str], line: int) -> None:
+    """One ``<TrackPoint>``, read both ways: ``x;y;t`` and, when it has them, its legacy User* values."""
+    i = len(track.lines) + 1
+    raw = _numbers(value, 3)
+    for col, v in zip(track.raw, raw or (None, None, None), strict=True):
+        col.add(v, f"point {i}", value, "x;y;t")
+    ux, uy, ut = (attrs.get(k) for k in _USER)
+    if not (ux and uy and ut):
+        track.all_user = False
+    if track.all_user:
+        x, y = _numbers(ux, 1), _numbers(uy, 1)
+        track.user[0].add(x[0] if x else None, f"point {i}, UserXInvariant", ux or "")
+        track.user[1].add(y[0] if y else None, f"point {i}, UserYInvariant", uy or "")
+        track.user[2].add(parse_timecode(ut or ""), f"point {i}: expected a timecode in UserTime", ut or "")
+    track.lines.append(line)
+
+
+def _numbers(text: str | None, n: int) -> list[float] | None:
+    """``"x;y[;...]"`` as its first ``n`` finite floats, or None."""
+    parts = (text or "").strip().split(";", n)[:n]
+    try:
+        values = [float(p) for p in parts]
+    except ValueError:
+        return None
+    return values if len(values) == n and all(math.isfinite(v) for v in values) else None
+
+
+def _checked(cols: list[_Column], obj: str, kind: str, filename: str, lines: array) -> list[np.ndarray]:
+    """The columns as arrays, or the error (at its line) for the first value that could not be read."""
+    bad = [c.bad for c in cols if c.bad is not None]
+    if bad:
+        index, what, text, want = min(bad)
+        line = lines[index] if index < len(lines) else None
+        if what.endswith("UserTime"):
+            raise fail(filename, f"{kind} {shown(obj)}, {what}, found {shown(text)}", line=line,
+                       expected="a Kinovea timecode such as 0:00:00:02")
+        raise fail(filename, f"{kind} {shown(obj)}, {what}: expected '{want}', found {shown(text)}", line=line,
+                   expected=f"'{want}' numbers")
+    return [np.frombuffer(c.values, dtype=np.float64) for c in cols]
+
+
+def _track_samples(track: _Track, s: _Samples, filename: str, relative: bool, kind: str = "track") -> None:
+    """Fill ``s`` from a ``<Track>``: its legacy User* values when every point has them, else its raw points."""
+    n = len(track.lines)
+    s.lines = np.frombuffer(track.lines, dtype=np.int64)
+    if n and track.all_user:
+        s.x, s.y, s.time = _checked(track.user, s.obj, kind, filename, track.lines)
+        s.legacy, s.unit = True, track.unit
+        return
+    s.x, s.y, t = _checked(track.raw, s.obj, kind, filename, track.lines)
+    start = _float(track.start) or 0.0
+    s.time = t + start if relative and start else t
+
+
+def _samples(project: _Project, filename: str, relative: bool) -> list[_Samples]:
+    """The tracked drawings' points (``<Timeline>`` frames or ``<TrackId>`` tracks), then the stand-alone tracks.
+
+    Raises
+    ------
+    ReaderError
+        A ``<Track>`` used by two tracked points (Kinovea gives each its own): reading it twice
+        would let a small file ask for its points many times over.
+    """
+    by_id = {t.id: t for t in project.tracks if t.id}
+    used: dict[str, str] = {}
+    out: list[_Samples] = []
+    empty = np.empty(0)
+    for tp in project.points:
+        did, dname = project.drawings[tp.drawing]
+        name = dname or project.names.get(did or "") or f"Drawing {tp.drawing + 1}"
+        s = _Samples(name, tp.key, -1 - tp.drawing, empty, empty, empty, np.empty(0, np.int64), False)
+        parts: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []
+        track = by_id.get(tp.track_id)
+        if track is not None:
+            where = f"{shown(name)}/{shown(tp.key)}"
+            if tp.track_id in used:
+                raise fail(filename, f"the track {shown(tp.track_id)} is used by two tracked points ({used[tp.track_id]} "
+                           f"and {where})", expected="a .kva where each tracked point has its own track")
+            used[tp.track_id] = where
+            _track_samples(track, s, filename, relative=False, kind="drawing")
+            parts.append((s.time, s.x, s.y, s.lines))
+        if tp.lines:
+            t, x, y = _checked(tp.frames, name, "drawing", filename, tp.lines)
+            parts.append((t, x, y, np.frombuffer(tp.lines, dtype=np.int64)))
+        if parts:
+            s.time, s.x, s.y, s.lines = (np.concatenate([p[k] for p in parts]) for k in range(4))
+        out.append(s)
+    for track in project.tracks:
+        if track.id in used:
+            continue
+        name = track.name or track.label or f"Track {track.index + 1}"
+        s = _Samples(name, "0", track.index, empty, empty, empty, np.empty(0, np.int64), False)
+        _track_samples(track, s, filename, relative)
+        out.append(s)
+    return out
+
+
 def _version(producer: str) -> tuple[int, ...]:
     nums = re.findall(r"[0-9]{1,6}", producer)
     return tuple(int(n) for n in nums) if nums else (9999,)
@@ -151,15 +412,16 @@ def _float(text: str | None) -> float | None:
 
 
 def _point_track(s: _Samples, n: int, timing: _Timing, space: _Space, filename: str) -> PointTrack:
-    t, x, y = (np.array(a, dtype=np.float64) for a in (s.time, s.x, s.y))
+    t, x, y = s.time, s.x, s.y
     if s.legacy:
-        return PointTrack(s.obj, s.key, s.instance, n + 1, t, x, y, s.unit, True)
+        return PointTrack(s.obj, s.key, s.instance, n + 1, t, x, y, s.unit, True, s.lines)
     if not timing.per_frame or not timing.fps or timing.per_frame <= 0 or timing.fps <= 0:
-        raise fail(filename, f"'{s.obj}': the project states no usable AverageTimeStampsPerFrame/CaptureFramerate",
-                   expected="a .kva with its frame rate (Kinovea 0.9 or newer)")
+        raise fail(filename, f"{shown(s.obj)}: the project states no usable AverageTimeStampsPerFrame/"
+                   "CaptureFramerate", expected="a .kva with its frame rate (Kinovea 0.9 or newer)")
+    check_frame_rate(timing.fps, "the project's CaptureFramerate (or VideoFramerate)", filename)
     seconds = np.round((t - timing.origin) / timing.per_frame) / timing.fps
     wx, wy = space.transform(x, y)
-    return PointTrack(s.obj, s.key, s.instance, n + 1, seconds, wx, wy, space.unit, space.y_up)
+    return PointTrack(s.obj, s.key, s.instance, n + 1, seconds, wx, wy, space.unit, space.y_up, s.lines)
 
 
 # --------------------------------------------------------------------------------------------
@@ -187,68 +449,6 @@ def _xy(text: str | None, what: str, filename: str, n: int) -> list[float]:
     return values
 
 
-def _trackables(root: Element, filename: str) -> list[_Samples]:
-    """Points of tracked drawings: ``<Timeline><Frame>`` (<= 2024.1) or ``<TrackId>`` (2025.1+)."""
-    names = {el.get("id"): el.get("name") for el in root.iter() if el.get("id") and el.get("name")}
-    tracks = {el.get("id"): el for el in root.iter() if local(el.tag) == "Track" and el.get("id")}
-    out: list[_Samples] = []
-    for k, drawing in enumerate(el for el in root.iter() if local(el.tag) == "TrackableDrawing"):
-        name = drawing.get("name") or names.get(drawing.get("id")) or f"Drawing {k + 1}"
-        for tp in (c for c in drawing if local(c.tag) == "TrackablePoint"):
-            key = tp.get("key") or "0"
-            s = _Samples(name, key, -1 - k, [], [], [], False)
-            track_id = _text(_child(tp, "TrackId"))
-            if track_id in tracks:
-                _track_points(tracks[track_id], s, filename, relative=False)
-            timeline = _child(tp, "Timeline")
-            for frame in (f for f in (timeline if timeline is not None else ()) if local(f.tag) == "Frame"):
-                what = f"drawing '{name}', point '{key}'"
-                ts = _xy(frame.get("time"), f"{what}, frame time", filename, 1)[0]
-                px, py = _xy(frame.get("location"), f"{what}, frame location", filename, 2)
-                s.add(ts, px, py)
-            out.append(s)
-    return out
-
-
-def _tracks(root: Element, filename: str, relative: bool) -> list[_Samples]:
-    """Stand-alone trajectories (``<Tracks><Track>``) not used by a tracked drawing."""
-    used = {_text(_child(tp, "TrackId")) for tp in root.iter() if local(tp.tag) == "TrackablePoint"}
-    out = []
-    for k, track in enumerate(el for el in root.iter() if local(el.tag) == "Track"):
-        if track.get("id") in used:
-            continue
-        label = _child(track, "MainLabel")
-        name = track.get("name") or (label.get("Text") if label is not None else None) or f"Track {k + 1}"
-        s = _Samples(name, "0", k, [], [], [], False)
-        _track_points(track, s, filename, relative)
-        out.append(s)
-    return out
-
-
-def _track_points(track: Element, s: _Samples, filename: str, relative: bool) -> None:
-    """Append a ``<Track>``'s points to ``s``: its legacy User* values when all points have them, else raw."""
-    plist = _child(track, "TrackPointList")
-    pts = [p for p in (plist if plist is not None else ()) if local(p.tag) == "TrackPoint"]
-    legacy = bool(pts) and all(p.get("UserXInvariant") and p.get("UserYInvariant") and p.get("UserTime") for p in pts)
-    start = _float(_text(_child(track, "TimePosition"))) or 0.0
-    for i, p in enumerate(pts):
-        what = f"track '{s.obj}', point {i + 1}"
-        if legacy:
-            t = parse_timecode(p.get("UserTime", ""))
-            if t is None:
-                raise fail(filename, f"{what}: expected a timecode in UserTime, found {shown(p.get('UserTime', ''))}",
-                           expected="a Kinovea timecode such as 0:00:00:02")
-            x = _xy(p.get("UserXInvariant"), f"{what}, UserXInvariant", filename, 1)[0]
-            y = _xy(p.get("UserYInvariant"), f"{what}, UserYInvariant", filename, 1)[0]
-        else:
-            x, y, t = _xy(p.text, what, filename, 3)
-            t += start if relative else 0.0
-        s.add(t, x, y)
-    s.legacy = legacy
-    if legacy and plist is not None:
-        s.unit = plist.get("UserUnitLength") or None
-
-
 # --------------------------------------------------------------------------------------------
 # calibration
 
@@ -261,8 +461,7 @@ def _pixels(reason: str, unit_note: str = "") -> _Space:
                   {"kind": "none", "applied": False, "reason": reason})
 
 
-def _space(root: Element, filename: str) -> _Space:
-    cal = _child(root, "Calibration")
+def _space(cal: Element | None, filename: str) -> _Space:
     if cal is None:
         return _pixels("the project has no <Calibration> (Kinovea 0.8.x)")
     notes = []

@@ -28,6 +28,8 @@ XML (KVA, MS-XML, XLSX and ODS parts)
 ``XML_MAX_ATTRIBUTE_CHARS``         65,536        one attribute value (names, ``office:string-value``)
 ``XML_MAX_TEXT_CHARS``              1 MiB         the text of one element (a cell, a KVA value or comment)
 ``XML_MAX_NAMES``                   10,000        distinct element and attribute names: a KVA uses about 150
+``XML_MAX_TREE_ELEMENTS``           100,000       elements of the small documents read as trees (XLSX workbook
+                                                  and relationships, a KVA's <Calibration>): tens in practice
 Spreadsheets (XLSX, ODS, MS-XML)
 ``SHEET_MAX_ROWS``                  1,048,576     Excel's and LibreOffice's own row limit
 ``SHEET_MAX_COLUMNS``               16,384        Excel's and LibreOffice's own column limit (XFD)
@@ -80,6 +82,7 @@ __all__ = [
     "XML_MAX_DEPTH",
     "XML_MAX_NAMES",
     "XML_MAX_TEXT_CHARS",
+    "XML_MAX_TREE_ELEMENTS",
     "ZIP_MAX_DIRECTORY_BYTES",
     "ZIP_MAX_ENTRIES",
     "ZIP_MAX_RATIO",
@@ -113,6 +116,7 @@ XML_MAX_ATTRIBUTES = 256
 XML_MAX_ATTRIBUTE_CHARS = 65_536
 XML_MAX_TEXT_CHARS = 1 * MiB
 XML_MAX_NAMES = 10_000
+XML_MAX_TREE_ELEMENTS = 100_000
 
 # spreadsheets
 SHEET_MAX_ROWS = 1_048_576
