@@ -15,6 +15,7 @@
 
 from __future__ import annotations
 
+import math
 import re
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -37,6 +38,7 @@ __all__ = [
     "drop_backing_tracks",
     "parse_time_unit",
     "parse_timecode",
+    "check_frame_rate",
     "resolve_time",
     "strip_frame_suffix",
 ]
@@ -75,7 +77,7 @@ _ALIASES = {
     **dict.fromkeys(("f", "frame", "frames"), "frames"),
     "ts": "timestamps",
 }
-_FRAMES_AT = re.compile(r"frames?\s*@\s*(\d+(?:\.\d*)?|\.\d+)", re.IGNORECASE)
+_FRAMES_AT = re.compile(r"frames?\s*@\s*((?:\d+(?:\.\d*)?|\.\d+)(?:e[+-]?\d+)?)", re.IGNORECASE | re.ASCII)
 TIME_UNIT_HELP = "'s', 'ms', 'us', 'min/100', 'hour/10000' or 'frames@<rate>' (e.g. 'frames@30')"
 
 
@@ -182,6 +184,12 @@ def resolve_time(
         unit, how = _infer_unit(values, what, filename)
         origin = "inferred"
     assert unit is not None
+    if unit.name == "frames" and unit.seconds is not None:
+        rate = 1.0 / unit.seconds if unit.seconds > 0 else math.inf
+        if unit is user_unit:
+            check_frame_rate(rate, f"time_unit={user!r}", None)
+        else:
+            check_frame_rate(rate, f"the frame rate the file states for {what}", filename)
     if not np.all(np.isfinite(values)):
         bad = _first_bad(values)
         line = int(lines[bad]) if lines is not None and lines[bad] > 0 else None
@@ -196,6 +204,31 @@ def resolve_time(
     seconds = values * unit.seconds if unit.seconds != 1.0 else values.copy()
     how = f"{unit.describe()}, {how}"
     return ResolvedTime(seconds, unit, origin, how, f"{what}: {how}")
+
+
+def check_frame_rate(rate: float, what: str, filename: str | None, pointer: str | None = None) -> None:
+    """Refuse a frame rate outside :data:`~limits.FRAME_RATE_MIN_HZ` .. :data:`~limits.FRAME_RATE_MAX_HZ`.
+
+    Below, one frame would last more than 1,000 s; above, more than ten times the fastest
+    high-speed camera: such a rate is a typo or an attack (``frames@1e-22`` makes every frame last
+    3e14 years, and the time base downstream overflows), never a recording.
+
+    Raises
+    ------
+    ReaderError
+        For a rate the file states (``filename`` given).
+    InputError
+        For the caller's ``time_unit`` (``filename`` None).
+    """
+    lo, hi = limits.FRAME_RATE_MIN_HZ, limits.FRAME_RATE_MAX_HZ
+    if lo <= rate <= hi:
+        return
+    detail = (f"{what}: {rate:g} frames per second is outside {lo:g} to {hi:,.0f} (one frame every 1,000 s, to "
+              "ten times the fastest high-speed cameras)")
+    expected = f"a frame rate between {lo:g} and {hi:,.0f} per second"
+    if filename is None:
+        raise InputError(detail, pointer="/time_unit", expected=expected)
+    raise fail(filename, detail, pointer=pointer, expected=expected)
 
 
 def _first_bad(values: np.ndarray) -> int:

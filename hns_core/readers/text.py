@@ -613,22 +613,28 @@ def parse_whitespace_block(lines: Sequence[str]) -> np.ndarray | None:
 
 
 def load_json(tf: TextFile) -> tuple[Any, tuple[str, ...]]:
-    """Parse JSON text. Duplicate keys keep the last value (and are noted); ``NaN`` literals are accepted;
-    every number is read as a float (so an integer of any length is a number, not an error).
+    """Parse JSON text; ``NaN`` literals are accepted; every number is read as a float (so an integer of
+    any length is a number, not an error).
+
+    A key repeated within one object is refused (which value was meant cannot be told), except in
+    the objects of a Kinovea export's ``data.times``: Kinovea writes a multi-section stopwatch as
+    repeated keys there (FORMATS.md §7), and hns does not read them; those keep the last value and
+    are noted. Linear in the document (the objects with repeated keys are found in one walk).
 
     Raises
     ------
     ReaderError
-        With the line and column of a syntax error, or for nesting too deep to parse.
+        With the line and column of a syntax error, for nesting too deep to parse, or for a
+        repeated key, naming it and the JSON pointer of its object.
     """
-    duplicates: list[str] = []
+    repeated: dict[int, tuple[dict[str, Any], str]] = {}  # id(object) -> (object, its first repeated key)
 
     def pairs(items: list[tuple[str, Any]]) -> dict[str, Any]:
-        out: dict[str, Any] = {}
-        for k, v in items:
-            if k in out and k not in duplicates:
-                duplicates.append(k)
-            out[k] = v
+        out = dict(items)
+        if len(out) != len(items):
+            seen: set[str] = set()
+            key = next(k for k, _ in items if k in seen or seen.add(k))  # type: ignore[func-returns-value]
+            repeated[id(out)] = (out, key)
         return out
 
     try:
@@ -638,11 +644,47 @@ def load_json(tf: TextFile) -> tuple[Any, tuple[str, ...]]:
                    expected="valid JSON") from None
     except RecursionError:
         raise fail(tf.filename, "the JSON is nested too deeply to read", expected="a flat JSON structure") from None
-    notes: tuple[str, ...] = ()
-    if duplicates:
-        keys = ", ".join(repr(k) for k in duplicates[:5])
-        notes = (f"JSON objects repeat the key(s) {keys}: the last value of each was kept",)
-    return obj, notes
+    if not repeated:
+        return obj, ()
+    kinovea = isinstance(obj, dict) and isinstance(obj.get("metadata"), dict) and isinstance(obj.get("data"), dict)
+    tolerated: list[str] = []
+    for path, key in _paths_of(obj, repeated):
+        if kinovea and len(path) == 3 and path[:2] == ("data", "times"):
+            tolerated.append(key)
+            continue
+        where = json_pointer(*path)
+        raise fail(tf.filename, f"{where or 'the top-level object'}: the key {shown(key)} appears more than once",
+                   pointer=json_pointer(*path, key), expected="each key once per object")
+    keys = ", ".join(shown(k) for k in dict.fromkeys(tolerated[:5]))
+    return obj, (f"the stopwatch entries of data.times repeat the key(s) {keys} (as Kinovea writes multi-section "
+                 "stopwatches): not read",)
+
+
+def _paths_of(obj: Any, wanted: dict[int, tuple[dict[str, Any], str]]) -> list[tuple[tuple[str | int, ...], str]]:
+    """The JSON paths of the ``wanted`` objects (by id), in document order, found in one iterative walk."""
+    found: list[tuple[tuple[str | int, ...], str]] = []
+    parents: list[tuple[int, str | int]] = []  # per visited node: (index of its parent, its key there)
+    stack: list[tuple[Any, int]] = [(obj, -1)]
+    while stack and len(found) < len(wanted):
+        node, me = stack.pop()
+        if isinstance(node, dict):
+            if id(node) in wanted and wanted[id(node)][0] is node:
+                path: list[str | int] = []
+                i = me
+                while i >= 0:
+                    i, k = parents[i]
+                    path.append(k)
+                found.append((tuple(reversed(path)), wanted[id(node)][1]))
+            children: Any = node.items()
+        elif isinstance(node, list):
+            children = enumerate(node)
+        else:
+            continue
+        for k, v in reversed(list(children)):
+            if isinstance(v, (dict, list)):
+                parents.append((me, k))
+                stack.append((v, len(parents) - 1))
+    return found
 
 
 def json_pointer(*parts: str | int) -> str:
