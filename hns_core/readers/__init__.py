@@ -29,6 +29,7 @@ from __future__ import annotations
 
 from hns_core.readers import containers, generic, kinovea_csv, kinovea_json, kinovea_sheets, kinovea_txt, kva
 from hns_core.readers.registry import FormatInfo, Probe, Reader, as_reader, catalogue, formats_markdown
+from hns_core.errors import InputError
 from hns_core.readers.text import fail
 from hns_core.recording import Recording
 
@@ -85,7 +86,14 @@ def read_file(data: bytes, filename: str, *, time_unit: str | None = None) -> Re
     InputError
         ``time_unit`` names no unit of time.
     """
-    data = bytes(data)
+    try:
+        return _read(bytes(data), filename, time_unit)
+    except InputError as err:
+        _released(err)
+        raise
+
+
+def _read(data: bytes, filename: str, time_unit: str | None) -> Recording:
     if not data or data.isspace():
         raise fail(filename, "the file is empty", expected="a Kinovea export or a CSV/JSON file with data")
     probe = Probe.of(data, filename)
@@ -93,3 +101,23 @@ def read_file(data: bytes, filename: str, *, time_unit: str | None = None) -> Re
         if reader.sniff(probe):
             return reader.read(probe, time_unit=time_unit)
     raise fail(filename, "no reader recognises this file", expected="a Kinovea export or a CSV/JSON file")
+
+
+def _released(err: BaseException) -> None:
+    """Let go of everything a failed read built, without waiting for the cyclic garbage collector.
+
+    The error's traceback holds the frames of the read (the upload decoded, a partial table, the
+    parsed JSON), and so does the traceback of any error it was raised while handling. A caller
+    that keeps the error where its own frame can reach it (a list of problems) closes a cycle
+    through those frames, and a worker that has frozen its heap (``gc.freeze()``) rarely collects
+    it: 17 failed ODS uploads once kept 7.8 GB. Dropping the tracebacks and the chain breaks every
+    such cycle; the error keeps its message and faults, which is all a caller uses.
+    """
+    seen: set[int] = set()
+    e: BaseException | None = err
+    while e is not None and id(e) not in seen:
+        seen.add(id(e))
+        e.__traceback__ = None
+        nxt = e.__context__ or e.__cause__
+        e.__context__ = e.__cause__ = None
+        e = nxt
