@@ -81,11 +81,9 @@ class Recording:
     """The contents of one file.
 
     filename:     the file's name as the caller gave it (echoed, never used as a path).
-    format:       stable identifier of the format family, e.g. ``"kinovea-kinematics-csv"``,
-                  ``"kinovea-trajectory-csv"``, ``"kinovea-scatter-csv"``, ``"kinovea-trajectory-txt"``, ``"kinovea-json"``,
-                  ``"kinovea-xlsx"``, ``"kinovea-ods"``, ``"kinovea-kva"``, ``"kinovea-msxml"``,
-                  ``"generic-csv"``, ``"generic-json"``.
-    format_name:  the same for people ("Kinovea kinematics-dialog CSV"); ``readers.SUPPORTED_FORMATS`` lists them all.
+    format:       stable identifier of the format family, e.g. ``"kinovea-kinematics-csv"``, ``"kinovea-kva"``,
+                  ``"generic-csv"``: the ``id`` of an entry of ``readers.SUPPORTED_FORMATS``.
+    format_name:  the same for people (the reader's catalogue entry); ``readers.SUPPORTED_FORMATS`` lists them.
     version:      the version family the layout belongs to ("Kinovea 2023.1+", "Kinovea 0.8.26-0.9.5").
     time:         ``(n_samples,)`` seconds, in file order (may be negative, non-uniform, repeated).
     time_source:  how the seconds were obtained ("column 1 'Time (ms)', milliseconds").

@@ -27,9 +27,24 @@ column, or an :class:`~hns_core.errors.UnsupportedFormatError` naming the export
 
 from __future__ import annotations
 
-from hns_core.readers import containers, generic, kinovea_csv, kinovea_json, kinovea_sheets, kinovea_txt, kva
-from hns_core.readers.registry import FormatInfo, Probe, Reader, as_reader, catalogue, formats_markdown
 from hns_core.errors import InputError
+from hns_core.readers import (
+    containers,
+    generic,
+    kinovea_csv,
+    kinovea_json,
+    kinovea_sheets,
+    kinovea_txt,
+    kva,
+)
+from hns_core.readers.registry import (
+    FormatInfo,
+    Probe,
+    Reader,
+    as_reader,
+    catalogue,
+    formats_markdown,
+)
 from hns_core.readers.text import fail
 from hns_core.recording import Recording
 

@@ -143,7 +143,7 @@ class _Refused(Exception):
     """A DTD met while parsing (raised inside expat's handler, turned into a ReaderError outside)."""
 
 
-class StopParsing(Exception):  # noqa: N818 (a signal, not an error)
+class StopParsing(Exception):
     """Raised by a handler of :func:`stream_xml` that has read all it needs: parsing stops, quietly."""
 
 

@@ -17,7 +17,13 @@ import numpy as np
 
 from hns_core.readers import limits
 from hns_core.readers.registry import FormatInfo, Probe, Reader
-from hns_core.readers.series import AngleTrack, angle_unit_in, assemble, parse_time_unit, resolve_time
+from hns_core.readers.series import (
+    AngleTrack,
+    angle_unit_in,
+    assemble,
+    parse_time_unit,
+    resolve_time,
+)
 from hns_core.readers.text import (
     Dialect,
     TextFile,
@@ -148,12 +154,13 @@ def read_json(obj: Any, tf: TextFile, json_notes: tuple[str, ...], *, time_unit:
     tj, stated, time_notes = _pick_time(names, tf.filename, None)
     t = values[tj]
     if t.size == 0:
-        raise fail(tf.filename, f"{json_pointer(names[tj])}: the time array is empty", pointer=json_pointer(names[tj]),
-                   expected="at least one sample")
+        where = json_pointer(names[tj])
+        raise fail(tf.filename, f"{where}: the time array is empty", pointer=where, expected="at least one sample")
     if np.isnan(t).any():
         k = int(np.flatnonzero(np.isnan(t))[0])
         where = json_pointer(names[tj], k) if isinstance(obj, dict) else json_pointer(k, names[tj])
-        raise fail(tf.filename, f"{where}: the time is missing", pointer=where, expected="a time value for every sample")
+        raise fail(tf.filename, f"{where}: the time is missing", pointer=where,
+                   expected="a time value for every sample")
     rt = resolve_time(t, what=f"key {shown(names[tj])}", filename=tf.filename, stated=stated,
                       stated_by=f"the key {shown(names[tj])}", user=time_unit)
     skip = {tj} | {j for j, name in enumerate(names) if is_time_name(name)}
@@ -191,8 +198,8 @@ def _json_columns(obj: Any, filename: str) -> tuple[list[str], list[np.ndarray],
             time = next((k for k in names if is_time_name(k)), names[0])
             n = len(cols[time])
             k = next(k for k in names if len(cols[k]) != n)
-            raise fail(filename, f"{json_pointer(k)} has {len(cols[k])} values, {json_pointer(time)} has {n}", pointer=json_pointer(k),
-                       expected=f"{n} values, one per time")
+            raise fail(filename, f"{json_pointer(k)} has {len(cols[k])} values, {json_pointer(time)} has {n}",
+                       pointer=json_pointer(k), expected=f"{n} values, one per time")
         values = [np.array([json_number(v, None, filename, (k, i)) for i, v in enumerate(cols[k])], dtype=np.float64)
                   for k in names]
         return names, values, notes
@@ -201,7 +208,8 @@ def _json_columns(obj: Any, filename: str) -> tuple[list[str], list[np.ndarray],
         present = 0
         for i, row in enumerate(obj):
             if not isinstance(row, dict):
-                raise fail(filename, f"{json_pointer(i)}: expected an object (one row)", pointer=json_pointer(i), expected=_SHAPE)
+                raise fail(filename, f"{json_pointer(i)}: expected an object (one row)", pointer=json_pointer(i),
+                           expected=_SHAPE)
             keys.update(dict.fromkeys(row))
             present += len(row)
         _check_channels(len(keys), filename)

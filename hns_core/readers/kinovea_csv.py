@@ -22,7 +22,14 @@ import numpy as np
 from hns_core.errors import ReaderError
 from hns_core.readers import generic
 from hns_core.readers.registry import FormatInfo, Probe, Reader
-from hns_core.readers.series import AngleTrack, PointTrack, angle_unit_in, assemble, drop_backing_tracks, resolve_time
+from hns_core.readers.series import (
+    AngleTrack,
+    PointTrack,
+    angle_unit_in,
+    assemble,
+    drop_backing_tracks,
+    resolve_time,
+)
 from hns_core.readers.text import (
     Dialect,
     Header,

@@ -15,7 +15,12 @@ import numpy as np
 
 from hns_core.readers import limits
 from hns_core.readers.registry import FormatInfo, Probe, Reader
-from hns_core.readers.series import PointTrack, assemble, drop_backing_tracks, resolve_time
+from hns_core.readers.series import (
+    PointTrack,
+    assemble,
+    drop_backing_tracks,
+    resolve_time,
+)
 from hns_core.readers.text import TextFile, fail, json_number, json_pointer, shown
 from hns_core.recording import Recording
 

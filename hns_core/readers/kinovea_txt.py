@@ -24,8 +24,21 @@ import numpy as np
 
 from hns_core.readers import limits
 from hns_core.readers.registry import FormatInfo, Probe, Reader
-from hns_core.readers.series import PointTrack, assemble, drop_backing_tracks, parse_timecode, resolve_time
-from hns_core.readers.text import TextFile, fail, parse_number, parse_whitespace_block, shown, split_lines
+from hns_core.readers.series import (
+    PointTrack,
+    assemble,
+    drop_backing_tracks,
+    parse_timecode,
+    resolve_time,
+)
+from hns_core.readers.text import (
+    TextFile,
+    fail,
+    parse_number,
+    parse_whitespace_block,
+    shown,
+    split_lines,
+)
 from hns_core.recording import Recording
 
 __all__ = ["FORMATS", "MAGIC", "READER", "read", "read_txt", "sniff"]

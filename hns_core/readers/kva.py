@@ -37,18 +37,25 @@ import numpy as np
 from hns_core.readers import limits
 from hns_core.readers.containers import local, stream_xml
 from hns_core.readers.registry import FormatInfo, Probe, Reader
-from hns_core.readers.series import PointTrack, assemble, check_frame_rate, parse_timecode, resolve_time
+from hns_core.readers.series import (
+    PointTrack,
+    assemble,
+    check_frame_rate,
+    parse_timecode,
+    resolve_time,
+)
 from hns_core.readers.text import fail, shown
 from hns_core.recording import Recording
 
 __all__ = ["FORMATS", "READER", "read", "read_kva", "sniff"]
 
 KVA = FormatInfo("kinovea-kva", "Kinovea project file (KVA)",
-                 ("0.8.x (UserX values)", "0.9.x", "2023.1-2024.1 (trackable drawings)", "2025.1+ (Trackability tracks)"),
-                 "positions")
+                 ("0.8.x (UserX values)", "0.9.x", "2023.1-2024.1 (trackable drawings)",
+                  "2025.1+ (Trackability tracks)"), "positions")
 FORMATS = (KVA,)
 
 _EMPTY_GUID = "00000000-0000-0000-0000-000000000000"
+_VERSION_NUMBER = re.compile(r"[0-9]{1,6}")  # bounded
 Transform = Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]
 
 
@@ -377,8 +384,9 @@ def _samples(project: _Project, filename: str, relative: bool) -> list[_Samples]
         if track is not None:
             where = f"{shown(name)}/{shown(tp.key)}"
             if tp.track_id in used:
-                raise fail(filename, f"the track {shown(tp.track_id)} is used by two tracked points ({used[tp.track_id]} "
-                           f"and {where})", expected="a .kva where each tracked point has its own track")
+                raise fail(filename, f"the track {shown(tp.track_id)} is used by two tracked points "
+                           f"({used[tp.track_id]} and {where})",
+                           expected="a .kva where each tracked point has its own track")
             used[tp.track_id] = where
             _track_samples(track, s, filename, relative=False, kind="drawing")
             parts.append((s.time, s.x, s.y, s.lines))
@@ -399,7 +407,7 @@ def _samples(project: _Project, filename: str, relative: bool) -> list[_Samples]
 
 
 def _version(producer: str) -> tuple[int, ...]:
-    nums = re.findall(r"[0-9]{1,6}", producer)
+    nums = _VERSION_NUMBER.findall(producer)
     return tuple(int(n) for n in nums) if nums else (9999,)
 
 
@@ -419,8 +427,14 @@ def _point_track(s: _Samples, n: int, timing: _Timing, space: _Space, filename: 
         raise fail(filename, f"{shown(s.obj)}: the project states no usable AverageTimeStampsPerFrame/"
                    "CaptureFramerate", expected="a .kva with its frame rate (Kinovea 0.9 or newer)")
     check_frame_rate(timing.fps, "the project's CaptureFramerate (or VideoFramerate)", filename)
-    seconds = np.round((t - timing.origin) / timing.per_frame) / timing.fps
-    wx, wy = space.transform(x, y)
+    with np.errstate(all="ignore"):  # out-of-range numbers become inf: refused just below, or by resolve_time
+        seconds = np.round((t - timing.origin) / timing.per_frame) / timing.fps
+        wx, wy = space.transform(x, y)
+    bad = np.flatnonzero(~(np.isfinite(wx) & np.isfinite(wy)))
+    if bad.size:
+        line = int(s.lines[bad[0]]) if bad[0] < s.lines.size else None
+        raise fail(filename, f"{shown(s.obj)}: a point's coordinates are out of range once calibrated", line=line,
+                   expected="image coordinates within the range of 64-bit numbers")
     return PointTrack(s.obj, s.key, s.instance, n + 1, seconds, wx, wy, space.unit, space.y_up, s.lines)
 
 
@@ -519,7 +533,11 @@ def _line_space(line: Element, unit: str | None, notes: list[str], filename: str
         u, v = np.array([n, 0.0]), np.array([0.0, -n])
     else:
         raise _UnsupportedCalibrationError(f"the calibration axis {axis!r} is not known")
-    su, sv = length / float(u @ u), length / float(v @ v)
+    with np.errstate(all="ignore"):
+        su, sv = length / float(u @ u), length / float(v @ v)
+        scale = length / float(np.hypot(*d))
+    if not all(math.isfinite(q) and q > 0 for q in (su, sv, scale)) or not np.isfinite(d).all():
+        raise _UnsupportedCalibrationError("the line calibration's numbers are out of range")
 
     def transform(x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         dx, dy = x - a[0], y - a[1]
@@ -527,7 +545,6 @@ def _line_space(line: Element, unit: str | None, notes: list[str], filename: str
         cy = length - (dx * v[0] + dy * v[1]) * sv
         return cx - origin[0] + offset[0], origin[1] - cy + offset[1]
 
-    scale = length / float(np.hypot(*d))
     tilt = math.degrees(math.atan2(-u[1], u[0]))
     notes = [f"line calibration applied: {scale:.6g} {unit or 'units'} per pixel, Y up, origin at the calibration "
              f"origin ({axis})", *notes]

@@ -63,6 +63,7 @@ from __future__ import annotations
 from hns_core.errors import ReaderError
 
 __all__ = [
+    "CAPS",
     "FRAME_RATE_MAX_HZ",
     "FRAME_RATE_MIN_HZ",
     "MAX_CHANNELS",
@@ -88,7 +89,6 @@ __all__ = [
     "ZIP_MAX_RATIO",
     "ZIP_MEMBER_BYTES",
     "ZIP_RATIO_FLOOR_BYTES",
-    "CAPS",
     "exceeded",
 ]
 

@@ -113,7 +113,9 @@ class Probe:
 
     @cached_property
     def _zip(self) -> zipfile.ZipFile:
-        from hns_core.readers.containers import open_zip  # (containers imports this module)
+        from hns_core.readers.containers import (
+            open_zip,  # (containers imports this module)
+        )
 
         return open_zip(self.data, self.filename)
 

@@ -35,10 +35,10 @@ __all__ = [
     "TimeUnit",
     "angle_unit_in",
     "assemble",
+    "check_frame_rate",
     "drop_backing_tracks",
     "parse_time_unit",
     "parse_timecode",
-    "check_frame_rate",
     "resolve_time",
     "strip_frame_suffix",
 ]
@@ -267,7 +267,7 @@ def strip_frame_suffix(text: str) -> str:
     if s.endswith(")"):
         i = s.rfind("(")
         inner = s[i + 1 : -1]
-        digits = inner[1:] if inner.startswith("-") else inner
+        digits = inner.removeprefix("-")
         if i >= 0 and digits.isascii() and digits.isdigit():
             s = s[:i].rstrip()
     return s

@@ -688,7 +688,7 @@ def _paths_of(obj: Any, wanted: dict[int, tuple[dict[str, Any], str]]) -> list[t
 
 
 def json_pointer(*parts: str | int) -> str:
-    """A JSON pointer to ``parts`` (RFC 6901: ``~`` and ``/`` in keys escaped): ``json_pointer("a/b", 3)`` is ``/a~1b/3``."""
+    """A JSON pointer to ``parts`` (RFC 6901, ``~`` and ``/`` escaped): ``json_pointer("a/b", 3)`` is ``/a~1b/3``."""
     return "".join("/" + str(p).replace("~", "~0").replace("/", "~1") for p in parts)
 
 

@@ -18,7 +18,6 @@ from hns_core.readers import read_file
 
 from .hostile import MiB, read_hostile
 
-
 # --- JSON ----------------------------------------------------------------------------------------
 
 
@@ -155,3 +154,15 @@ def test_a_json_frame_rate_outside_any_camera_is_refused() -> None:
         {"name": "P", "timeUnit": "F", "time": [0, 1], "data": {"0": [[1, 2], [3, 4]]}}]}}
     with pytest.raises(ReaderError, match="the frame rate the file states.*outside"):
         read_file(json.dumps(doc).encode(), "e.json")
+
+
+def test_calibration_and_points_out_of_range() -> None:
+    """Found by the fuzz hunt (a '1e308' written into the distorted.kva sample): numpy overflowed in the transform."""
+    line = ("<Calibration><CalibrationLine><Length>50</Length><Segment><A>0;0</A><B>{b}</B></Segment>"
+            "<Origin>0;50</Origin><Axis>LineHorizontal</Axis></CalibrationLine></Calibration>")
+    track = "<Tracks><Track name='P'><TrackPointList><TrackPoint>{x};1;0</TrackPoint></TrackPointList></Track></Tracks>"
+    r = read_file(_kva(line.format(b="1e200;0") + track.format(x=1)), "cal.kva")
+    assert not r.points[0].y_up and any("out of range" in n for n in r.notes)  # kept in pixels, and said why
+    with pytest.raises(ReaderError, match="out of range once calibrated") as e:
+        read_file(_kva(line.format(b="25;0") + track.format(x="1e308")), "pt.kva")
+    assert e.value.fault.line == 2

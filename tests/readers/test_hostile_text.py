@@ -127,3 +127,66 @@ def test_legacy_unit_row_on_megabyte_text() -> None:
     assert kinovea_sheets._legacy_unit("(x,y:" * (MB // 5)) is None
     assert kinovea_sheets._legacy_unit("(x,y:a" + " " * MB) is None
     assert kinovea_sheets._legacy_unit("Coordinates (x,y: px; t:time)" + " " * MB).group("unit") == "px"
+
+
+# --- the audit: every pattern the readers compile ------------------------------------------------
+
+import importlib
+import itertools
+import pkgutil
+
+import hns_core.readers as readers_pkg
+
+# pattern -> (the longest text it is applied to, None if unbounded; how it is applied; why it cannot blow up)
+AUDIT: dict[str, tuple[int | None, str, str]] = {
+    r"frames?(?:[_\s]?(?:no|nr|number|index|idx))?": (None, "fullmatch", "literals and one optional character"),
+    r"(?:Time|t) \((?P<unit>[^)]+)\)": (None, "fullmatch", "[^)] cannot match the closing ')'"),
+    r"(?P<axis>[XYxy]) \((?P<unit>[^)]*)\)": (None, "fullmatch", "as above"),
+    r"\s*Time \((?P<unit>[^)]*)\)\s*": (None, "fullmatch", "as above; the spaces are anchored by literals"),
+    r"\s*(?P<axis>[XY]) \((?P<unit>[^)]*)\)\s*": (None, "fullmatch", "as above"),
+    r"\s*Angle \((?P<unit>[^)]*)\)\s*": (None, "fullmatch", "as above"),
+    r"\(\s*x\s*,\s*y\s*:\s*(?P<unit>[^;)]+?)\s*;": (256, "search", "backtracks: applied to 256 characters only"),
+    r"([A-Z]{1,3})([0-9]{1,9})": (None, "fullmatch", "bounded repeats"),
+    r"[0-9]{1,9}": (None, "fullmatch", "bounded repeats"),
+    r"[0-9]{1,6}": (None, "findall", "bounded repeats"),
+    r"\s*(?P<time>-\s?\S+|\S+)(?P<frame>\s+\(-?\d+\))?(?P<rest>(?:\s+\S+)*)\s*":
+        (None, "fullmatch", "tokens alternate strictly between \\s+ and \\S+ (lines are capped at 1 MiB)"),
+    r"frames?\s*@\s*((?:\d+(?:\.\d*)?|\.\d+)(?:e[+-]?\d+)?)": (None, "fullmatch", "digits then literals, no nesting"),
+    r"(\d{1,9}):(\d{1,2}):(\d{1,2}):(\d{2,3})": (64, "fullmatch", "bounded repeats, on timecodes of 64 characters"),
+    r"(?:(?:(\d{1,9}):)?(\d{1,2}):)?(\d{1,9})[.,](\d{1,9})": (64, "fullmatch", "as above"),
+    r'"(?:[^"]|"")*"(.+?)"': (None, "match", "a quote closes the cell or starts an escaped pair: settled in one step"),
+    r'"(?:[^"]|"")*"': (None, "match", "as above (also fullmatch on the header)"),
+    r"[+-]?(?:\d+(?:[.,]\d*)?|[.,]\d+)(?:[eE][+-]?\d+)?|[+-]?(?:nan|inf|infinity)": (None, "fullmatch",
+                                                                                     "no nested repeats"),
+    r"\S": (None, "search", "one character"),
+    r"[\r\n]": (None, "search", "one character"),
+    r"\r\n|\r|\n": (None, "search", "literals"),
+}
+
+
+def _compiled_patterns() -> dict[str, re.Pattern]:
+    found: dict[str, re.Pattern] = {}
+    for info in pkgutil.iter_modules(readers_pkg.__path__):
+        if info.name == "__main__":
+            continue
+        module = importlib.import_module(f"hns_core.readers.{info.name}")
+        for value in vars(module).values():
+            if isinstance(value, re.Pattern):
+                found[value.pattern if isinstance(value.pattern, str) else value.pattern.decode()] = value
+    return found
+
+
+def test_every_reader_regex_is_audited() -> None:
+    """A new pattern fails this test until it is added to AUDIT with its bound and why it is linear."""
+    assert set(_compiled_patterns()) == set(AUDIT)
+
+
+def test_audited_patterns_on_adversarial_text() -> None:
+    """Each pattern, applied as the readers apply it, to 256 KiB strings of the characters it cares about
+    (at its bound when it has one): a quadratic pattern would take minutes per string, a linear one a millisecond."""
+    pieces = [" ", "(", ")", '"', "1", ":", "x", ";"]
+    for source, pattern in _compiled_patterns().items():
+        bound, mode, _ = AUDIT[source]
+        for a, b in itertools.product(pieces, repeat=2):
+            text = (a + b) * ((bound or 256 * 1024) // 2)
+            getattr(pattern, mode)(text if isinstance(pattern.pattern, str) else text.encode())

@@ -147,7 +147,7 @@ def test_zip_bomb_is_bounded(monkeypatch: pytest.MonkeyPatch) -> None:
     with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as z:
         z.writestr("mimetype", "application/vnd.oasis.opendocument.spreadsheet")
         z.writestr("content.xml", b"<a>" + b" " * 10_000 + b"</a>")
-    with pytest.raises(ReaderError, match="'content.xml' declares 10,007 bytes, which exceeds the cap ZIP_MEMBER_BYTES"):
+    with pytest.raises(ReaderError, match="'content.xml' declares 10,007 bytes, which exceeds the cap ZIP_MEMBER_B"):
         read_file(buf.getvalue(), "bomb.ods")
 
 

@@ -171,8 +171,8 @@ def _xlsx_cells(data: bytes) -> dict[tuple[int, int], float | str]:
     """Every cell of the first sheet, read with zipfile and ElementTree: (row, column) -> number or text."""
     import io
     import re
-    import zipfile
     import xml.etree.ElementTree as ET
+    import zipfile
 
     z = zipfile.ZipFile(io.BytesIO(data))
     strings = ["".join(t.text or "" for t in si.iter(f"{X_NS}t"))
@@ -244,3 +244,46 @@ def test_ods_rows_count_repeated_rows() -> None:
     # Key images = row 1, the margin rows 2-3, P = 4, names 5, header 6, data 7, then the repeated row 8 and 9
     assert rec.line_kind == "row" and rec.points[0].lines.tolist() == [7, 8, 9]
     assert rec.locate(2, "P") == 9 and rec.points[0].x.tolist() == [1.0, 7.0, 7.0]
+
+
+# --- KVA: lines of <TrackPoint> elements -----------------------------------------------------------
+
+
+def test_kva_legacy_lines_hold_the_user_values(sample) -> None:
+    import re
+
+    from hns_core.readers.series import parse_timecode
+
+    data, name = sample("k0816_kva_complete.kva")
+    rec = read_file(data, name)
+    lines = data.decode("utf-8-sig").splitlines()
+    p = rec.points[0]
+    for row in range(rec.n_samples):
+        line = rec.locate(row, p)
+        attrs = dict(re.findall(r'(\w+)="([^"]*)"', lines[line - 1]))
+        assert "<TrackPoint " in lines[line - 1]
+        assert (float(attrs["UserXInvariant"]), float(attrs["UserYInvariant"])) == (p.x[row], p.y[row])
+        assert parse_timecode(attrs["UserTime"]) == rec.time[row]
+
+
+def test_kva_2025_lines_hold_the_timestamps(synthetic) -> None:
+    """The S7 project: 2025.1 tracked angle, each point's samples in a hidden <Track>, 512 timestamps a frame."""
+    import re
+
+    data, name = synthetic("S7_kva_2025.1_tracked-angle_ABRIDGED.kva")
+    rec = read_file(data, name)
+    lines = data.decode("utf-8-sig").splitlines()
+    for p in rec.points:
+        seen = []
+        for row in range(rec.n_samples):
+            line = rec.locate(row, p)
+            x, y, ts = (float(v) for v in re.search(r"<TrackPoint>([^<]*)</TrackPoint>", lines[line - 1])
+                        .group(1).split(";")[:3])
+            assert rec.time[row] == pytest.approx(round(ts / 512) / 30)
+            seen.append((x, y))
+        # the calibrated coordinates are a similarity of the pixels: distances keep their ratios
+        px = np.array(seen)
+        world = np.c_[p.x, p.y]
+        d_px, d_w = np.diff(px, axis=0), np.diff(world, axis=0)
+        scale = np.hypot(*d_w.T).sum() / np.hypot(*d_px.T).sum()
+        np.testing.assert_allclose(np.hypot(*d_w.T), np.hypot(*d_px.T) * scale, rtol=1e-6, atol=1e-9)

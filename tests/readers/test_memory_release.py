@@ -30,9 +30,10 @@ def _late_failures() -> list[tuple[str, bytes]]:
     """Files of every family that fail only after most of them has been read (so a failed read holds a lot)."""
     n = 8_000
     csv = "time,ángulo\n" + "".join(f"{k / 100},{k}\n" for k in range(n)) + "1e9,x\n"
-    trajectory = '"Time","P/0/X","P/0/Y"\r\n' + "".join(f'"{k / 30:.4f}","{k}",\r\n' for k in range(n)) + '"x","1","2"\r\n'
-    ods = make_ods([["P"], [None, "0"], ["Time (s)", "X (px)", "Y (px)"], *([k / 30, float(k), 1.0] for k in range(n // 4)),
-                    [1e9, "oops", 1.0]])
+    trajectory = ('"Time","P/0/X","P/0/Y"\r\n' + "".join(f'"{k / 30:.4f}","{k}",\r\n' for k in range(n))
+                  + '"x","1","2"\r\n')
+    ods = make_ods([["P"], [None, "0"], ["Time (s)", "X (px)", "Y (px)"],
+                    *([k / 30, float(k), 1.0] for k in range(n // 4)), [1e9, "oops", 1.0]])
     xlsx = make_xlsx([(1, ["P"]), (2, [None, "0"]), (3, ["Time (s)", "X (px)", "Y (px)"]),
                       *((4 + k, [k / 30, float(k), 1.0]) for k in range(n // 4)), (4 + n // 4, [1e9, "oops", 1.0])])
     doc = {"time": [k / 100 for k in range(n)] + ["x"], "theta1": list(range(n + 1))}
@@ -40,7 +41,8 @@ def _late_failures() -> list[tuple[str, bytes]]:
            "<CaptureFramerate>25</CaptureFramerate><Tracks><Track name='P'><TrackPointList>"
            + "".join(f"<TrackPoint>{k};{k};{k}</TrackPoint>" for k in range(n)) + "<TrackPoint>1;x;1</TrackPoint>"
            "</TrackPointList></Track></Tracks></KinoveaVideoAnalysis>")
-    txt = "#Kinovea Trajectory data export\n#T X Y\n\n# P\n" + "".join(f"{k / 30:.4f} {k} 1\n" for k in range(n)) + "x 1 2\n"
+    txt = ("#Kinovea Trajectory data export\n#T X Y\n\n# P\n" + "".join(f"{k / 30:.4f} {k} 1\n" for k in range(n))
+           + "x 1 2\n")
     return [("late.csv", csv.encode()), ("late-trajectory.csv", trajectory.encode()), ("late.ods", ods),
             ("late.xlsx", xlsx), ("late.json", json.dumps(doc).encode()), ("late.kva", kva.encode()),
             ("late.txt", txt.encode())]
@@ -84,7 +86,7 @@ def test_twenty_failed_reads_keep_no_memory(name: str, data: bytes) -> None:
             tracemalloc.stop()
     assert len(problems) == 20 and all(p.fault.line or p.fault.pointer or p.fault.column for p in problems)
     assert peak_read > MiB // 2       # each read did build something sizeable...
-    assert kept < MiB // 2, f"{name}: 20 failed reads kept {kept:,} bytes"  # ...and none of it stayed (free lists aside)
+    assert kept < MiB // 2, f"{name}: 20 failed reads kept {kept:,} bytes"  # ...and none of it stayed
 
 
 @pytest.mark.parametrize(("name", "data"), [*VALID, *LATE], ids=[n for n, _ in [*VALID, *LATE]])

@@ -34,6 +34,16 @@ def _valid_files() -> list[tuple[str, bytes]]:
         ("g.json", b'[{"time": 0, "theta1": 1}, {"time": 0.01, "theta1": 2}]'),
         ("g.csv", b"time,theta1_deg,neck\n0,1,2\n0.01,1.5,2.5\n"),
         ("s.csv", b'"Time (s)","X (cm)","Y (cm)"\r\n"0","1","2"\r\n"0.04","3","4"\r\n'),
+        ("m.xml", b'<?xml version="1.0"?><?mso-application progid="Excel.Sheet"?><Workbook xmlns="urn:schemas-'
+                  b'microsoft-com:office:spreadsheet" xmlns:ss="urn:schemas-microsoft-com:office:spreadsheet">'
+                  b'<Worksheet ss:Name="a"><Table><Row><Cell><Data ss:Type="String">Track</Data></Cell></Row>'
+                  b'<Row><Cell><Data ss:Type="String">Label :</Data></Cell><Cell><Data ss:Type="String">Hip</Data>'
+                  b'</Cell></Row><Row><Cell><Data ss:Type="String">Coords (x,y:cm; t:time)</Data></Cell></Row><Row>'
+                  + b"".join(b'<Cell><Data ss:Type="String">%s</Data></Cell>' % c for c in (b"x", b"y", b"t"))
+                  + b"</Row>" + b"".join(b'<Row><Cell><Data ss:Type="Number">%d</Data></Cell><Cell><Data ss:Type='
+                                         b'"Number">2.5</Data></Cell><Cell><Data ss:Type="String">0:00:00:%02d</Data>'
+                                         b"</Cell></Row>" % (k, 4 * k) for k in range(3))
+                  + b"</Table></Worksheet></Workbook>"),
         ("a.xlsx", make_xlsx([(1, ["P"]), (2, [None, "0"]), (3, ["Time (s)", "X (px)", "Y (px)"]),
                               (4, [0.0, 1.0, 2.0]), (5, [0.02, 1.5, 2.5])])),
         ("a.ods", make_ods([["P"], [None, "0"], ["Time (s)", "X (px)", "Y (px)"], [0.0, 1.0, 2.0]])),

@@ -10,11 +10,18 @@ import numpy as np
 import pytest
 
 from hns_core.errors import InputError, UnsupportedFormatError
-from hns_core.readers import READERS, SUPPORTED_FORMATS, FormatInfo, Probe, Reader, formats_markdown, read_file
-from hns_core.readers import registry
+from hns_core.readers import (
+    READERS,
+    SUPPORTED_FORMATS,
+    FormatInfo,
+    Probe,
+    Reader,
+    formats_markdown,
+    read_file,
+    registry,
+)
 from hns_core.recording import Recording
 
-from .conftest import SAMPLES
 from .test_properties import VALID
 
 DOCS = Path(__file__).resolve().parents[2] / "docs" / "formats.md"
@@ -43,9 +50,8 @@ def test_every_sample_is_read_as_a_format_its_reader_lists() -> None:
         assert rec.format in info, (name, reader.name, rec.format)
         assert info[rec.format].supported and rec.format_name == info[rec.format].name
         seen.add(rec.format)
-    # every reading format of the catalogue was exercised by a real or fixture file (MS-XML by a real one only)
-    missing = {f.id for f in SUPPORTED_FORMATS if f.supported} - seen
-    assert not missing or (not SAMPLES.is_dir() and missing == {"kinovea-msxml"}), missing
+    # every reading format of the catalogue was exercised by a real or fixture file
+    assert {f.id for f in SUPPORTED_FORMATS if f.supported} <= seen
 
 
 def test_the_catalogue_is_generated_from_the_readers_without_duplicates() -> None:
@@ -65,7 +71,7 @@ def test_the_last_reader_is_the_fallback() -> None:
 
 def test_a_new_reader_is_one_module_and_one_line(monkeypatch: pytest.MonkeyPatch) -> None:
     """A module with FORMATS, sniff and read, inserted before the fallback, reads what it sniffs."""
-    import hns_core.readers as readers
+    from hns_core import readers
 
     mod = types.ModuleType("hns_core.readers.trc")
     mod.FORMATS = (FormatInfo("trc", "OpenSim TRC", ("any",), "positions"),)
@@ -93,7 +99,7 @@ def test_probe_helpers() -> None:
 
 def _docs_ids() -> set[str]:
     text = DOCS.read_text(encoding="utf-8")
-    return set(re.findall(r"\(`([a-z0-9-]+)`\)", text)) | set(re.findall(r"^\| `([a-z0-9-]+)` \|", text, re.M))
+    return {*re.findall(r"\(`([a-z0-9-]+)`\)", text), *re.findall(r"^\| `([a-z0-9-]+)` \|", text, re.MULTILINE)}
 
 
 def test_docs_formats_list_is_the_registry() -> None:
@@ -103,5 +109,5 @@ def test_docs_formats_list_is_the_registry() -> None:
     assert begin in text and end in text, "docs/formats.md lost its generated catalogue"
     block = text.split(begin, 1)[1].split(end, 1)[0].strip("\n") + "\n"
     assert block == formats_markdown(SUPPORTED_FORMATS), (
-        "docs/formats.md is out of date: paste the output of `.venv/bin/python -m hns_core.readers` between the markers")
+        "docs/formats.md is out of date: paste the output of `python -m hns_core.readers` between the markers")
     assert _docs_ids() == {f.id for f in SUPPORTED_FORMATS}
