@@ -96,7 +96,7 @@ def _pick_time(names: list[str], filename: str, line: int | None) -> tuple[int, 
     found = [(j, *_time_column(n)) for j, n in enumerate(names)]
     times = [(j, unit) for j, is_time, unit in found if is_time]
     if not times:
-        raise fail(filename, f"no time column among {', '.join(repr(n) for n in names[:12])}", line=line,
+        raise fail(filename, f"no time column among {', '.join(shown(n) for n in names[:12])}", line=line,
                    expected=_TIME_HELP)
     times.sort(key=lambda ju: ju[1] == "frames")  # a real time column wins over a frame counter
     j, unit = times[0]

@@ -210,8 +210,9 @@ def _trajectory_columns(tf: TextFile, hi: int, header: list[str]) -> list[tuple[
             raise fail(tf.filename, f"expected '<name>/<point>/X', found {shown(header[j])}", line=hi + 1, column=j + 1,
                        expected="'<name>/<point>/X'")
         if len(parts_y) != 3 or parts_y[2] != "Y" or parts_y[:2] != parts_x[:2]:
-            raise fail(tf.filename, f"expected '{parts_x[0]}/{parts_x[1]}/Y', found {shown(header[j + 1])}",
-                       line=hi + 1, column=j + 2, expected=f"'{parts_x[0]}/{parts_x[1]}/Y'")
+            want = shown(f"{parts_x[0]}/{parts_x[1]}/Y", 80)
+            raise fail(tf.filename, f"expected {want}, found {shown(header[j + 1])}", line=hi + 1, column=j + 2,
+                       expected=want)
         obj, key = parts_x[0], parts_x[1]
         if obj != current or key in seen_keys:
             instance, seen_keys, current = instance + 1, set(), obj

@@ -532,7 +532,7 @@ def _line_space(line: Element, unit: str | None, notes: list[str], filename: str
         n = float(np.hypot(*d))
         u, v = np.array([n, 0.0]), np.array([0.0, -n])
     else:
-        raise _UnsupportedCalibrationError(f"the calibration axis {axis!r} is not known")
+        raise _UnsupportedCalibrationError(f"the calibration axis {shown(axis)} is not known")
     with np.errstate(all="ignore"):
         su, sv = length / float(u @ u), length / float(v @ v)
         scale = length / float(np.hypot(*d))

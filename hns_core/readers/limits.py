@@ -18,8 +18,8 @@ Zip archives (XLSX, ODS)
 ``ZIP_MAX_DIRECTORY_BYTES``         1 MiB         the central directory of 1,000 members with long names
 ``ZIP_MAX_RATIO``                   100           uncompressed / compressed size of one member: the real
                                                   XLSX sample is at 10, dense ODS XML at 20; bombs at 1,000
-``ZIP_RATIO_FLOOR_BYTES``           1 MiB         members this small may have any ratio (an empty ODS row
-                                                  template compresses at 200)
+``ZIP_RATIO_FLOOR_BYTES``           1 MiB         members this small may expand at any ratio: reading 1 MiB
+                                                  of XML is cheap, and tiny parts compress unpredictably
 ``ZIP_MEMBER_BYTES``                (per member)  largest uncompressed size of each member read, below
 XML (KVA, MS-XML, XLSX and ODS parts)
 ``XML_MAX_DEPTH``                   64            Kinovea's deepest nesting is 9 (KVA drawings)

@@ -162,15 +162,16 @@ def resolve_time(
     if user is not None:
         user_unit = parse_time_unit(user, frame_rate)
         if user_unit is None:
-            raise InputError(f"time_unit {user!r} is not a unit of time", pointer="/time_unit",
+            raise InputError(f"time_unit {shown(user)} is not a unit of time", pointer="/time_unit",
                              expected=TIME_UNIT_HELP)
     if stated is not None:
         unit = parse_time_unit(stated, frame_rate)
         if unit is None and user_unit is None:
-            raise fail(filename, f"{what}: the time unit {stated!r} stated by {stated_by} is not one hns knows",
+            raise fail(filename, f"{what}: the time unit {shown(stated)} stated by {stated_by} is not one hns "
+                       "knows",
                        expected=f"a time_unit from the caller: {TIME_UNIT_HELP}")
         if unit is not None and user_unit is not None and unit.name != user_unit.name:
-            raise fail(filename, f"{what} is in {unit.describe()} ({stated_by}); time_unit={user!r} contradicts it",
+            raise fail(filename, f"{what} is in {unit.describe()} ({stated_by}); time_unit={shown(user)} contradicts it",
                        expected=f"no time_unit, or one that agrees with {stated_by}")
         if unit is not None:
             if unit.name == "frames" and unit.seconds is None and user_unit is not None:

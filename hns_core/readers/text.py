@@ -350,7 +350,7 @@ def read_header(tf: TextFile) -> Header:
 
 
 def _name(sep: str) -> str:
-    return _SEPARATOR_NAMES.get(sep, repr(sep))
+    return _SEPARATOR_NAMES.get(sep) or shown(sep)
 
 
 def split_cells(line: str, sep: str, filename: str, line_no: int) -> list[str]:

@@ -3,8 +3,8 @@
 Mutations: truncation, byte flips, duplicated blocks, and huge repeat counts (every number in the
 file is a candidate for 999999999 and friends); zip members are mutated inside the archive and the
 archive rebuilt, so the mutation reaches the XML rather than a CRC check. Every outcome must be a
-well-formed :class:`Recording` or an :class:`InputError`, and the process's peak memory may not
-grow by more than 300 MiB over the whole run.
+well-formed :class:`Recording` or an :class:`InputError`, and no read may raise the process's peak
+RSS by 300 MiB or more (measured on Linux by resetting the peak before each read).
 
 A fixed seed and ``HNS_FUZZ_EXAMPLES`` (default 40 per test) as in test_properties.py: a longer
 random hunt is ``HNS_FUZZ_EXAMPLES=5000 scripts/test tests/readers/test_fuzz.py``.
@@ -16,7 +16,6 @@ import contextlib
 import io
 import os
 import re
-import resource
 import zipfile
 
 import numpy as np
@@ -34,7 +33,25 @@ from .test_properties import VALID
 HUNT = os.environ.get("HNS_FUZZ_EXAMPLES")
 FUZZ = settings(max_examples=int(HUNT or "40"), deadline=None, database=None, derandomize=HUNT is None,
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
-_RSS_START = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+
+
+def _status_kib(field: str) -> int | None:
+    try:
+        with open("/proc/self/status") as f:
+            return next((int(line.split()[1]) for line in f if line.startswith(field + ":")), None)
+    except OSError:
+        return None
+
+
+def _reset_peak() -> int | None:
+    """Reset the peak RSS (Linux: /proc/self/clear_refs); the RSS now, in bytes, or None where unsupported."""
+    try:
+        with open("/proc/self/clear_refs", "w") as f:
+            f.write("5")
+    except OSError:
+        return None
+    rss = _status_kib("VmRSS")
+    return None if rss is None else rss * 1024
 
 
 def _reader_of(name: str, data: bytes) -> str:
@@ -73,15 +90,17 @@ HUGE = [b"999999999", b"4294967296", b"1e308", b"-1", b"0", b"999999999999999999
 
 
 def _check(data: bytes, name: str) -> None:
-    """Read: a Recording that holds together, or an InputError; anything else fails. Memory stays bounded."""
+    """Read: a Recording that holds together, or an InputError; anything else fails. Peak RSS stays bounded."""
+    start = _reset_peak()
     try:
         rec = read_file(data, name)
     except InputError as e:
         assert e.faults and str(e)
     else:
         _well_formed(rec)
-    grown = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024 - _RSS_START
-    assert grown < BUDGET, f"peak RSS grew by {grown / 2**20:.0f} MiB"
+    peak = _status_kib("VmHWM")
+    if start is not None and peak is not None:
+        assert peak * 1024 - start < BUDGET, f"peak RSS grew by {(peak * 1024 - start) / 2**20:.0f} MiB"
 
 
 def _well_formed(rec: Recording) -> None:
