@@ -482,10 +482,10 @@ def assemble(points: Sequence[PointTrack] = (), angles: Sequence[AngleTrack] = (
     labels, label_notes = _labels(points)
     point_channels = tuple(
         PointChannel(label, t.obj, t.key, t.column, place(k, t.x), place(k, t.y), t.length_unit, t.y_up,
-                     place_lines(k, t.lines))
+                     lines=place_lines(k, t.lines))
         for label, t, k in zip(labels, points, axis_of[: len(points)], strict=True)
     )
-    angle_channels = tuple(AngleChannel(a.name, a.column, place(k, a.values), a.unit, place_lines(k, a.lines))
+    angle_channels = tuple(AngleChannel(a.name, a.column, place(k, a.values), a.unit, lines=place_lines(k, a.lines))
                            for a, k in zip(angles, axis_of[len(points):], strict=True))
     return Assembled(_frozen(time), point_channels, angle_channels, tuple(notes + label_notes))
 
