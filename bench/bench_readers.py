@@ -34,7 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hns_core.angles import select_angles
+from hns_core.mapping import select_angles
 from hns_core.kinematics import process
 from hns_core.readers import read_file
 

@@ -78,17 +78,27 @@ def _segment_inertia(mass: float, com: float, inertia: float) -> pin.Inertia:
     return pin.Inertia(mass, np.array([0.0, 0.0, com]), np.eye(3) * inertia)
 
 
-def build_model(subject: Subject) -> pin.Model:
+def build_model(subject: Subject, *, moving_base: bool = False) -> pin.Model:
     """Build the Pinocchio model of ``subject``'s chain.
 
     Returns a model with nq = nv = 3 (revolute joints about +y, coordinates φ1..φ3 in rad),
     one body per segment carrying its mass, CG (on the segment axis, ``com`` above the
     joint) and inertia, and gravity (0, 0, −g).
+
+    With ``moving_base``, the trunk's joint sits on two massless prismatic joints, ``base_x``
+    (forward, +x) and ``base_z`` (up, +z): nq = nv = 5, coordinates (x, z, φ1, φ2, φ3) in m and
+    rad. Their accelerations are the base's; their joint forces in RNEA are the force the body
+    below exerts on the trunk at the base.
     """
     model = pin.Model()
     model.name = "hns_trunk_neck_head"
     model.gravity = pin.Motion(np.array([0.0, 0.0, -subject.gravity]), np.zeros(3))
     parent, frame = 0, 0
+    if moving_base:
+        for name, joint in (("base_x", pin.JointModelPX()), ("base_z", pin.JointModelPZ())):
+            parent = model.addJoint(parent, joint, pin.SE3.Identity(), name)
+            model.appendBodyToJoint(parent, pin.Inertia.Zero(), pin.SE3.Identity())
+            frame = model.addJointFrame(parent, frame)
     offset = 0.0  # distance from the parent's joint to this joint, along the parent segment
     for joint_name, seg in zip(JOINT_NAMES, subject.segments):
         placement = pin.SE3(np.eye(3), np.array([0.0, 0.0, offset]))

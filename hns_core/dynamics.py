@@ -1,28 +1,33 @@
 """Inverse dynamics of the trunk–neck–head chain: from θ, θ̇, θ̈ to the generalized forces F1–F3.
 
-Two models:
+The model variants, one entry each in :data:`MODELS`:
 
 ``"nonlinear"`` (default), exact under the paper's assumptions::
 
-    F = M(θ) θ̈ + h(θ, θ̇) + G(θ) + S(θ)
+    F = M(θ) θ̈ + h(θ, θ̇) + G(θ) + S(θ) + B(θ, a_base)
 
-  The rigid-body part M θ̈ + h + G comes from Pinocchio's RNEA, batched over frames with
-  ``rneaInParallel`` on a ``ModelPool`` that belongs to the call (a Pinocchio ``Data`` is a
-  workspace and is never shared). The spring term S(θ) is added in closed form.
-  The split into parts uses the closed-form M(θ) and G(θ) of :mod:`hns_core.equations`:
-  inertial = M(θ) θ̈, gravity = G(θ), spring = S(θ), and Coriolis/centrifugal = RNEA − M θ̈ − G.
+  The rigid-body part M θ̈ + h + G + B comes from Pinocchio's RNEA on the chain with two
+  prismatic joints (forward, up) below the trunk, whose accelerations are the base's: batched
+  over frames with ``rneaInParallel`` on a ``ModelPool`` that belongs to the call (a Pinocchio
+  ``Data`` is a workspace and is never shared). The prismatic joints' forces are the force the
+  body below exerts on the trunk at the base. The spring term S(θ) is added in closed form.
+  The split into parts uses the closed forms of :mod:`hns_core.equations`: inertial = M(θ) θ̈,
+  gravity = G(θ), spring = S(θ), base = B (the base's acceleration acting on every mass as a
+  uniform field, B_j = γ_j (a_x cos θ_j − a_y sin θ_j)), and Coriolis/centrifugal the rest of the RNEA.
 
 ``"linear"``, the paper's small-angle equations, corrected::
 
-    F = M0 θ̈ + K θ,   K = K_g + K_s
+    F = M0 θ̈ + K θ + γ (a_x − a_y θ),   K = K_g + K_s
 
-  a true matrix product (the printed paper sums rows instead; see docs/errata.md).
+  a true matrix product (the printed paper sums rows instead; see docs/errata.md); the base term
+  is B to first order in θ.
 
 F are the generalized forces conjugate to the absolute angles θ1..θ3: torques in N·m,
 though the paper calls them forces. Also returned: the net joint moments (the torques
 conjugate to the relative joint angles, at the lumbosacral, cervicothoracic and
 craniocervical joints), and the equivalent horizontal forces at the three centres of
-gravity, F_cg = solve(Jxᵀ, F) in N, which do not exist where a segment is horizontal.
+gravity, F_cg = solve(Jxᵀ, F) in N, which do not exist where a segment is horizontal, and the
+force at the base (lab axes, N): with a fixed base, the support force.
 """
 
 from __future__ import annotations
@@ -30,7 +35,6 @@ from __future__ import annotations
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
-from typing import Literal
 
 import numpy as np
 import pinocchio as pin
@@ -40,9 +44,7 @@ from .chain import T, T_INV, build_model, relative_from_absolute
 from .errors import TrajectoryError
 from .subject import Subject
 
-__all__ = ["Chain", "InverseDynamics", "DEFAULT_CG_MARGIN_DEG"]
-
-ModelKind = Literal["nonlinear", "linear"]
+__all__ = ["Chain", "InverseDynamics", "ModelVariant", "MODELS", "DEFAULT_CG_MARGIN_DEG"]
 
 #: Equivalent CG forces are not computed within this many degrees of a horizontal segment.
 DEFAULT_CG_MARGIN_DEG = 5.0
@@ -56,7 +58,8 @@ class InverseDynamics:
     joint_moments: ``(n, 3)`` net moments at the lumbosacral, cervicothoracic and
                    craniocervical joints (N·m): τ = T⁻ᵀ F, so τ3 = F3, τ2 = F2 + F3,
                    τ1 = F1 + F2 + F3.
-    inertial, coriolis, gravity, spring: ``(n, 3)`` parts of F (N·m); they add up to F.
+    inertial, coriolis, gravity, spring, base: ``(n, 3)`` parts of F (N·m); they add up to F
+                   (``base`` is zero for a fixed base).
     M:             ``(n, 3, 3)`` mass matrix per frame in absolute coordinates (kg·m²),
                    or None when not requested. Constant (M0) for the linear model.
     M0, K, K_g, K_s: ``(3, 3)`` upright mass matrix (kg·m²) and stiffness matrices (N·m/rad).
@@ -64,15 +67,19 @@ class InverseDynamics:
                    ``cg_force_singular``.
     cg_force_singular: ``(n, 3)`` True where the CG force is not defined because a segment
                    it depends on is within ``cg_margin_deg`` of horizontal (Jx singular).
+    base_force:    ``(n, 2)`` the force the body below exerts on the trunk at the base, lab axes
+                   (x forward, y up), N; with a fixed base, the support force.
+    base_acceleration: ``(n, 2)`` the base's acceleration used (m/s²), or None for a fixed base.
     """
 
-    model: ModelKind
+    model: str
     F: np.ndarray
     joint_moments: np.ndarray
     inertial: np.ndarray
     coriolis: np.ndarray
     gravity: np.ndarray
     spring: np.ndarray
+    base: np.ndarray
     M: np.ndarray | None
     M0: np.ndarray
     K: np.ndarray
@@ -81,17 +88,54 @@ class InverseDynamics:
     cg_force: np.ndarray
     cg_force_singular: np.ndarray
     cg_margin_deg: float
+    base_force: np.ndarray
+    base_acceleration: np.ndarray | None
 
     @property
     def n_frames(self) -> int:
         return int(self.F.shape[0])
 
 
+@dataclass(frozen=True)
+class ModelVariant:
+    """One way of computing F from the kinematics (an entry of :data:`MODELS`).
+
+    name:        the value of the ``model`` option.
+    description: what it computes, for the documentation and the API.
+    uses_rnea:   whether the rigid-body part comes from Pinocchio's RNEA.
+    mass_matrix_is_constant: whether M per frame is M0 (then it is broadcast, not computed).
+    """
+
+    name: str
+    description: str
+    uses_rnea: bool
+    mass_matrix_is_constant: bool
+    frames: Callable[["Chain", "_Workspace", slice], None]
+
+
+@dataclass(frozen=True, eq=False)
+class _Workspace:
+    """One call's inputs and preallocated outputs, written chunk by chunk."""
+
+    th: np.ndarray
+    thdd: np.ndarray
+    base_acc: np.ndarray | None
+    rigid: np.ndarray | None  # (n, 3) RNEA's M θ̈ + h + G + B, absolute coordinates
+    rigid_base: np.ndarray | None  # (n, 2) RNEA's force at the base, lab x and y (up)
+    M: np.ndarray | None
+    out: dict[str, np.ndarray]
+    margin_deg: float
+
+
 class Chain:
     """A subject's chain, ready for inverse dynamics.
 
-    Holds the immutable Pinocchio model and the upright matrices; safe to share between
+    Holds the immutable Pinocchio models and the upright matrices; safe to share between
     threads (every call makes its own Pinocchio workspaces).
+
+    model:      the fixed-base chain, nq = 3 (what the URDF describes).
+    base_model: the same chain on two prismatic joints (forward, up), nq = 5, used for the
+                inverse dynamics so that the base may move and the force at the base comes out.
 
     Parameters
     ----------
@@ -102,11 +146,14 @@ class Chain:
     def __init__(self, subject: Subject) -> None:
         self.subject = subject
         self.model: pin.Model = build_model(subject)
+        self.base_model: pin.Model = build_model(subject, moving_base=True)
         self.M0 = eq.mass_matrix_upright(subject)
         self.K_g = eq.gravity_stiffness(subject)
         self.K_s = eq.spring_stiffness(subject)
         self.K = self.K_g + self.K_s
-        for a in (self.M0, self.K_g, self.K_s, self.K):
+        self.gamma = eq.mass_moments(subject)
+        self.total_mass = float(sum(s.mass for s in subject.segments))
+        for a in (self.M0, self.K_g, self.K_s, self.K, self.gamma):
             a.setflags(write=False)
 
     def inverse_dynamics(
@@ -115,7 +162,8 @@ class Chain:
         theta_dot: np.ndarray,
         theta_ddot: np.ndarray,
         *,
-        model: ModelKind = "nonlinear",
+        base_acceleration: np.ndarray | None = None,
+        model: str = "nonlinear",
         mass_matrix: bool = True,
         cg_margin_deg: float = DEFAULT_CG_MARGIN_DEG,
         threads: int = 1,
@@ -128,8 +176,12 @@ class Chain:
             ``(n, 3)`` absolute segment angles (rad), angular velocities (rad/s) and
             accelerations (rad/s²), columns trunk, neck, head. Use
             :func:`hns_core.chain.absolute_from_relative` for joint angles.
+        base_acceleration:
+            ``(n, 2)`` acceleration of the base of the trunk in the lab, x forward and y up (m/s²);
+            None for a fixed base.
         model:
-            ``"nonlinear"`` (exact) or ``"linear"`` (corrected small-angle equations).
+            A key of :data:`MODELS`: ``"nonlinear"`` (exact) or ``"linear"`` (corrected small-angle
+            equations).
         mass_matrix:
             Whether to return M per frame (9 numbers per frame).
         cg_margin_deg:
@@ -141,94 +193,124 @@ class Chain:
         Raises
         ------
         TrajectoryError
-            When the arrays are not all ``(n, 3)`` with n ≥ 1, or hold non-finite values.
+            When the arrays are not all ``(n, 3)`` (the base ``(n, 2)``) with n ≥ 1, or hold
+            non-finite values, or the forces overflow.
         """
         th, thd, thdd = (_frames(x, name) for x, name in
                          ((theta, "theta"), (theta_dot, "theta_dot"), (theta_ddot, "theta_ddot")))
         if not (th.shape == thd.shape == thdd.shape):
             raise TrajectoryError(
                 f"theta, theta_dot and theta_ddot must have the same shape, got {th.shape}, "
-                f"{thd.shape} and {thdd.shape}", pointer="/theta_dot")
-        if not (np.isfinite(cg_margin_deg) and 0 <= cg_margin_deg < 90):
-            raise TrajectoryError("cg_margin_deg must be within [0, 90) degrees", pointer="/cg_margin_deg")
-
-        if model not in ("nonlinear", "linear"):
-            raise TrajectoryError(f"unknown model {model!r}", pointer="/model",
-                                  expected='"nonlinear" or "linear"')
-        threads = max(1, int(threads))
+                f"{thd.shape} and {thdd.shape}", path=("theta_dot",))
         n = th.shape[0]
-        out = {name: np.empty((n, 3)) for name in ("inertial", "coriolis", "gravity", "spring", "F", "cg",
+        base = None if base_acceleration is None else _frames(base_acceleration, "base_ddot", columns=2, n=n)
+        if not (np.isfinite(cg_margin_deg) and 0 <= cg_margin_deg < 90):
+            raise TrajectoryError("cg_margin_deg must be within [0, 90) degrees", path=("cg_margin_deg",))
+        variant = MODELS.get(model) if isinstance(model, str) else None
+        if variant is None:
+            raise TrajectoryError(f"unknown model {model!r}", path=("model",),
+                                  expected=" or ".join(f'"{m}"' for m in MODELS))
+        threads = max(1, int(threads))
+        out = {name: np.empty((n, 3)) for name in ("inertial", "coriolis", "gravity", "spring", "base", "F", "cg",
                                                    "moments")}
         out["singular"] = np.empty((n, 3), dtype=bool)
-        M = np.empty((n, 3, 3)) if model == "nonlinear" and mass_matrix else None
+        out["base_force"] = np.empty((n, 2))
+        M = np.empty((n, 3, 3)) if mass_matrix and not variant.mass_matrix_is_constant else None
         # Huge but finite inputs can overflow; the results are checked for that below rather
         # than letting numpy warn (and return inf) along the way.
         with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
-            rigid = self._rigid(th, thd, thdd, threads) if model == "nonlinear" else None
-            _in_chunks(n, threads, lambda sl: self._per_frame(sl, th, thdd, rigid, M, out, cg_margin_deg))
-        _check_finite(out["F"], out["moments"])
-        if model == "linear" and mass_matrix:
+            rigid, rigid_base = self._rnea(th, thd, thdd, base, threads) if variant.uses_rnea else (None, None)
+            ws = _Workspace(th, thdd, base, rigid, rigid_base, M, out, float(cg_margin_deg))
+            _in_chunks(n, threads, lambda sl: variant.frames(self, ws, sl))
+        _check_finite(out["F"], out["moments"], out["base_force"])
+        if mass_matrix and variant.mass_matrix_is_constant:
             M = np.broadcast_to(self.M0, (n, 3, 3))
         return InverseDynamics(
-            model=model, F=out["F"], joint_moments=out["moments"],
+            model=variant.name, F=out["F"], joint_moments=out["moments"],
             inertial=out["inertial"], coriolis=out["coriolis"], gravity=out["gravity"], spring=out["spring"],
-            M=M, M0=self.M0, K=self.K, K_g=self.K_g, K_s=self.K_s,
+            base=out["base"], M=M, M0=self.M0, K=self.K, K_g=self.K_g, K_s=self.K_s,
             cg_force=out["cg"], cg_force_singular=out["singular"], cg_margin_deg=float(cg_margin_deg),
+            base_force=out["base_force"], base_acceleration=base,
         )
 
-    def _rigid(self, th: np.ndarray, thd: np.ndarray, thdd: np.ndarray, threads: int) -> np.ndarray:
-        """M(θ) θ̈ + h + G for every frame, from Pinocchio's batched RNEA (absolute coordinates)."""
-        q, v, a = (relative_from_absolute(x) for x in (th, thd, thdd))  # φ = T θ, for Pinocchio
-        pool = pin.ModelPool(self.model, threads)  # this call's own Data workspaces
+    def _rnea(self, th: np.ndarray, thd: np.ndarray, thdd: np.ndarray, base: np.ndarray | None, threads: int
+              ) -> tuple[np.ndarray, np.ndarray]:
+        """M(θ) θ̈ + h + G + B for every frame (absolute coordinates) and the force at the base (lab
+        x, y), from Pinocchio's batched RNEA on the chain with the two prismatic base joints."""
+        n = th.shape[0]
+        q, v, a = (np.zeros((n, 5)) for _ in range(3))
+        q[:, 2:], v[:, 2:], a[:, 2:] = (relative_from_absolute(x) for x in (th, thd, thdd))  # φ = T θ
+        if base is not None:
+            a[:, :2] = base  # the base's velocity does not enter: it only translates
+        pool = pin.ModelPool(self.base_model, threads)  # this call's own Data workspaces
         tau = np.empty_like(q)
-        # (n, 3) C-ordered arrays are (3, n) column-major matrices for Eigen: no copies.
+        # (n, 5) C-ordered arrays are (5, n) column-major matrices for Eigen: no copies.
         pin.rneaInParallel(threads, pool, q.T, v.T, a.T, tau.T)
-        return forces_from_joint_moments(tau)  # Q_abs = Tᵀ τ_rel
+        return forces_from_joint_moments(tau[:, 2:]), tau[:, :2]  # Q_abs = Tᵀ τ_rel
 
-    def _per_frame(self, sl: slice, th: np.ndarray, thdd: np.ndarray, rigid: np.ndarray | None,
-                M_out: np.ndarray | None, out: dict[str, np.ndarray], margin_deg: float) -> None:
-        """Everything computed frame by frame, for the frames ``sl``, written into ``out``.
 
-        Nonlinear: the parts from the closed-form M(θ), G(θ), S(θ), with Coriolis the rest of
-        the RNEA. Linear: M0 θ̈, K_g θ, K_s θ and no Coriolis term."""
-        t = th[sl]
-        inertial, coriolis, gravity, spring, F = (out[k][sl] for k in ("inertial", "coriolis", "gravity",
-                                                                       "spring", "F"))
-        if rigid is not None:
-            sin, cos = np.sin(t), np.cos(t)
-            M = eq._mass_matrix(self.M0, sin, cos, out=None if M_out is None else M_out[sl])
-            np.einsum("nij,nj->ni", M, thdd[sl], out=inertial)
-            eq._gravity_vector(self.subject, sin, out=gravity)
-            np.subtract(rigid[sl], inertial, out=coriolis)
-            coriolis -= gravity
-            eq._spring_vector(self.subject, sin, cos, out=spring)
-            jx_cos = cos
-        else:
-            np.matmul(thdd[sl], _rows(self.M0), out=inertial)
-            coriolis[...] = 0.0
-            np.matmul(t, _rows(self.K_g), out=gravity)
-            np.matmul(t, _rows(self.K_s), out=spring)
-            jx_cos = np.ones_like(t)  # the linearised relation Q = Jx(0)ᵀ F_cg
-        np.add(inertial, coriolis, out=F)
-        F += gravity
-        F += spring
-        out["cg"][sl], out["singular"][sl] = self._cg_forces(F, jx_cos, margin_deg)
-        np.matmul(F, T_INV, out=out["moments"][sl])  # τ = T⁻ᵀ F in row form: τ3 = F3, τ2 = F2 + F3, ...
+def _nonlinear_frames(chain: Chain, ws: _Workspace, sl: slice) -> None:
+    """The exact model, frames ``sl``: the parts from the closed-form M(θ), G(θ), B, S(θ), with
+    Coriolis the rest of the RNEA."""
+    t = ws.th[sl]
+    o = {k: v[sl] for k, v in ws.out.items()}
+    sin, cos = np.sin(t), np.cos(t)
+    M = eq.mass_matrix_from(chain.M0, sin, cos, out=None if ws.M is None else ws.M[sl])
+    np.einsum("nij,nj->ni", M, ws.thdd[sl], out=o["inertial"])
+    eq.gravity_vector_from(chain.subject, sin, out=o["gravity"])
+    eq.base_vector_from(chain.subject, sin, cos, None if ws.base_acc is None else ws.base_acc[sl], out=o["base"])
+    np.subtract(ws.rigid[sl], o["inertial"], out=o["coriolis"])
+    o["coriolis"] -= o["gravity"]
+    o["coriolis"] -= o["base"]
+    eq.spring_vector_from(chain.subject, sin, cos, out=o["spring"])
+    o["base_force"][...] = ws.rigid_base[sl]
+    _finish(chain, ws, sl, o, cos)
 
-    def _cg_forces(self, Q: np.ndarray, c: np.ndarray, margin_deg: float) -> tuple[np.ndarray, np.ndarray]:
-        """Solve Jxᵀ F_cg = Q by back-substitution (Jxᵀ is upper triangular)."""
-        L = [s.length for s in self.subject.segments]
-        a = [s.com for s in self.subject.segments]
-        bad = np.abs(c) < np.sin(np.radians(margin_deg))
-        bad |= c == 0  # exactly horizontal, even with a zero margin
-        F3 = Q[:, 2] / (a[2] * c[:, 2])
-        F2 = (Q[:, 1] / c[:, 1] - L[1] * F3) / a[1]
-        F1 = (Q[:, 0] / c[:, 0] - L[0] * (F2 + F3)) / a[0]
-        singular = np.stack([bad.any(axis=1), bad[:, 1] | bad[:, 2], bad[:, 2]], axis=1)
-        cg = np.stack([F1, F2, F3], axis=1)
-        singular |= ~np.isfinite(cg)
-        cg[singular] = np.nan
-        return cg, singular
+
+def _linear_frames(chain: Chain, ws: _Workspace, sl: slice) -> None:
+    """The corrected small-angle model, frames ``sl``: M0 θ̈, K_g θ, K_s θ, the base term to first
+    order, no Coriolis term; the base force from the linearised CG accelerations."""
+    t = ws.th[sl]
+    o = {k: v[sl] for k, v in ws.out.items()}
+    np.matmul(ws.thdd[sl], _rows(chain.M0), out=o["inertial"])
+    o["coriolis"][...] = 0.0
+    np.matmul(t, _rows(chain.K_g), out=o["gravity"])
+    np.matmul(t, _rows(chain.K_s), out=o["spring"])
+    g = chain.subject.gravity
+    ax = np.zeros(t.shape[0]) if ws.base_acc is None else ws.base_acc[sl, 0]
+    ay = np.zeros(t.shape[0]) if ws.base_acc is None else ws.base_acc[sl, 1]
+    np.multiply(chain.gamma, ax[:, None] - ay[:, None] * t, out=o["base"])
+    o["base_force"][:, 0] = chain.total_mass * ax + ws.thdd[sl] @ chain.gamma
+    o["base_force"][:, 1] = chain.total_mass * (g + ay)
+    _finish(chain, ws, sl, o, np.ones_like(t))  # the linearised relation Q = Jx(0)ᵀ F_cg
+
+
+def _finish(chain: Chain, ws: _Workspace, sl: slice, o: dict[str, np.ndarray], jx_cos: np.ndarray) -> None:
+    """F as the sum of its parts, the CG forces and the joint moments."""
+    F = o["F"]
+    np.add(o["inertial"], o["coriolis"], out=F)
+    F += o["gravity"]
+    F += o["base"]
+    F += o["spring"]
+    bad = np.abs(jx_cos) < np.sin(np.radians(ws.margin_deg))
+    bad |= jx_cos == 0  # exactly horizontal, even with a zero margin
+    cg = eq.cg_forces_from(chain.subject, F, jx_cos)
+    singular = np.stack([bad.any(axis=1), bad[:, 1] | bad[:, 2], bad[:, 2]], axis=1)
+    singular |= ~np.isfinite(cg)
+    cg[singular] = np.nan
+    o["cg"][...], o["singular"][...] = cg, singular
+    np.matmul(F, T_INV, out=o["moments"])  # τ = T⁻ᵀ F in row form: τ3 = F3, τ2 = F2 + F3, ...
+
+
+#: The model variants, by the name the ``model`` option takes.
+MODELS: dict[str, ModelVariant] = {
+    "nonlinear": ModelVariant(
+        "nonlinear", "exact: Pinocchio's RNEA (M(θ) θ̈ + h(θ, θ̇) + G(θ), with the base's acceleration) plus "
+        "the springs S(θ)", uses_rnea=True, mass_matrix_is_constant=False, frames=_nonlinear_frames),
+    "linear": ModelVariant(
+        "linear", "the paper's small-angle equations, corrected: M0 θ̈ + K θ (a matrix product), plus the "
+        "base's acceleration to first order", uses_rnea=False, mass_matrix_is_constant=True, frames=_linear_frames),
+}
 
 
 #: Frame-by-frame work runs in threads (numpy releases the GIL in its loops) only for chunks at
@@ -247,17 +329,17 @@ def _in_chunks(n: int, threads: int, work: Callable[[slice], None]) -> None:
         list(ex.map(work, [slice(lo, hi) for lo, hi in zip(bounds[:-1], bounds[1:])]))
 
 
-def _check_finite(F: np.ndarray, moments: np.ndarray) -> None:
+def _check_finite(F: np.ndarray, moments: np.ndarray, base_force: np.ndarray) -> None:
     """Refuse forces that overflowed. A finite F means finite parts too: an infinite part
     makes F infinite or NaN."""
-    if np.isfinite(F).all() and np.isfinite(moments).all():
+    if np.isfinite(F).all() and np.isfinite(moments).all() and np.isfinite(base_force).all():
         return
-    ok = np.isfinite(F).all(axis=1) & np.isfinite(moments).all(axis=1)
+    ok = np.isfinite(F).all(axis=1) & np.isfinite(moments).all(axis=1) & np.isfinite(base_force).all(axis=1)
     if not ok.all():
         frame = int(np.flatnonzero(~ok)[0])
         raise TrajectoryError(
             f"the forces at frame {frame} are too large to represent: the angles, angular velocities or "
-            f"accelerations there are not of physical size", pointer=f"/theta1/{frame}",
+            f"accelerations there are not of physical size", path=("theta", frame),
             expected="angles, velocities and accelerations of physical size")
 
 
@@ -272,14 +354,15 @@ def _rows(A: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(A.T)
 
 
-def _frames(x: np.ndarray, name: str) -> np.ndarray:
+def _frames(x: np.ndarray, name: str, columns: int = 3, n: int | None = None) -> np.ndarray:
     a = np.asarray(x, dtype=float)
-    if a.ndim != 2 or a.shape[1] != 3 or a.shape[0] < 1:
-        raise TrajectoryError(f"{name} must be an array of shape (n_frames, 3) with n_frames ≥ 1, "
-                              f"got shape {a.shape}", pointer=f"/{name}")
+    if a.ndim != 2 or a.shape[1] != columns or a.shape[0] < 1 or (n is not None and a.shape[0] != n):
+        want = f"({n if n is not None else 'n_frames'}, {columns})"
+        raise TrajectoryError(f"{name} must be an array of shape {want} with n_frames ≥ 1, "
+                              f"got shape {a.shape}", path=(name,))
     if not np.isfinite(a).all():
-        frame, col = np.argwhere(~np.isfinite(a))[0]
+        frame, col = (int(v) for v in np.argwhere(~np.isfinite(a))[0])
         raise TrajectoryError(f"{name} has a non-finite value at frame {frame}, column {col + 1}",
-                              pointer=f"/{name}/{frame}/{col}", expected="finite numbers")
+                              path=(name, frame, col), expected="finite numbers")
     return np.ascontiguousarray(a)
 

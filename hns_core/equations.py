@@ -46,6 +46,12 @@ __all__ = [
     "gravity_stiffness",
     "cg_positions",
     "cg_jacobian_x",
+    "cg_forces_from",
+    "mass_matrix_from",
+    "gravity_vector_from",
+    "base_vector",
+    "base_vector_from",
+    "spring_vector_from",
     "spring_vector",
     "spring_stiffness",
     "spring_stiffness_per_unit_k",
@@ -88,7 +94,7 @@ def mass_matrix(subject: Subject, theta: np.ndarray, *, out: np.ndarray | None =
 
     M_ij(θ) = M0_ij cos(θi − θj): exact for a planar chain whose CGs lie on the segment axes.
     """
-    return _mass_matrix(mass_matrix_upright(subject), *_trig(theta), out=out)
+    return mass_matrix_from(mass_matrix_upright(subject), *_trig(theta), out=out)
 
 
 def _trig(theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -96,7 +102,8 @@ def _trig(theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.sin(theta), np.cos(theta)
 
 
-def _mass_matrix(M0: np.ndarray, s: np.ndarray, c: np.ndarray, *, out: np.ndarray | None = None) -> np.ndarray:
+def mass_matrix_from(M0: np.ndarray, s: np.ndarray, c: np.ndarray, *, out: np.ndarray | None = None) -> np.ndarray:
+    """M(θ) from M0 and s = sin θ, c = cos θ (``(n, 3)`` each), written into ``out`` when given."""
     if out is None:
         out = np.empty(s.shape[:-1] + (3, 3))
     for i in range(3):
@@ -109,11 +116,39 @@ def _mass_matrix(M0: np.ndarray, s: np.ndarray, c: np.ndarray, *, out: np.ndarra
 
 def gravity_vector(subject: Subject, theta: np.ndarray) -> np.ndarray:
     """G(θ) = −g (γ1 s1, γ2 s2, γ3 s3), ``(n, 3)`` N·m."""
-    return _gravity_vector(subject, np.sin(np.asarray(theta, dtype=float)))
+    return gravity_vector_from(subject, np.sin(np.asarray(theta, dtype=float)))
 
 
-def _gravity_vector(subject: Subject, s: np.ndarray, *, out: np.ndarray | None = None) -> np.ndarray:
+def gravity_vector_from(subject: Subject, s: np.ndarray, *, out: np.ndarray | None = None) -> np.ndarray:
+    """G(θ) from s = sin θ ``(n, 3)``, written into ``out`` when given."""
     return np.multiply(s, -subject.gravity * mass_moments(subject), out=out)
+
+
+def base_vector(subject: Subject, theta: np.ndarray, base_acceleration: np.ndarray) -> np.ndarray:
+    """B(θ, a) = (γ_j (a_x cos θ_j − a_y sin θ_j))_j, ``(n, 3)`` N·m: the generalized force of the base's
+    acceleration a = (a_x forward, a_y up) ``(n, 2)`` m/s², which acts on every mass as a uniform field.
+
+    With the base at b(t), every CG is at b + ρ_i(θ); the terms of the kinetic energy that hold ḃ
+    contribute Σ_i m_i b̈ · ∂ρ_i/∂θ_j to the j-th equation, and Σ_i m_i ∂ρ_i/∂θ_j = γ_j (cos θ_j, −sin θ_j).
+    A base accelerating upward adds to gravity: B − (−g γ_j sin θ_j) is G with g + a_y.
+    """
+    theta = np.asarray(theta, dtype=float)
+    return base_vector_from(subject, np.sin(theta), np.cos(theta), np.asarray(base_acceleration, dtype=float))
+
+
+def base_vector_from(subject: Subject, s: np.ndarray, c: np.ndarray, a: np.ndarray | None, *,
+                     out: np.ndarray | None = None) -> np.ndarray:
+    """B from s = sin θ, c = cos θ ``(n, 3)`` and the base's acceleration ``(n, 2)`` (None: zero),
+    written into ``out`` when given."""
+    out = np.empty(s.shape) if out is None else out
+    if a is None:
+        out[...] = 0.0
+        return out
+    gamma = mass_moments(subject)
+    np.multiply(c, a[..., 0:1], out=out)
+    out -= s * a[..., 1:2]
+    out *= gamma
+    return out
 
 
 def gravity_stiffness(subject: Subject) -> np.ndarray:
@@ -156,10 +191,12 @@ def cg_jacobian_x(subject: Subject, theta: np.ndarray) -> np.ndarray:
 
 def spring_vector(subject: Subject, theta: np.ndarray) -> np.ndarray:
     """S(θ) = 2 Jxᵀ diag(k) x_CG, ``(n, 3)`` N·m: the exact (nonlinear) spring term."""
-    return _spring_vector(subject, *_trig(theta))
+    return spring_vector_from(subject, *_trig(theta))
 
 
-def _spring_vector(subject: Subject, s: np.ndarray, c: np.ndarray, *, out: np.ndarray | None = None) -> np.ndarray:
+def spring_vector_from(subject: Subject, s: np.ndarray, c: np.ndarray, *, out: np.ndarray | None = None
+                       ) -> np.ndarray:
+    """S(θ) from s = sin θ and c = cos θ ``(n, 3)``, written into ``out`` when given."""
     k1, k2, k3 = subject.stiffness
     S = np.zeros(s.shape) if out is None else out
     if not (k1 or k2 or k3):
@@ -175,6 +212,24 @@ def _spring_vector(subject: Subject, s: np.ndarray, c: np.ndarray, *, out: np.nd
     S[..., 1] = 2 * c[..., 1] * (k2 * a[1] * x2 + k3 * L[1] * x3)
     S[..., 2] = 2 * c[..., 2] * (k3 * a[2] * x3)
     return S
+
+
+def cg_forces_from(subject: Subject, Q: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """The horizontal forces at the CGs equivalent to the generalized forces Q: F_cg = solve(Jxᵀ, Q),
+    ``(n, 3)`` N, for Q ``(n, 3)`` N·m and c = cos θ ``(n, 3)``.
+
+    Jxᵀ is upper triangular (see :func:`cg_jacobian_x`), so by back-substitution::
+
+        F3 = Q3 / (a3 c3),  F2 = (Q2 / c2 − L2 F3) / a2,  F1 = (Q1 / c1 − L1 (F2 + F3)) / a1
+
+    Where a segment is horizontal (c_j = 0) the forces that depend on it do not exist (inf or NaN
+    here); the caller flags them. The linearised relation Q = Jx(0)ᵀ F_cg is c = 1.
+    """
+    L, _, a, _ = _params(subject)
+    F3 = Q[:, 2] / (a[2] * c[:, 2])
+    F2 = (Q[:, 1] / c[:, 1] - L[1] * F3) / a[1]
+    F1 = (Q[:, 0] / c[:, 0] - L[0] * (F2 + F3)) / a[0]
+    return np.stack([F1, F2, F3], axis=1)
 
 
 def spring_stiffness_per_unit_k(subject: Subject) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -74,8 +74,9 @@ class Stability:
     critical_scale: float | None
 
 
-def upright_stability(subject: Subject) -> Stability:
-    """Eigen-analysis of (M0, K) for ``subject`` about θ = 0."""
+def upright_stability(subject: Subject, *, at: tuple[str, ...] = ()) -> Stability:
+    """Eigen-analysis of (M0, K) for ``subject`` about θ = 0. ``at``: where the subject is in the
+    caller's input (the faults' paths start there)."""
     M0 = eq.mass_matrix_upright(subject)
     K_g = eq.gravity_stiffness(subject)
     K_s = eq.spring_stiffness(subject)
@@ -83,7 +84,7 @@ def upright_stability(subject: Subject) -> Stability:
     try:
         lam, vecs = scipy.linalg.eigh(K, M0)
     except np.linalg.LinAlgError:  # M0 not positive definite to rounding
-        raise _no_rotational_inertia(subject) from None
+        raise _no_rotational_inertia(subject, at) from None
     scale = max(float(np.max(np.abs(lam))), np.finfo(float).tiny)
     modes = tuple(_mode(float(l), vecs[:, i], scale) for i, l in enumerate(lam))
 
@@ -121,14 +122,14 @@ def _critical_scale(K_g: np.ndarray, K_s: np.ndarray) -> float | None:
     return float(max(nu[-1], 0.0))
 
 
-def _no_rotational_inertia(subject: Subject) -> SubjectError:
+def _no_rotational_inertia(subject: Subject, at: tuple[str, ...]) -> SubjectError:
     """The fault when M0 is singular: the segment with the least inertia about its own joint."""
     about_joint = [s.mass * s.com ** 2 + s.inertia for s in subject.segments]
     i = int(np.argmin(about_joint))
     name = SEGMENT_NAMES[i]
     return SubjectError(f"the {name} has no rotational inertia about its joint to rounding (mass × com² + "
                         f"inertia = {about_joint[i]:.3g} kg·m²), so the upright modes are undefined",
-                        pointer=f"/{name}/inertia", expected="an inertia or a CG offset that is not vanishingly small")
+                        path=(*at, name, "inertia"), expected="an inertia or a CG offset that is not vanishingly small")
 
 
 def _mode(lam: float, v: np.ndarray, scale: float) -> Mode:

@@ -151,6 +151,7 @@ class Subject:
         trunk: Mapping[str, float | None] | None = None,
         neck: Mapping[str, float | None] | None = None,
         head: Mapping[str, float | None] | None = None,
+        at: tuple[str, ...] = (),
     ) -> "Subject":
         """Resolve a subject from body height and mass plus any overrides.
 
@@ -168,10 +169,14 @@ class Subject:
             ``com`` (m from the proximal joint) and ``inertia`` (kg·m² about the CG).
             A value of None means "use the default".
 
+        at:
+            Where the subject is in the caller's input (``("subject",)`` in an analysis request):
+            the faults' paths start there.
+
         Raises
         ------
         SubjectError
-            Listing every impossible value, each with a JSON pointer such as ``/trunk/mass``.
+            Listing every impossible value, each with its path, such as ``(*at, "trunk", "mass")``.
         """
         faults: list[Fault] = []
         sources: dict[str, str] = {}
@@ -181,7 +186,7 @@ class Subject:
                 sources[name] = "default"
                 return default
             sources[name] = "given"
-            return _check(faults, f"/{name}", value, LIMITS[name])
+            return _check(faults, (*at, name), value, LIMITS[name])
 
         H = scalar("height", height, DEFAULTS["height"])
         M = scalar("mass", mass, DEFAULTS["mass"])
@@ -194,11 +199,11 @@ class Subject:
             sources["stiffness"] = "given"
             k_list = list(stiffness) if isinstance(stiffness, (list, tuple)) else None
             if k_list is None or len(k_list) != 3:
-                faults.append(Fault("must be three values [k1, k2, k3] in N/m", pointer="/stiffness",
+                faults.append(Fault("must be three values [k1, k2, k3] in N/m", path=(*at, "stiffness"),
                                     expected="an array of 3 non-negative numbers"))
                 k = (0.0, 0.0, 0.0)
             else:
-                k = tuple(_check(faults, f"/stiffness/{i}", v, LIMITS["stiffness"])
+                k = tuple(_check(faults, (*at, "stiffness", i), v, LIMITS["stiffness"])
                           for i, v in enumerate(k_list))
 
         overrides = {"trunk": trunk, "neck": neck, "head": head}
@@ -207,9 +212,9 @@ class Subject:
             given = dict(overrides[name] or {})
             unknown = set(given) - set(_SEGMENT_FIELDS)
             for key in sorted(unknown):
-                faults.append(Fault(f"unknown segment field {key!r}", pointer=f"/{name}/{key}",
+                faults.append(Fault(f"unknown segment field {key!r}", path=(*at, name, key),
                                     expected="one of " + ", ".join(_SEGMENT_FIELDS)))
-            segments.append(_resolve_segment(name, given, H, M, faults, sources))
+            segments.append(_resolve_segment(name, given, H, M, faults, sources, (*at, name)))
 
         if not faults:
             total = sum(s.mass for s in segments)
@@ -217,7 +222,7 @@ class Subject:
                 faults.append(Fault(
                     f"the three segment masses add up to {total:.6g} kg, more than the body mass "
                     f"{M:.6g} kg; give the subject's body mass too",
-                    pointer="/mass", expected=f"a body mass of at least {total:.6g} kg"))
+                    path=(*at, "mass"), expected=f"a body mass of at least {total:.6g} kg"))
         if faults:
             summary = faults[0].detail if len(faults) == 1 else f"{len(faults)} impossible subject values"
             raise SubjectError(summary, faults=faults)
@@ -237,9 +242,8 @@ class Subject:
 
 
 def _resolve_segment(name: str, given: dict[str, Any], H: float, M: float,
-                     faults: list[Fault], sources: dict[str, str]) -> Segment:
+                     faults: list[Fault], sources: dict[str, str], at: tuple[str, ...]) -> Segment:
     d = DEFAULTS["segments"][name]
-    p = f"/{name}"
 
     def pick(key: str, default: float, how: str, limit: str) -> float:
         value = given.get(key)
@@ -247,7 +251,7 @@ def _resolve_segment(name: str, given: dict[str, Any], H: float, M: float,
             sources[f"{name}.{key}"] = how
             return default
         sources[f"{name}.{key}"] = "given"
-        return _check(faults, f"{p}/{key}", value, LIMITS[limit])
+        return _check(faults, (*at, key), value, LIMITS[limit])
 
     L = pick("length", d["length_fraction"] * H, f"default: {d['length_fraction']} × height", "length")
     m = pick("mass", d["mass_fraction"] * M, f"default: {d['mass_fraction']} × body mass", "segment_mass")
@@ -257,26 +261,26 @@ def _resolve_segment(name: str, given: dict[str, Any], H: float, M: float,
     J = pick("inertia", _INERTIA_FACTOR[shape] * m * L**2, f"default: {formula}", "inertia")
     if math.isfinite(L) and math.isfinite(a) and L > 0 and a > 0 and not a < L:
         faults.append(Fault(f"the centre of gravity ({a:.6g} m from the proximal joint) is not inside "
-                            f"the segment (length {L:.6g} m)", pointer=f"{p}/com",
+                            f"the segment (length {L:.6g} m)", path=(*at, "com"),
                             expected=f"a distance greater than 0 and less than {L:.6g} m"))
     return Segment(name, L, m, a, J)
 
 
-def _check(faults: list[Fault], pointer: str, value: Any, limit: Limit) -> float:
+def _check(faults: list[Fault], path: tuple[str | int, ...], value: Any, limit: Limit) -> float:
     """Validate one number against its range; record a fault and return NaN when it is impossible."""
     unit = limit.unit
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        faults.append(Fault(f"must be a number ({unit}), got {value!r}", pointer=pointer, expected="a number"))
+        faults.append(Fault(f"must be a number ({unit}), got {value!r}", path=path, expected="a number"))
         return math.nan
     x = float(value)
     too_low = x < limit.low or (x == limit.low and not limit.low_inclusive)
     if not math.isfinite(x) or too_low or x > limit.high:
         hint = ""
-        if pointer == "/height" and 30 <= x <= 300:
+        if path[-1] == "height" and 30 <= x <= 300:
             hint = " (is it in centimetres? give metres)"
         elif x > limit.high and unit == "kg" and x <= 1000 * limit.high:
             hint = " (is it in grams? give kilograms)"
-        faults.append(Fault(f"must be {limit.describe()}, got {x:g} {unit}{hint}", pointer=pointer,
+        faults.append(Fault(f"must be {limit.describe()}, got {x:g} {unit}{hint}", path=path,
                             expected=f"a number {limit.describe()}"))
         return math.nan if not math.isfinite(x) else x
     return x

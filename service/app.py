@@ -1,7 +1,7 @@
 """The ASGI application (``service.app:app``) and its composition.
 
-Routers are thin: they validate with the models in ``schemas.py``, call hns_core, and answer
-through ``encoding.py``. Every error becomes an RFC 9457 problem (``problems.py``); the body
+Routers are thin: they parse with the models in ``schemas/``, call one hns_core function with
+one frozen options value, and answer through ``encoders/``. Every error becomes an RFC 9457 problem (``problems.py``); the body
 limit is enforced while the body streams in (``limits.py``).
 """
 

@@ -24,7 +24,9 @@ from starlette.responses import Response
 
 from hns_core import errors as core
 
-__all__ = ["PROBLEM_JSON", "ProblemType", "Problem", "problem_for", "install_handlers", "problem_response",
+from .locations import json_errors, summary
+
+__all__ = ["PROBLEM_JSON", "ProblemType", "Problem", "problem_body", "install_handlers", "problem_response",
            "PROBLEM_TYPES"]
 
 PROBLEM_JSON = "application/problem+json"
@@ -56,7 +58,8 @@ PROBLEM_TYPES: dict[str, ProblemType] = {
     "not-acceptable": _t("not-acceptable", "Not acceptable", 406,
                          "The Accept header asks for a representation this operation cannot give."),
     "body-too-large": _t("body-too-large", "Request too large", 413,
-                         "The body, the number of files or the number of frames exceeds the service's limit."),
+                         "The body, the number of files or the number of frames (after resampling and gap filling) "
+                         "exceeds the service's limit."),
     "unsupported-media-type": _t("unsupported-media-type", "Unsupported media type", 415,
                                  "The request's Content-Type is not the one this operation accepts."),
     "invalid-request": _t("invalid-request", "Invalid request", 422,
@@ -82,6 +85,7 @@ _CORE_TYPES: tuple[tuple[type[core.InputError], str], ...] = (
     (core.TrajectoryError, "invalid-trajectory"),
     (core.ProcessingError, "invalid-processing"),
     (core.MappingError, "mapping-required"),
+    (core.LimitError, "body-too-large"),
     (core.UnsupportedFormatError, "unsupported-format"),
     (core.ReaderError, "unreadable-file"),
     (core.InputError, "invalid-request"),
@@ -99,28 +103,15 @@ class Problem(Exception):
         self.extra = extra
 
 
-def problem_for(err: core.InputError, *, prefix: str = "", file: str | None = None) -> dict[str, Any]:
-    """The problem body (without ``instance``) for a core input error.
-
-    ``prefix`` is prepended to JSON pointers (the core's pointers are relative to the object
-    it was given, e.g. ``/trunk/mass`` inside ``/subject``); ``file`` names the upload.
-    """
+def problem_body(err: core.InputError, detail: str, errors: list[dict[str, Any]]) -> dict[str, Any]:
+    """The problem body (without ``instance``) for a core input error whose faults have been
+    located (``service/locations.py``)."""
     slug = next(s for cls, s in _CORE_TYPES if isinstance(err, cls))
     pt = PROBLEM_TYPES[slug]
-    errors = []
-    for f in err.faults:
-        d = f.as_dict()
-        if "pointer" in d and "file" not in d:
-            d["pointer"] = prefix + d["pointer"]
-        if file is not None:
-            d.setdefault("file", file)
-        errors.append(d)
-    body: dict[str, Any] = {"type": pt.uri, "title": pt.title, "status": pt.status, "detail": str(err),
+    body: dict[str, Any] = {"type": pt.uri, "title": pt.title, "status": pt.status, "detail": detail,
                             "errors": errors}
     if isinstance(err, core.MappingError) and err.available:
         body["available"] = err.available
-    if file is not None:
-        body["file"] = file
     return body
 
 
@@ -173,7 +164,8 @@ def install_handlers(app: FastAPI) -> None:
 
     @app.exception_handler(core.InputError)
     async def _core(request: Request, exc: core.InputError) -> Response:
-        body = problem_for(exc, prefix="")
+        errors = json_errors(exc)
+        body = problem_body(exc, summary(exc, errors), errors)
         body["instance"] = request.url.path
         return problem_response(body)
 

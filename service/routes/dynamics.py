@@ -1,4 +1,4 @@
-"""POST /v1/inverse-dynamics: angle trajectories as JSON in, forces out."""
+"""POST /v1/inverse-dynamics: angle trajectories as JSON in, forces out: parse, call the core, encode."""
 
 from __future__ import annotations
 
@@ -6,49 +6,55 @@ from typing import Annotated
 
 from fastapi import APIRouter, Request
 from fastapi.concurrency import run_in_threadpool
+from fastapi.responses import Response
 
-from hns_core.pipeline import analyse
+from hns_core.analysis import AnalysisOptions, analyse
 
-from ..deps import json_body, json_body_doc, require_media_type
-from ..encoding import JSONBytes
+from ..deps import json_body, json_body_doc, negotiate, require_media_type
+from ..encoders import JSON, TABLES, JSONBytes, result_dict
 from ..problems import Problem
 from ..schemas import InverseDynamicsRequest, InverseDynamicsResult
 from ..timing import HEADER, HEADER_DOC, timings_of
-from ..translate import processing_from, result_dict, subject_from
-from ._docs import JSON_ERRORS
+from ._docs import JSON_ERRORS, NOT_ACCEPTABLE
 
 router = APIRouter(prefix="/v1", tags=["inverse dynamics"])
+
+OFFERS = (JSON, *TABLES)
 
 
 @router.post(
     "/inverse-dynamics", operation_id="inverse_dynamics", response_model=InverseDynamicsResult,
-    responses={200: {"headers": HEADER_DOC}, **JSON_ERRORS}, dependencies=[require_media_type("application/json")],
-    openapi_extra=json_body_doc(InverseDynamicsRequest),
+    responses={200: {"headers": HEADER_DOC, "content": {JSON: {}, **{t.media_type: {"schema": {"type": "string"}}
+                                                                     for t in TABLES.values()}}},
+               406: NOT_ACCEPTABLE, **JSON_ERRORS},
+    dependencies=[require_media_type("application/json")], openapi_extra=json_body_doc(InverseDynamicsRequest),
     summary="Generalized forces F1–F3 (with M, K, joint moments, parts, CG forces) from angle trajectories",
 )
 async def inverse_dynamics(
     body: Annotated[InverseDynamicsRequest, json_body(InverseDynamicsRequest)], request: Request
-) -> JSONBytes:
-    return await run_in_threadpool(_inverse_dynamics, body, request)
+) -> Response:
+    accept = negotiate(request, OFFERS)
+    return await run_in_threadpool(_inverse_dynamics, body, request, accept)
 
 
-def _inverse_dynamics(body: InverseDynamicsRequest, request: Request) -> JSONBytes:
+def _inverse_dynamics(body: InverseDynamicsRequest, request: Request, accept: str) -> Response:
     settings = request.app.state.settings
     if len(body.time) > settings.max_frames:
         raise Problem("body-too-large", f"{len(body.time)} frames; the limit is {settings.max_frames}",
                       errors=[{"detail": "too many frames", "pointer": "/time"}])
-    chain = request.app.state.runtime.chain(subject_from(body.subject))
-    analysis = analyse(
-        body.time, body.theta1, body.theta2, body.theta3, chain=chain,
-        angle_unit=body.angle_unit, convention=body.convention, processing=processing_from(body.processing),
-        model=body.model, mass_matrix=body.include_mass_matrix, cg_margin_deg=body.cg_margin_deg,
-        theta_dot=(body.theta1_dot, body.theta2_dot, body.theta3_dot),
-        theta_ddot=(body.theta1_ddot, body.theta2_ddot, body.theta3_ddot),
-        threads=settings.rnea_threads,
-    )
+    options = AnalysisOptions.create(**body.core_values())
+    arrays = body.arrays()
+    analysis = analyse(arrays["time"], arrays["theta"], options, theta_dot=arrays["theta_dot"],
+                       theta_ddot=arrays["theta_ddot"], chain=request.app.state.runtime.chain(options.subject),
+                       threads=settings.rnea_threads, max_frames=settings.max_frames)
     timings = timings_of(request)
     timings.merge(analysis.timings)
     with timings.stage("encode"):
-        response = JSONBytes(result_dict(analysis, body.omit))
+        if accept == JSON:
+            response: Response = JSONBytes(result_dict(analysis))
+        else:
+            table = TABLES[accept]
+            response = Response(table.encode(analysis, None), media_type=table.content_type,
+                                headers={"Content-Disposition": f'attachment; filename="hns_result{table.suffix}"'})
     response.headers[HEADER] = timings.header()
     return response

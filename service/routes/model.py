@@ -7,14 +7,18 @@ from typing import Annotated
 from fastapi import APIRouter, Query, Request
 from fastapi.responses import Response
 
+from typing import Any
+
 from hns_core.chain import to_urdf
-from hns_core.stability import upright_stability
-from hns_core.subject import LIMITS
+from hns_core.errors import InputError
+from hns_core.results import MATRIX_UNITS
+from hns_core.stability import Stability, upright_stability
+from hns_core.subject import LIMITS, SEGMENT_NAMES, Subject
 
 from .. import __version__
-from ..encoding import JSONBytes
-from ..schemas import ModelRequest, ModelResponse, SegmentIn, SubjectIn
-from ..translate import MATRIX_UNITS, stability_dict, subject_from, subject_from_query
+from ..encoders import JSONBytes
+from ..problems import Problem
+from ..schemas import ModelRequest, ModelResponse
 from ._docs import JSON_ERRORS, QUERY_ERRORS
 
 router = APIRouter(prefix="/v1/model", tags=["model"])
@@ -23,12 +27,12 @@ router = APIRouter(prefix="/v1/model", tags=["model"])
 @router.post("", operation_id="model", response_model=ModelResponse, responses=JSON_ERRORS,
              summary="Resolve a subject: parameters, M0, K (= K_g + K_s) and the stability of upright")
 def model(body: ModelRequest, request: Request) -> JSONBytes:
-    subject = subject_from(body.subject)
+    subject = Subject.create(**body.subject.given(), at=("subject",))
     chain = request.app.state.runtime.chain(subject)
     return JSONBytes({
         "subject": subject.as_dict(),
         "M0": chain.M0, "K": chain.K, "K_g": chain.K_g, "K_s": chain.K_s,
-        "stability": stability_dict(upright_stability(subject)),
+        "stability": _stability(upright_stability(subject, at=("subject",))),
         "units": {**MATRIX_UNITS, "stability.modes.eigenvalue": "1/s²", "stability.modes.frequency_hz": "Hz",
                   "stability.modes.growth_rate": "1/s", "stability.critical_common_stiffness": "N/m",
                   "stability.stiffness_eigenvalues": "N·m/rad"},
@@ -68,9 +72,28 @@ def model_urdf(
     head_inertia: Annotated[float | None, _q("Head inertia about its CG", "inertia")] = None,
 ) -> Response:
     given = locals()
-    segments = {name: SegmentIn(**{f: given[f"{name}_{f}"] for f in ("length", "mass", "com", "inertia")})
-                for name in ("trunk", "neck", "head")}
-    spec = SubjectIn.model_construct(height=height, mass=mass, gravity=gravity, stiffness=stiffness, **segments)
-    subject = subject_from_query(spec)
+    values: dict[str, Any] = {k: v for k, v in (("height", height), ("mass", mass), ("gravity", gravity),
+                                                 ("stiffness", stiffness)) if v is not None}
+    for name in SEGMENT_NAMES:
+        seg = {f: given[f"{name}_{f}"] for f in ("length", "mass", "com", "inertia") if given[f"{name}_{f}"] is not None}
+        if seg:
+            values[name] = seg
+    try:
+        subject = Subject.create(**values)
+    except InputError as e:  # a fault at ("trunk", "mass") is the query parameter trunk_mass
+        errors = [{"detail": f.detail, "parameter": "_".join(str(p) for p in f.path[:2] if not isinstance(p, int)),
+                   "in": "query", **({"expected": f.expected} if f.expected else {})} for f in e.faults]
+        raise Problem("invalid-subject", str(e.detail), errors=errors) from None
     return Response(to_urdf(subject), media_type="application/xml",
                     headers={"Content-Disposition": 'inline; filename="hns_subject.urdf"'})
+
+
+def _stability(st: Stability) -> dict[str, Any]:
+    return {
+        "stable": st.stable,
+        "modes": [{"kind": m.kind, "eigenvalue": m.eigenvalue, "frequency_hz": m.frequency_hz,
+                   "growth_rate": m.growth_rate, "shape": list(m.shape)} for m in st.modes],
+        "stiffness_eigenvalues": list(st.stiffness_eigenvalues),
+        "critical_common_stiffness": st.critical_common_stiffness,
+        "critical_scale": st.critical_scale,
+    }

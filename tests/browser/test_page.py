@@ -96,7 +96,7 @@ def api_result(server: str, name: str, data: bytes, options: dict[str, Any]) -> 
 
 def csv_columns(text: str) -> dict[str, list[float]]:
     """The data columns of a result CSV (its leading `#` lines skipped)."""
-    lines = [line for line in text.splitlines() if not line.startswith('"#')]
+    lines = [line for line in text.splitlines() if not line.startswith('#')]
     reader = csv.reader(lines)
     header = next(reader)
     rows = list(reader)

@@ -334,22 +334,24 @@ def test_joint_moments_are_the_relative_torques() -> None:
 
 
 @pytest.mark.parametrize(
-    "kwargs, pointer",
+    "kwargs, path",
     [
-        ({"theta": np.zeros((0, 3))}, "/theta"),
-        ({"theta": np.zeros((4, 2))}, "/theta"),
-        ({"theta_dot": np.zeros((5, 3))}, "/theta_dot"),
-        ({"theta_ddot": np.array([[0, 0, 0]] * 3 + [[0, np.nan, 0]])}, "/theta_ddot/3/1"),
-        ({"model": "paper"}, "/model"),
+        ({"theta": np.zeros((0, 3))}, ("theta",)),
+        ({"theta": np.zeros((4, 2))}, ("theta",)),
+        ({"theta_dot": np.zeros((5, 3))}, ("theta_dot",)),
+        ({"theta_ddot": np.array([[0, 0, 0]] * 3 + [[0, np.nan, 0]])}, ("theta_ddot", 3, 1)),
+        ({"base_acceleration": np.zeros((3, 2))}, ("base_ddot",)),
+        ({"base_acceleration": np.array([[0, 0]] * 3 + [[np.inf, 0]])}, ("base_ddot", 3, 0)),
+        ({"model": "paper"}, ("model",)),
     ],
 )
-def test_unusable_arrays_are_refused_with_their_location(kwargs, pointer) -> None:
+def test_unusable_arrays_are_refused_with_their_location(kwargs, path) -> None:
     args = {"theta": np.zeros((4, 3)), "theta_dot": np.zeros((4, 3)), "theta_ddot": np.zeros((4, 3))}
     model = kwargs.pop("model", "nonlinear")
     args.update(kwargs)
     with pytest.raises(TrajectoryError) as e:
         Chain(Subject.default()).inverse_dynamics(**args, model=model)
-    assert e.value.fault.pointer == pointer
+    assert e.value.fault.path == path
 
 
 def test_threads_and_concurrent_calls_give_identical_results() -> None:

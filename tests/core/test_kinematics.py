@@ -18,7 +18,9 @@ import pytest
 from scipy import signal
 from scipy.interpolate import make_smoothing_spline
 
-from hns_core import kinematics as kin
+from hns_core.kinematics.auto import spectral_trace
+from hns_core.kinematics.derivatives import reinsch_gain, spline_lambda_for
+from hns_core.kinematics.edges import EDGE_PERIODS
 from hns_core.errors import ProcessingError, TrajectoryError
 from hns_core.kinematics import (
     Kinematics,
@@ -74,7 +76,7 @@ def test_default_edge_flags_follow_the_rule():
     k = process(tw, th)
     fc = min(k.applied["filter"]["equivalent_cutoff_hz"])
     flagged = k.applied["edge"]["frames_each_end"]
-    assert flagged == int(np.ceil(kin.EDGE_PERIODS["whittaker"] / fc * k.sample_rate_hz))
+    assert flagged == int(np.ceil(EDGE_PERIODS["whittaker"] / fc * k.sample_rate_hz))
     assert k.edge.sum() == 2 * flagged and k.edge[:flagged].all() and k.edge[-flagged:].all()
     assert not k.edge[flagged:-flagged].any()
 
@@ -202,7 +204,7 @@ def test_cutoff_at_or_above_nyquist_is_refused(fc):
     t = uniform(60, 30.0)
     with pytest.raises(ProcessingError) as err:
         process(t, three(np.sin(t)), ProcessingSpec(filter="butterworth", cutoff_hz=fc))
-    assert err.value.fault.pointer == "/processing/cutoff_hz"
+    assert err.value.fault.path == ("processing", "cutoff_hz")
     assert "Nyquist" in str(err.value)
 
 
@@ -282,7 +284,7 @@ def test_long_gap_of_values_is_refused_with_its_location():
     x[70:80, 2] = np.nan  # 10 frames = 0.33 s
     with pytest.raises(ProcessingError) as err:
         process(t, x)
-    assert err.value.fault.pointer == "/theta/70/2"
+    assert err.value.fault.path == ("theta", 70, 2)
     assert "0.333 s" in str(err.value) and "max_gap_s" in str(err.value)
     # configurable
     k = process(t, x, ProcessingSpec(max_gap_s=0.5))
@@ -295,7 +297,7 @@ def test_long_run_of_dropped_frames_is_refused_with_its_location():
     keep = np.r_[0:100, 108:200]
     with pytest.raises(ProcessingError) as err:
         process(t[keep], x[keep])
-    assert err.value.fault.pointer == "/time/100"  # the input row after the gap
+    assert err.value.fault.path == ("time", 100)  # the input row after the gap
     assert "dropped" in str(err.value)
 
 
@@ -311,13 +313,33 @@ def test_exact_duplicate_rows_are_dropped_with_a_note():
     assert any("duplicate" in n for n in k.notes)
 
 
-def test_same_time_different_values_is_refused_at_the_row():
+def test_same_time_different_values_is_refused_at_the_value():
     t = uniform(60, 30.0)
     x = three(np.sin(t))
-    td, xd = np.insert(t, 21, t[20]), np.insert(x, 21, x[20] + 0.01, axis=0)
+    td, xd = np.insert(t, 21, t[20]), np.insert(x, 21, x[20], axis=0)
+    xd[21, 1] += 0.01  # θ2 of the repeated row disagrees
     with pytest.raises(TrajectoryError) as err:
         process(td, xd)
-    assert err.value.fault.pointer == "/time/21"
+    assert err.value.fault.path == ("theta", 21, 1)
+    assert "samples 20 and 21" in str(err.value)
+
+
+def test_rows_at_one_time_that_agree_where_both_have_values_are_merged():
+    """Kinovea 0.8's repeated timecodes: each repeat carries some tracks, NaN for the others."""
+    t = uniform(60, 30.0)
+    x = three(np.sin(t))
+    td = np.insert(t, [11, 31, 31], [t[10], t[30], t[30]])  # one pair and one triple
+    xd = np.insert(x, [11, 31, 31], [x[10], x[30], x[30]], axis=0)
+    xd[10, 0] = np.nan   # the pair: θ1 only in the second row,
+    xd[11, 1:] = np.nan  # θ2 and θ3 only in the first
+    xd[32, :2] = np.nan  # the triple: θ3 in its first two rows, θ1 and θ2 in its first and last
+    xd[33, 2] = np.nan
+    xd[31, 2] = np.nan
+    k = process(td, xd, ProcessingSpec(filter="none"))
+    assert k.n_frames == 60 and not k.interpolated.any()
+    np.testing.assert_array_equal(k.theta_raw, x)
+    assert k.applied["time"]["duplicates_dropped"] == [11, 32, 33]
+    assert any("merged into one sample per time" in n for n in k.notes)
 
 
 def test_decreasing_time_is_refused_at_the_row():
@@ -325,7 +347,7 @@ def test_decreasing_time_is_refused_at_the_row():
     t[33] = t[31]
     with pytest.raises(TrajectoryError) as err:
         process(t, three(np.sin(t)))
-    assert err.value.fault.pointer == "/time/33"
+    assert err.value.fault.path == ("time", 33)
 
 
 def test_non_uniform_times_are_resampled_or_refused():
@@ -339,7 +361,7 @@ def test_non_uniform_times_are_resampled_or_refused():
     np.testing.assert_allclose(k.theta_raw, three(np.sin(2 * np.pi * 0.5 * k.time)), atol=1e-4)
     with pytest.raises(ProcessingError) as err:
         process(t, x, ProcessingSpec(resample="never"))
-    assert err.value.fault.pointer.startswith("/time/")
+    assert err.value.fault.path[0] == "time"
 
 
 def test_resample_always_treats_rounded_times_as_exact():
@@ -373,7 +395,7 @@ def test_unusable_arrays_are_refused():
     x[3, 1] = np.inf
     with pytest.raises(TrajectoryError) as err:
         process(t, x)
-    assert err.value.fault.pointer == "/theta/3/1"
+    assert err.value.fault.path == ("theta", 3, 1)
     x = three(np.sin(t))
     x[:, 2] = np.nan
     with pytest.raises(TrajectoryError):
@@ -415,7 +437,7 @@ def test_given_theta_ddot_without_theta_dot_is_refused():
     t = uniform(30, 30.0)
     with pytest.raises(ProcessingError) as err:
         process(t, three(np.sin(t)), theta_ddot=three(np.sin(t)))
-    assert err.value.fault.pointer == "/theta_dot"
+    assert err.value.fault.path == ("theta_dot",)
 
 
 def test_given_derivatives_follow_the_time_base():
@@ -452,10 +474,10 @@ def test_spec_field_types_are_simple():
     ("central_accuracy", 3), ("max_gap_s", -0.1), ("resample", "sometimes"), ("whittaker_order", 7),
     ("winter_correction", 1), ("sample_rate_hz", 0.0), ("edge_s", float("nan")), ("savgol_polyorder", 1),
 ])
-def test_impossible_spec_values_are_refused_with_a_pointer(field, value):
+def test_impossible_spec_values_are_refused_with_their_path(field, value):
     with pytest.raises(ProcessingError) as err:
         ProcessingSpec(**{field: value})
-    assert err.value.fault.pointer == f"/processing/{field}"
+    assert err.value.fault.path == ("processing", field)
 
 
 def test_applied_records_everything_and_is_json():
@@ -527,9 +549,9 @@ def test_spline_spectral_trace_is_within_one_of_the_exact_trace(fs):
     R = np.diag(np.full(n - 2, 2 * h / 3)) + np.diag(np.full(n - 3, h / 6), 1) + np.diag(np.full(n - 3, h / 6), -1)
     K = Q @ np.linalg.solve(R, Q.T)
     for f in (0.3, 1.0, 3.0, 10.0):
-        lam = float(kin._spline_lambda_for(f, fs))
+        lam = float(spline_lambda_for(f, fs))
         exact = np.trace(np.linalg.inv(np.eye(n) + lam * K))
-        approx = kin._spectral_trace(lambda lam_, om: kin._reinsch_gain(lam_, h, om), np.array([lam]), n)[0]
+        approx = spectral_trace(lambda lam_, om: reinsch_gain(lam_, h, om), np.array([lam]), n)[0]
         assert abs(exact - approx) < 1.0
 
 

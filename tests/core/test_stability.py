@@ -92,4 +92,4 @@ def test_a_segment_without_rotational_inertia_is_refused_with_its_pointer() -> N
 
     with pytest.raises(SubjectError) as info:
         upright_stability(Subject.create(head={"com": 5e-324, "inertia": 0.0}))
-    assert info.value.fault.pointer == "/head/inertia"
+    assert info.value.fault.path == ("head", "inertia")

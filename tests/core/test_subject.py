@@ -39,6 +39,11 @@ def test_derived_values_follow_overrides() -> None:
     assert (given.neck.inertia, given.neck.com) == (0.002, 0.03)
 
 
+def _path(pointer: str) -> tuple:
+    """"/stiffness/1" -> ("stiffness", 1): the cases below are written as pointers for brevity."""
+    return tuple(int(p) if p.isdigit() else p for p in pointer.strip("/").split("/"))
+
+
 @pytest.mark.parametrize(
     "kwargs, pointer",
     [
@@ -63,13 +68,13 @@ def test_derived_values_follow_overrides() -> None:
 def test_impossible_values_are_refused_with_their_location(kwargs, pointer) -> None:
     with pytest.raises(SubjectError) as e:
         Subject.create(**kwargs)
-    assert pointer in [f.pointer for f in e.value.faults]
+    assert _path(pointer) in [f.path for f in e.value.faults]
 
 
 def test_every_fault_is_reported_at_once() -> None:
     with pytest.raises(SubjectError) as e:
         Subject.create(height=-1, trunk={"mass": -2}, head={"com": 9})
-    assert {f.pointer for f in e.value.faults} >= {"/height", "/trunk/mass"}
+    assert {f.path for f in e.value.faults} >= {("height",), ("trunk", "mass")}
     assert "impossible" in str(e.value)
 
 
@@ -91,5 +96,5 @@ def test_numpy_scalars_are_numbers() -> None:
 def test_values_out_of_physical_range_are_refused(kwargs, pointer, hint) -> None:
     with pytest.raises(SubjectError) as e:
         Subject.create(**kwargs)
-    fault = next(f for f in e.value.faults if f.pointer == pointer)
+    fault = next(f for f in e.value.faults if f.path == _path(pointer))
     assert "at most" in fault.expected and hint in fault.detail

@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 from scipy import fft, linalg
 
-from hns_core import whittaker as wh
-from hns_core.whittaker import Whittaker, difference_stencil
+from hns_core.kinematics import whittaker as wh
+from hns_core.kinematics.whittaker import Whittaker, difference_stencil
 
 ORDERS = (2, 3, 4)
 

@@ -53,18 +53,18 @@ def test_duplicate_keys_are_tolerated() -> None:
 
 
 @pytest.mark.parametrize(
-    ("series", "pointer"),
+    ("series", "path"),
     [({"name": "P", "timeUnit": "s", "time": [0, "x"], "data": {"0": [[1, 2], [3, 4]]}},
-      "/data/timeseries/0/time/1"),
-     ({"name": "P", "timeUnit": "s", "time": [0, 1], "data": {"0": [[1, 2]]}}, "/data/timeseries/0/data/0"),
+      ("data", "timeseries", 0, "time", 1)),
+     ({"name": "P", "timeUnit": "s", "time": [0, 1], "data": {"0": [[1, 2]]}}, ("data", "timeseries", 0, "data", 0)),
      ({"name": "P", "timeUnit": "s", "time": [0, 1], "data": {"0": [[1, 2], [3, True]]}},
-      "/data/timeseries/0/data/0/1/1"),
-     ({"name": "P", "timeUnit": "ts", "time": [0, 1], "data": {"0": [[1, 2], [3, 4]]}}, None)],
+      ("data", "timeseries", 0, "data", 0, 1, 1)),
+     ({"name": "P", "timeUnit": "ts", "time": [0, 1], "data": {"0": [[1, 2], [3, 4]]}}, ())],
 )
-def test_errors_name_the_json_pointer(series: dict, pointer: str | None) -> None:
+def test_errors_name_the_path_in_the_file(series: dict, path: tuple) -> None:
     with pytest.raises(ReaderError) as e:
         read_file(_export([series]), "e.json")
-    assert e.value.fault.pointer == pointer
+    assert e.value.fault.path == path
 
 
 def test_no_timeseries_and_syntax_errors() -> None:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import io
 import json
+import re
 import zipfile
 from pathlib import Path
 
@@ -144,16 +145,48 @@ def test_csv_for_one_file_matches_the_json_answer(client) -> None:
     r = upload(client, [("=HYPERLINK(evil).csv", generic_csv())], opts, accept="text/csv")
     assert r.status_code == 200 and r.headers["content-type"].startswith("text/csv")
     lines = r.text.splitlines()
-    meta = [ln for ln in lines if ln.startswith('"#')]
-    assert any("# file: '=HYPERLINK(evil).csv" in ln or "# file: =HYPERLINK(evil).csv" in ln for ln in meta)
-    assert all(ln.startswith('"#') for ln in lines[:len(meta)])  # every echo line is one quoted cell
-    rows = list(csv.DictReader(io.StringIO("\n".join(lines[len(meta):]))))
+    meta = [ln for ln in lines if ln.startswith("# ")]
+    assert lines[0].startswith("time_s,") and lines[1:1 + len(meta)] == meta  # names, the echo, the rows
+    assert "# file: =HYPERLINK(evil).csv" in meta
+    rows = list(csv.DictReader(io.StringIO("\n".join([lines[0], *lines[1 + len(meta):]]))))
     assert len(rows) == len(js["time"])
     np.testing.assert_allclose([float(r_["F1_Nm"]) for r_ in rows], js["F1"], rtol=1e-15)
     np.testing.assert_allclose([float(r_["F3_spring_Nm"]) for r_ in rows], js["components"]["spring"]["F3"],
                                rtol=1e-15)
     assert {"time_s", "theta1_rad", "moment_lumbosacral_Nm", "Fcg1_N", "M11_kg_m2", "edge"} <= set(rows[0])
-    assert any(ln.startswith('"# subject: ') and '""stiffness"":[100.0,200.0,300.0]' in ln for ln in meta)
+    subject = next(ln for ln in meta if ln.startswith("# subject: "))
+    assert json.loads(subject[len("# subject: "):]) == js["subject"]  # the echo is still JSON
+    assert json.loads(next(ln for ln in meta if ln.startswith("# processing: "))[len("# processing: "):]) \
+        == js["processing"]
+    # every note, each comma followed by a space (see the next test)
+    assert [ln[len("# note: "):] for ln in meta if ln.startswith("# note: ")] == [re.sub(",(?! )", ", ", n)
+                                                                                for n in js["notes"]]
+
+
+def test_csv_echo_lines_cannot_start_a_spreadsheet_formula(client) -> None:
+    """The # lines are not quoted (so numpy and pandas skip them as comments); a spreadsheet splits
+    them at commas, and no cell it makes may start with a formula character."""
+    name = 'a,=cmd|"/C calc"!A0,\t+1,@SUM(1),-2.csv'
+    r = upload(client, [(name, generic_csv())], {}, accept="text/csv")
+    assert r.status_code == 200
+    meta = [ln for ln in r.text.splitlines() if ln.startswith("#")]
+    cells = [cell for ln in meta for cell in next(csv.reader([ln]))]
+    assert cells and all(c.startswith(("#", " ")) or c == "" for c in cells), [c for c in cells
+                                                                              if not c.startswith(("#", " "))]
+    assert "\t" not in r.text.split("\r\n", len(meta))[0]
+
+
+def test_csv_answer_reads_with_numpy_and_pandas_skipping_the_echo(client) -> None:
+    import pandas as pd
+
+    js = upload(client, [("a.csv", generic_csv())], {}).json()["files"][0]["result"]
+    text = upload(client, [("a.csv", generic_csv())], {}, accept="text/csv").text
+    arr = np.genfromtxt(io.StringIO(text), delimiter=",", comments="#", names=True)  # names from the first line
+    np.testing.assert_array_equal(arr["F2_Nm"], js["F2"])
+    np.testing.assert_array_equal(arr["time_s"], js["time"])
+    df = pd.read_csv(io.StringIO(text), comment="#")
+    np.testing.assert_array_equal(df["F3_Nm"].to_numpy(), js["F3"])
+    assert len(df) == len(js["time"]) and list(df.columns)[0] == "time_s"
 
 
 def test_zip_for_a_batch_accounts_for_every_file(client) -> None:
@@ -170,7 +203,7 @@ def test_zip_for_a_batch_accounts_for_every_file(client) -> None:
     assert len({m["member"] for m in manifest}) == 4  # duplicate names get distinct members
     problem = json.loads(z.read(manifest[1]["member"]))
     assert problem["status"] == 422 and problem["file"] == "bad.txt"
-    assert z.read(manifest[0]["member"]).startswith(b'"# hns ')
+    assert z.read(manifest[0]["member"]).split(b"\r\n")[1].startswith(b'# hns ')
 
 
 @pytest.mark.parametrize(
@@ -302,7 +335,7 @@ def test_per_file_options_map_and_describe_each_file_of_a_batch(client) -> None:
                                           accept="application/zip").content))
     manifest = json.loads(z.read("manifest.json"))["files"]
     assert [m["status"] for m in manifest] == ["ok", "ok", "ok"]
-    assert b'""height"":1.62' in z.read(manifest[1]["member"])
+    assert b'"height":1.62' in z.read(manifest[1]["member"])
 
 
 def test_per_file_options_must_match_the_files_and_point_into_their_entry(client) -> None:

@@ -258,10 +258,10 @@ def test_omitted_parts_leave_the_csv_too(client) -> None:
     r = upload(client, [("a.csv", generic_csv())], opts, accept="text/csv")
     assert r.status_code == 200
     lines = r.text.splitlines()
-    header = next(line for line in lines if not line.startswith('"#')).split(",")
+    header = lines[0].split(",")
     assert not any(c.startswith(("theta", "Fcg")) for c in header)
     assert {"time_s", "F1_Nm", "moment_lumbosacral_Nm", "F2_gravity_Nm", "M33_kg_m2", "edge"} <= set(header)
-    assert any(line.startswith('"# omitted: cg_forces, kinematics') for line in lines)
+    assert any(line.startswith('# omitted: cg_forces, kinematics') for line in lines)
     # per file: the second file keeps everything
     body = upload(client, [("a.csv", generic_csv()), ("b.csv", generic_csv())],
                   {**opts, "per_file": [None, {"omit": []}]}).json()

@@ -1,4 +1,4 @@
-"""hns_core.angles: from a Recording to θ1 (trunk), θ2 (neck), θ3 (head)."""
+"""hns_core.mapping: from a Recording to θ1 (trunk), θ2 (neck), θ3 (head)."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from hns_core.angles import select_angles
+from hns_core.mapping import select_angles
 from hns_core.errors import InputError, MappingError
 from hns_core.readers import read_file
 from hns_core.recording import AngleChannel, PointChannel, Recording
@@ -86,7 +86,7 @@ def test_landmark_errors() -> None:
     with pytest.raises(MappingError, match="no tracked point 'Nose'") as e:
         select_angles(rec, landmarks={**MAP, "vertex": "Nose"}, facing="right", convention="absolute")
     assert "Vertex" in e.value.available
-    with pytest.raises(MappingError, match="same point"):
+    with pytest.raises(MappingError, match="c7 and vertex are both mapped to 'C7'"):
         select_angles(rec, landmarks={**MAP, "vertex": "C7"}, facing="right", convention="absolute")
     with pytest.raises(InputError, match="facing must be"):
         select_angles(rec, landmarks=MAP, facing="up", convention="absolute")
@@ -202,3 +202,43 @@ def test_mapping_the_wrong_kind_of_file() -> None:
     assert e.value.available == ["Hip", "C7", "Tragus", "Vertex"]
     with pytest.raises(MappingError, match="no tracked points"):
         select_angles(_angles(["a", "b", "c"]), landmarks=MAP, facing="right", convention="absolute")
+
+
+def test_a_landmark_on_the_same_point_as_another_is_refused_not_answered_with_zeros() -> None:
+    """Two labels tracked at the same place (vertex copied from the tragus): θ3 would be 0 in every frame."""
+    coords = {**UPRIGHT, "Vertex": UPRIGHT["Tragus"] * 1}
+    rec = _points({k: v * 5 for k, v in coords.items()})
+    with pytest.raises(MappingError, match="head_joint→vertex .* zero length in every frame") as e:
+        select_angles(rec, landmarks=MAP, facing="right", convention="absolute")
+    assert e.value.fault.path == ("mapping", "landmarks", "vertex")
+
+
+def test_a_segment_that_collapses_in_some_frames_is_refused_naming_the_frames() -> None:
+    n = 40
+    coords = {k: v * n for k, v in UPRIGHT.items()}
+    coords["Tragus"] = list(coords["Tragus"])
+    for i in (7, 31):  # a tracking glitch: the tragus jumps onto C7
+        coords["Tragus"][i] = (0.05, 10.05)
+    with pytest.raises(MappingError) as e:
+        select_angles(_points(coords), landmarks=MAP, facing="right", convention="absolute")
+    assert "c7→head_joint" in str(e.value) and "2 frame(s): 7, 31" in str(e.value)
+    assert [f.detail.split(" at frame ")[1].split(" ")[0] for f in e.value.faults] == ["7", "31"]
+    assert all(f.column_name == "Tragus" for f in e.value.faults)
+
+
+def test_a_segment_shortened_by_a_modest_turn_is_kept() -> None:
+    """A projection shortened to 0.3 of its length (a 73° turn) is still a direction."""
+    n = 40
+    coords = {k: v * n for k, v in UPRIGHT.items()}
+    coords["Tragus"] = list(coords["Tragus"])
+    coords["Tragus"][7] = (0.3, 10.3)
+    sel = select_angles(_points(coords), landmarks=MAP, facing="right", convention="absolute")
+    assert np.isfinite(sel.theta).all()
+
+
+def test_the_same_column_for_two_angles_is_refused_naming_both() -> None:
+    rec = _angles(["a", "b", "c"])
+    with pytest.raises(MappingError, match="theta1 and theta3 are both column") as e:
+        select_angles(rec, columns={"theta1": "a", "theta2": "b", "theta3": "a"}, angle_unit="deg",
+                      convention="absolute")
+    assert e.value.fault.path == ("mapping", "columns", "theta3")

@@ -1,4 +1,4 @@
-"""The Whittaker smoother, solved exactly in the sine basis, and its GCV curve.
+"""The Whittaker smoother, solved exactly in the sine basis, its GCV curve, and the smoothing stage.
 
 The smoother of order m fits z to the samples y (n of them) by
 
@@ -34,14 +34,22 @@ Everything is numpy and scipy.fft; no loop runs over samples.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from functools import lru_cache
 from math import comb
+from typing import Any
 
 import numpy as np
 from scipy import fft
 
-__all__ = ["Whittaker", "difference_stencil"]
+from ..errors import ProcessingError
+from .auto import AUTO_F_MAX, CONDITION_MAX, gcv_choose, lambda_grid, windows
+from .edges import EDGE_PERIODS
+from .spec import ProcessingSpec
+from .timebase import ANGLE_NAMES
+
+__all__ = ["Whittaker", "difference_stencil", "whittaker_stage", "gain", "lambda_for", "equivalent_cutoff"]
 
 
 def difference_stencil(m: int) -> np.ndarray:
@@ -237,3 +245,77 @@ class Whittaker:
         for i in range(m + 1):
             resid[i:i + p] += c[i] * w
         return self.y - resid
+
+
+# --------------------------------------------------------------------------------------------
+# The smoothing stage: λ per angle (given, or by GCV over the exact curve above)
+
+def gain(lam: np.ndarray | float, m: int, omega: np.ndarray) -> np.ndarray:
+    """The smoother's gain at ω (rad/frame) away from the ends: 1 / (1 + λ (2 sin(ω/2))^(2m))."""
+    return 1.0 / (1.0 + np.multiply.outer(lam, (2.0 * np.sin(omega / 2.0)) ** (2 * m)))
+
+
+def lambda_for(f_hz: float | np.ndarray, fs: float, m: int) -> np.ndarray:
+    """λ whose −3 dB point (gain 1/√2) is at f_hz."""
+    s = (2.0 * np.sin(np.pi * np.asarray(f_hz) / fs)) ** (2 * m)
+    return (math.sqrt(2.0) - 1.0) / s
+
+
+def equivalent_cutoff(lam: float, fs: float, m: int) -> float | None:
+    """The −3 dB frequency (Hz) of the smoother with this λ; None when it is above Nyquist."""
+    arg = ((math.sqrt(2.0) - 1.0) / lam) ** (1.0 / (2 * m)) / 2.0
+    return None if arg >= 1.0 else float(fs / np.pi * math.asin(arg))
+
+
+def whittaker_stage(x: np.ndarray, fs: float, spec: ProcessingSpec, notes: list[str], what: str
+                    ) -> tuple[np.ndarray, dict[str, Any], float]:
+    """Smooth the ``(n, 3)`` angles ``x`` sampled at ``fs``; returns the result, what was applied and
+    how far (s) the smoother's end effects reach (for the edge flags)."""
+    n = x.shape[0]
+    m = spec.whittaker_order
+    if n < 2 * m + 2:
+        raise ProcessingError(f"the Whittaker smoother of order {m} needs at least {2 * m + 2} frames, got {n}",
+                              path=("processing", "whittaker_order"), expected="a longer clip or a lower order")
+    info: dict[str, Any] = {"type": "whittaker", "order": m,
+                            "penalty": f"λ·Σ(Δ^{m} θ)², the discrete counterpart of a degree-{2 * m - 1} "
+                                       "smoothing spline with natural ends", "zero_lag": True}
+    wins = windows(n, spec.auto_max_frames)
+    parts = [Whittaker(x[w], m) for w in wins]
+    if spec.whittaker_lambda == "gcv":
+        grid = lambda_grid(lambda f: lambda_for(f, fs, m), fs, CONDITION_MAX / 4.0 ** m)
+
+        def curve(lam_: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            rss, tr = parts[0].gcv(lam_)
+            for part in parts[1:]:
+                r, t = part.gcv(lam_)
+                rss, tr = rss + r, tr + t
+            return rss, tr
+
+        lam, gcv = gcv_choose(curve, grid, wins, "RSS and tr H exact (solved in the sine basis, "
+                                                  "hns_core/kinematics/whittaker.py)")
+        info["lambda_source"] = "gcv"
+        info["gcv"] = gcv
+        quiet = [ANGLE_NAMES[j] for j, b in enumerate(gcv["at_search_bound"]) if b == "least smoothing"]
+        if quiet:
+            notes.append(f"GCV found no noise to remove in {what} of {', '.join(quiet)}: smoothed only above "
+                         f"{AUTO_F_MAX:g} × the sample rate")
+        capped = [ANGLE_NAMES[j] for j, b in enumerate(gcv["at_search_bound"]) if b == "most smoothing"]
+        if capped:
+            floor = equivalent_cutoff(float(grid[-1]), fs, m)
+            notes.append(f"GCV wanted more smoothing of {what} in {', '.join(capped)} than the search allows at "
+                         f"{fs:.6g} Hz (equivalent cutoff floor {floor:.3g} Hz, set by float64 accuracy); "
+                         "whittaker_order = 3 reaches lower, or give whittaker_lambda")
+    else:
+        lam = np.full(3, float(spec.whittaker_lambda))
+        info["lambda_source"] = "given"
+    y = (parts[0] if len(wins) == 1 else Whittaker(x, m)).smooth(lam)
+    fc = [equivalent_cutoff(float(v), fs, m) for v in lam]
+    fc_min = min((f for f in fc if f is not None), default=fs / 2.0)
+    info.update({"lambda": lam.tolist(), "equivalent_cutoff_hz": fc,
+                 "equivalent_cutoff_note": "−3 dB point of the smoother's gain 1/(1 + λ(2 sin(πf/fs))^(2m)) "
+                                           "away from the ends; null when above Nyquist"})
+    notes.append(f"{what} smoothed by a Whittaker smoother (order {m}, λ by {info['lambda_source']}); "
+                 "equivalent cutoffs " + ", ".join(
+                     f"{ANGLE_NAMES[j]} {'above Nyquist' if fc[j] is None else f'{fc[j]:.3g} Hz'}"
+                     for j in range(3)))
+    return y, info, max(EDGE_PERIODS["whittaker"] / fc_min, m / fs)

@@ -1,4 +1,7 @@
-"""From a :class:`~hns_core.recording.Recording` to the three segment angles θ1 (trunk), θ2 (neck), θ3 (head).
+"""The mapping: from a :class:`~hns_core.recording.Recording` to the three segment angles θ1 (trunk), θ2 (neck), θ3 (head).
+
+:class:`Mapping` is how to find them (a frozen value, part of the analysis options);
+:func:`select_angles` applies it.
 
 Two routes:
 
@@ -15,22 +18,33 @@ Two routes:
 
 Angles are unwrapped over time (NaN-aware: across holes too). Rows where a mapped channel is NaN
 stay NaN; gaps are the processing step's business.
+
+Degenerate mappings are refused, never answered with zeros: a point mapped to two landmarks, or a
+segment whose length falls below :data:`MIN_SEGMENT_FRACTION` of its median length (the same point
+tracked twice under two names, a tracking glitch), with the landmarks and the frames named.
+
+Faults' paths are those of the analysis options: ``("mapping", "landmarks", "c7")``,
+``("mapping", "angle_unit")``, ``("convention",)``; a frame is the recording's row.
 """
 
 from __future__ import annotations
 
 import math
 import re
+import unicodedata
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, Literal
 
 import numpy as np
 
-from hns_core.errors import InputError, MappingError
+from hns_core.errors import Fault, InputError, MappingError
+from hns_core.fields import option, validate
+from hns_core.readers.series import parse_time_unit
 from hns_core.recording import AngleChannel, PointChannel, Recording
 
-__all__ = ["LANDMARKS", "ROLES", "AngleSelection", "select_angles", "suggest_mapping"]
+__all__ = ["LANDMARKS", "ROLES", "MIN_SEGMENT_FRACTION", "Mapping", "AngleSelection", "select_angles", "select",
+           "suggest_mapping", "candidates"]
 
 ROLES = ("theta1", "theta2", "theta3")
 """The three angles: trunk, neck, head."""
@@ -39,19 +53,64 @@ LANDMARKS = ("base", "c7", "head_joint", "vertex")
 """The four tracked points that define the three segments, from the bottom up."""
 
 Convention = Literal["absolute", "relative"]
+
+#: A segment shorter than this fraction of its median length in some frame is refused: a 2-D
+#: projection of a turning head shortens a segment by cos(turn), and 0.25 is a turn of 75°, beyond
+#: which the sagittal angles mean nothing; two landmarks on the same point give 0.
+MIN_SEGMENT_FRACTION = 0.25
+
 _SEGMENTS = (("theta1", "trunk", "base", "c7"), ("theta2", "neck", "c7", "head_joint"),
              ("theta3", "head", "head_joint", "vertex"))
+# Names that make a role clear, in English, French, Spanish, German and Portuguese; matched against
+# a name with its accents removed, lower-cased, every run of other characters one space (so the
+# patterns run in linear time on any header).
 _ROLE_WORDS = {
-    "theta1": re.compile(r"\b(?:trunk|spine|spinal|torso)\b|(?:theta|θ)\s*_?\s*1\b"),
-    "theta2": re.compile(r"\b(?:neck|cervical)\b|(?:theta|θ)\s*_?\s*2\b"),
-    "theta3": re.compile(r"\bhead\b|(?:theta|θ)\s*_?\s*3\b"),
+    "theta1": re.compile(r"\b(?:trunk|spine|spinal|torso|tronc|tronco|rumpf|rucken|rumpfwinkel)\b"
+                         r"|(?:theta|θ) ?_?1\b"),
+    "theta2": re.compile(r"\b(?:neck|cervical|cou|cuello|hals|pescoco)\b|(?:theta|θ) ?_?2\b"),
+    "theta3": re.compile(r"\b(?:head|tete|cabeza|kopf|cabeca)\b|(?:theta|θ) ?_?3\b"),
 }
 _LANDMARK_WORDS = {
-    "base": re.compile(r"\b(?:hips?|pelvis|l5|s1|l5 ?s1|lumbosacral|sacrum|(?:greater )?trochanter|hanche|cadera)\b"),
-    "c7": re.compile(r"\bc ?7\b|\bvertebra prominens\b"),
-    "head_joint": re.compile(r"\b(?:tragus|c ?1|ear|atlas|head ?joint)\b"),
-    "vertex": re.compile(r"\b(?:vertex|crown|top of (?:the )?head|head ?top|top ?head)\b"),
+    "base": re.compile(r"\b(?:hips?|pelvis|l5|s1|l5 ?s1|lumbosacral|sacrum|(?:greater )?trochanter|hanche|cadera"
+                       r"|hufte|quadril|bassin|pelvis)\b"),
+    "c7": re.compile(r"\bc ?7\b|\bcv ?7\b|\bvertebra prominens\b"),
+    "head_joint": re.compile(r"\b(?:tragus|trago|c ?1|ear|oreille|oreja|ohr|atlas|head ?joint)\b"),
+    "vertex": re.compile(r"\b(?:vertex|crown|top of (?:the )?head|head ?top|top ?head|sommet|coronilla|scheitel)\b"),
 }
+
+
+@dataclass(frozen=True)
+class Mapping:
+    """How to find θ1..θ3 in a file: angle columns, or tracked points with the facing.
+
+    Without ``columns`` or ``landmarks`` the mapping is guessed, only when the names leave no doubt.
+    """
+
+    columns: dict[str, str | int] | None = option(
+        None, doc="For angle files: which column is θ1, θ2, θ3 (header text, or 1-based column number).", kind=dict,
+        nullable=True, example={"theta1": "Trunk", "theta2": "Neck", "theta3": "Head"})
+    landmarks: dict[str, str] | None = option(
+        None, doc="For position files: the tracked point for each landmark: base of the trunk (hip or lumbosacral "
+        "level), C7, the head–neck joint (e.g. tragus or C1) and the top of the head.", kind=dict, nullable=True,
+        example={"base": "Hip", "c7": "C7", "head_joint": "Tragus", "vertex": "Vertex"})
+    facing: str | None = option(
+        None, doc="For position files: the direction the subject faces in the image.", kind=str,
+        choices=("left", "right"), nullable=True, example="right")
+    angle_unit: str | None = option(
+        None, doc="Unit of angle columns whose file does not state it (Kinovea's kinematics CSV does not): \"deg\" "
+        "or \"rad\". Required for such files: a unit is never guessed. Must agree with a unit the file states. Not "
+        "used for tracked points.", kind=str, choices=("deg", "rad"), nullable=True, example="deg")
+    time_unit: str | None = option(
+        None, doc="Unit of a unitless time column, when the file does not say (Kinovea's Trajectory CSV writes a "
+        "bare \"Time\"): s, ms, us, min/100, hour/10000, or frames@<rate> (frames at <rate> per second, e.g. "
+        "frames@30). Without it the unit is inferred from the time step and the answer says so.", kind=str,
+        nullable=True, example="ms")
+
+    def __post_init__(self) -> None:
+        validate(self, MappingError, ("mapping",), "mapping choices")
+        if self.time_unit is not None and parse_time_unit(self.time_unit) is None:
+            raise InputError(f"time_unit {self.time_unit!r} is not a unit of time", path=("mapping", "time_unit"),
+                             expected="s, ms, us, min/100, hour/10000 or frames@<rate>")
 
 
 @dataclass(frozen=True, eq=False)
@@ -72,6 +131,12 @@ class AngleSelection:
         units came from ("file" or "user"), facing and Y orientation, whether the mapping was guessed.
     notes:
         Warnings and decisions (unwrapping, suspicious units, an upside-down trunk).
+    channels:
+        For each angle, the channels it is computed from (one angle column, or the two points of
+        its segment), to locate a fault at a sample in the file.
+    angle_unit:
+        The unit the angles came in: the one the file states or the caller gave ("deg", "rad"),
+        "rad" for angles computed from points, None when the three columns differ.
     """
 
     time: np.ndarray
@@ -79,6 +144,14 @@ class AngleSelection:
     convention: Convention
     source: dict[str, Any]
     notes: tuple[str, ...]
+    channels: tuple[tuple[AngleChannel | PointChannel, ...], ...] = field(default=())
+    angle_unit: str | None = None
+
+
+def select(recording: Recording, mapping: Mapping, convention: str) -> AngleSelection:
+    """:func:`select_angles` with a :class:`Mapping`."""
+    return select_angles(recording, columns=mapping.columns, landmarks=mapping.landmarks, facing=mapping.facing,
+                         angle_unit=mapping.angle_unit, convention=convention)
 
 
 def select_angles(
@@ -122,9 +195,9 @@ def select_angles(
     InputError
         An invalid ``convention``, ``facing`` or ``angle_unit``.
     """
-    conv = _choice(convention, ("absolute", "relative"), "convention")
-    unit = _choice(angle_unit, ("deg", "rad"), "angle_unit", required=False)
-    side = _choice(facing, ("left", "right"), "facing", required=False)
+    conv = _choice(convention, ("absolute", "relative"), ("convention",))
+    unit = _choice(angle_unit, ("deg", "rad"), ("mapping", "angle_unit"), required=False)
+    side = _choice(facing, ("left", "right"), ("mapping", "facing"), required=False)
     if columns is not None and landmarks is not None:
         raise MappingError("give either columns (angle columns) or landmarks (tracked points), not both",
                            available=[*_column_names(recording), *_point_labels(recording)])
@@ -160,15 +233,16 @@ def suggest_mapping(recording: Recording) -> dict[str, Any] | None:
     return None
 
 
-def _choice(value: str | None, allowed: Sequence[str], name: str, *, required: bool = True) -> Any:
+def _choice(value: str | None, allowed: Sequence[str], path: tuple[str, ...], *, required: bool = True) -> Any:
+    name = path[-1]
     if value is None:
         if required:
-            raise InputError(f"{name} must be given: {' or '.join(repr(a) for a in allowed)}", pointer=f"/{name}",
+            raise InputError(f"{name} must be given: {' or '.join(repr(a) for a in allowed)}", path=path,
                              expected=" or ".join(repr(a) for a in allowed))
         return None
     if value not in allowed:
         raise InputError(f"{name} must be {' or '.join(repr(a) for a in allowed)}, got {value!r}",
-                         pointer=f"/{name}", expected=" or ".join(repr(a) for a in allowed))
+                         path=path, expected=" or ".join(repr(a) for a in allowed))
     return value
 
 
@@ -181,7 +255,22 @@ def _point_labels(rec: Recording) -> list[str]:
 
 
 def _normalise(name: str) -> str:
-    return re.sub(r"[^0-9a-zθ]+", " ", name.lower()).strip()
+    plain = "".join(c for c in unicodedata.normalize("NFKD", name[:_NAME_LIMIT]) if not unicodedata.combining(c))
+    return re.sub(r"[^0-9a-zθ]+", " ", plain.lower()).strip()
+
+
+#: Only the start of a name is matched: no header is longer than this, whatever a file says.
+_NAME_LIMIT = 200
+
+
+def candidates(recording: Recording) -> dict[str, list[str]]:
+    """For each angle (angle files) or landmark (position files), the columns or points whose
+    names fit it; empty lists where none does."""
+    if recording.angles and not recording.points:
+        names = _column_names(recording)
+        return {r: [n for n in names if pat.search(_normalise(n))] for r, pat in _ROLE_WORDS.items()}
+    labels = _point_labels(recording)
+    return {r: [lb for lb in labels if pat.search(_normalise(lb))] for r, pat in _LANDMARK_WORDS.items()}
 
 
 def _unwrap(a: np.ndarray) -> np.ndarray:
@@ -194,7 +283,7 @@ def _unwrap(a: np.ndarray) -> np.ndarray:
 
 
 def _result(rec: Recording, theta: np.ndarray, conv: Convention, source: dict[str, Any],
-            notes: list[str]) -> AngleSelection:
+            notes: list[str], channels: tuple[tuple[Any, ...], ...], unit: str | None) -> AngleSelection:
     unwrapped = np.column_stack([_unwrap(theta[:, k]) for k in range(3)]) if theta.size else theta
     changed = [ROLES[k] for k in range(3) if theta.size and not np.array_equal(unwrapped[:, k], theta[:, k],
                                                                                 equal_nan=True)]
@@ -203,7 +292,7 @@ def _result(rec: Recording, theta: np.ndarray, conv: Convention, source: dict[st
     time = np.array(rec.time, dtype=np.float64)
     time.flags.writeable = False
     unwrapped.flags.writeable = False
-    return AngleSelection(time, unwrapped, conv, source, tuple(notes))
+    return AngleSelection(time, unwrapped, conv, source, tuple(notes), channels, unit)
 
 
 # --------------------------------------------------------------------------------------------
@@ -224,22 +313,22 @@ def _find_column(rec: Recording, role: str, ref: str | int) -> AngleChannel:
     names = _column_names(rec)
     if isinstance(ref, bool) or not isinstance(ref, (str, int)):
         raise MappingError(f"{role}: expected a column name or a 1-based column number, got {ref!r}",
-                           available=names, pointer=f"/columns/{role}")
+                           available=names, path=("mapping", "columns", role))
     if isinstance(ref, int):
         found = [a for a in rec.angles if a.column == ref]
         if not found:
             cols = ", ".join(f"{a.column} ('{a.name}')" for a in rec.angles)
             raise MappingError(f"{role}: the file has no angle column number {ref} (its angle columns: {cols})",
-                               available=names, pointer=f"/columns/{role}")
+                               available=names, path=("mapping", "columns", role))
         return found[0]
     found = [a for a in rec.angles if a.name == ref] or [a for a in rec.angles if a.name.strip().lower()
                                                          == ref.strip().lower()]
     if not found:
-        raise MappingError(f"{role}: the file has no angle column {ref!r}", available=names, pointer=f"/columns/{role}")
+        raise MappingError(f"{role}: the file has no angle column {ref!r}", available=names, path=("mapping", "columns", role))
     if len(found) > 1:
         cols = " and ".join(str(a.column) for a in found)
         raise MappingError(f"{role}: columns {cols} are all named {ref!r}: give the column number instead",
-                           available=names, pointer=f"/columns/{role}")
+                           available=names, path=("mapping", "columns", role))
     return found[0]
 
 
@@ -248,25 +337,29 @@ def _from_columns(rec: Recording, columns: Mapping[str, str | int], unit: str | 
     names = _column_names(rec)
     if not rec.angles:
         raise MappingError("the file has no angle columns (it has tracked points: map landmarks and facing)",
-                           available=_point_labels(rec), pointer="/columns")
+                           available=_point_labels(rec), path=("mapping", "columns"))
     if set(columns) != set(ROLES):
         raise MappingError(f"columns must map exactly theta1, theta2 and theta3, got {sorted(columns)}",
-                           available=names, pointer="/columns")
+                           available=names, path=("mapping", "columns"))
     chans = [_find_column(rec, role, columns[role]) for role in ROLES]
-    if len({c.column for c in chans}) < 3:
-        raise MappingError("the same column is mapped to two angles", available=names, pointer="/columns")
+    for a in range(3):
+        for b in range(a + 1, 3):
+            if chans[a].column == chans[b].column:
+                raise MappingError(f"{ROLES[a]} and {ROLES[b]} are both column {chans[a].column} ('{chans[a].name}'): "
+                                   "each angle needs its own column", available=names,
+                                   path=("mapping", "columns", ROLES[b]))
     notes: list[str] = []
     theta = np.empty((rec.n_samples, 3))
     used: dict[str, Any] = {}
     for k, (role, ch) in enumerate(zip(ROLES, chans, strict=True)):
         if ch.unit is not None and unit is not None and ch.unit != unit:
             raise MappingError(f"{role}: column '{ch.name}' is in {ch.unit} as the file states; angle_unit={unit!r} "
-                               "contradicts it", available=names, pointer="/angle_unit")
+                               "contradicts it", available=names, path=("mapping", "angle_unit"))
         u = ch.unit or unit
         if u is None:
             raise MappingError(f"the angle unit must be stated: the file does not say whether column '{ch.name}' is "
                                "in degrees or radians; pass angle_unit='deg' or 'rad'", available=["deg", "rad"],
-                               pointer="/angle_unit")
+                               path=("mapping", "angle_unit"))
         theta[:, k] = np.deg2rad(ch.values) if u == "deg" else ch.values
         used[role] = {"name": ch.name, "column": ch.column, "unit": u, "unit_from": "file" if ch.unit else "user"}
     notes += _unit_warnings(chans, used)
@@ -275,7 +368,8 @@ def _from_columns(rec: Recording, columns: Mapping[str, str | int], unit: str | 
     notes.append(f"angle columns are taken as they are: they must be {conv} angles, positive when tipping forward")
     source = {"kind": "columns", "columns": used, "convention": conv, "guessed": guessed, "facing": facing,
               "format": rec.format}
-    return _result(rec, theta, conv, source, notes)
+    units = {used[r]["unit"] for r in ROLES}
+    return _result(rec, theta, conv, source, notes, tuple((c,) for c in chans), units.pop() if len(units) == 1 else None)
 
 
 def _unit_warnings(chans: Sequence[AngleChannel], used: Mapping[str, Any]) -> list[str]:
@@ -322,34 +416,39 @@ def _from_landmarks(rec: Recording, landmarks: Mapping[str, str], facing: str | 
     labels = _point_labels(rec)
     if not rec.points:
         raise MappingError("the file has no tracked points (it has angle columns: map columns)",
-                           available=_column_names(rec), pointer="/landmarks")
+                           available=_column_names(rec), path=("mapping", "landmarks"))
     if facing is None:
         raise MappingError("facing must be given to compute angles from points: 'left' or 'right', the direction the "
-                           "subject faces in the image", available=["left", "right"], pointer="/facing")
+                           "subject faces in the image", available=["left", "right"], path=("mapping", "facing"))
     if set(landmarks) != set(LANDMARKS):
         raise MappingError(f"landmarks must map exactly base, c7, head_joint and vertex, got {sorted(landmarks)}",
-                           available=labels, pointer="/landmarks")
+                           available=labels, path=("mapping", "landmarks"))
     by_label = {p.label: p for p in rec.points}
     points: dict[str, PointChannel] = {}
     for role in LANDMARKS:
         ref = landmarks[role]
         if not isinstance(ref, str) or ref not in by_label:
             raise MappingError(f"{role}: the file has no tracked point {ref!r}", available=labels,
-                               pointer=f"/landmarks/{role}")
+                               path=("mapping", "landmarks", role))
         points[role] = by_label[ref]
-    if len({p.label for p in points.values()}) < 4:
-        raise MappingError("the same point is mapped to two landmarks", available=labels, pointer="/landmarks")
+    for i, a in enumerate(LANDMARKS):
+        for b in LANDMARKS[i + 1:]:
+            if points[a].label == points[b].label:
+                raise MappingError(f"{a} and {b} are both mapped to '{points[a].label}': each landmark needs its own "
+                                   "point (a segment between one point and itself has no direction)",
+                                   available=labels, path=("mapping", "landmarks", b))
     orientations = {p.y_up for p in points.values()}
     if len(orientations) > 1:
         ups = ", ".join(f"'{p.label}' Y {'up' if p.y_up else 'down'}" for p in points.values())
         raise MappingError(f"the landmarks do not share one Y orientation ({ups}): they cannot be combined",
-                           available=labels, pointer="/landmarks")
+                           available=labels, path=("mapping", "landmarks"))
     y_up = orientations.pop()
     sign_x = 1.0 if facing == "right" else -1.0
     sign_y = 1.0 if y_up else -1.0
     theta = np.empty((rec.n_samples, 3))
     for k, (_, _, lower, upper) in enumerate(_SEGMENTS):
         p, q = points[lower], points[upper]
+        _refuse_degenerate(rec, lower, upper, p, q)
         theta[:, k] = np.arctan2(sign_x * (q.x - p.x), sign_y * (q.y - p.y))
     notes = [f"absolute angles from the upward vertical, positive tipping forward; subject facing {facing}, "
              f"image Y {'up' if y_up else 'down'}"]
@@ -368,4 +467,37 @@ def _from_landmarks(rec: Recording, landmarks: Mapping[str, str], facing: str | 
         "facing": facing, "y_up": y_up, "unit": "rad", "unit_from": "computed", "length_units": units,
         "convention": "absolute", "guessed": guessed, "format": rec.format,
     }
-    return _result(rec, theta, "absolute", source, notes)
+    channels = tuple((points[lower], points[upper]) for _, _, lower, upper in _SEGMENTS)
+    return _result(rec, theta, "absolute", source, notes, channels, "rad")
+
+
+def _refuse_degenerate(rec: Recording, lower: str, upper: str, p: PointChannel, q: PointChannel) -> None:
+    """Refuse a segment that has no direction: its two points coincide, or it shrinks below
+    MIN_SEGMENT_FRACTION of its median length in some frame (faults at those frames)."""
+    length = np.hypot(q.x - p.x, q.y - p.y)
+    ok = np.isfinite(length)
+    if not ok.any():
+        return  # no frame has both points: the time base refuses that
+    median = float(np.median(length[ok]))
+    where = f"the segment {lower}→{upper} ('{p.label}' to '{q.label}')"
+    if median == 0.0:
+        raise MappingError(f"{where} has zero length in every frame: the two landmarks are the same point; map "
+                           "each landmark to its own point", available=_point_labels(rec),
+                           path=("mapping", "landmarks", upper))
+    short = np.flatnonzero(ok & (length < MIN_SEGMENT_FRACTION * median))
+    if short.size:
+        faults = [Fault(f"{where} is {length[i]:.3g} long at frame {int(i)} (median {median:.3g}): shorter than "
+                        f"{MIN_SEGMENT_FRACTION:g} of its median length", path=("mapping", "landmarks", upper),
+                        line=_line(rec, int(i), q), column=q.column, column_name=q.label,
+                        expected=f"a segment at least {MIN_SEGMENT_FRACTION:g} × its median length in every frame")
+                  for i in short[:20]]
+        frames = ", ".join(str(int(i)) for i in short[:10]) + (f" and {short.size - 10} more" if short.size > 10 else "")
+        raise MappingError(f"{where} is shorter than {MIN_SEGMENT_FRACTION:g} of its median length ({median:.3g}) in "
+                           f"{short.size} frame(s): {frames}; check the tracking of '{p.label}' and '{q.label}' there",
+                           available=_point_labels(rec), faults=faults)
+
+
+def _line(rec: Recording, row: int, channel: Any) -> int | None:
+    """The file line (or sheet row) a channel's sample was read from, when the reader recorded it."""
+    locate = getattr(rec, "locate", None)
+    return locate(row, channel) if locate is not None else None

@@ -1,0 +1,384 @@
+"""One analysis: angles (or a file) and one frozen options value in, kinematics and dynamics out.
+
+    file bytes ──read_file──> Recording ──select (Mapping)──> θ (n, 3) ─┐
+                                                  JSON arrays: θ (n, 3) ─┴─> analyse
+    analyse: radians, absolute angles (chain.absolute_from_relative)
+             -> time base, smoothing, θ̇ and θ̈                  (kinematics.process)
+             -> F1–F3, joint moments, parts, M, K, CG forces     (dynamics.Chain.inverse_dynamics)
+
+:class:`AnalysisOptions` holds every choice of a request (subject, processing, mapping, model,
+convention, units, omit); :func:`analyse` takes arrays, :func:`analyse_recording` a file's
+Recording and :func:`analyse_file` a file's bytes. The :class:`Analysis` they return carries the
+request's own options and subject: nothing in an answer is read from a cached object.
+
+Faults point at the caller's input with neutral paths (:mod:`hns_core.errors`); for files, the
+faults about samples also carry the file's line, column and column name, from the reader.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping as MappingType
+from dataclasses import dataclass, field, fields, replace
+from time import perf_counter
+from typing import Any
+
+import numpy as np
+
+from .chain import absolute_from_relative
+from .dynamics import DEFAULT_CG_MARGIN_DEG, MODELS, Chain, InverseDynamics
+from .errors import Fault, InputError, LimitError, TrajectoryError
+from .fields import option, validate
+from .kinematics import Kinematics, ProcessingSpec, process
+from .mapping import AngleSelection, Mapping, select
+from .readers import read_file
+from .recording import Recording
+from .subject import SEGMENT_NAMES, Subject
+
+__all__ = ["AnalysisOptions", "Analysis", "InputEcho", "analyse", "analyse_recording", "analyse_file",
+           "OMITTABLE", "ANGLE_UNITS", "CONVENTIONS"]
+
+ANGLE_UNITS = ("deg", "rad")
+CONVENTIONS = ("absolute", "relative")
+#: Parts of an answer a client may leave out, in the answer's order.
+OMITTABLE = ("joint_moments", "components", "cg_forces", "kinematics")
+
+
+@dataclass(frozen=True)
+class AnalysisOptions:
+    """Every choice of one analysis, frozen. Build it from plain values with :meth:`create`
+    (every fault at once, each with its path), or field by field.
+
+    subject:    the resolved subject (:class:`~hns_core.subject.Subject`).
+    processing: time base, filter and derivatives (:class:`~hns_core.kinematics.ProcessingSpec`).
+    mapping:    how a file's columns or points become θ1..θ3 (:class:`~hns_core.mapping.Mapping`);
+                unused for arrays.
+    The other fields are declared below with their defaults, ranges and descriptions.
+    """
+
+    subject: Subject = field(default_factory=Subject.default)
+    processing: ProcessingSpec = field(default_factory=ProcessingSpec)
+    mapping: Mapping = field(default_factory=Mapping)
+    angle_unit: str = option(
+        "deg", doc="Unit of the angles (and of their derivatives, per s and per s²): \"deg\" or \"rad\".",
+        kind=str, choices=ANGLE_UNITS, example="deg")
+    convention: str = option(
+        "absolute", doc="\"absolute\": segment angles from the upward vertical, positive tipping forward (the "
+        "paper's θ). \"relative\": joint angles φ1 = θ1, φ2 = θ2 − θ1, φ3 = θ3 − θ2.", kind=str,
+        choices=CONVENTIONS, example="absolute")
+    model: str = option(
+        "nonlinear", doc="; ".join(f"\"{m.name}\": {m.description}" for m in MODELS.values()) + ".", kind=str,
+        choices=tuple(MODELS), example="nonlinear")
+    include_mass_matrix: bool = option(True, doc="Return M, one 3×3 matrix per frame.", kind=bool, example=True)
+    cg_margin_deg: float = option(
+        DEFAULT_CG_MARGIN_DEG, doc="CG forces are not computed (null) where a segment they depend on is within "
+        "this many degrees of horizontal, where they do not exist.", unit="°", ge=0, lt=90, example=5.0)
+    omit: tuple[str, ...] = option(
+        (), doc="Parts of the answer to leave out, for clients that need only some (a smaller answer is faster to "
+        "encode and send): any of " + ", ".join(OMITTABLE) + ". Default: none; the answer's `omitted` lists what "
+        "was left out.", kind=list, choices=OMITTABLE, example=["components", "kinematics"])
+
+    def __post_init__(self) -> None:
+        validate(self, InputError, (), "options")
+
+    @classmethod
+    def create(cls, *, subject: MappingType[str, Any] | None = None,
+               processing: MappingType[str, Any] | None = None, mapping: MappingType[str, Any] | None = None,
+               **rest: Any) -> "AnalysisOptions":
+        """Options from plain values (what a request or a script gives): ``subject`` as the keyword
+        arguments of :meth:`Subject.create`, ``processing`` of :class:`ProcessingSpec`, ``mapping``
+        of :class:`Mapping`, the rest by name. Every fault is reported at once, each with its path;
+        the error is that of the first part that failed."""
+        faults: list[Fault] = []
+        first: InputError | None = None
+
+        def part(build: Any) -> Any:
+            nonlocal first
+            try:
+                return build()
+            except InputError as e:
+                faults.extend(e.faults)
+                first = first or e
+                return None
+
+        known = {f.name for f in fields(cls)} - {"subject", "processing", "mapping"}
+        for name in sorted(set(rest) - known):
+            faults.append(Fault(f"unknown option {name!r}", path=(name,), expected="one of " + ", ".join(sorted(known))))
+        built = {
+            "subject": part(lambda: Subject.create(**_segments(subject or {}), at=("subject",))),
+            "processing": part(lambda: ProcessingSpec(**_known(processing or {}, ProcessingSpec, "processing"))),
+            "mapping": part(lambda: Mapping(**_known(mapping or {}, Mapping, "mapping"))),
+        }
+        if "omit" in rest and isinstance(rest["omit"], list):
+            rest = {**rest, "omit": tuple(rest["omit"])}
+        given = {k: v for k, v in rest.items() if k in known}
+        options = None
+        if all(v is not None for v in built.values()):
+            options = part(lambda: cls(**built, **given))
+        elif given:
+            part(lambda: cls(**given))  # the scalar options' own faults, reported with the others
+        if faults:
+            assert first is not None
+            parts = {f.path[0] if f.path else None for f in faults}
+            raise first.replaced(faults, None if len(parts) == 1 else f"{len(faults)} invalid options")
+        assert options is not None
+        return options
+
+    def replaced(self, **changes: Any) -> "AnalysisOptions":
+        """A copy with some fields changed (validated again)."""
+        return replace(self, **changes)
+
+
+def _known(values: MappingType[str, Any], cls: type, at: str) -> dict[str, Any]:
+    names = {f.name for f in fields(cls)}
+    unknown = sorted(set(values) - names)
+    if unknown:
+        raise InputError(f"unknown {at} option {unknown[0]!r}", path=(at, unknown[0]),
+                         expected="one of " + ", ".join(sorted(names)))
+    return dict(values)
+
+
+def _segments(values: MappingType[str, Any]) -> dict[str, Any]:
+    names = {"height", "mass", "stiffness", "gravity", *SEGMENT_NAMES}
+    unknown = sorted(set(values) - names)
+    if unknown:
+        raise InputError(f"unknown subject field {unknown[0]!r}", path=("subject", unknown[0]),
+                         expected="one of " + ", ".join(sorted(names)))
+    return {k: (list(v) if k == "stiffness" and isinstance(v, tuple) else v) for k, v in values.items()}
+
+
+@dataclass(frozen=True)
+class InputEcho:
+    """The input as the analysis received it.
+
+    angle_unit:  the unit the angles came in: the one given, or stated by the file, "rad" for angles
+                 computed from points; None when a file's three columns differ (``source`` has each).
+    convention:  "absolute" or "relative".
+    frames:      samples received.
+    derivatives: "given" (θ̈ given by the caller) or "estimated".
+    source:      for files: the file, its format, and which columns or points became θ1..θ3.
+    """
+
+    angle_unit: str | None
+    convention: str
+    frames: int
+    derivatives: str
+    source: dict[str, Any] | None = None
+
+    def as_dict(self) -> dict[str, Any]:
+        d: dict[str, Any] = {"angle_unit": self.angle_unit, "convention": self.convention, "frames": self.frames,
+                             "derivatives": self.derivatives}
+        if self.source is not None:
+            d["source"] = self.source
+        return d
+
+
+@dataclass(frozen=True, eq=False)
+class Analysis:
+    """Kinematics and dynamics of one trajectory, with what was done to get them.
+
+    options:  the request's own options (its subject is the one echoed).
+    input:    the input as received.
+    notes:    every note of every stage, in order: reader, mapping, conversion, processing, dynamics.
+    timings:  wall time of each stage, s (``read``, ``process``, ``dynamics``); not part of the
+              result (it varies run to run); the service reports it in Server-Timing.
+    """
+
+    kinematics: Kinematics
+    dynamics: InverseDynamics
+    options: AnalysisOptions
+    input: InputEcho
+    notes: tuple[str, ...] = ()
+    timings: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def subject(self) -> Subject:
+        return self.options.subject
+
+
+def analyse(
+    time: Any,
+    theta: Any,
+    options: AnalysisOptions | None = None,
+    *,
+    theta_dot: Any = None,
+    theta_ddot: Any = None,
+    chain: Chain | None = None,
+    threads: int = 1,
+    max_frames: int | None = None,
+    allow_missing: bool = False,
+    source: dict[str, Any] | None = None,
+    notes: tuple[str, ...] = (),
+    angle_unit: str | None = None,
+) -> Analysis:
+    """Angles in, forces out.
+
+    Parameters
+    ----------
+    time:
+        ``(n,)`` sample times in s.
+    theta:
+        ``(n, 3)`` trunk, neck and head angles in ``options.angle_unit``, in ``options.convention``.
+    options:
+        Every choice (default :class:`AnalysisOptions()`).
+    theta_dot, theta_ddot:
+        Optional ``(n, 3)`` angular velocities and accelerations (``angle_unit`` per s and per s²);
+        when given they are used as given.
+    chain:
+        The subject's chain, when the caller keeps one (it must be ``options.subject``'s); else built.
+    threads:
+        Threads for the batched RNEA.
+    max_frames:
+        The most frames the uniform grid may have; more is a :class:`~hns_core.errors.LimitError`.
+    allow_missing:
+        Accept NaN in the angles (gaps in a tracked file), for the time base to interpolate or refuse.
+    source, notes, angle_unit:
+        For :func:`analyse_recording`: where the angles came from, the notes made on the way, and
+        the unit they came in (echoed instead of ``options.angle_unit``).
+    """
+    options = options or AnalysisOptions()
+    t = _array(time, "time", 1)
+    n = t.shape[0]
+    th = _array(theta, "theta", 2, n, allow_missing=allow_missing)
+    derivs = [None if d is None else _array(d, name, 2, n) for d, name in ((theta_dot, "theta_dot"),
+                                                                           (theta_ddot, "theta_ddot"))]
+    if chain is None:
+        chain = Chain(options.subject)
+    elif chain.subject != options.subject:
+        raise ValueError("the chain given is not the options' subject's")
+    to_rad = np.pi / 180.0 if options.angle_unit == "deg" else 1.0
+    all_notes = list(notes)
+
+    def absolute(x: np.ndarray | None) -> np.ndarray | None:
+        if x is None:
+            return None
+        x = x * to_rad
+        return absolute_from_relative(x) if options.convention == "relative" else x
+
+    if options.convention == "relative":
+        all_notes.append("relative joint angles converted to absolute segment angles: θ1 = φ1, θ2 = φ1 + φ2, "
+                         "θ3 = φ1 + φ2 + φ3 (the same for the derivatives)")
+    started = perf_counter()
+    kin = process(t, absolute(th), options.processing, theta_dot=absolute(derivs[0]),
+                  theta_ddot=absolute(derivs[1]), max_frames=max_frames)
+    processed = perf_counter()
+    dyn = chain.inverse_dynamics(kin.theta, kin.theta_dot, kin.theta_ddot, model=options.model,
+                                 mass_matrix=options.include_mass_matrix, cg_margin_deg=options.cg_margin_deg,
+                                 threads=threads)
+    timings = {"process": processed - started, "dynamics": perf_counter() - processed}
+    all_notes += kin.notes
+    singular = int(dyn.cg_force_singular.any(axis=1).sum())
+    if singular:
+        all_notes.append(f"{singular} frame(s) have a segment within {options.cg_margin_deg:g}° of horizontal: the "
+                         "CG forces that depend on it are null there (Jx is singular)")
+    echo = InputEcho(angle_unit or options.angle_unit, options.convention, int(n),
+                     "given" if derivs[1] is not None else "estimated", source)
+    return Analysis(kin, dyn, options, echo, tuple(all_notes), timings)
+
+
+def analyse_recording(recording: Recording, options: AnalysisOptions | None = None, *, chain: Chain | None = None,
+                      threads: int = 1, max_frames: int | None = None) -> Analysis:
+    """A file's Recording in, forces out: ``options.mapping`` finds θ1..θ3, then :func:`analyse`.
+
+    Faults about samples carry the file's name, line (or sheet row), column and column name, as
+    the reader recorded them; every note of the reader and the mapping is in the result's notes."""
+    options = options or AnalysisOptions()
+    try:
+        selection = select(recording, options.mapping, options.convention)
+    except InputError as e:
+        raise _in_file(e, recording, None) from None
+    n = selection.time.shape[0]
+    if max_frames is not None and n > max_frames:
+        raise LimitError(f"{n} frames; the limit is {max_frames}", file=recording.filename, path=("time",),
+                         limit=max_frames, requested=n)
+    per_file = replace(options, angle_unit="rad", convention=selection.convention)
+    source = {"file": recording.filename, **selection.source}
+    try:
+        analysis = analyse(selection.time, selection.theta, per_file, chain=chain, threads=threads,
+                           max_frames=max_frames, allow_missing=True, source=source,
+                           notes=tuple(recording.notes) + selection.notes, angle_unit=selection.angle_unit)
+    except InputError as e:
+        raise _in_file(e, recording, selection) from None
+    return replace(analysis, options=options)
+
+
+def analyse_file(data: bytes, filename: str, options: AnalysisOptions | None = None, *, chain: Chain | None = None,
+                 threads: int = 1, max_frames: int | None = None) -> Analysis:
+    """A file's bytes in, forces out: :func:`~hns_core.readers.read_file` (with the mapping's
+    ``time_unit``) then :func:`analyse_recording`; ``timings["read"]`` is the reading and mapping."""
+    options = options or AnalysisOptions()
+    started = perf_counter()
+    try:
+        recording = read_file(data, filename, time_unit=options.mapping.time_unit)
+    except InputError as e:
+        raise _in_file(e, None, None, filename) from None
+    read = perf_counter() - started
+    analysis = analyse_recording(recording, options, chain=chain, threads=threads, max_frames=max_frames)
+    return replace(analysis, timings={"read": read, **analysis.timings})
+
+
+# --------------------------------------------------------------------------------------------
+
+
+def _in_file(err: InputError, rec: Recording | None, sel: AngleSelection | None, filename: str | None = None
+             ) -> InputError:
+    """The error with every fault placed in the file: its name, and for a sample of an angle or of
+    the time, the line (or row), column and column name the reader recorded."""
+    name = rec.filename if rec is not None else filename
+    faults = []
+    for f in err.faults:
+        path = f.path
+        if sel is not None and rec is not None and path and path[0] in ("theta", "theta_dot", "theta_ddot", "time"):
+            row = path[1] if len(path) > 1 and isinstance(path[1], int) else None
+            j = path[2] if len(path) > 2 and isinstance(path[2], int) else None
+            chans = sel.channels[j] if j is not None and j < len(sel.channels) else ()
+            if path[0] == "time" and sel.channels:
+                chans = sel.channels[0]
+            ch = _channel_at(chans, row)
+            if ch is not None:
+                line = _locate(rec, row, ch) if row is not None else None
+                col = getattr(ch, "column", None)
+                label = getattr(ch, "label", None) or getattr(ch, "name", None)
+                f = replace(f, line=f.line if f.line is not None else line,
+                            column=f.column if f.column is not None else (None if path[0] == "time" else col),
+                            column_name=f.column_name or ("time" if path[0] == "time" else label))
+        faults.append(replace(f, file=f.file or name))
+    return err.replaced(faults)
+
+
+def _channel_at(chans: tuple[Any, ...], row: int | None) -> Any:
+    """The channel a fault at ``row`` is about: the first whose value there is missing, else the first."""
+    if not chans:
+        return None
+    if row is not None:
+        for ch in chans:
+            values = getattr(ch, "values", None)
+            if values is None:
+                values = ch.x
+            if 0 <= row < values.shape[0] and np.isnan(values[row]):
+                return ch
+    return chans[0]
+
+
+def _locate(rec: Recording, row: int, channel: Any) -> int | None:
+    locate = getattr(rec, "locate", None)
+    return locate(row, channel) if locate is not None else None
+
+
+def _array(x: Any, name: str, ndim: int, n: int | None = None, *, allow_missing: bool = False) -> np.ndarray:
+    try:
+        a = np.asarray(x, dtype=float)
+    except (TypeError, ValueError):
+        raise TrajectoryError(f"{name} must be an array of numbers", path=(name,)) from None
+    shape = "(n,)" if ndim == 1 else f"({n if n is not None else 'n'}, 3)"
+    if a.ndim != ndim or a.shape[0] < 1 or (ndim == 2 and a.shape[1] != 3) or (n is not None and a.shape[0] != n):
+        raise TrajectoryError(f"{name} must be a non-empty array of shape {shape}, got shape {a.shape}", path=(name,),
+                              expected=f"an array of shape {shape}")
+    bad = np.isinf(a) if allow_missing else ~np.isfinite(a)
+    if bad.any():
+        idx = np.argwhere(bad)
+        faults = [Fault(f"{name}{list(map(int, i))} is {a[tuple(i)]!r}", path=(name, *map(int, i)),
+                        expected="a finite number") for i in idx[:20]]
+        more = f" (and {len(idx) - 20} more)" if len(idx) > 20 else ""
+        raise TrajectoryError(f"{name} has {len(idx)} non-finite value(s), first at {list(map(int, idx[0]))}{more}",
+                              faults=faults)
+    return a

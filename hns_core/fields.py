@@ -1,0 +1,123 @@
+"""Described option fields: one place for each option's default, range, unit and documentation.
+
+The core's option values (:class:`hns_core.kinematics.ProcessingSpec`,
+:class:`hns_core.analysis.AnalysisOptions`, :class:`hns_core.analysis.Mapping`) are frozen
+dataclasses whose fields are declared with :func:`option`. The metadata is used twice:
+
+* here, by :func:`validate`, which checks a value against it (every fault with its path), so
+  a script calling the core gets the same refusals as the service;
+* by the service, which builds its request models from it (``service/schemas/fields.py``),
+  so that a default, a cap or a description exists once.
+
+A field is a number (``kind=float`` or ``int``) with optional bounds, a boolean, a choice
+among words (``choices``), or a number that may also be one word (``auto="auto"``, ``"gcv"``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+from .errors import Fault, InputError
+
+__all__ = ["Meta", "option", "described_fields", "validate"]
+
+
+@dataclass(frozen=True)
+class Meta:
+    """What a field accepts.
+
+    doc:      one-sentence description, with the unit ("Output sample rate in Hz, or ...").
+    kind:     float, int, bool, str, list (of ``choices``) or dict (checked where it is used).
+    unit:     the SI unit of a number (None when dimensionless or not a number).
+    choices:  for a str field, the accepted words; for a number, a finite set of accepted values.
+    auto:     a word accepted instead of a number ("auto", "gcv").
+    gt, ge, lt, le: bounds of a number.
+    example:  one example value for the documentation.
+    nullable: None is accepted (an optional field).
+    """
+
+    doc: str
+    kind: type = float
+    unit: str | None = None
+    choices: tuple[Any, ...] | None = None
+    auto: str | None = None
+    gt: float | None = None
+    ge: float | None = None
+    lt: float | None = None
+    le: float | None = None
+    example: Any = None
+    nullable: bool = False
+
+    def describe(self) -> str:
+        """What would be accepted, in words ("a number > 0 and ≤ 100000 Hz, or "auto"")."""
+        if self.kind is bool:
+            return "true or false"
+        if self.kind is list:
+            return "a list of " + " or ".join(f'"{c}"' for c in self.choices or ())
+        if self.kind is dict:
+            return "an object" + (", or null" if self.nullable else "")
+        if self.choices is not None:
+            return " or ".join(f'"{c}"' if isinstance(c, str) else str(c) for c in self.choices)
+        what = "an integer" if self.kind is int else "a number"
+        bounds = [f"{op} {v:g}" for op, v in ((">", self.gt), ("≥", self.ge), ("<", self.lt), ("≤", self.le))
+                  if v is not None]
+        text = what + (" " + " and ".join(bounds) if bounds else "") + (f" {self.unit}" if self.unit else "")
+        if self.auto:
+            text += f', or "{self.auto}"'
+        if self.nullable:
+            text += ", or null"
+        return text
+
+    def accepts(self, value: Any) -> bool:
+        if value is None:
+            return self.nullable
+        if self.auto is not None and value == self.auto:
+            return True
+        if self.kind is bool:
+            return isinstance(value, bool)
+        if self.kind is list:
+            return isinstance(value, (list, tuple)) and all(v in (self.choices or ()) for v in value)
+        if self.kind is dict:
+            return isinstance(value, dict)
+        if self.kind is str:
+            return isinstance(value, str) and (self.choices is None or value in self.choices)
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            return False
+        if self.kind is int and not isinstance(value, int):
+            return False
+        if not math.isfinite(value):
+            return False
+        if self.choices is not None and value not in self.choices:
+            return False
+        return not ((self.gt is not None and not value > self.gt) or (self.ge is not None and not value >= self.ge)
+                    or (self.lt is not None and not value < self.lt) or (self.le is not None and not value <= self.le))
+
+
+def option(default: Any, **meta: Any) -> Any:
+    """A dataclass field with its default and :class:`Meta`."""
+    return dataclasses.field(default=default, metadata={"hns": Meta(**meta)})
+
+
+def described_fields(cls: type) -> dict[str, tuple[Any, Meta]]:
+    """``{name: (default, meta)}`` for the fields of ``cls`` declared with :func:`option`, in order."""
+    return {f.name: (f.default, f.metadata["hns"]) for f in dataclasses.fields(cls) if "hns" in f.metadata}
+
+
+def validate(obj: Any, error: type[InputError], at: Sequence[str], what: str) -> None:
+    """Check every described field of ``obj``; raise ``error`` listing every fault, each with its
+    path (``at`` + the field's name)."""
+    faults = []
+    for name, (_, meta) in described_fields(type(obj)).items():
+        value = getattr(obj, name)
+        if not meta.accepts(value):
+            faults.append(Fault(f"must be {meta.describe()}, got {value!r}", path=(*at, name),
+                                expected=meta.describe()))
+    if faults:
+        summary = faults[0].detail if len(faults) == 1 else f"{len(faults)} impossible {what}"
+        if len(faults) == 1:
+            summary = f"{faults[0].path[-1]} {summary}"
+        raise error(summary, faults=faults)

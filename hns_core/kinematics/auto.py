@@ -1,0 +1,112 @@
+"""What the automatic choices share: the frames they look at, the search range, and the GCV minimiser.
+
+GCV (generalized cross-validation, Craven & Wahba 1979) chooses a smoother's λ by minimising
+N·RSS(λ) / (N − tr H(λ))² over a log-spaced grid of λ. The grid spans the λ whose −3 dB point is
+at 0.45·fs down to fs/500, and stops where float64 stops being trustworthy (see
+:data:`CONDITION_MAX`). Long recordings are looked at in a few evenly spaced windows.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from ..errors import ProcessingError
+
+__all__ = ["AUTO_F_MIN", "AUTO_F_MAX", "CONDITION_MAX", "GCV_STEP_LOG10", "windows", "lambda_grid",
+           "gcv_choose", "spectral_trace"]
+
+# Search ranges for the automatic choices, as fractions of the sample rate.
+AUTO_F_MIN = 1.0 / 500.0
+AUTO_F_MAX = 0.45
+GCV_STEP_LOG10 = 0.25
+#: The systems I + λDᵀD (and R + λQᵀQ) have condition numbers up to about λ·4^m. The GCV search stops
+#: at λ·4^m = 1e13: there the Whittaker smoother's θ̈ (solved in the sine basis) is within 2e-5 of
+#: exact rational arithmetic on 300 frames, while at λ = 1e15 it is off by 5 % (measured), and the
+#: spline's banded solve loses about 1e-17·λ·4^m. This floors the equivalent cutoff the search can
+#: reach at about 0.0068·fs for m = 4 (1.6 Hz at 240 fps) and 0.0019·fs for m = 3; "most smoothing"
+#: in applied.filter.gcv.at_search_bound says when it was reached.
+CONDITION_MAX = 1e13
+_GCV_COARSE = 4  # the coarse pass of the GCV search takes every 4th λ (1 decade apart)
+_AUTO_WINDOWS = 4
+
+
+def windows(n: int, max_frames: int) -> list[slice]:
+    """The frames the automatic choices look at: all of them, or evenly spaced windows."""
+    if n <= max_frames:
+        return [slice(0, n)]
+    w = max_frames // _AUTO_WINDOWS
+    starts = np.linspace(0, n - w, _AUTO_WINDOWS).astype(int)
+    return [slice(int(s), int(s) + w) for s in starts]
+
+
+def lambda_grid(lam_for: Callable[[float], Any], fs: float, lam_max: float) -> np.ndarray:
+    """λ from the one with its −3 dB point at 0.45·fs down to fs/500, and at most lam_max."""
+    lo = float(lam_for(AUTO_F_MAX * fs))
+    hi = min(float(lam_for(AUTO_F_MIN * fs)), lam_max)
+    count = math.ceil((math.log10(hi) - math.log10(lo)) / GCV_STEP_LOG10) + 1
+    return np.logspace(math.log10(lo), math.log10(hi), count)
+
+
+def spectral_trace(gain_fn: Callable[[Any, np.ndarray], np.ndarray], lam_grid: np.ndarray, n: int) -> np.ndarray:
+    """tr(H) ≈ Σ_k gain(ω_k), ω_k = πk/n (the DCT frequencies): within about one of the exact
+    trace for these smoothers (tested), negligible against n − tr(H)."""
+    omega = np.pi * np.arange(n) / n
+    return np.array([gain_fn(lam, omega).sum() for lam in lam_grid])
+
+
+def gcv_choose(curve: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]], lam_grid: np.ndarray,
+               wins: list[slice], trace_note: str) -> tuple[np.ndarray, dict[str, Any]]:
+    """Minimise GCV(λ) = N·RSS / (N − tr H)² per column over a log-spaced grid, refined by a
+    parabola through the three points around the minimum (in log λ).
+
+    ``curve(lam)`` gives RSS (len(lam), 3) and tr H (len(lam),) summed over the windows. The
+    grid is searched coarse to fine: every ``_GCV_COARSE``-th λ first, then every λ within
+    ``_GCV_COARSE`` steps of each column's coarse minimum, so that about a third of the grid
+    is evaluated; this finds the same minimum as the full grid wherever GCV(λ) has one basin
+    at the coarse spacing (as on every benchmark case)."""
+    L = lam_grid.size
+    N = sum(w.stop - w.start for w in wins)
+    rss = np.full((L, 3), np.nan)
+    tr = np.full(L, np.nan)
+
+    def evaluate(indices: np.ndarray) -> None:
+        todo = indices[np.isnan(tr[indices])]
+        if todo.size:
+            rss[todo], tr[todo] = curve(lam_grid[todo])
+
+    coarse = np.unique(np.r_[np.arange(0, L, _GCV_COARSE), L - 1])
+    evaluate(coarse)
+    fine = set()
+    for j in range(3):
+        c = coarse[int(np.argmin(rss[coarse, j] / np.maximum(N - tr[coarse], 1e-12) ** 2))]
+        fine.update(range(max(c - _GCV_COARSE, 0), min(c + _GCV_COARSE + 1, L)))
+    evaluate(np.array(sorted(fine)))
+    G = N * rss / np.maximum(N - tr, 1e-12)[:, None] ** 2
+    loglam = np.log10(lam_grid)
+    chosen = np.empty(3)
+    at_bound: list[str | None] = []
+    for j in range(3):
+        if np.isnan(G[:, j]).all():  # no finite GCV value: the data are not of a size float64 can smooth
+            raise ProcessingError(f"the smoothing of angle {j + 1} could not be chosen: its values are too large "
+                                  "for the search", path=("processing", "filter"), expected="angles of physical size")
+        i = int(np.nanargmin(G[:, j]))
+        if 0 < i < L - 1 and not np.isnan(G[i - 1:i + 2, j]).any():
+            y0, y1, y2 = np.log(G[i - 1:i + 2, j])
+            den = y0 - 2 * y1 + y2
+            shift = 0.5 * (y0 - y2) / den if den > 0 else 0.0
+            chosen[j] = 10 ** (loglam[i] + float(np.clip(shift, -1, 1)) * (loglam[1] - loglam[0]))
+            at_bound.append(None)
+        else:
+            chosen[j] = lam_grid[i]
+            at_bound.append("least smoothing" if i == 0 else "most smoothing")
+    info = {"criterion": f"generalized cross-validation, N·RSS/(N − tr H)², {trace_note}",
+            "frames_used": int(N), "windows": len(wins),
+            "grid": f"{L} values of λ, log-spaced by {GCV_STEP_LOG10} decade, searched coarse to fine "
+                    f"({int(np.count_nonzero(~np.isnan(tr)))} evaluated)"}
+    info["at_search_bound"] = at_bound
+    return chosen, info
+

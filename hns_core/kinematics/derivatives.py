@@ -1,0 +1,172 @@
+"""θ̇ and θ̈ from the smoothed angles: central differences, Savitzky–Golay, or a cubic smoothing spline.
+
+* ``"central"`` (default): 5-point stencils, 4th-order accurate (or 3-point, Winter's classic);
+  3-point on the second frames, one-sided second-order formulas on the end frames.
+* ``"savgol"``: Savitzky–Golay (scipy's ``savgol_filter``, ``mode="interp"``).
+* ``"spline"``: a natural cubic smoothing spline (Reinsch's algorithm, O(n), no Python loop), λ
+  given or by GCV; the same fit as :func:`scipy.interpolate.make_smoothing_spline`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from scipy import linalg, signal
+
+from ..errors import ProcessingError
+from .auto import CONDITION_MAX, gcv_choose, lambda_grid, spectral_trace, windows
+from .edges import EDGE_PERIODS
+from .spec import ProcessingSpec
+
+__all__ = ["Derivatives", "differentiate", "central", "reinsch", "reinsch_gain", "spline_lambda_for",
+           "spline_cutoff"]
+
+_SPLINE_END_FRAMES = 4  # a natural cubic spline's end condition decays by 2 − √3 ≈ 0.27 per frame
+
+
+@dataclass(frozen=True, eq=False)
+class Derivatives:
+    smoothed: np.ndarray  # θ as the method sees it (re-smoothed by savgol and spline)
+    d1: np.ndarray
+    d2: np.ndarray
+    info: dict[str, Any]
+    stencil: int  # frames at each end where the stencil or window is not centred
+    reach_s: float  # how far a smoothing derivative's end effects reach (s)
+
+
+def differentiate(x: np.ndarray, dt: float, spec: ProcessingSpec) -> Derivatives:
+    n = x.shape[0]
+    if spec.derivative == "central":
+        d1, d2 = central(x, dt, spec.central_accuracy)
+        info = {"method": "central", "accuracy": spec.central_accuracy,
+                "stencil_frames": spec.central_accuracy + 1,
+                "ends": ("3-point stencils on the second and second-to-last frames, " if spec.central_accuracy == 4
+                         else "") + "one-sided second-order formulas on the first and last frames"}
+        return Derivatives(x, d1, d2, info, spec.central_accuracy // 2, 0.0)
+    if spec.derivative == "savgol":
+        p = spec.savgol_polyorder
+        w = round(spec.savgol_window_s / dt)
+        w = max(w + 1 - w % 2, p + 1 + (p % 2 == 0))  # odd, longer than the polynomial order
+        if w > n:
+            raise ProcessingError(f"the Savitzky–Golay window of {w} frames ({w * dt:.3g} s) is longer than the "
+                                  f"{n} frames of the clip", path=("processing", "savgol_window_s"),
+                                  expected=f"at most {n * dt:.3g} s")
+        sm, d1, d2 = (signal.savgol_filter(x, w, p, deriv=d, delta=dt, axis=0, mode="interp") for d in (0, 1, 2))
+        info = {"method": "savgol", "window_frames": w, "window_s": w * dt, "polyorder": p,
+                "ends": "a polynomial fitted to the first and last window (scipy mode='interp')"}
+        return Derivatives(sm, d1, d2, info, (w - 1) // 2, 0.0)
+    return _spline_stage(x, dt, spec)
+
+
+def central(x: np.ndarray, dt: float, accuracy: int) -> tuple[np.ndarray, np.ndarray]:
+    n = x.shape[0]
+    d1 = np.empty_like(x)
+    d2 = np.empty_like(x)
+    d1[1:-1] = (x[2:] - x[:-2]) / (2 * dt)
+    d2[1:-1] = (x[2:] - 2 * x[1:-1] + x[:-2]) / dt ** 2
+    if accuracy == 4 and n >= 5:
+        d1[2:-2] = (-x[4:] + 8 * x[3:-1] - 8 * x[1:-3] + x[:-4]) / (12 * dt)
+        d2[2:-2] = (-x[4:] + 16 * x[3:-1] - 30 * x[2:-2] + 16 * x[1:-3] - x[:-4]) / (12 * dt ** 2)
+    # one-sided, second-order accurate at the end frames
+    d1[0] = (-3 * x[0] + 4 * x[1] - x[2]) / (2 * dt)
+    d1[-1] = (3 * x[-1] - 4 * x[-2] + x[-3]) / (2 * dt)
+    d2[0] = (2 * x[0] - 5 * x[1] + 4 * x[2] - x[3]) / dt ** 2
+    d2[-1] = (2 * x[-1] - 5 * x[-2] + 4 * x[-3] - x[-4]) / dt ** 2
+    return d1, d2
+
+
+# --- cubic smoothing spline (Reinsch) -----------------------------------------------------------
+
+def _reinsch_matrix(n: int, h: float, lam: float) -> np.ndarray:
+    """R + λ QᵀQ for n uniform knots (interior unknowns γ_1..γ_{n−2}), LAPACK upper banded (3, n−2)."""
+    k = n - 2
+    ab = np.zeros((3, k))
+    # Q: n × (n−2), column i has 1/h, −2/h, 1/h at rows i, i+1, i+2. QᵀQ is pentadiagonal Toeplitz.
+    ab[2] = 2 * h / 3 + lam * 6.0 / h ** 2
+    ab[1, 1:] = h / 6 + lam * (-4.0) / h ** 2
+    ab[0, 2:] = lam * 1.0 / h ** 2
+    return ab
+
+
+def reinsch(y: np.ndarray, h: float, lam: float) -> tuple[np.ndarray, np.ndarray]:
+    """Natural cubic smoothing spline at uniform knots (Green & Silverman 1994, §2.3):
+    (R + λQᵀQ) γ = Qᵀy, g = y − λQγ. Returns the fitted values g and second derivatives γ
+    (zero at the end knots) for each column of y (n, k)."""
+    n = y.shape[0]
+    qty = (y[2:] - 2 * y[1:-1] + y[:-2]) / h
+    gam_i = linalg.solveh_banded(_reinsch_matrix(n, h, lam), qty, check_finite=False)
+    gam = np.zeros_like(y)
+    gam[1:-1] = gam_i
+    qg = np.zeros_like(y)  # Q γ
+    qg[:-2] += gam_i / h
+    qg[1:-1] -= 2 * gam_i / h
+    qg[2:] += gam_i / h
+    return y - lam * qg, gam
+
+
+def reinsch_gain(lam: np.ndarray | float, h: float, omega: np.ndarray) -> np.ndarray:
+    """Gain of the cubic smoothing spline at uniform knots away from the ends:
+    1 / (1 + λ · 6 (2 sin(ω/2))⁴ / (h³ (4 + 2 cos ω)))."""
+    s = (2.0 * np.sin(omega / 2.0)) ** 4 * 6.0 / (h ** 3 * (4.0 + 2.0 * np.cos(omega)))
+    return 1.0 / (1.0 + np.multiply.outer(lam, s))
+
+
+def spline_lambda_for(f_hz: float | np.ndarray, fs: float) -> np.ndarray:
+    h = 1.0 / fs
+    om = 2 * np.pi * np.asarray(f_hz) / fs
+    s = (2.0 * np.sin(om / 2.0)) ** 4 * 6.0 / (h ** 3 * (4.0 + 2.0 * np.cos(om)))
+    return (math.sqrt(2.0) - 1.0) / s
+
+
+def spline_cutoff(lam: float, fs: float) -> float | None:
+    """−3 dB frequency of the cubic smoothing spline with this λ (bisection on the monotone gain)."""
+    h = 1.0 / fs
+    om = np.linspace(0, np.pi, 4097)[1:]
+    g = reinsch_gain(lam, h, om)
+    below = np.flatnonzero(g <= 1 / math.sqrt(2))
+    if below.size == 0:
+        return None
+    i = int(below[0])
+    if i == 0:
+        return float(om[0] * fs / (2 * np.pi))
+    g0, g1 = g[i - 1], g[i]
+    w = om[i - 1] + (om[i] - om[i - 1]) * (g0 - 1 / math.sqrt(2)) / (g0 - g1)
+    return float(w * fs / (2 * np.pi))
+
+
+def _spline_stage(x: np.ndarray, dt: float, spec: ProcessingSpec) -> Derivatives:
+    n = x.shape[0]
+    fs = 1.0 / dt
+    info: dict[str, Any] = {"method": "spline", "degree": 3, "kind": "natural cubic smoothing spline (Reinsch), "
+                            "knots at every frame; the same fit as scipy.interpolate.make_smoothing_spline",
+                            "ends": "natural: θ̈ = 0 at the first and last frame, so θ̈ is pulled toward 0 there"}
+    if spec.spline_lambda == "gcv":
+        grid = lambda_grid(lambda f: spline_lambda_for(f, fs), fs, CONDITION_MAX * dt ** 3 / 24.0)
+        wins = windows(n, spec.auto_max_frames)
+        trace = sum(spectral_trace(lambda lam_, om: reinsch_gain(lam_, dt, om), grid, w.stop - w.start)
+                    for w in wins)
+
+        def curve(lam_: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            rss = np.array([sum(((x[w] - reinsch(x[w], dt, v)[0]) ** 2).sum(axis=0) for w in wins) for v in lam_])
+            return rss, trace[np.searchsorted(grid, lam_)]
+
+        lam, gcv = gcv_choose(curve, grid, wins, "tr H from the smoother's gain at the DCT frequencies")
+        info["lambda_source"] = "gcv"
+        info["gcv"] = gcv
+    else:
+        lam = np.full(3, float(spec.spline_lambda))
+        info["lambda_source"] = "given"
+    g = np.empty_like(x)
+    gam = np.empty_like(x)
+    for j in range(3):
+        g[:, j:j + 1], gam[:, j:j + 1] = reinsch(x[:, j:j + 1], dt, float(lam[j]))
+    d1 = np.empty_like(x)
+    d1[:-1] = (g[1:] - g[:-1]) / dt - dt * (2 * gam[:-1] + gam[1:]) / 6
+    d1[-1] = (g[-1] - g[-2]) / dt + dt * (gam[-2] + 2 * gam[-1]) / 6
+    fc = [spline_cutoff(float(v), fs) for v in lam]
+    fc_min = min((f for f in fc if f is not None), default=fs / 2.0)
+    info.update({"lambda": lam.tolist(), "lambda_unit": "s³", "equivalent_cutoff_hz": fc})
+    return Derivatives(g, d1, gam, info, _SPLINE_END_FRAMES, EDGE_PERIODS["spline"] / fc_min)

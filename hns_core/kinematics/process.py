@@ -1,0 +1,280 @@
+"""Time base, filtering and differentiation: measured angles in, θ, θ̇, θ̈ on a uniform grid out.
+
+:func:`process` takes sample times and the three absolute segment angles (rad; NaN where a
+marker was not tracked) and a :class:`~hns_core.kinematics.spec.ProcessingSpec`, and returns
+:class:`Kinematics`: the angles, their first and second derivatives on a uniform time base,
+flags for the frames that were interpolated or sit at the ends, and ``applied``, a
+JSON-serialisable record of everything that was done (the spec as given and every value
+resolved from the data). The stages, each a module of this package:
+
+1. time base (:mod:`.timebase`): repeats merged, the rate detected and quoted, times snapped or
+   resampled, gaps filled or refused;
+2. filter: ``"none"``, a zero-lag ``"butterworth"`` (:mod:`.butterworth`), or the default
+   ``"whittaker"`` smoother (:mod:`.whittaker`), its smoothing chosen per angle from the data;
+3. derivatives (:mod:`.derivatives`): central differences (default), Savitzky–Golay or a cubic
+   smoothing spline; derivatives given by the caller are used as given;
+4. edges (:mod:`.edges`): the frames the end effects reach.
+
+The defaults, the benchmark that chose them and the edge-flag rule are in docs/processing.md.
+Everything here is numpy and scipy; no Python loop runs over frames.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ..errors import ProcessingError, TrajectoryError
+from .butterworth import butterworth_stage
+from .derivatives import differentiate
+from .edges import edges
+from .spec import ProcessingSpec
+from .timebase import ANGLE_NAMES, ARRAY_NAMES, time_base
+from .whittaker import whittaker_stage
+
+__all__ = ["Kinematics", "process", "MAX_ABS_VALUES"]
+
+#: Magnitudes beyond these are not of a human movement (a unit error or hostile input) and are
+#: refused before any work: |θ| 100 turns, |θ̇| 1e5 rad/s, |θ̈| 1e9 rad/s².
+MAX_ABS_VALUES = {"theta": 200 * math.pi, "theta_dot": 1e5, "theta_ddot": 1e9}
+_DEFAULT_SPEC = ProcessingSpec()
+
+
+@dataclass(frozen=True, eq=False)
+class Kinematics:
+    """Angles and their derivatives on a uniform time base, for n frames.
+
+    time:         ``(n,)`` s, uniform: ``applied["time"]["origin_s"] + k / sample_rate_hz``.
+    theta:        ``(n, 3)`` rad, the (smoothed) absolute angles θ1..θ3 used for dynamics.
+    theta_raw:    ``(n, 3)`` rad, the input on the output time base, before smoothing
+                  (gaps filled, resampled values where the times were resampled).
+    theta_dot:    ``(n, 3)`` rad/s.
+    theta_ddot:   ``(n, 3)`` rad/s².
+    edge:         ``(n,)`` True where the derivative estimate is unreliable because a frame
+                  is close to an end (``applied["edge"]`` says how many and why).
+    interpolated: ``(n,)`` True where at least one angle was not measured at that time: a gap
+                  filled, a dropped frame, or a resampled time.
+    applied:      JSON-serialisable record of what was done: ``spec`` (as given), ``changed``
+                  (the fields the caller set), ``time``, ``filter``, ``derivative``, ``edge``.
+    notes:        plain-language notes and warnings.
+    """
+
+    time: np.ndarray
+    theta: np.ndarray
+    theta_raw: np.ndarray
+    theta_dot: np.ndarray
+    theta_ddot: np.ndarray
+    edge: np.ndarray
+    interpolated: np.ndarray
+    applied: dict[str, Any]
+    notes: tuple[str, ...] = ()
+
+    @property
+    def n_frames(self) -> int:
+        return int(self.time.shape[0])
+
+    @property
+    def sample_rate_hz(self) -> float:
+        return float(self.applied["time"]["sample_rate_hz"])
+
+
+
+def process(
+    time: np.ndarray,
+    theta: np.ndarray,
+    spec: ProcessingSpec = _DEFAULT_SPEC,
+    *,
+    theta_dot: np.ndarray | None = None,
+    theta_ddot: np.ndarray | None = None,
+    max_frames: int | None = None,
+) -> Kinematics:
+    """Angles on any time base in, θ, θ̇, θ̈ on a uniform time base out.
+
+    Parameters
+    ----------
+    time:
+        ``(n,)`` sample times (s), non-decreasing; may start negative, be non-uniform, carry
+        rounding jitter, miss frames, or repeat a row exactly.
+    theta:
+        ``(n, 3)`` absolute segment angles θ1..θ3 (rad); NaN where an angle was not measured.
+    spec:
+        The processing choices (see :class:`ProcessingSpec`; every default is echoed).
+    theta_dot, theta_ddot:
+        Optional ``(n, 3)`` angular velocities (rad/s) and accelerations (rad/s²) measured by
+        the caller, on the same rows as ``theta``. When both are given, θ, θ̇ and θ̈ are all
+        used as given (put on the output time base; nothing smoothed or differentiated). When
+        only ``theta_dot`` is given it is used as given and θ̈ is its derivative, with the
+        spec's filter and derivative method applied to θ̇, and θ is smoothed by the filter.
+        ``theta_ddot`` alone is refused.
+    max_frames:
+        The most frames the uniform grid may have (after resampling and gap filling); a larger
+        grid is refused with :class:`~hns_core.errors.LimitError` before it is allocated.
+
+    Raises
+    ------
+    TrajectoryError
+        Arrays of the wrong shape, non-finite times or infinite angles, decreasing times,
+        two rows at the same time with different values, an angle with no values.
+    ProcessingError
+        A choice that cannot be applied to these data: a cutoff at or above Nyquist, a gap
+        longer than ``max_gap_s``, non-uniform times with ``resample="never"``, a clip too
+        short for the method.
+    """
+    notes: list[str] = []
+    t, th, given = _check_input(time, theta, theta_dot, theta_ddot)
+    ignored = _ignored_fields(spec, given)
+    for name in ignored:
+        notes.append(f"{name} = {getattr(spec, name)!r} has no effect with filter {spec.filter!r} "
+                     f"and derivative {spec.derivative!r}")
+
+    # 1. time base ------------------------------------------------------------------------
+    base = time_base(t, th, spec, notes, max_frames)
+    grid, values, interp = base.time, base.values, base.interpolated
+    n = grid.shape[0]
+    fs = base.fs
+    dt = 1.0 / fs
+    raw = values[0]
+
+    # 2. filter -----------------------------------------------------------------------------
+    if given["theta_dot"] and given["theta_ddot"]:
+        # A caller who measured θ, θ̇ and θ̈ (motion capture, sensors) gets all three used as given:
+        # smoothing θ alone would make it disagree with the derivatives it came with.
+        theta_f, reach_s = raw, 0.0
+        filt_info: dict[str, Any] = {"type": "none", "reason": "θ̇ and θ̈ were given: θ is used as given too"}
+    else:
+        theta_f, filt_info, reach_s = _filter(raw, fs, spec, notes, what="θ")
+
+    # 3. derivatives ------------------------------------------------------------------------
+    if given["theta_dot"] and given["theta_ddot"]:
+        theta_out, thd, thdd = theta_f, values[1], values[2]
+        deriv_info: dict[str, Any] = {"method": "given", "source": "theta_dot and theta_ddot given by the caller, "
+                                      "used as given on the output time base; nothing differentiated"}
+        notes.append("θ, θ̇ and θ̈ were given: used as given, nothing smoothed or differentiated")
+        stencil, reach_s = 0, 0.0
+    elif given["theta_dot"]:
+        theta_out, thd = theta_f, values[1]
+        thd_f, thd_filt, thd_reach = _filter(thd, fs, spec, notes, what="θ̇")
+        d = differentiate(thd_f, dt, spec)
+        thdd, deriv_info, stencil = d.d1, d.info, d.stencil
+        reach_s = max(reach_s, thd_reach, d.reach_s)
+        deriv_info["source"] = ("theta_dot given by the caller and used as given; theta_ddot is its derivative, "
+                                "after the same filter applied to theta_dot")
+        deriv_info["theta_dot_filter"] = thd_filt
+        notes.append("θ̇ was given: used as given; θ̈ is its derivative (θ̇ filtered as the spec says first)")
+    else:
+        d = differentiate(theta_f, dt, spec)
+        theta_out, thd, thdd, deriv_info, stencil = d.smoothed, d.d1, d.d2, d.info, d.stencil
+        reach_s = max(reach_s, d.reach_s)
+        deriv_info["source"] = "computed"
+
+    # 4. edges ------------------------------------------------------------------------------
+    edge, edge_info = edges(n, fs, spec, stencil, reach_s, given, deriv_info["method"])
+    if edge_info["frames_each_end"]:
+        notes.append(f"the first and last {edge_info['frames_each_end']} frame(s) "
+                     f"({edge_info['seconds_each_end']:.3g} s) are flagged as edge frames: {edge_info['why']}")
+
+    applied = {
+        "spec": spec.as_dict(),
+        "changed": spec.changed(),
+        "ignored": ignored,
+        "given": {"theta_dot": given["theta_dot"], "theta_ddot": given["theta_ddot"]},
+        "time": base.info,
+        "filter": filt_info,
+        "derivative": deriv_info,
+        "edge": edge_info,
+        "units": {"time": "s", "theta": "rad", "theta_dot": "rad/s", "theta_ddot": "rad/s²"},
+    }
+    out = (grid, theta_out, raw, thd, thdd)
+    for a in out:
+        a.setflags(write=False)
+    edge.setflags(write=False)
+    interp.setflags(write=False)
+    return Kinematics(time=grid, theta=theta_out, theta_raw=raw, theta_dot=thd, theta_ddot=thdd,
+                      edge=edge, interpolated=interp, applied=_jsonable(applied), notes=tuple(notes))
+
+
+def _filter(x: np.ndarray, fs: float, spec: ProcessingSpec, notes: list[str], *, what: str
+            ) -> tuple[np.ndarray, dict[str, Any], float]:
+    """Apply the spec's filter to the (n, 3) array x. Returns the result, what was applied, and
+    how far (s) the filter's end effects reach into the signal (for the edge flags)."""
+    if spec.filter == "none":
+        return x.copy(), {"type": "none"}, 0.0
+    if spec.filter == "butterworth":
+        return butterworth_stage(x, fs, spec, notes, what)
+    return whittaker_stage(x, fs, spec, notes, what)
+
+
+def _check_input(time: Any, theta: Any, theta_dot: Any, theta_ddot: Any
+                 ) -> tuple[np.ndarray, list[np.ndarray | None], dict[str, bool]]:
+    t = np.asarray(time, dtype=float)
+    if t.ndim != 1 or t.shape[0] < 1:
+        raise TrajectoryError(f"time must be a 1-D array, got shape {t.shape}", path=("time",))
+    n = t.shape[0]
+    bad_t = np.flatnonzero(~np.isfinite(t))
+    if bad_t.size:
+        i = int(bad_t[0])
+        raise TrajectoryError(f"time[{i}] is {float(t[i])}", path=("time", i), expected="a finite time in s")
+    arrays: list[np.ndarray | None] = []
+    for name, x in (("theta", theta), ("theta_dot", theta_dot), ("theta_ddot", theta_ddot)):
+        if x is None:
+            arrays.append(None)
+            continue
+        a = np.asarray(x, dtype=float)
+        if a.shape != (n, 3):
+            raise TrajectoryError(f"{name} must have shape ({n}, 3) to match time, got {a.shape}",
+                                  path=(name,), expected=f"an array of shape ({n}, 3)")
+        inf = np.argwhere(np.isinf(a))
+        if inf.size:
+            i, j = (int(v) for v in inf[0])
+            raise TrajectoryError(f"{name}[{i}, {j}] is infinite", path=(name, i, j),
+                                  expected="a finite number, or NaN for a missing value")
+        with np.errstate(invalid="ignore"):
+            huge = np.argwhere(np.abs(a) > MAX_ABS_VALUES[name])
+        if huge.size:
+            i, j = (int(v) for v in huge[0])
+            unit = {"theta": "rad", "theta_dot": "rad/s", "theta_ddot": "rad/s²"}[name]
+            raise TrajectoryError(f"{name}[{i}, {j}] = {a[i, j]:.6g} {unit} is not of a human movement (more than "
+                                  f"{MAX_ABS_VALUES[name]:.3g} {unit}); is the angle unit right?", path=(name, i, j),
+                                  expected=f"|{name}| ≤ {MAX_ABS_VALUES[name]:.3g} {unit}")
+        arrays.append(a)
+    if arrays[2] is not None and arrays[1] is None:
+        raise ProcessingError("theta_ddot was given without theta_dot; give both, or theta_dot alone, or neither",
+                              path=("theta_dot",), expected="theta_dot as well")
+    for j in range(3):
+        if np.isnan(arrays[0][:, j]).all():
+            raise TrajectoryError(f"{ANGLE_NAMES[j]} has no values", path=("theta", None, j),
+                                  expected="at least some measured values")
+    given = {"theta_dot": arrays[1] is not None, "theta_ddot": arrays[2] is not None}
+    return t, arrays, given
+
+
+def _ignored_fields(spec: ProcessingSpec, given: dict[str, bool]) -> list[str]:
+    """Fields the caller changed that have no effect with the chosen methods."""
+    relevant = {"butterworth": {"cutoff_hz", "filter_order", "winter_correction", "pad_s"},
+                "whittaker": {"whittaker_order", "whittaker_lambda"}, "none": set()}
+    dependent = {"central": {"central_accuracy"}, "savgol": {"savgol_window_s", "savgol_polyorder"},
+                 "spline": {"spline_lambda"}}
+    method_fields = set().union(*relevant.values(), *dependent.values())
+    used = relevant[spec.filter] | (set() if given["theta_ddot"] else dependent[spec.derivative])
+    return [name for name in spec.changed() if name in method_fields and name not in used]
+
+
+def _jsonable(x: Any) -> Any:
+    """Plain Python types all the way down (numpy scalars and arrays converted)."""
+    if isinstance(x, dict):
+        return {str(k): _jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return _jsonable(x.tolist())
+    if isinstance(x, (np.bool_,)):
+        return bool(x)
+    if isinstance(x, np.integer):
+        return int(x)
+    if isinstance(x, (float, np.floating)):
+        v = float(x)
+        return v if math.isfinite(v) else None
+    return x

@@ -1,0 +1,128 @@
+"""The processing spec: every choice of the time base, filter and derivative, with its default.
+
+Each field is declared once with :func:`hns_core.fields.option` (default, range, unit,
+description); the service builds its request model from the same declarations.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+from typing import Any
+
+from ..errors import ProcessingError
+from ..fields import option, validate
+
+__all__ = ["ProcessingSpec", "FILTERS", "DERIVATIVES", "RESAMPLE", "INTERPOLATIONS", "MAX_SAMPLE_RATE_HZ",
+           "MAX_GAP_S"]
+
+FILTERS = ("whittaker", "butterworth", "none")
+DERIVATIVES = ("central", "savgol", "spline")
+RESAMPLE = ("auto", "never", "always")
+INTERPOLATIONS = ("cubic", "linear", "pchip")
+
+#: The fastest output grid accepted: above every motion-capture and inertial sensor rate in use
+#: (mocap 100–2000 Hz, IMUs up to a few kHz), far below a rate that would turn a short clip into
+#: millions of frames. The frame budget (HNS_MAX_FRAMES in the service) is checked on top of it.
+MAX_SAMPLE_RATE_HZ = 100_000.0
+#: The longest gap that may be interpolated: a head–neck movement is not recoverable across more.
+MAX_GAP_S = 10.0
+
+
+@dataclass(frozen=True)
+class ProcessingSpec:
+    """Every processing choice, with its default. Parameters are stored as given; what is
+    resolved from the data (sample rate, cutoffs chosen by "auto", λ chosen by GCV, edge
+    frames) is reported in :attr:`hns_core.kinematics.Kinematics.applied`, never written back here.
+
+    The fields, by stage (each field's own description, unit and range are in its declaration):
+
+    * time base: ``sample_rate_hz``, ``snap_tolerance_s``, ``resample``, ``interpolation``,
+      ``max_gap_s``;
+    * filter: ``filter`` and, for ``"butterworth"``, ``cutoff_hz``, ``filter_order``,
+      ``winter_correction``, ``pad_s``; for ``"whittaker"``, ``whittaker_order``,
+      ``whittaker_lambda``;
+    * derivatives: ``derivative`` and ``central_accuracy``, ``savgol_window_s``,
+      ``savgol_polyorder``, ``spline_lambda``;
+    * edges and automatic choices: ``edge_s``, ``auto_max_frames``.
+
+    Times that lie on a uniform grid within their rounding (Kinovea writes integer
+    milliseconds, so 30 fps steps alternate 33/34 ms) are *snapped* to the grid: the values were
+    sampled on it and only the stamps were rounded. The Whittaker smoother of order m is the
+    discrete counterpart of a smoothing spline of degree 2m − 1 (2 cubic, 3 quintic, 4 septic).
+    """
+
+    sample_rate_hz: float | str = option(
+        "auto", doc="Output sample rate in Hz, or \"auto\": detected from the times (a least-squares fit to a "
+        "uniform grid, quoted to the precision the times allow).", unit="Hz", gt=0, le=MAX_SAMPLE_RATE_HZ,
+        auto="auto", example="auto")
+    snap_tolerance_s: float | str = option(
+        "auto", doc="How far a time (s) may lie from a uniform grid and still be snapped to it (Kinovea rounds "
+        "times to 1 ms); \"auto\": 1.2 × half the resolution the times are written with, at most 0.4 frame.",
+        unit="s", ge=0, le=1.0, auto="auto", example="auto")
+    resample: str = option(
+        "auto", doc="\"auto\": snap times that fit a uniform grid, resample others; \"never\": refuse non-uniform "
+        "times; \"always\": interpolate onto the grid.", kind=str, choices=RESAMPLE, example="auto")
+    interpolation: str = option(
+        "cubic", doc="How gaps are filled and times resampled: cubic spline (not-a-knot), pchip or linear.",
+        kind=str, choices=INTERPOLATIONS, example="cubic")
+    max_gap_s: float = option(
+        0.1, doc="Longest run of missing samples that is interpolated, in s; longer gaps are refused with their "
+        "location.", unit="s", ge=0, le=MAX_GAP_S, example=0.1)
+    filter: str = option(
+        "whittaker", doc="Smoothing before differentiation: a Whittaker smoother (the discrete counterpart of a "
+        "smoothing spline) with its smoothing chosen from the data, a zero-lag Butterworth, or none.",
+        kind=str, choices=FILTERS, example="whittaker")
+    cutoff_hz: float | str = option(
+        "auto", doc="Butterworth cutoff of the whole zero-lag filter in Hz (below Nyquist, at least 1e-4 of the "
+        "sample rate), or \"auto\": by residual analysis, per angle.", unit="Hz", gt=0, le=MAX_SAMPLE_RATE_HZ / 2,
+        auto="auto", example="auto")
+    filter_order: int = option(
+        2, doc="Butterworth order of each pass (run forward and backward, so the overall order is twice this).",
+        kind=int, ge=1, le=8, example=2)
+    winter_correction: bool = option(
+        True, doc="Design each Butterworth pass so that the two passes together have their −3 dB point at "
+        "cutoff_hz (Winter).", kind=bool, example=True)
+    pad_s: float | str = option(
+        "auto", doc="Odd-reflection padding at each end before Butterworth filtering, s; \"auto\": two periods of "
+        "the cutoff, at most the clip's length.", unit="s", ge=0, le=3600.0, auto="auto", example="auto")
+    whittaker_order: int = option(
+        4, doc="Order m of the difference the Whittaker smoother penalises (2 cubic, 3 quintic, 4 septic spline "
+        "equivalent).", kind=int, choices=(2, 3, 4), example=4)
+    whittaker_lambda: float | str = option(
+        "gcv", doc="Whittaker smoothing λ (dimensionless, per frame), or \"gcv\": chosen per angle from the data.",
+        gt=0, le=1e15, auto="gcv", example="gcv")
+    derivative: str = option(
+        "central", doc="How θ̇ and θ̈ are computed from the smoothed angles: central differences, Savitzky–Golay, "
+        "or a natural cubic smoothing spline.", kind=str, choices=DERIVATIVES, example="central")
+    central_accuracy: int = option(
+        4, doc="Order of accuracy of the central differences (4: 5-point stencils, 2: 3-point).", kind=int,
+        choices=(2, 4), example=4)
+    savgol_window_s: float = option(
+        0.6, doc="Savitzky–Golay window, s (rounded to an odd number of frames).", unit="s", gt=0, le=3600.0,
+        example=0.6)
+    savgol_polyorder: int = option(
+        6, doc="Savitzky–Golay polynomial order.", kind=int, ge=2, le=12, example=6)
+    spline_lambda: float | str = option(
+        "gcv", doc="Cubic smoothing spline λ (s³, as scipy's make_smoothing_spline), or \"gcv\".", unit="s³",
+        gt=0, le=1e12, auto="gcv", example="gcv")
+    edge_s: float | str = option(
+        "auto", doc="Frames this close to either end (s) are flagged `edge`; \"auto\": the reach of the "
+        "smoother's and the stencil's end effects.", unit="s", ge=0, le=3600.0, auto="auto", example="auto")
+    auto_max_frames: int = option(
+        20000, doc="GCV and residual analysis look at most at this many frames (in 4 evenly spaced windows), "
+        "so long recordings stay fast.", kind=int, ge=100, le=10_000_000, example=20000)
+
+    def __post_init__(self) -> None:
+        validate(self, ProcessingError, ("processing",), "processing choices")
+
+    def as_dict(self) -> dict[str, Any]:
+        """Every field as given, JSON-serialisable; ``ProcessingSpec(**spec.as_dict()) == spec``."""
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
+    def changed(self) -> list[str]:
+        """The fields set to something other than their default (what the caller chose)."""
+        default = _DEFAULT
+        return [f.name for f in fields(self) if getattr(self, f.name) != getattr(default, f.name)]
+
+
+_DEFAULT = ProcessingSpec()

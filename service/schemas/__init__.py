@@ -1,0 +1,27 @@
+"""The HTTP contract: request and response models, one module per resource (mirroring ``routes/``).
+
+==============  ======================================================================
+module          models
+==============  ======================================================================
+``common``      the strict base, models generated from the core's option fields,
+                the subject, the settings shared by the JSON and file endpoints
+``dynamics``    the JSON request of POST /v1/inverse-dynamics
+``results``     the result of an analysis (JSON endpoint and files alike)
+``files``       file options and ``per_file`` entries, batch results, inspections
+``model``       POST /v1/model
+``health``      /livez, /readyz, /version
+``problems``    RFC 9457 problem documents
+==============  ======================================================================
+"""
+
+from .common import ProcessingIn, SegmentIn, SharedOptions, SubjectIn
+from .dynamics import InverseDynamicsRequest
+from .files import BatchResult, FileEntry, FileInspection, FileOptions, InspectResult, TIME_UNIT_PATTERN
+from .health import Health, Version
+from .model import ModelRequest, ModelResponse
+from .problems import Problem, ProblemError
+from .results import InverseDynamicsResult, SubjectOut
+
+__all__ = ["ProcessingIn", "SegmentIn", "SharedOptions", "SubjectIn", "InverseDynamicsRequest", "BatchResult",
+           "FileEntry", "FileInspection", "FileOptions", "InspectResult", "TIME_UNIT_PATTERN", "Health", "Version",
+           "ModelRequest", "ModelResponse", "Problem", "ProblemError", "InverseDynamicsResult", "SubjectOut"]

@@ -1,0 +1,58 @@
+"""POST /v1/inverse-dynamics: angle trajectories as JSON in, forces out."""
+
+from __future__ import annotations
+
+from typing import Annotated, Any
+
+import numpy as np
+from pydantic import Field
+
+from hns_core.errors import TrajectoryError
+
+from .common import SharedOptions
+
+__all__ = ["InverseDynamicsRequest", "Series"]
+
+Series = Annotated[list[Annotated[float, Field(allow_inf_nan=False)]], Field(min_length=1)]
+
+
+class InverseDynamicsRequest(SharedOptions):  # type: ignore[misc, valid-type]
+    """Angle trajectories in, generalized forces out."""
+
+    time: Series = Field(description="Sample times in s, strictly increasing.", examples=[[0.0, 0.01, 0.02]])
+    theta1: Series = Field(description="Trunk angle per sample, in angle_unit.", examples=[[0.0, 0.1, 0.2]])
+    theta2: Series = Field(description="Neck angle per sample, in angle_unit.", examples=[[0.0, 0.5, 1.0]])
+    theta3: Series = Field(description="Head angle per sample, in angle_unit.", examples=[[0.0, 1.0, 2.0]])
+    theta1_dot: Series | None = Field(None, description="Trunk angular velocity, angle_unit per s. When the "
+                                      "velocities (and accelerations) are given they are used as is.", examples=[None])
+    theta2_dot: Series | None = Field(None, description="Neck angular velocity, angle_unit per s.", examples=[None])
+    theta3_dot: Series | None = Field(None, description="Head angular velocity, angle_unit per s.", examples=[None])
+    theta1_ddot: Series | None = Field(None, description="Trunk angular acceleration, angle_unit per s².",
+                                       examples=[None])
+    theta2_ddot: Series | None = Field(None, description="Neck angular acceleration, angle_unit per s².",
+                                       examples=[None])
+    theta3_ddot: Series | None = Field(None, description="Head angular acceleration, angle_unit per s².",
+                                       examples=[None])
+
+    def arrays(self) -> dict[str, np.ndarray | None]:
+        """``time`` ``(n,)`` and ``theta`` ``(n, 3)`` (``theta_dot``, ``theta_ddot`` when given), as the core
+        takes them. Series that cannot be one array are refused with the path the core uses for a
+        whole angle, ``("theta", None, j)``: the service points it at ``/theta{j+1}``."""
+        n = len(self.time)
+        out: dict[str, np.ndarray | None] = {"time": np.asarray(self.time, dtype=float)}
+        for kind, suffix in (("theta", ""), ("theta_dot", "_dot"), ("theta_ddot", "_ddot")):
+            series = [getattr(self, f"theta{j + 1}{suffix}") for j in range(3)]
+            names = [f"theta{j + 1}{suffix}" for j in range(3)]
+            if kind != "theta" and all(x is None for x in series):
+                out[kind] = None
+                continue
+            missing = [j for j, x in enumerate(series) if x is None]
+            if missing:
+                raise TrajectoryError(f"give all three of {', '.join(names)} or none; missing "
+                                      f"{', '.join(names[j] for j in missing)}", path=(kind, None, missing[0]))
+            for j, x in enumerate(series):
+                if len(x) != n:
+                    raise TrajectoryError(f"{names[j]} has {len(x)} values but time has {n}",
+                                          path=(kind, None, j), expected=f"{n} values, one per time")
+            out[kind] = np.column_stack([np.asarray(x, dtype=float) for x in series])
+        return out

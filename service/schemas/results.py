@@ -1,0 +1,177 @@
+"""The shape of an inverse-dynamics result, for the OpenAPI document (JSON and file endpoints alike).
+
+Answers are built as plain dicts of numpy arrays and serialised by orjson (``service/encoders``)
+because large answers must be fast; these models document them, and the tests validate real
+answers against them. Examples are short (two or three frames): enough to show shape and units.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Literal
+
+from pydantic import BaseModel, Field
+
+from hns_core.analysis import ANGLE_UNITS, CONVENTIONS, OMITTABLE
+from hns_core.dynamics import MODELS
+
+from .common import Matrix3
+
+__all__ = ["out_field", "SegmentOut", "SubjectOut", "Forces3", "Components", "JointMoments", "CGForces",
+           "KinematicsOut", "InputEcho", "InverseDynamicsResult", "AngleUnit", "Convention", "ModelKind",
+           "Omittable", "SUBJECT_EXAMPLE", "PROBLEM_EXAMPLE", "M3_EXAMPLE", "K_EXAMPLE"]
+
+AngleUnit = Literal[ANGLE_UNITS]  # type: ignore[valid-type]
+Convention = Literal[CONVENTIONS]  # type: ignore[valid-type]
+ModelKind = Literal[tuple(MODELS)]  # type: ignore[valid-type]
+Omittable = Literal[OMITTABLE]  # type: ignore[valid-type]
+
+M3_EXAMPLE = [[4.6993, 0.2528, 0.2838], [0.2528, 0.0441, 0.0512], [0.2838, 0.0512, 0.0897]]
+K_EXAMPLE = [[-122.19, 0.0, 0.0], [0.0, -4.92, 0.0], [0.0, 0.0, -5.52]]
+_SERIES_NM = [1.52, 1.61, 1.70]
+_SERIES_RAD = [0.0, 0.0017, 0.0035]
+_SEGMENT_EXAMPLE = {"length": 0.504, "mass": 37.275, "com": 0.252, "inertia": 0.789}
+SUBJECT_EXAMPLE = {"height": 1.75, "mass": 75.0, "gravity": 9.81, "stiffness": [0.0, 0.0, 0.0],
+                    "trunk": _SEGMENT_EXAMPLE, "neck": {"length": 0.091, "mass": 1.125, "com": 0.0455,
+                                                        "inertia": 0.000776},
+                    "head": {"length": 0.2275, "mass": 4.95, "com": 0.11375, "inertia": 0.02562},
+                    "sources": {"height": "default", "trunk.mass": "default: 0.497 × body mass"}}
+_FORCES_EXAMPLE = {"F1": _SERIES_NM, "F2": [0.11, 0.12, 0.12], "F3": [0.31, 0.33, 0.35]}
+PROBLEM_EXAMPLE = {"type": "urn:hns:problem:unreadable-file", "title": "Unreadable file", "status": 422,
+                    "detail": "trial.csv, line 17, column 2: expected a number, found 'abc'",
+                    "errors": [{"detail": "expected a number, found 'abc'", "file": "trial.csv", "line": 17,
+                                "column": 2}]}
+
+
+def out_field(description: str, example: Any, default: Any = ...) -> Any:
+    """A response field with its description (unit included) and one example."""
+    return Field(default, description=description, examples=[example])
+
+class SegmentOut(BaseModel):
+    length: float = out_field("Proximal to distal joint (head: to the vertex), m", 0.504)
+    mass: float = out_field("kg", 37.275)
+    com: float = out_field("Distance of the centre of gravity from the proximal joint, m", 0.252)
+    inertia: float = out_field("Moment of inertia about the centre of gravity (sagittal rotation), kg·m²", 0.789)
+
+
+class SubjectOut(BaseModel):
+    """The subject actually used: every value resolved, with where it came from."""
+
+    height: float = out_field("Body height, m", 1.75)
+    mass: float = out_field("Body mass, kg", 75.0)
+    gravity: float = out_field("Gravitational acceleration, m/s²", 9.81)
+    stiffness: list[float] = out_field("[k1, k2, k3], each of the two springs per element, N/m", [0.0, 0.0, 0.0])
+    trunk: SegmentOut = out_field("Segment 1: base at hip level to C7", _SEGMENT_EXAMPLE)
+    neck: SegmentOut = out_field("Segment 2: C7 to the head–neck joint", SUBJECT_EXAMPLE["neck"])
+    head: SegmentOut = out_field("Segment 3: head–neck joint to the vertex", SUBJECT_EXAMPLE["head"])
+    sources: dict[str, str] = out_field("For each value: \"given\" or how its default was derived (no unit)",
+                                 SUBJECT_EXAMPLE["sources"])
+
+
+class Forces3(BaseModel):
+    F1: list[float] = out_field("Conjugate to θ1 (trunk), one value per frame, N·m", _FORCES_EXAMPLE["F1"])
+    F2: list[float] = out_field("Conjugate to θ2 (neck), one value per frame, N·m", _FORCES_EXAMPLE["F2"])
+    F3: list[float] = out_field("Conjugate to θ3 (head), one value per frame, N·m", _FORCES_EXAMPLE["F3"])
+
+
+class Components(BaseModel):
+    """The parts of F; they add up to F frame by frame."""
+
+    inertial: Forces3 = out_field("M(θ) θ̈ (linear model: M0 θ̈), N·m", _FORCES_EXAMPLE)
+    coriolis: Forces3 = out_field("Coriolis and centrifugal h(θ, θ̇) (zero in the linear model), N·m", _FORCES_EXAMPLE)
+    gravity: Forces3 = out_field("G(θ) = −g (γ1 sin θ1, γ2 sin θ2, γ3 sin θ3) (linear model: K_g θ), N·m", _FORCES_EXAMPLE)
+    spring: Forces3 = out_field("S(θ), the springs (linear model: K_s θ), N·m", _FORCES_EXAMPLE)
+
+
+class JointMoments(BaseModel):
+    """Net moments at the joints: the torques conjugate to the relative joint angles."""
+
+    lumbosacral: list[float] = out_field("Trunk on the base (hip level), τ1 = F1 + F2 + F3, per frame, N·m", _SERIES_NM)
+    cervicothoracic: list[float] = out_field("Neck on the trunk (C7), τ2 = F2 + F3, per frame, N·m", [0.42, 0.45, 0.47])
+    craniocervical: list[float] = out_field("Head on the neck, τ3 = F3, per frame, N·m", [0.31, 0.33, 0.35])
+
+
+class CGForces(BaseModel):
+    """Equivalent horizontal forces at the three centres of gravity, F_cg = solve(Jxᵀ, F)."""
+
+    F1: list[float | None] = out_field("At CG1 (trunk), per frame, N; null where not defined", [2.1, 2.2, None])
+    F2: list[float | None] = out_field("At CG2 (neck), per frame, N; null where not defined", [0.4, 0.4, None])
+    F3: list[float | None] = out_field("At CG3 (head), per frame, N; null where not defined", [2.7, 2.9, None])
+    singular_frames: int = out_field("Frames where a CG force is null because a segment it depends on is within "
+                              "margin_deg of horizontal (count)", 1)
+    margin_deg: float = out_field("The margin used, degrees", 5.0)
+
+
+class KinematicsOut(BaseModel):
+    """The kinematics the forces were computed from, in SI units (absolute angles, rad)."""
+
+    theta1: list[float] = out_field("Trunk angle, smoothed, rad", _SERIES_RAD)
+    theta2: list[float] = out_field("Neck angle, smoothed, rad", _SERIES_RAD)
+    theta3: list[float] = out_field("Head angle, smoothed, rad", _SERIES_RAD)
+    theta1_dot: list[float] = out_field("Trunk angular velocity, rad/s", [0.10, 0.10, 0.11])
+    theta2_dot: list[float] = out_field("Neck angular velocity, rad/s", [0.10, 0.10, 0.11])
+    theta3_dot: list[float] = out_field("Head angular velocity, rad/s", [0.10, 0.10, 0.11])
+    theta1_ddot: list[float] = out_field("Trunk angular acceleration, rad/s²", [0.5, 0.4, 0.3])
+    theta2_ddot: list[float] = out_field("Neck angular acceleration, rad/s²", [0.5, 0.4, 0.3])
+    theta3_ddot: list[float] = out_field("Head angular acceleration, rad/s²", [0.5, 0.4, 0.3])
+    theta1_raw: list[float] = out_field("Trunk angle on the output time base, before smoothing, rad", _SERIES_RAD)
+    theta2_raw: list[float] = out_field("Neck angle on the output time base, before smoothing, rad", _SERIES_RAD)
+    theta3_raw: list[float] = out_field("Head angle on the output time base, before smoothing, rad", _SERIES_RAD)
+    edge: list[bool] = out_field("Frames whose derivative estimates are unreliable (ends of the record; no unit)",
+                          [True, False, False])
+    interpolated: list[bool] = out_field("Frames where an angle was filled by interpolation (gaps, resampling; no unit)",
+                                  [False, False, False])
+
+
+class InputEcho(BaseModel):
+    """The input as the analysis received it (`source` says, for files, which columns or points were
+    used and the unit each was read in)."""
+
+    angle_unit: AngleUnit | None = out_field("Unit of the angles received: the one given or stated by the file; "
+                                             "rad for angles computed from tracked points; null when a file's "
+                                             "three columns differ (source says each)", "deg")
+    convention: Convention = out_field("Convention of the angles received", "absolute")
+    frames: int = out_field("Samples received (count)", 1000)
+    derivatives: Literal["given", "estimated"] = out_field("Whether θ̇ and θ̈ were given or estimated", "estimated")
+    source: dict[str, Any] | None = out_field("For files: the file, its format, and which columns or tracked points "
+                                       "became θ1..θ3 (with units, facing, y orientation)",
+                                       {"file": "trial.csv", "kind": "columns", "format": "generic-csv"}, None)
+
+
+class InverseDynamicsResult(BaseModel):
+    """Generalized forces with everything needed to trust them."""
+
+    time: list[float] = out_field("Output time base (uniform), s", [0.0, 0.01, 0.02])
+    F1: list[float] = out_field("Generalized force conjugate to θ1 (trunk), per frame, N·m", _FORCES_EXAMPLE["F1"])
+    F2: list[float] = out_field("Generalized force conjugate to θ2 (neck), per frame, N·m", _FORCES_EXAMPLE["F2"])
+    F3: list[float] = out_field("Generalized force conjugate to θ3 (head), per frame, N·m", _FORCES_EXAMPLE["F3"])
+    M: list[Matrix3] | None = out_field("Mass matrix per frame, absolute coordinates, kg·m² (null when "
+                                 "include_mass_matrix is false)", [M3_EXAMPLE])
+    M0: Matrix3 = out_field("Mass matrix at upright, kg·m²", M3_EXAMPLE)
+    K: Matrix3 = out_field("Stiffness at upright, K = K_g + K_s, N·m/rad", K_EXAMPLE)
+    K_g: Matrix3 = out_field("Gravity part of K (negative definite), N·m/rad", K_EXAMPLE)
+    K_s: Matrix3 = out_field("Spring part of K, N·m/rad", [[0.0] * 3] * 3)
+    joint_moments: JointMoments | None = out_field("Net joint moments, N·m (absent when omitted)",
+                                            {"lumbosacral": _SERIES_NM, "cervicothoracic": [0.42, 0.45, 0.47],
+                                             "craniocervical": [0.31, 0.33, 0.35]}, None)
+    components: Components | None = out_field("The split of F into inertial, Coriolis, gravity and spring parts, N·m "
+                                       "(absent when omitted)",
+                                       {"inertial": _FORCES_EXAMPLE, "coriolis": _FORCES_EXAMPLE,
+                                        "gravity": _FORCES_EXAMPLE, "spring": _FORCES_EXAMPLE}, None)
+    cg_forces: CGForces | None = out_field("Equivalent horizontal forces at the centres of gravity, N (absent when "
+                                    "omitted)", {"F1": [2.1, 2.2], "F2": [0.4, 0.4], "F3": [2.7, 2.9],
+                                                 "singular_frames": 0, "margin_deg": 5.0}, None)
+    kinematics: KinematicsOut | None = out_field("θ, θ̇, θ̈ used (rad, rad/s, rad/s²), the raw angles, and frame flags "
+                                          "(absent when omitted)", {"theta1": _SERIES_RAD, "edge": [True, False, False]},
+                                          None)
+    omitted: list[Omittable] = out_field("The parts left out at the request's `omit`", [])
+    model: ModelKind = out_field("The model used", "nonlinear")
+    input: InputEcho = out_field("The input as received", {"angle_unit": "deg", "convention": "absolute",
+                                                    "frames": 3, "derivatives": "estimated"})
+    subject: SubjectOut = out_field("The subject used, every value resolved", SUBJECT_EXAMPLE)
+    processing: dict[str, Any] = out_field("The processing actually applied, every default resolved, enough to "
+                                    "reproduce the run (see docs/processing.md)",
+                                    {"spec": {"filter": "whittaker"}, "time": {"sample_rate_hz": 100.0}})
+    units: dict[str, str] = out_field("Unit of every numeric field", {"F1": "N·m", "time": "s"})
+    notes: list[str] = out_field("What the service decided or noticed, in plain words",
+                          ["the first and last 4 frame(s) (0.04 s) are flagged as edge frames"])
+    hns_version: str = out_field("Version of hns that computed this", "0.1.0")
