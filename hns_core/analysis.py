@@ -156,6 +156,8 @@ class InputEcho:
     frames:      samples received.
     derivatives: "given" (θ̈ given by the caller) or "estimated".
     source:      for files: the file, its format, and which columns or points became θ1..θ3.
+    base:        how the base of the trunk moved: "fixed", "positions" (given, or a file's base
+                 landmark, smoothed and differentiated) or "accelerations" (given).
     """
 
     angle_unit: str | None
@@ -163,10 +165,13 @@ class InputEcho:
     frames: int
     derivatives: str
     source: dict[str, Any] | None = None
+    base: str = "fixed"
 
     def as_dict(self) -> dict[str, Any]:
         d: dict[str, Any] = {"angle_unit": self.angle_unit, "convention": self.convention, "frames": self.frames,
                              "derivatives": self.derivatives}
+        if self.base != "fixed":
+            d["base"] = self.base
         if self.source is not None:
             d["source"] = self.source
         return d
@@ -202,6 +207,8 @@ def analyse(
     *,
     theta_dot: Any = None,
     theta_ddot: Any = None,
+    base: Any = None,
+    base_ddot: Any = None,
     chain: Chain | None = None,
     threads: int = 1,
     max_frames: int | None = None,
@@ -223,6 +230,10 @@ def analyse(
     theta_dot, theta_ddot:
         Optional ``(n, 3)`` angular velocities and accelerations (``angle_unit`` per s and per s²);
         when given they are used as given.
+    base, base_ddot:
+        The motion of the base of the trunk in the lab (x forward, y up), when it moves: ``(n, 2)``
+        positions (m; smoothed and differentiated with the angles' processing) or accelerations
+        (m/s², used as given). Neither: a fixed base.
     chain:
         The subject's chain, when the caller keeps one (it must be ``options.subject``'s); else built.
     threads:
@@ -241,6 +252,8 @@ def analyse(
     th = _array(theta, "theta", 2, n, allow_missing=allow_missing)
     derivs = [None if d is None else _array(d, name, 2, n) for d, name in ((theta_dot, "theta_dot"),
                                                                            (theta_ddot, "theta_ddot"))]
+    bases = [None if b is None else _array(b, name, 2, n, columns=2, allow_missing=allow_missing and name == "base")
+             for b, name in ((base, "base"), (base_ddot, "base_ddot"))]
     if chain is None:
         chain = Chain(options.subject)
     elif chain.subject != options.subject:
@@ -259,9 +272,10 @@ def analyse(
                          "θ3 = φ1 + φ2 + φ3 (the same for the derivatives)")
     started = perf_counter()
     kin = process(t, absolute(th), options.processing, theta_dot=absolute(derivs[0]),
-                  theta_ddot=absolute(derivs[1]), max_frames=max_frames)
+                  theta_ddot=absolute(derivs[1]), base=bases[0], base_ddot=bases[1], max_frames=max_frames)
     processed = perf_counter()
-    dyn = chain.inverse_dynamics(kin.theta, kin.theta_dot, kin.theta_ddot, model=options.model,
+    dyn = chain.inverse_dynamics(kin.theta, kin.theta_dot, kin.theta_ddot, base_acceleration=kin.base_ddot,
+                                 model=options.model,
                                  mass_matrix=options.include_mass_matrix, cg_margin_deg=options.cg_margin_deg,
                                  threads=threads)
     timings = {"process": processed - started, "dynamics": perf_counter() - processed}
@@ -270,8 +284,9 @@ def analyse(
     if singular:
         all_notes.append(f"{singular} frame(s) have a segment within {options.cg_margin_deg:g}° of horizontal: the "
                          "CG forces that depend on it are null there (Jx is singular)")
+    moving = "positions" if bases[0] is not None else "accelerations" if bases[1] is not None else "fixed"
     echo = InputEcho(angle_unit or options.angle_unit, options.convention, int(n),
-                     "given" if derivs[1] is not None else "estimated", source)
+                     "given" if derivs[1] is not None else "estimated", source, moving)
     return Analysis(kin, dyn, options, echo, tuple(all_notes), timings)
 
 
@@ -293,8 +308,8 @@ def analyse_recording(recording: Recording, options: AnalysisOptions | None = No
     per_file = replace(options, angle_unit="rad", convention=selection.convention)
     source = {"file": recording.filename, **selection.source}
     try:
-        analysis = analyse(selection.time, selection.theta, per_file, chain=chain, threads=threads,
-                           max_frames=max_frames, allow_missing=True, source=source,
+        analysis = analyse(selection.time, selection.theta, per_file, base=selection.base, chain=chain,
+                           threads=threads, max_frames=max_frames, allow_missing=True, source=source,
                            notes=tuple(recording.notes) + selection.notes, angle_unit=selection.angle_unit)
     except InputError as e:
         raise _in_file(e, recording, selection) from None
@@ -327,11 +342,12 @@ def _in_file(err: InputError, rec: Recording | None, sel: AngleSelection | None,
     faults = []
     for f in err.faults:
         path = f.path
-        if sel is not None and rec is not None and path and path[0] in ("theta", "theta_dot", "theta_ddot", "time"):
+        if sel is not None and rec is not None and path and path[0] in ("theta", "theta_dot", "theta_ddot", "time",
+                                                                        "base"):
             row = path[1] if len(path) > 1 and isinstance(path[1], int) else None
             j = path[2] if len(path) > 2 and isinstance(path[2], int) else None
             chans = sel.channels[j] if j is not None and j < len(sel.channels) else ()
-            if path[0] == "time" and sel.channels:
+            if path[0] in ("time", "base") and sel.channels:
                 chans = sel.channels[0]
             ch = _channel_at(chans, row)
             if ch is not None:
@@ -364,13 +380,15 @@ def _locate(rec: Recording, row: int, channel: Any) -> int | None:
     return locate(row, channel) if locate is not None else None
 
 
-def _array(x: Any, name: str, ndim: int, n: int | None = None, *, allow_missing: bool = False) -> np.ndarray:
+def _array(x: Any, name: str, ndim: int, n: int | None = None, *, allow_missing: bool = False,
+           columns: int = 3) -> np.ndarray:
     try:
         a = np.asarray(x, dtype=float)
     except (TypeError, ValueError):
         raise TrajectoryError(f"{name} must be an array of numbers", path=(name,)) from None
-    shape = "(n,)" if ndim == 1 else f"({n if n is not None else 'n'}, 3)"
-    if a.ndim != ndim or a.shape[0] < 1 or (ndim == 2 and a.shape[1] != 3) or (n is not None and a.shape[0] != n):
+    shape = "(n,)" if ndim == 1 else f"({n if n is not None else 'n'}, {columns})"
+    if a.ndim != ndim or a.shape[0] < 1 or (ndim == 2 and a.shape[1] != columns) or (n is not None
+                                                                                    and a.shape[0] != n):
         raise TrajectoryError(f"{name} must be a non-empty array of shape {shape}, got shape {a.shape}", path=(name,),
                               expected=f"an array of shape {shape}")
     bad = np.isinf(a) if allow_missing else ~np.isfinite(a)

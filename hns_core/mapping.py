@@ -33,7 +33,7 @@ import math
 import re
 import unicodedata
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, Literal
 
 import numpy as np
@@ -43,7 +43,7 @@ from hns_core.fields import option, validate
 from hns_core.readers.series import parse_time_unit
 from hns_core.recording import AngleChannel, PointChannel, Recording
 
-__all__ = ["LANDMARKS", "ROLES", "MIN_SEGMENT_FRACTION", "Mapping", "AngleSelection", "select_angles", "select",
+__all__ = ["LANDMARKS", "ROLES", "MIN_SEGMENT_FRACTION", "METRIC_UNITS", "BASE_MOTIONS", "Mapping", "AngleSelection", "select_angles", "select",
            "suggest_mapping", "candidates"]
 
 ROLES = ("theta1", "theta2", "theta3")
@@ -53,6 +53,10 @@ LANDMARKS = ("base", "c7", "head_joint", "vertex")
 """The four tracked points that define the three segments, from the bottom up."""
 
 Convention = Literal["absolute", "relative"]
+
+#: Lengths a base trajectory can be used in, in metres per unit (calibrated Kinovea units, motion capture).
+METRIC_UNITS = {"m": 1.0, "cm": 0.01, "mm": 0.001, "in": 0.0254, "ft": 0.3048, "yd": 0.9144}
+BASE_MOTIONS = ("landmarks", "fixed")
 
 #: A segment shorter than this fraction of its median length in some frame is refused: a 2-D
 #: projection of a turning head shortens a segment by cos(turn), and 0.25 is a turn of 75°, beyond
@@ -105,6 +109,17 @@ class Mapping:
         "bare \"Time\"): s, ms, us, min/100, hour/10000, or frames@<rate> (frames at <rate> per second, e.g. "
         "frames@30). Without it the unit is inferred from the time step and the answer says so.", kind=str,
         nullable=True, example="ms")
+    base_motion: str = option(
+        "landmarks", doc="For position files: \"landmarks\" (default): where the base landmark's coordinates "
+        "are lengths (calibrated Kinovea, motion capture), its trajectory is the base's motion, smoothed and "
+        "differentiated like the angles, and its acceleration enters the forces; in image pixels it cannot be, "
+        "and a note says so. \"fixed\": the base is held still.", kind=str, choices=BASE_MOTIONS,
+        example="landmarks")
+    length_unit: str | None = option(
+        None, doc="Unit of tracked points' coordinates when the file does not state it (Kinovea's Trajectory CSV "
+        "writes calibrated values without their unit): " + ", ".join(f"\"{u}\"" for u in METRIC_UNITS) + ". Only "
+        "the base's motion uses it; it must agree with a unit the file states.", kind=str,
+        choices=tuple(METRIC_UNITS), nullable=True, example="cm")
 
     def __post_init__(self) -> None:
         validate(self, MappingError, ("mapping",), "mapping choices")
@@ -137,6 +152,9 @@ class AngleSelection:
     angle_unit:
         The unit the angles came in: the one the file states or the caller gave ("deg", "rad"),
         "rad" for angles computed from points, None when the three columns differ.
+    base:
+        ``(n, 2)`` the base landmark in the subject's frame, x forward and y up, in metres, when the
+        base moves (``base_motion="landmarks"`` and coordinates in a length unit); else None.
     """
 
     time: np.ndarray
@@ -146,12 +164,14 @@ class AngleSelection:
     notes: tuple[str, ...]
     channels: tuple[tuple[AngleChannel | PointChannel, ...], ...] = field(default=())
     angle_unit: str | None = None
+    base: np.ndarray | None = None
 
 
 def select(recording: Recording, mapping: Mapping, convention: str) -> AngleSelection:
     """:func:`select_angles` with a :class:`Mapping`."""
     return select_angles(recording, columns=mapping.columns, landmarks=mapping.landmarks, facing=mapping.facing,
-                         angle_unit=mapping.angle_unit, convention=convention)
+                         angle_unit=mapping.angle_unit, convention=convention, base_motion=mapping.base_motion,
+                         length_unit=mapping.length_unit)
 
 
 def select_angles(
@@ -162,6 +182,8 @@ def select_angles(
     facing: str | None = None,
     angle_unit: str | None = None,
     convention: str | None = None,
+    base_motion: str = "landmarks",
+    length_unit: str | None = None,
 ) -> AngleSelection:
     """Pick or compute θ1..θ3 from a recording.
 
@@ -217,7 +239,7 @@ def select_angles(
     if columns is not None:
         return _from_columns(recording, columns, unit, conv, side, guessed)
     assert landmarks is not None
-    return _from_landmarks(recording, landmarks, side, conv, guessed)
+    return _from_landmarks(recording, landmarks, side, conv, guessed, base_motion, length_unit)
 
 
 def suggest_mapping(recording: Recording) -> dict[str, Any] | None:
@@ -412,7 +434,8 @@ def _guess_landmarks(rec: Recording) -> dict[str, str]:
 
 
 def _from_landmarks(rec: Recording, landmarks: Mapping[str, str], facing: str | None, conv: Convention,
-                    guessed: bool) -> AngleSelection:
+                    guessed: bool, base_motion: str = "landmarks", length_unit: str | None = None
+                    ) -> AngleSelection:
     labels = _point_labels(rec)
     if not rec.points:
         raise MappingError("the file has no tracked points (it has angle columns: map columns)",
@@ -468,7 +491,37 @@ def _from_landmarks(rec: Recording, landmarks: Mapping[str, str], facing: str | 
         "convention": "absolute", "guessed": guessed, "format": rec.format,
     }
     channels = tuple((points[lower], points[upper]) for _, _, lower, upper in _SEGMENTS)
-    return _result(rec, theta, "absolute", source, notes, channels, "rad")
+    stated = {p.length_unit for p in points.values()} - {None}
+    if length_unit is not None and stated and stated != {length_unit}:
+        raise MappingError(f"the file states its coordinates in {', '.join(sorted(stated))}; length_unit="
+                           f"{length_unit!r} contradicts it", available=sorted(stated), path=("mapping", "length_unit"))
+    if length_unit is not None and not stated:
+        units = [length_unit]
+        source["length_units"] = units
+        source["length_unit_from"] = "user"
+    base, how = _base_motion(points["base"], units, sign_x, sign_y, base_motion)
+    notes.append(how)
+    source["base_motion"] = {"requested": base_motion, "used": "landmarks" if base is not None else "fixed"}
+    selection = _result(rec, theta, "absolute", source, notes, channels, "rad")
+    return selection if base is None else replace(selection, base=base)
+
+
+def _base_motion(p: PointChannel, units: list[str], sign_x: float, sign_y: float, requested: str
+                 ) -> tuple[np.ndarray | None, str]:
+    """The base landmark's trajectory in metres (x forward, y up), when it can be the base's motion."""
+    if requested == "fixed":
+        return None, "the base of the trunk is held fixed (base_motion = 'fixed')"
+    unit = units[0] if len(units) == 1 and units[0] != "unstated" else None
+    if unit is None or unit.lower() not in METRIC_UNITS:
+        why = "unstated" if unit is None else f"in {unit}"
+        return None, (f"the base of the trunk is held fixed: the landmarks' coordinates are {why}, not a length "
+                      "(calibrate the video in Kinovea, or give length_unit when the file does not state it, to let "
+                      "the base move with its landmark)")
+    scale = METRIC_UNITS[unit.lower()]
+    base = np.column_stack([sign_x * scale * p.x, sign_y * scale * p.y])
+    base.flags.writeable = False
+    return base, (f"the base of the trunk moves with its landmark '{p.label}' (coordinates in {unit}, converted to "
+                  "m): its acceleration enters the forces (base_motion = 'fixed' holds it still)")
 
 
 def _refuse_degenerate(rec: Recording, lower: str, upper: str, p: PointChannel, q: PointChannel) -> None:

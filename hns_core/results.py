@@ -23,7 +23,7 @@ __all__ = ["ResultColumn", "COLUMNS", "JOINT_NAMES", "PARTS", "present_columns",
            "MATRIX_UNITS", "UNITS"]
 
 JOINT_NAMES = ("lumbosacral", "cervicothoracic", "craniocervical")
-PARTS = ("inertial", "coriolis", "gravity", "spring")
+PARTS = ("inertial", "coriolis", "gravity", "spring", "base")
 
 #: Units of the per-request matrices.
 MATRIX_UNITS = {"M": "kg·m²", "M0": "kg·m²", "K": "N·m/rad", "K_g": "N·m/rad", "K_s": "N·m/rad"}
@@ -89,6 +89,9 @@ def _build() -> tuple[ResultColumn, ...]:
     for j in range(3):
         for k in range(3):
             add(("M", f"{j + 1}{k + 1}"), f"M{j + 1}{k + 1}_kg_m2", "kg·m²", None, "M", _matrix(j, k))
+    for axis, j in (("x", 0), ("y", 1)):
+        add((f"base_force_{axis}",), f"base_force_{axis}_N", "N", None, "base_force",
+            _column(j, lambda a: a.dynamics.base_force))
     for j, joint in enumerate(JOINT_NAMES):
         add(("joint_moments", joint), f"moment_{joint}_Nm", "N·m", "joint_moments", "joint_moments",
             _column(j, lambda a: a.dynamics.joint_moments))
@@ -107,6 +110,14 @@ def _build() -> tuple[ResultColumn, ...]:
         for j in range(3):
             add(("kinematics", f"theta{j + 1}{suffix}"), f"theta{j + 1}{suffix}_{tag}", unit, "kinematics",
                 "kinematics", _column(j, arr))
+    base = (("", "m", "m", lambda a: a.kinematics.base),
+            ("_dot", "m/s", "m_per_s", lambda a: a.kinematics.base_dot),
+            ("_ddot", "m/s²", "m_per_s2", lambda a: a.kinematics.base_ddot),
+            ("_raw", "m", "m", lambda a: a.kinematics.base_raw))
+    for suffix, unit, tag, arr in base:  # present only when the base moves (given, or from a file's landmark)
+        for j, axis in enumerate("xy"):
+            add(("kinematics", f"base_{axis}{suffix}"), f"base_{axis}{suffix}_{tag}", unit, "kinematics",
+                "kinematics", _column(j, arr))
     add(("kinematics", "edge"), "edge", "", "kinematics", "flags", lambda a: a.kinematics.edge, table_group=None)
     add(("kinematics", "interpolated"), "interpolated", "", "kinematics", "flags",
         lambda a: a.kinematics.interpolated, table_group=None)
@@ -119,9 +130,11 @@ COLUMNS: tuple[ResultColumn, ...] = _build()
 #: The unit of every numeric field of the structured answer (``units`` in the JSON answer).
 UNITS: dict[str, str] = {
     "time": "s", "F1": "N·m", "F2": "N·m", "F3": "N·m", **MATRIX_UNITS,
+    "base_force_x": "N", "base_force_y": "N",
     "joint_moments": "N·m", "components": "N·m", "cg_forces": "N",
     "kinematics.theta": "rad", "kinematics.theta_dot": "rad/s", "kinematics.theta_ddot": "rad/s²",
-    "kinematics.theta_raw": "rad", "subject.height": "m", "subject.mass": "kg", "subject.gravity": "m/s²",
+    "kinematics.theta_raw": "rad", "kinematics.base": "m", "kinematics.base_dot": "m/s",
+    "kinematics.base_ddot": "m/s²", "subject.height": "m", "subject.mass": "kg", "subject.gravity": "m/s²",
     "subject.stiffness": "N/m", "subject.<segment>.length": "m", "subject.<segment>.mass": "kg",
     "subject.<segment>.com": "m", "subject.<segment>.inertia": "kg·m²", "cg_forces.margin_deg": "deg",
 }

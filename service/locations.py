@@ -23,8 +23,9 @@ from hns_core.errors import Fault, InputError, Path, ReaderError
 __all__ = ["body_pointer", "json_errors", "file_errors", "option_field", "summary"]
 
 _SERIES = {"theta": "", "theta_dot": "_dot", "theta_ddot": "_ddot"}
+_BASE = {"base": "", "base_ddot": "_ddot"}
 #: Paths that name samples of a trajectory (in a file: a line and a column).
-SAMPLE_ARRAYS = ("time", *_SERIES)
+SAMPLE_ARRAYS = ("time", *_SERIES, *_BASE)
 
 
 def _escape(part: Any) -> str:
@@ -40,6 +41,10 @@ def body_pointer(path: Path) -> str:
         row = path[1] if len(path) > 1 else None
         j = path[2] if len(path) > 2 and path[2] is not None else 0
         return f"/theta{j + 1}{_SERIES[head]}" + (f"/{row}" if row is not None else "")
+    if head in _BASE:
+        row = path[1] if len(path) > 1 else None
+        axis = "xy"[path[2]] if len(path) > 2 and path[2] is not None else "x"
+        return f"/base_{axis}{_BASE[head]}" + (f"/{row}" if row is not None else "")
     if head == "mapping":
         path = path[1:]
     return "".join("/" + _escape(p) for p in path if p is not None)

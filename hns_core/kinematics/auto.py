@@ -59,18 +59,19 @@ def spectral_trace(gain_fn: Callable[[Any, np.ndarray], np.ndarray], lam_grid: n
 
 
 def gcv_choose(curve: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]], lam_grid: np.ndarray,
-               wins: list[slice], trace_note: str) -> tuple[np.ndarray, dict[str, Any]]:
+               wins: list[slice], trace_note: str, columns: int = 3) -> tuple[np.ndarray, dict[str, Any]]:
     """Minimise GCV(λ) = N·RSS / (N − tr H)² per column over a log-spaced grid, refined by a
     parabola through the three points around the minimum (in log λ).
 
-    ``curve(lam)`` gives RSS (len(lam), 3) and tr H (len(lam),) summed over the windows. The
+    ``curve(lam)`` gives RSS (len(lam), k) and tr H (len(lam),) summed over the windows. The
     grid is searched coarse to fine: every ``_GCV_COARSE``-th λ first, then every λ within
     ``_GCV_COARSE`` steps of each column's coarse minimum, so that about a third of the grid
     is evaluated; this finds the same minimum as the full grid wherever GCV(λ) has one basin
     at the coarse spacing (as on every benchmark case)."""
     L = lam_grid.size
     N = sum(w.stop - w.start for w in wins)
-    rss = np.full((L, 3), np.nan)
+    k = columns
+    rss = np.full((L, k), np.nan)
     tr = np.full(L, np.nan)
 
     def evaluate(indices: np.ndarray) -> None:
@@ -81,17 +82,17 @@ def gcv_choose(curve: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]], lam
     coarse = np.unique(np.r_[np.arange(0, L, _GCV_COARSE), L - 1])
     evaluate(coarse)
     fine = set()
-    for j in range(3):
+    for j in range(k):
         c = coarse[int(np.argmin(rss[coarse, j] / np.maximum(N - tr[coarse], 1e-12) ** 2))]
         fine.update(range(max(c - _GCV_COARSE, 0), min(c + _GCV_COARSE + 1, L)))
     evaluate(np.array(sorted(fine)))
     G = N * rss / np.maximum(N - tr, 1e-12)[:, None] ** 2
     loglam = np.log10(lam_grid)
-    chosen = np.empty(3)
+    chosen = np.empty(k)
     at_bound: list[str | None] = []
-    for j in range(3):
+    for j in range(k):
         if np.isnan(G[:, j]).all():  # no finite GCV value: the data are not of a size float64 can smooth
-            raise ProcessingError(f"the smoothing of angle {j + 1} could not be chosen: its values are too large "
+            raise ProcessingError(f"the smoothing of column {j + 1} could not be chosen: its values are too large "
                                   "for the search", path=("processing", "filter"), expected="angles of physical size")
         i = int(np.nanargmin(G[:, j]))
         if 0 < i < L - 1 and not np.isnan(G[i - 1:i + 2, j]).any():

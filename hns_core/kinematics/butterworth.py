@@ -44,10 +44,10 @@ def winter_correction_factor(passes: int = 2, order: int = 2) -> float:
     return float((2.0 ** (1.0 / passes) - 1.0) ** (1.0 / (2.0 * order)))
 
 
-def butterworth_stage(x: np.ndarray, fs: float, spec: ProcessingSpec, notes: list[str], what: str
-                      ) -> tuple[np.ndarray, dict[str, Any], float]:
-    """Filter the ``(n, 3)`` angles ``x`` sampled at ``fs``; returns the result, what was applied and
-    how far (s) the filter's end effects reach (for the edge flags)."""
+def butterworth_stage(x: np.ndarray, fs: float, spec: ProcessingSpec, notes: list[str], what: str,
+                      names: tuple[str, ...] = ANGLE_NAMES) -> tuple[np.ndarray, dict[str, Any], float]:
+    """Filter the ``(n, k)`` columns ``x`` (named ``names``) sampled at ``fs``; returns the result, what
+    was applied and how far (s) the filter's end effects reach (for the edge flags)."""
     nyq = fs / 2.0
     info: dict[str, Any] = {"type": "butterworth", "order_per_pass": spec.filter_order, "passes": 2,
                             "overall_order": 2 * spec.filter_order, "zero_lag": True}
@@ -56,7 +56,7 @@ def butterworth_stage(x: np.ndarray, fs: float, spec: ProcessingSpec, notes: lis
         info["cutoff_source"] = "residual analysis (Winter): " + ra.pop("how")
         info["residual_analysis"] = ra
         notes.append(f"Butterworth cutoffs for {what} by residual analysis: "
-                     + ", ".join(f"{ANGLE_NAMES[j]} {fc[j]:.3g} Hz" for j in range(3)))
+                     + ", ".join(f"{names[j]} {fc[j]:.3g} Hz" for j in range(x.shape[1])))
     else:
         c = float(spec.cutoff_hz)
         if c >= nyq:
@@ -69,12 +69,12 @@ def butterworth_stage(x: np.ndarray, fs: float, spec: ProcessingSpec, notes: lis
                 f"cutoff_hz = {c:g} Hz is too low to design a stable filter at {fs:.6g} Hz sampling; the lowest "
                 f"is {MIN_RELATIVE_CUTOFF * fs:.3g} Hz ({MIN_RELATIVE_CUTOFF:g} × the sample rate)",
                 path=("processing", "cutoff_hz"), expected=f"a cutoff of at least {MIN_RELATIVE_CUTOFF * fs:.3g} Hz")
-        fc = np.full(3, c)
+        fc = np.full(x.shape[1], c)
         info["cutoff_source"] = "given"
     design, C = _design_cutoffs(fc, fs, spec)
     pad_frames = _pad_frames(x.shape[0], fs, float(fc.min()), spec)
     y = np.empty_like(x)
-    for j in range(3):
+    for j in range(x.shape[1]):
         sos = signal.butter(spec.filter_order, design[j], fs=fs, output="sos")
         y[:, j] = zero_lag(x[:, j], sos, pad_frames)
     info.update({"cutoff_hz": fc.tolist(), "winter_correction": spec.winter_correction,
@@ -120,7 +120,7 @@ def _residual_cutoffs(x: np.ndarray, fs: float, spec: ProcessingSpec) -> tuple[n
     wins = windows(x.shape[0], spec.auto_max_frames)
     f_lo = max(AUTO_F_MIN * fs, 0.1)
     freqs = np.geomspace(f_lo, AUTO_F_MAX * fs, _RESIDUAL_POINTS)
-    sq = np.zeros((freqs.size, 3))
+    sq = np.zeros((freqs.size, x.shape[1]))
     count = 0
     for w in wins:
         seg = x[w]
@@ -133,10 +133,10 @@ def _residual_cutoffs(x: np.ndarray, fs: float, spec: ProcessingSpec) -> tuple[n
         count += seg.shape[0]
     R = np.sqrt(sq / count)
     tail = (freqs >= _RESIDUAL_TAIL[0] * nyq) & (freqs <= _RESIDUAL_TAIL[1] * nyq)
-    fc = np.empty(3)
+    fc = np.empty(x.shape[1])
     intercepts = []
     fallback = []
-    for j in range(3):
+    for j in range(x.shape[1]):
         _slope, a = np.polyfit(freqs[tail], R[tail, j], 1)
         intercepts.append(float(a))
         below = np.flatnonzero(R[:, j] <= a)

@@ -153,15 +153,15 @@ def _spline_stage(x: np.ndarray, dt: float, spec: ProcessingSpec) -> Derivatives
             rss = np.array([sum(((x[w] - reinsch(x[w], dt, v)[0]) ** 2).sum(axis=0) for w in wins) for v in lam_])
             return rss, trace[np.searchsorted(grid, lam_)]
 
-        lam, gcv = gcv_choose(curve, grid, wins, "tr H from the smoother's gain at the DCT frequencies")
+        lam, gcv = gcv_choose(curve, grid, wins, "tr H from the smoother's gain at the DCT frequencies", x.shape[1])
         info["lambda_source"] = "gcv"
         info["gcv"] = gcv
     else:
-        lam = np.full(3, float(spec.spline_lambda))
+        lam = np.full(x.shape[1], float(spec.spline_lambda))
         info["lambda_source"] = "given"
     g = np.empty_like(x)
     gam = np.empty_like(x)
-    for j in range(3):
+    for j in range(x.shape[1]):
         g[:, j:j + 1], gam[:, j:j + 1] = reinsch(x[:, j:j + 1], dt, float(lam[j]))
     d1 = np.empty_like(x)
     d1[:-1] = (g[1:] - g[:-1]) / dt - dt * (2 * gam[:-1] + gam[1:]) / 6

@@ -32,14 +32,17 @@ from .butterworth import butterworth_stage
 from .derivatives import differentiate
 from .edges import edges
 from .spec import ProcessingSpec
-from .timebase import ANGLE_NAMES, ARRAY_NAMES, time_base
+from .timebase import ANGLE_NAMES, COLUMN_NAMES, time_base
 from .whittaker import whittaker_stage
 
 __all__ = ["Kinematics", "process", "MAX_ABS_VALUES"]
 
 #: Magnitudes beyond these are not of a human movement (a unit error or hostile input) and are
-#: refused before any work: |θ| 100 turns, |θ̇| 1e5 rad/s, |θ̈| 1e9 rad/s².
-MAX_ABS_VALUES = {"theta": 200 * math.pi, "theta_dot": 1e5, "theta_ddot": 1e9}
+#: refused before any work: |θ| 100 turns, |θ̇| 1e5 rad/s, |θ̈| 1e9 rad/s², a base 10 km from the
+#: origin, accelerating at 1000 g.
+MAX_ABS_VALUES = {"theta": 200 * math.pi, "theta_dot": 1e5, "theta_ddot": 1e9, "base": 1e4, "base_ddot": 1e4}
+_UNITS = {"theta": "rad", "theta_dot": "rad/s", "theta_ddot": "rad/s²", "base": "m", "base_ddot": "m/s²"}
+_BASE_NAMES = COLUMN_NAMES["base"]
 _DEFAULT_SPEC = ProcessingSpec()
 
 
@@ -57,6 +60,10 @@ class Kinematics:
                   is close to an end (``applied["edge"]`` says how many and why).
     interpolated: ``(n,)`` True where at least one angle was not measured at that time: a gap
                   filled, a dropped frame, or a resampled time.
+    base, base_raw, base_dot, base_ddot: ``(n, 2)`` the base of the trunk in the lab, x forward and
+                  y up (m, m/s, m/s²), when its motion was given (positions: smoothed and
+                  differentiated like the angles; accelerations: used as given, the others None);
+                  all None for a fixed base.
     applied:      JSON-serialisable record of what was done: ``spec`` (as given), ``changed``
                   (the fields the caller set), ``time``, ``filter``, ``derivative``, ``edge``.
     notes:        plain-language notes and warnings.
@@ -71,6 +78,10 @@ class Kinematics:
     interpolated: np.ndarray
     applied: dict[str, Any]
     notes: tuple[str, ...] = ()
+    base: np.ndarray | None = None
+    base_raw: np.ndarray | None = None
+    base_dot: np.ndarray | None = None
+    base_ddot: np.ndarray | None = None
 
     @property
     def n_frames(self) -> int:
@@ -89,6 +100,8 @@ def process(
     *,
     theta_dot: np.ndarray | None = None,
     theta_ddot: np.ndarray | None = None,
+    base: np.ndarray | None = None,
+    base_ddot: np.ndarray | None = None,
     max_frames: int | None = None,
 ) -> Kinematics:
     """Angles on any time base in, θ, θ̇, θ̈ on a uniform time base out.
@@ -109,6 +122,11 @@ def process(
         only ``theta_dot`` is given it is used as given and θ̈ is its derivative, with the
         spec's filter and derivative method applied to θ̇, and θ is smoothed by the filter.
         ``theta_ddot`` alone is refused.
+    base:
+        Optional ``(n, 2)`` positions of the base of the trunk in the lab, x forward and y up (m);
+        put on the time base, smoothed and differentiated with the same spec as the angles.
+    base_ddot:
+        Optional ``(n, 2)`` accelerations of the base (m/s²), used as given. Not with ``base``.
     max_frames:
         The most frames the uniform grid may have (after resampling and gap filling); a larger
         grid is refused with :class:`~hns_core.errors.LimitError` before it is allocated.
@@ -124,7 +142,7 @@ def process(
         short for the method.
     """
     notes: list[str] = []
-    t, th, given = _check_input(time, theta, theta_dot, theta_ddot)
+    t, th, given = _check_input(time, theta, theta_dot, theta_ddot, base, base_ddot)
     ignored = _ignored_fields(spec, given)
     for name in ignored:
         notes.append(f"{name} = {getattr(spec, name)!r} has no effect with filter {spec.filter!r} "
@@ -170,6 +188,22 @@ def process(
         reach_s = max(reach_s, d.reach_s)
         deriv_info["source"] = "computed"
 
+    # 3b. the base's motion ------------------------------------------------------------------
+    b_raw, b_s, b_dot, b_ddot, base_info = values[3], None, None, values[4], None
+    if b_raw is not None:
+        b_f, b_filt, b_reach = _filter(b_raw, fs, spec, notes, what="the base's position", names=_BASE_NAMES)
+        db = differentiate(b_f, dt, spec)
+        b_s, b_dot, b_ddot = db.smoothed, db.d1, db.d2
+        reach_s = max(reach_s, b_reach, db.reach_s)
+        stencil = max(stencil, db.stencil)
+        base_info = {"given": "positions", "filter": b_filt, "derivative": {**db.info, "source": "computed"}}
+        notes.append("the base of the trunk moves: its positions were smoothed and differentiated like the angles, "
+                     "and its acceleration enters the forces")
+    elif b_ddot is not None:
+        base_info = {"given": "accelerations", "source": "base_x_ddot and base_y_ddot given by the caller, used as "
+                     "given on the output time base"}
+        notes.append("the base of the trunk moves: its accelerations were used as given")
+
     # 4. edges ------------------------------------------------------------------------------
     edge, edge_info = edges(n, fs, spec, stencil, reach_s, given, deriv_info["method"])
     if edge_info["frames_each_end"]:
@@ -187,27 +221,30 @@ def process(
         "edge": edge_info,
         "units": {"time": "s", "theta": "rad", "theta_dot": "rad/s", "theta_ddot": "rad/s²"},
     }
-    out = (grid, theta_out, raw, thd, thdd)
+    if base_info is not None:
+        applied["base"] = base_info
+        applied["units"] = {**applied["units"], "base": "m", "base_dot": "m/s", "base_ddot": "m/s²"}
+    out = (grid, theta_out, raw, thd, thdd, b_raw, b_s, b_dot, b_ddot, edge, interp)
     for a in out:
-        a.setflags(write=False)
-    edge.setflags(write=False)
-    interp.setflags(write=False)
+        if a is not None:
+            a.setflags(write=False)
     return Kinematics(time=grid, theta=theta_out, theta_raw=raw, theta_dot=thd, theta_ddot=thdd,
-                      edge=edge, interpolated=interp, applied=_jsonable(applied), notes=tuple(notes))
+                      edge=edge, interpolated=interp, applied=_jsonable(applied), notes=tuple(notes),
+                      base=b_s, base_raw=b_raw, base_dot=b_dot, base_ddot=b_ddot)
 
 
-def _filter(x: np.ndarray, fs: float, spec: ProcessingSpec, notes: list[str], *, what: str
-            ) -> tuple[np.ndarray, dict[str, Any], float]:
-    """Apply the spec's filter to the (n, 3) array x. Returns the result, what was applied, and
+def _filter(x: np.ndarray, fs: float, spec: ProcessingSpec, notes: list[str], *, what: str,
+            names: tuple[str, ...] = ANGLE_NAMES) -> tuple[np.ndarray, dict[str, Any], float]:
+    """Apply the spec's filter to the (n, k) array x. Returns the result, what was applied, and
     how far (s) the filter's end effects reach into the signal (for the edge flags)."""
     if spec.filter == "none":
         return x.copy(), {"type": "none"}, 0.0
     if spec.filter == "butterworth":
-        return butterworth_stage(x, fs, spec, notes, what)
-    return whittaker_stage(x, fs, spec, notes, what)
+        return butterworth_stage(x, fs, spec, notes, what, names)
+    return whittaker_stage(x, fs, spec, notes, what, names)
 
 
-def _check_input(time: Any, theta: Any, theta_dot: Any, theta_ddot: Any
+def _check_input(time: Any, theta: Any, theta_dot: Any, theta_ddot: Any, base: Any, base_ddot: Any
                  ) -> tuple[np.ndarray, list[np.ndarray | None], dict[str, bool]]:
     t = np.asarray(time, dtype=float)
     if t.ndim != 1 or t.shape[0] < 1:
@@ -218,14 +255,16 @@ def _check_input(time: Any, theta: Any, theta_dot: Any, theta_ddot: Any
         i = int(bad_t[0])
         raise TrajectoryError(f"time[{i}] is {float(t[i])}", path=("time", i), expected="a finite time in s")
     arrays: list[np.ndarray | None] = []
-    for name, x in (("theta", theta), ("theta_dot", theta_dot), ("theta_ddot", theta_ddot)):
+    for name, x in (("theta", theta), ("theta_dot", theta_dot), ("theta_ddot", theta_ddot), ("base", base),
+                    ("base_ddot", base_ddot)):
         if x is None:
             arrays.append(None)
             continue
         a = np.asarray(x, dtype=float)
-        if a.shape != (n, 3):
-            raise TrajectoryError(f"{name} must have shape ({n}, 3) to match time, got {a.shape}",
-                                  path=(name,), expected=f"an array of shape ({n}, 3)")
+        k = len(COLUMN_NAMES[name])
+        if a.shape != (n, k):
+            raise TrajectoryError(f"{name} must have shape ({n}, {k}) to match time, got {a.shape}",
+                                  path=(name,), expected=f"an array of shape ({n}, {k})")
         inf = np.argwhere(np.isinf(a))
         if inf.size:
             i, j = (int(v) for v in inf[0])
@@ -235,14 +274,17 @@ def _check_input(time: Any, theta: Any, theta_dot: Any, theta_ddot: Any
             huge = np.argwhere(np.abs(a) > MAX_ABS_VALUES[name])
         if huge.size:
             i, j = (int(v) for v in huge[0])
-            unit = {"theta": "rad", "theta_dot": "rad/s", "theta_ddot": "rad/s²"}[name]
+            unit = _UNITS[name]
             raise TrajectoryError(f"{name}[{i}, {j}] = {a[i, j]:.6g} {unit} is not of a human movement (more than "
-                                  f"{MAX_ABS_VALUES[name]:.3g} {unit}); is the angle unit right?", path=(name, i, j),
+                                  f"{MAX_ABS_VALUES[name]:.3g} {unit}); is the unit right?", path=(name, i, j),
                                   expected=f"|{name}| ≤ {MAX_ABS_VALUES[name]:.3g} {unit}")
         arrays.append(a)
     if arrays[2] is not None and arrays[1] is None:
         raise ProcessingError("theta_ddot was given without theta_dot; give both, or theta_dot alone, or neither",
                               path=("theta_dot",), expected="theta_dot as well")
+    if arrays[3] is not None and arrays[4] is not None:
+        raise TrajectoryError("give the base's positions or its accelerations, not both", path=("base_ddot",),
+                              expected="base positions (smoothed and differentiated here) or base accelerations")
     for j in range(3):
         if np.isnan(arrays[0][:, j]).all():
             raise TrajectoryError(f"{ANGLE_NAMES[j]} has no values", path=("theta", None, j),

@@ -34,13 +34,16 @@ from scipy import interpolate
 from ..errors import LimitError, ProcessingError, TrajectoryError
 from .spec import MAX_SAMPLE_RATE_HZ, ProcessingSpec
 
-__all__ = ["TimeBase", "RateEstimate", "time_base", "estimate_rate", "ANGLE_NAMES", "ARRAY_NAMES",
+__all__ = ["TimeBase", "RateEstimate", "time_base", "estimate_rate", "ANGLE_NAMES", "ARRAY_NAMES", "COLUMN_NAMES",
            "MIN_FRAMES", "MIN_SAMPLE_RATE_HZ", "MAX_ABS_TIME_S"]
 
 #: The three angles, for messages.
 ANGLE_NAMES: tuple[str, str, str] = ("θ1 (trunk)", "θ2 (neck)", "θ3 (head)")
-#: The arrays a trajectory may carry, as named in fault paths.
-ARRAY_NAMES = ("theta", "theta_dot", "theta_ddot")
+#: The arrays a trajectory may carry, as named in fault paths, in the order the time base takes them.
+ARRAY_NAMES = ("theta", "theta_dot", "theta_ddot", "base", "base_ddot")
+#: The columns of each array, for messages.
+COLUMN_NAMES: dict[str, tuple[str, ...]] = {"theta": ANGLE_NAMES, "theta_dot": ANGLE_NAMES, "theta_ddot": ANGLE_NAMES,
+                                           "base": ("base x", "base y"), "base_ddot": ("base x", "base y")}
 
 MIN_FRAMES = 6
 #: Slower sampling than this cannot describe a head–neck movement; it is refused as a unit error.
@@ -56,7 +59,7 @@ class TimeBase:
     """The uniform grid and the arrays on it.
 
     time:         ``(n,)`` s, uniform.
-    values:       theta, theta_dot, theta_ddot on the grid (``(n, 3)``, gaps filled), or None.
+    values:       the arrays of :data:`ARRAY_NAMES` on the grid (gaps filled), or None.
     interpolated: ``(n,)`` True where some value was not measured at that grid time.
     fs:           the grid's rate, Hz.
     info:         JSON-serialisable record of what was done (``applied["time"]``).
@@ -107,8 +110,8 @@ def estimate_rate(time: np.ndarray) -> RateEstimate | None:
 
 def time_base(t: np.ndarray, arrays: list[np.ndarray | None], spec: ProcessingSpec, notes: list[str],
               max_frames: int | None = None) -> TimeBase:
-    """Put ``arrays`` (theta, theta_dot, theta_ddot: ``(n, 3)`` or None) sampled at times ``t``
-    ``(n,)`` on a uniform grid. Faults point at input samples: ``("time", i)``, ``("theta", i, j)``."""
+    """Put ``arrays`` (those of :data:`ARRAY_NAMES`, ``(n, k)`` or None) sampled at times ``t`` ``(n,)``
+    on a uniform grid. Faults point at input samples: ``("time", i)``, ``("theta", i, j)``."""
     n_input = t.shape[0]
     rows = np.arange(n_input)  # input row of every kept sample, for fault locations
     info: dict[str, Any] = {"input_frames": int(n_input)}
@@ -182,9 +185,9 @@ def time_base(t: np.ndarray, arrays: list[np.ndarray | None], spec: ProcessingSp
             if a is None:
                 filled.append(None)
                 continue
-            g = np.full((n_grid, 3), np.nan)
+            g = np.full((n_grid, a.shape[1]), np.nan)
             g[k] = a
-            for j in range(3):
+            for j in range(a.shape[1]):
                 miss = np.isnan(g[:, j])
                 if miss.any():
                     gaps += _check_gaps(miss, missing_time, dt, spec.max_gap_s, j, ai, k, rows, grid)
@@ -230,7 +233,7 @@ def time_base(t: np.ndarray, arrays: list[np.ndarray | None], spec: ProcessingSp
     gaps = []
     for ai, a in enumerate(arrays):
         if a is not None:
-            for j in range(3):
+            for j in range(a.shape[1]):
                 gaps += _check_gaps_times(t, ~np.isnan(a[:, j]), dt, spec.max_gap_s, j, ai, rows)
     grid = t[0] + dt * np.arange(n_grid)
     filled = []
@@ -238,8 +241,8 @@ def time_base(t: np.ndarray, arrays: list[np.ndarray | None], spec: ProcessingSp
         if a is None:
             filled.append(None)
             continue
-        g = np.empty((n_grid, 3))
-        for j in range(3):
+        g = np.empty((n_grid, a.shape[1]))
+        for j in range(a.shape[1]):
             ok_j = ~np.isnan(a[:, j])
             g[:, j] = _interpolate(t[ok_j], a[ok_j, j], grid, spec.interpolation)
         filled.append(g)
@@ -285,15 +288,15 @@ def _merge_repeats(t: np.ndarray, arrays: list[np.ndarray | None], notes: list[s
             merged_arrays.append(None)
             continue
         present = ~np.isnan(a)
-        first = np.minimum.reduceat(np.where(present, idx[:, None], n), starts, axis=0)  # (groups, 3)
-        firstval = np.where(first < n, a[np.minimum(first, n - 1), np.arange(3)], np.nan)
+        first = np.minimum.reduceat(np.where(present, idx[:, None], n), starts, axis=0)  # (groups, k)
+        firstval = np.where(first < n, a[np.minimum(first, n - 1), np.arange(a.shape[1])], np.nan)
         clash = present & (a != firstval[group])
         if clash.any():
             i, j = (int(v) for v in np.argwhere(clash)[0])
             r0 = int(first[group[i], j])
             raise TrajectoryError(
                 f"samples {r0} and {i} have the same time ({float(t[i]):.9g} s) but different values of "
-                f"{ARRAY_NAMES[ai]} {ANGLE_NAMES[j]} ({a[r0, j]!r} and {a[i, j]!r})", path=(ARRAY_NAMES[ai], i, j),
+                f"{ARRAY_NAMES[ai]} {COLUMN_NAMES[ARRAY_NAMES[ai]][j]} ({a[r0, j]!r} and {a[i, j]!r})", path=(ARRAY_NAMES[ai], i, j),
                 expected="one value per time (rows at the same time are merged where they agree)")
         merged_arrays.append(firstval)
     repeats = np.flatnonzero(~start)
@@ -450,7 +453,7 @@ def _check_gaps(miss: np.ndarray, missing_time: np.ndarray, dt: float, max_gap_s
         inside = np.flatnonzero((k >= s) & (k < e))
         if inside.size:
             path: tuple[Any, ...] = (ARRAY_NAMES[ai], int(rows[inside[0]]), j)
-            what = f"{ARRAY_NAMES[ai]}: {ANGLE_NAMES[j]} is missing"
+            what = f"{ARRAY_NAMES[ai]}: {COLUMN_NAMES[ARRAY_NAMES[ai]][j]} is missing"
         else:
             path = ("time", int(rows[np.searchsorted(k, e)]))
             what = "no time stamp (dropped frames)"
@@ -492,7 +495,7 @@ def _check_gaps_times(t: np.ndarray, ok: np.ndarray, dt: float, max_gap_s: float
         g = int(long_[0])
         r = int(rows[iv[g] + 1])
         raise ProcessingError(
-            f"{ARRAY_NAMES[ai]}: {ANGLE_NAMES[j]} has no sample for {tv[g + 1] - tv[g]:.3g} s between "
+            f"{ARRAY_NAMES[ai]}: {COLUMN_NAMES[ARRAY_NAMES[ai]][j]} has no sample for {tv[g + 1] - tv[g]:.3g} s between "
             f"{tv[g]:.6g} s and {tv[g + 1]:.6g} s, a gap longer than max_gap_s = {max_gap_s:g} s; "
             "raise max_gap_s or cut the recording there", path=(ARRAY_NAMES[ai], r, j),
             expected=f"gaps of at most {max_gap_s:g} s")
@@ -509,7 +512,7 @@ def _note_gaps(gaps: list[dict[str, Any]], method: str, notes: list[str]) -> Non
                      f"filled by {method} interpolation")
     other = [g for g in gaps if g["kind"] != "dropped frames" and g["frames"] > 0]
     for g in other[:10]:
-        notes.append(f"{g['array']}: {ANGLE_NAMES[g['angle'] - 1]} missing for {g['frames']} frame(s) at "
+        notes.append(f"{g['array']}: {COLUMN_NAMES[g['array']][g['angle'] - 1]} missing for {g['frames']} frame(s) at "
                      f"{g['start_s']:.6g}–{g['end_s']:.6g} s, filled by {method} interpolation")
     if len(other) > 10:
         notes.append(f"... and {len(other) - 10} more gap(s), listed in applied.time.gaps")

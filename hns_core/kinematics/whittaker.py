@@ -267,10 +267,10 @@ def equivalent_cutoff(lam: float, fs: float, m: int) -> float | None:
     return None if arg >= 1.0 else float(fs / np.pi * math.asin(arg))
 
 
-def whittaker_stage(x: np.ndarray, fs: float, spec: ProcessingSpec, notes: list[str], what: str
-                    ) -> tuple[np.ndarray, dict[str, Any], float]:
-    """Smooth the ``(n, 3)`` angles ``x`` sampled at ``fs``; returns the result, what was applied and
-    how far (s) the smoother's end effects reach (for the edge flags)."""
+def whittaker_stage(x: np.ndarray, fs: float, spec: ProcessingSpec, notes: list[str], what: str,
+                    names: tuple[str, ...] = ANGLE_NAMES) -> tuple[np.ndarray, dict[str, Any], float]:
+    """Smooth the ``(n, k)`` columns ``x`` (named ``names``) sampled at ``fs``; returns the result, what
+    was applied and how far (s) the smoother's end effects reach (for the edge flags)."""
     n = x.shape[0]
     m = spec.whittaker_order
     if n < 2 * m + 2:
@@ -292,21 +292,21 @@ def whittaker_stage(x: np.ndarray, fs: float, spec: ProcessingSpec, notes: list[
             return rss, tr
 
         lam, gcv = gcv_choose(curve, grid, wins, "RSS and tr H exact (solved in the sine basis, "
-                                                  "hns_core/kinematics/whittaker.py)")
+                                                  "hns_core/kinematics/whittaker.py)", x.shape[1])
         info["lambda_source"] = "gcv"
         info["gcv"] = gcv
-        quiet = [ANGLE_NAMES[j] for j, b in enumerate(gcv["at_search_bound"]) if b == "least smoothing"]
+        quiet = [names[j] for j, b in enumerate(gcv["at_search_bound"]) if b == "least smoothing"]
         if quiet:
             notes.append(f"GCV found no noise to remove in {what} of {', '.join(quiet)}: smoothed only above "
                          f"{AUTO_F_MAX:g} × the sample rate")
-        capped = [ANGLE_NAMES[j] for j, b in enumerate(gcv["at_search_bound"]) if b == "most smoothing"]
+        capped = [names[j] for j, b in enumerate(gcv["at_search_bound"]) if b == "most smoothing"]
         if capped:
             floor = equivalent_cutoff(float(grid[-1]), fs, m)
             notes.append(f"GCV wanted more smoothing of {what} in {', '.join(capped)} than the search allows at "
                          f"{fs:.6g} Hz (equivalent cutoff floor {floor:.3g} Hz, set by float64 accuracy); "
                          "whittaker_order = 3 reaches lower, or give whittaker_lambda")
     else:
-        lam = np.full(3, float(spec.whittaker_lambda))
+        lam = np.full(x.shape[1], float(spec.whittaker_lambda))
         info["lambda_source"] = "given"
     y = (parts[0] if len(wins) == 1 else Whittaker(x, m)).smooth(lam)
     fc = [equivalent_cutoff(float(v), fs, m) for v in lam]
@@ -316,6 +316,6 @@ def whittaker_stage(x: np.ndarray, fs: float, spec: ProcessingSpec, notes: list[
                                            "away from the ends; null when above Nyquist"})
     notes.append(f"{what} smoothed by a Whittaker smoother (order {m}, λ by {info['lambda_source']}); "
                  "equivalent cutoffs " + ", ".join(
-                     f"{ANGLE_NAMES[j]} {'above Nyquist' if fc[j] is None else f'{fc[j]:.3g} Hz'}"
-                     for j in range(3)))
+                     f"{names[j]} {'above Nyquist' if fc[j] is None else f'{fc[j]:.3g} Hz'}"
+                     for j in range(x.shape[1])))
     return y, info, max(EDGE_PERIODS["whittaker"] / fc_min, m / fs)

@@ -45,7 +45,7 @@ def _inverse_dynamics(body: InverseDynamicsRequest, request: Request, accept: st
     options = AnalysisOptions.create(**body.core_values())
     arrays = body.arrays()
     analysis = analyse(arrays["time"], arrays["theta"], options, theta_dot=arrays["theta_dot"],
-                       theta_ddot=arrays["theta_ddot"], chain=request.app.state.runtime.chain(options.subject),
+                       theta_ddot=arrays["theta_ddot"], base=arrays["base"], base_ddot=arrays["base_ddot"], chain=request.app.state.runtime.chain(options.subject),
                        threads=settings.rnea_threads, max_frames=settings.max_frames)
     timings = timings_of(request)
     timings.merge(analysis.timings)

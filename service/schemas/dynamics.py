@@ -33,6 +33,17 @@ class InverseDynamicsRequest(SharedOptions):  # type: ignore[misc, valid-type]
                                        examples=[None])
     theta3_ddot: Series | None = Field(None, description="Head angular acceleration, angle_unit per s².",
                                        examples=[None])
+    base_x: Series | None = Field(None, description="When the base of the trunk moves (walking, running, "
+                                  "jumping): its forward position in the lab per sample, m (x forward, the way "
+                                  "the subject faces). Smoothed and differentiated with the same processing as the "
+                                  "angles. Give base_x and base_y, or base_x_ddot and base_y_ddot, or neither (a "
+                                  "fixed base).", examples=[None])
+    base_y: Series | None = Field(None, description="The base's vertical position per sample, m (y up).",
+                                  examples=[None])
+    base_x_ddot: Series | None = Field(None, description="The base's forward acceleration per sample, m/s², used as "
+                                       "given (instead of base_x and base_y).", examples=[None])
+    base_y_ddot: Series | None = Field(None, description="The base's upward acceleration per sample, m/s², used as "
+                                       "given.", examples=[None])
 
     def arrays(self) -> dict[str, np.ndarray | None]:
         """``time`` ``(n,)`` and ``theta`` ``(n, 3)`` (``theta_dot``, ``theta_ddot`` when given), as the core
@@ -50,6 +61,21 @@ class InverseDynamicsRequest(SharedOptions):  # type: ignore[misc, valid-type]
             if missing:
                 raise TrajectoryError(f"give all three of {', '.join(names)} or none; missing "
                                       f"{', '.join(names[j] for j in missing)}", path=(kind, None, missing[0]))
+            for j, x in enumerate(series):
+                if len(x) != n:
+                    raise TrajectoryError(f"{names[j]} has {len(x)} values but time has {n}",
+                                          path=(kind, None, j), expected=f"{n} values, one per time")
+            out[kind] = np.column_stack([np.asarray(x, dtype=float) for x in series])
+        for kind, suffix in (("base", ""), ("base_ddot", "_ddot")):
+            series = [getattr(self, f"base_{axis}{suffix}") for axis in "xy"]
+            names = [f"base_{axis}{suffix}" for axis in "xy"]
+            if all(x is None for x in series):
+                out[kind] = None
+                continue
+            if any(x is None for x in series):
+                j = next(j for j, x in enumerate(series) if x is None)
+                raise TrajectoryError(f"give both {names[0]} and {names[1]}, or neither; missing {names[j]}",
+                                      path=(kind, None, j))
             for j, x in enumerate(series):
                 if len(x) != n:
                     raise TrajectoryError(f"{names[j]} has {len(x)} values but time has {n}",

@@ -80,6 +80,8 @@ class Components(BaseModel):
     coriolis: Forces3 = out_field("Coriolis and centrifugal h(θ, θ̇) (zero in the linear model), N·m", _FORCES_EXAMPLE)
     gravity: Forces3 = out_field("G(θ) = −g (γ1 sin θ1, γ2 sin θ2, γ3 sin θ3) (linear model: K_g θ), N·m", _FORCES_EXAMPLE)
     spring: Forces3 = out_field("S(θ), the springs (linear model: K_s θ), N·m", _FORCES_EXAMPLE)
+    base: Forces3 = out_field("B = γ_j (a_x cos θ_j − a_y sin θ_j), the base's acceleration acting on every mass "
+                              "(zero for a fixed base; linear model: γ_j (a_x − a_y θ_j)), N·m", _FORCES_EXAMPLE)
 
 
 class JointMoments(BaseModel):
@@ -120,6 +122,14 @@ class KinematicsOut(BaseModel):
                           [True, False, False])
     interpolated: list[bool] = out_field("Frames where an angle was filled by interpolation (gaps, resampling; no unit)",
                                   [False, False, False])
+    base_x: list[float] | None = out_field("When the base moves: its forward position, smoothed, m", None, None)
+    base_y: list[float] | None = out_field("When the base moves: its upward position, smoothed, m", None, None)
+    base_x_dot: list[float] | None = out_field("The base's forward velocity, m/s", None, None)
+    base_y_dot: list[float] | None = out_field("The base's upward velocity, m/s", None, None)
+    base_x_ddot: list[float] | None = out_field("The base's forward acceleration used, m/s²", None, None)
+    base_y_ddot: list[float] | None = out_field("The base's upward acceleration used, m/s²", None, None)
+    base_x_raw: list[float] | None = out_field("The base's forward position before smoothing, m", None, None)
+    base_y_raw: list[float] | None = out_field("The base's upward position before smoothing, m", None, None)
 
 
 class InputEcho(BaseModel):
@@ -132,6 +142,9 @@ class InputEcho(BaseModel):
     convention: Convention = out_field("Convention of the angles received", "absolute")
     frames: int = out_field("Samples received (count)", 1000)
     derivatives: Literal["given", "estimated"] = out_field("Whether θ̇ and θ̈ were given or estimated", "estimated")
+    base: Literal["positions", "accelerations"] | None = out_field(
+        "How the base of the trunk moved, when it did: its positions (given, or a file's base landmark; smoothed and "
+        "differentiated) or its accelerations (given); absent for a fixed base", None, None)
     source: dict[str, Any] | None = out_field("For files: the file, its format, and which columns or tracked points "
                                        "became θ1..θ3 (with units, facing, y orientation)",
                                        {"file": "trial.csv", "kind": "columns", "format": "generic-csv"}, None)
@@ -150,6 +163,9 @@ class InverseDynamicsResult(BaseModel):
     K: Matrix3 = out_field("Stiffness at upright, K = K_g + K_s, N·m/rad", K_EXAMPLE)
     K_g: Matrix3 = out_field("Gravity part of K (negative definite), N·m/rad", K_EXAMPLE)
     K_s: Matrix3 = out_field("Spring part of K, N·m/rad", [[0.0] * 3] * 3)
+    base_force_x: list[float] = out_field("Forward force the body below exerts on the trunk at its base, lab axes, "
+                                          "per frame, N (with a fixed base, the support force)", [0.5, 0.4, 0.6])
+    base_force_y: list[float] = out_field("Upward force at the base, lab axes, per frame, N", [640.2, 640.9, 641.3])
     joint_moments: JointMoments | None = out_field("Net joint moments, N·m (absent when omitted)",
                                             {"lumbosacral": _SERIES_NM, "cervicothoracic": [0.42, 0.45, 0.47],
                                              "craniocervical": [0.31, 0.33, 0.35]}, None)

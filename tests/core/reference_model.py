@@ -121,3 +121,42 @@ def cg_forces(p: Params, th, Q) -> np.ndarray:
     F2 = (Q[1] / c2 - p.Lg * F3) / p.a2
     F1 = (Q[0] / c1 - p.Lcv * (F2 + F3)) / p.a1
     return np.array([F1, F2, F3])
+
+
+# --- a moving base (the body below accelerates the base of the trunk) ---------------------------
+
+def levers(p: Params) -> np.ndarray:
+    """d[i][j]: how far CG i moves along segment j's direction, per unit of that direction: the
+    CG offset a_j on its own segment, the full length L_j for the segments below it, 0 above."""
+    L = (p.Lcv, p.Lg, p.Lc)
+    a = (p.a1, p.a2, p.a3)
+    return np.array([[a[j] if i == j else (L[j] if j < i else 0.0) for j in range(3)] for i in range(3)])
+
+
+def cg_accelerations(p: Params, th, thd, thdd) -> np.ndarray:
+    """(3, 2): ẍ, ÿ of each CG relative to the base, differentiating x_i = Σ d_ij sin θj, y_i = Σ d_ij cos θj."""
+    d = levers(p)
+    out = np.zeros((3, 2))
+    for i in range(3):
+        for j in range(3):
+            s, c = sin(th[j]), cos(th[j])
+            out[i, 0] += d[i, j] * (c * thdd[j] - s * thd[j] ** 2)
+            out[i, 1] += d[i, j] * (-s * thdd[j] - c * thd[j] ** 2)
+    return out
+
+
+def base_generalized_force(p: Params, th, acc) -> np.ndarray:
+    """Σ_i m_i b̈ · ∂r_i/∂θ_j, with ∂r_i/∂θ_j = d_ij (cos θj, −sin θj): the base's acceleration acting
+    on every mass, from d'Alembert, written out mass by mass."""
+    d = levers(p)
+    m = (p.m1, p.m2, p.m3)
+    return np.array([sum(m[i] * d[i, j] * (acc[0] * cos(th[j]) - acc[1] * sin(th[j])) for i in range(3))
+                     for j in range(3)])
+
+
+def base_force(p: Params, th, thd, thdd, acc) -> np.ndarray:
+    """The force the body below exerts on the trunk at its base (x forward, y up): Newton's second
+    law for the whole chain, Σ m_i (b̈ + r̈_i) = F_base − (Σ m_i) g ŷ."""
+    m = np.array([p.m1, p.m2, p.m3])
+    r_dd = cg_accelerations(p, th, thd, thdd) + np.asarray(acc)[None, :]
+    return (m[:, None] * r_dd).sum(axis=0) + np.array([0.0, m.sum() * p.g])
