@@ -40,7 +40,7 @@ class AngleChannel:
 
 @dataclass(frozen=True, eq=False)
 class PointChannel:
-    """One tracked point: its x and y coordinates over time.
+    """One tracked point: its x and y (and, for 3-D files, z) coordinates over time.
 
     label:  the name users map to a landmark: ``"<object>"`` for single-point objects
             (markers, tracks: ``"C7"``), ``"<object>/<point>"`` for multi-point drawings
@@ -52,6 +52,10 @@ class PointChannel:
     length_unit: "px", "cm", "m", ... when the file states it, else None.
     y_up:   True when +y points up (Kinovea's calibrated "world" export, the default),
             False for image pixels (KVA files, Kinovea's "pixels" export mode).
+    z:      ``(n_samples,)`` third coordinate of a 3-D file (C3D, TRC), in the file's own
+            axes; None for 2-D formats. For 3-D points ``y_up`` is True only when the
+            file's default vertical (:attr:`Recording.up_axis`) is +y; which way is up and
+            forward is :mod:`hns_core.sagittal`'s business, not this flag's.
     """
 
     label: str
@@ -62,6 +66,8 @@ class PointChannel:
     y: np.ndarray
     length_unit: str | None = None
     y_up: bool = True
+    # -- 3-D files (C3D, TRC); additive, defaulted: 2-D readers leave it None --
+    z: np.ndarray | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -72,7 +78,8 @@ class Recording:
     format:       stable identifier of the format family, e.g. ``"kinovea-kinematics-csv"``,
                   ``"kinovea-trajectory-csv"``, ``"kinovea-scatter-csv"``, ``"kinovea-trajectory-txt"``, ``"kinovea-json"``,
                   ``"kinovea-xlsx"``, ``"kinovea-ods"``, ``"kinovea-kva"``, ``"kinovea-msxml"``,
-                  ``"generic-csv"``, ``"generic-json"``.
+                  ``"generic-csv"``, ``"generic-json"``, ``"c3d"``, ``"opensim-trc"``,
+                  ``"opensim-storage"``.
     format_name:  the same for people ("Kinovea kinematics-dialog CSV"); ``readers.SUPPORTED_FORMATS`` lists them all.
     version:      the version family the layout belongs to ("Kinovea 2023.1+", "Kinovea 0.8.26-0.9.5").
     time:         ``(n_samples,)`` seconds, in file order (may be negative, non-uniform, repeated).
@@ -83,6 +90,9 @@ class Recording:
     encoding, separator, decimal: what the reader detected (None where not applicable).
     notes:        every decision the reader made that a user should know about.
     extra:        format-specific facts worth echoing (JSON-serialisable values only).
+    up_axis:      for 3-D files, the format's default vertical in the file's axes: ``"+y"``
+                  (TRC, OpenSim's convention) or ``"+z"`` (C3D, the lab convention of Vicon,
+                  Qualisys and OptiTrack exports); None for 2-D formats.
     """
 
     filename: str
@@ -99,6 +109,8 @@ class Recording:
     decimal: str | None = None
     notes: tuple[str, ...] = ()
     extra: dict[str, Any] = field(default_factory=dict)
+    # -- 3-D files (C3D, TRC); additive, defaulted: 2-D readers leave it None --
+    up_axis: str | None = None
 
     @property
     def n_samples(self) -> int:
