@@ -1,0 +1,677 @@
+"""C3D motion-capture files (Vicon, Qualisys, OptiTrack, Motion Analysis, Theia...): 3-D marker trajectories.
+
+What is read
+    The 3-D points of the ``POINT`` section: their labels (``POINT:LABELS``, ``LABELS2``...),
+    the length unit the file states (``POINT:UNITS``: "mm", "m"...; stated on every channel,
+    never converted), the point rate and the first frame. Time is
+    ``(first_frame - 1 + k) / rate`` for the k-th stored frame: frame 1 is 0 s and a trial
+    cropped in the capture software keeps its offset. A sample whose residual is negative
+    (the C3D convention for "not seen") or whose coordinates are not finite is missing (NaN).
+    Analog channels (force plates, EMG), rotations (6-DoF segments) and model outputs stored as
+    points (Vicon's ``POINT:ANGLES``, ``FORCES``, ``MOMENTS``, ``POWERS``...) are not marker
+    positions: they are left out, and a note says so.
+
+Axes
+    The coordinates stay in the file's lab axes. C3D files from Vicon, Qualisys and OptiTrack
+    are Z-up by default, so :attr:`Recording.up_axis` is ``"+z"``; the lab axes say nothing
+    about which way the subject faces (that is :mod:`hns_core.sagittal`'s ``forward``).
+
+How
+    The points are decoded by ezc3d (pyomeca's C3D library). ezc3d only reads from a path, so the
+    bytes go to a private temporary file under :func:`tempfile.gettempdir` that is deleted in a
+    ``finally``. ezc3d trusts what a file declares (counts, offsets, dimensions) and some
+    inconsistencies make it allocate without bound or read out of bounds, so this module first
+    walks the header and the whole parameter section itself, exactly as ezc3d will, and hands the
+    file over only when every count is consistent, every parameter ezc3d will index is present,
+    every byte ezc3d will read lies inside the file, and the work is under the caps below.
+
+Faults
+    A :class:`~hns_core.errors.ReaderError` names the file; ``line`` is the 1-based frame for a
+    fault in the data (a truncated file) and None for the header and parameters, where
+    ``column`` names the header word or the parameter (``"POINT:USED"``).
+"""
+
+from __future__ import annotations
+
+import os
+import struct
+import tempfile
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from hns_core.errors import InputError
+from hns_core.readers import FormatInfo
+from hns_core.readers.series import parse_time_unit
+from hns_core.readers.text import fail
+from hns_core.recording import PointChannel, Recording
+
+__all__ = ["FORMATS", "MAX_ANALOG_SAMPLES", "MAX_MARKER_SAMPLES", "MAX_ROTATION_SAMPLES", "read", "sniff"]
+
+FORMATS: tuple[FormatInfo, ...] = (
+    FormatInfo("c3d", "C3D motion-capture file (Vicon, Qualisys, OptiTrack, Motion Analysis, Theia...)",
+               ("Intel (PC) byte order", "DEC byte order"), "positions"),
+)
+
+MAX_MARKER_SAMPLES = 4_000_000
+"""Markers × frames. ezc3d holds about 200 bytes per marker sample while it reads (measured with
+ezc3d 1.7), so this keeps one file under about 800 MB: 60 markers for 11 minutes at 100 Hz."""
+MAX_ANALOG_SAMPLES = 16_000_000
+"""Analog channels × analog samples (about 35 bytes each in ezc3d): 16 channels for 17 minutes
+at 1 kHz. Analog data are not used, but ezc3d reads them with the points."""
+MAX_ROTATION_SAMPLES = 1_000_000
+"""Segments × rotation frames of a ROTATION section (one 4×4 matrix each)."""
+
+_BLOCK = 512
+_PARAMETER_BLOCKS_MAX = 255      # the block count is one byte
+_PROCESSORS = {84: "Intel", 85: "DEC", 86: "MIPS"}
+_MODEL_OUTPUTS = ("ANGLES", "FORCES", "MOMENTS", "POWERS", "SCALARS", "REACTIONS")
+_TYPE_SIZE = {-1: 1, 1: 1, 2: 2, 4: 4}
+_EZC3D_ERRORS = (RuntimeError, OSError, ValueError, IndexError, KeyError, TypeError, AttributeError, MemoryError,
+                 OverflowError)
+"""What ezc3d raises for a file it cannot read: SWIG turns std::runtime_error, ios_base::failure,
+invalid_argument, out_of_range and bad_alloc into these; its Python layer adds the rest."""
+
+
+def sniff(probe: Any) -> bool:
+    """True for a C3D file: binary (a zero byte in the first block), the header's second byte is
+    0x50 and the parameter section's processor byte (when it lies in the first 64 KiB) is Intel,
+    DEC or MIPS; or the name ends in ``.c3d`` and the start is binary (so that a broken C3D is
+    answered as one). Text never passes: it has no zero byte."""
+    head: bytes = probe.head
+    named = str(probe.filename).lower().endswith(".c3d")
+    if b"\x00" not in head[:_BLOCK]:
+        return False
+    if len(head) >= 2 and head[1] == 0x50 and head[0] >= 2:
+        at = (head[0] - 1) * _BLOCK + 3
+        if at < len(head):
+            return head[at] in _PROCESSORS
+        return named
+    return named
+
+
+# --------------------------------------------------------------------------------------------
+# the gate: header and parameters, walked as ezc3d walks them
+
+
+@dataclass
+class _Param:
+    group_id: int
+    name: str
+    type: int
+    dims: tuple[int, ...]
+    start: int          # byte offset of the values
+    count: int          # number of elements (strings count as their characters)
+
+
+@dataclass
+class _Layout:
+    processor: str
+    points: int
+    frames: int
+    frames_how: str
+    first_frame: int            # 0-based, as ezc3d reports it
+    rate: float
+    rate_how: str
+    point_float: bool
+    point_scale: float
+    analog_used: int
+    analog_per_frame: int
+    analog_rate: float
+    data_offset: int
+    frame_bytes: int
+    labels: list[str]
+    units: str | None
+    model_outputs: set[str]
+    rotation_used: int
+    notes: list[str] = field(default_factory=list)
+
+
+class _Reader:
+    """Numbers from the file's bytes in its processor's byte order (Intel and DEC are little-endian)."""
+
+    def __init__(self, data: bytes, filename: str, processor: int) -> None:
+        self.data, self.filename, self.dec = data, filename, processor == 85
+
+    def need(self, at: int, n: int, what: str) -> None:
+        if at < 0 or at + n > len(self.data):
+            raise fail(self.filename, f"the file ends inside {what} (byte {at + 1}); it has {len(self.data)} bytes",
+                       column=what, expected="a complete C3D file")
+
+    def u8(self, at: int) -> int:
+        return self.data[at]
+
+    def i8(self, at: int) -> int:
+        v = self.data[at]
+        return v - 256 if v > 127 else v
+
+    def u16(self, at: int) -> int:
+        return int.from_bytes(self.data[at: at + 2], "little")
+
+    def i16(self, at: int) -> int:
+        return int.from_bytes(self.data[at: at + 2], "little", signed=True)
+
+    def f32(self, at: int) -> float:
+        b = self.data[at: at + 4]
+        if self.dec:  # VAX F-float to IEEE, as ezc3d converts it
+            b = bytes((b[2], b[3], b[0], (b[1] - 1) & 0xFF if b[1] else 0))
+        return float(struct.unpack("<f", b)[0])
+
+
+def _where(p: _Param) -> str:
+    return f"parameter {p.name}"
+
+
+def _walk_parameters(r: _Reader, start: int, end: int) -> tuple[dict[int, str], dict[int, dict[str, _Param]]]:
+    """Every group and parameter, following the ``offset to next`` chain as ezc3d does.
+
+    ezc3d refuses an entry that does not start exactly where the previous one's offset points
+    ("Bad c3d formatting"); so does this walk. It also refuses what ezc3d would mishandle:
+    negative lengths, text without dimensions, and any entry reaching past ``end``.
+    """
+    groups: dict[int, str] = {}
+    params: dict[int, dict[str, _Param]] = {}
+    pos = nxt = start
+    while nxt:
+        if pos != nxt:
+            raise fail(r.filename, f"the parameter section is corrupt: an entry should start at byte {nxt + 1} "
+                       f"but the previous one ends at byte {pos + 1}", column="parameters",
+                       expected="consistent 'offset to next' fields")
+        if pos + 1 > end:
+            raise fail(r.filename, "the parameter section runs past its end without a closing entry",
+                       column="parameters", expected="a parameter section that ends before the data")
+        n_name = r.i8(pos)
+        if n_name == 0:
+            break
+        r.need(pos, 4 + abs(n_name), "a parameter entry")
+        gid = r.i8(pos + 1)
+        if gid == 0:
+            raise fail(r.filename, f"the parameter section is corrupt: an entry at byte {pos + 1} has group id 0",
+                       column="parameters", expected="a non-zero group id")
+        raw_name = r.data[pos + 2: pos + 2 + abs(n_name)]
+        name = raw_name.split(b"\x00", 1)[0].decode("latin-1")
+        at = pos + 2 + abs(n_name)
+        offset = r.u16(at)
+        at += 2
+        nxt = at + offset - 2 if offset else 0
+        if gid < 0:
+            r.need(at, 1, f"group {name}")
+            n_desc = r.i8(at)
+            at += 1
+        else:
+            r.need(at, 2, f"parameter {name}")
+            ptype, ndims = r.i8(at), r.i8(at + 1)
+            at += 2
+            where = f"parameter {name}"
+            if ptype not in _TYPE_SIZE:
+                raise fail(r.filename, f"{where} has the unknown type {ptype}", column=name,
+                           expected="-1 (text), 1 (byte), 2 (integer) or 4 (float)")
+            if ndims < 0 or ndims > 7 or (ndims == 0 and ptype == -1):
+                raise fail(r.filename, f"{where} has {ndims} dimensions", column=name,
+                           expected="0 to 7 dimensions (at least 1 for text)")
+            r.need(at, ndims, where)
+            dims = tuple(r.u8(at + k) for k in range(ndims)) if ndims else (1,)
+            at += ndims
+            # ezc3d loops over the dimensions even when a later one is 0: bound that loop too
+            loops = 1
+            for d in dims:
+                if d == 0:
+                    break
+                loops *= d
+            size = _TYPE_SIZE[ptype]
+            count = int(np.prod(dims))
+            if loops * size > end - at:
+                raise fail(r.filename, f"{where} declares {'×'.join(map(str, dims))} values, more than the "
+                           "parameter section holds", column=name, expected="dimensions that fit the file")
+            r.need(at, count * size + 1, where)
+            params.setdefault(gid, {})[name] = _Param(gid, name, ptype, dims, at, count)
+            at += count * size
+            n_desc = r.i8(at)
+            at += 1
+        if n_desc < 0:
+            raise fail(r.filename, f"the description of {name or 'an entry'} has a negative length",
+                       column=name or "parameters", expected="a length from 0 to 127")
+        r.need(at, n_desc, f"the description of {name}")
+        at += n_desc
+        if gid < 0:
+            groups[-gid] = name
+        if at > end:
+            raise fail(r.filename, f"{name or 'an entry'} of the parameter section runs into the data (byte {at})",
+                       column=name or "parameters", expected="parameters that end before the data")
+        pos = at
+    return groups, params
+
+
+class _Params:
+    """Lookup by ``GROUP:NAME`` with ezc3d's rules: the first group of that name, the last parameter."""
+
+    def __init__(self, r: _Reader, groups: dict[int, str], params: dict[int, dict[str, _Param]]) -> None:
+        self.r = r
+        self.group_ids: dict[str, int] = {}
+        for gid in sorted(set(groups) | set(params)):
+            self.group_ids.setdefault(groups.get(gid, ""), gid)
+        self.params = params
+
+    def has_group(self, group: str) -> bool:
+        return group in self.group_ids
+
+    def get(self, group: str, name: str) -> _Param | None:
+        gid = self.group_ids.get(group)
+        return None if gid is None else self.params.get(gid, {}).get(name)
+
+    def numbers(self, p: _Param) -> list[float]:
+        r, n = self.r, p.count
+        if p.type == 4:
+            return [r.f32(p.start + 4 * k) for k in range(n)]
+        if p.type == 2:
+            return [float(r.i16(p.start + 2 * k)) for k in range(n)]
+        if p.type == 1:
+            return [float(r.i8(p.start + k)) for k in range(n)]
+        raise fail(r.filename, f"parameter {p.name} is text where a number is expected", column=p.name,
+                   expected="a number")
+
+    def strings(self, p: _Param) -> list[str]:
+        if p.type != -1:
+            return []
+        width = p.dims[0]
+        raw = self.r.data[p.start: p.start + p.count]
+        n = p.count // width if width else (int(np.prod(p.dims[1:])) if len(p.dims) > 1 else 0)
+        out = []
+        for k in range(n):
+            cell = raw[k * width: (k + 1) * width].replace(b"\x00", b"")
+            out.append(cell.decode("utf-8", errors="replace").rstrip(" "))
+        return out
+
+    def first(self, group: str, name: str, default: float, *, needed: bool = True) -> tuple[float, _Param | None]:
+        """The first value of a numeric parameter that ezc3d indexes with ``[0]``: absent gives
+        ``default`` (ezc3d's own), present-but-empty is refused (ezc3d would read out of bounds)."""
+        p = self.get(group, name)
+        if p is None:
+            return default, None
+        if p.count == 0 and needed:
+            raise fail(self.r.filename, f"parameter {group}:{name} has no value", column=f"{group}:{name}",
+                       expected="at least one value")
+        if p.type == -1:
+            raise fail(self.r.filename, f"parameter {group}:{name} is text where a number is expected",
+                       column=f"{group}:{name}", expected="a number")
+        vals = self.numbers(p)
+        return (vals[0] if vals else default), p
+
+    def concatenated(self, group: str, name: str, *, text: bool) -> list[Any]:
+        """``NAME``, ``NAME2``, ``NAME3``... joined, as ezc3d joins labels, scales and offsets."""
+        out: list[Any] = []
+        k = 1
+        while True:
+            p = self.get(group, name if k == 1 else f"{name}{k}")
+            if p is None:
+                return out
+            out += self.strings(p) if text else (self.numbers(p) if p.type != -1 else [])
+            k += 1
+
+
+def _layout(data: bytes, filename: str) -> _Layout:
+    if len(data) < _BLOCK:
+        raise fail(filename, f"the file has {len(data)} bytes; a C3D file starts with a {_BLOCK}-byte header",
+                   column="header", expected="a complete C3D file")
+    if data[1] != 0x50:
+        raise fail(filename, f"this is not a C3D file: its second byte is 0x{data[1]:02x}, a C3D header has 0x50",
+                   column="header", expected="a C3D file")
+    pblock = data[0]
+    if pblock < 2:
+        raise fail(filename, f"the header points to block {pblock} for the parameters", column="header word 1",
+                   expected="block 2 or later")
+    pstart = (pblock - 1) * _BLOCK
+    if pstart + 4 > len(data):
+        raise fail(filename, f"the file ends before its parameter section (block {pblock})", column="parameters",
+                   expected="a complete C3D file")
+    proc = data[pstart + 3]
+    if proc not in _PROCESSORS:
+        raise fail(filename, f"the parameter section's processor byte is {proc}", column="parameters",
+                   expected="84 (Intel), 85 (DEC) or 86 (MIPS)")
+    if proc == 86:
+        raise fail(filename, "this C3D file is in big-endian (MIPS/SGI) byte order, which the C3D library hns uses "
+                   "does not read", column="parameters", unsupported=True,
+                   expected="the file re-saved in Intel (PC) byte order, e.g. by Mokka or the capture software")
+    r = _Reader(data, filename, proc)
+
+    def word(k: int) -> int:  # 1-based 16-bit header word
+        return r.u16(2 * (k - 1))
+
+    h_first, h_last = word(4), word(5)
+    h_scale, h_data_start, h_rate = r.f32(12), word(9), r.f32(20)
+    if h_data_start < pblock + 1:
+        raise fail(filename, f"the header puts the data at block {h_data_start}, inside the header or parameters",
+                   column="header word 9", expected=f"a data block after block {pblock}")
+    data_offset = (h_data_start - 1) * _BLOCK
+    end = min(pstart + _PARAMETER_BLOCKS_MAX * _BLOCK, data_offset, len(data))
+    groups, params = _walk_parameters(r, pstart + 4, end)
+    ps = _Params(r, groups, params)
+    notes: list[str] = []
+
+    used, _ = ps.first("POINT", "USED", 0.0)
+    frames_param, frames_p = ps.first("POINT", "FRAMES", 0.0)
+    rate_param, _ = ps.first("POINT", "RATE", 0.0)
+    points = int(used)
+    if points < 0:
+        raise fail(filename, f"POINT:USED is {points}", column="POINT:USED", expected="a number of points ≥ 0")
+
+    # frames: POINT:FRAMES when non-zero, else the header's first and last frames (ezc3d's rule)
+    first = h_first - 1 if h_first else 0
+    last = h_last - 1 if (h_last and h_first) else h_last
+    declared = int(frames_param)
+    reads_to_end = False
+    if declared > 0:
+        frames, frames_how = declared, f"POINT:FRAMES = {declared}"
+    elif declared < 0:
+        reads_to_end = True
+        frames = _long_trial_frames(ps, declared, frames_p)
+        frames_how = (f"POINT:FRAMES = {declared} (a count above 32767 stored as a signed 16-bit number), read as "
+                      f"{frames}")
+        notes.append(f"frames: {frames_how}")
+    else:
+        frames = last - first + 1
+        frames_how = f"the header's frames {first + 1} to {last + 1}"
+    # rate: POINT:RATE, or the header's when the parameter is 0
+    if rate_param == 0.0 and points:
+        rate, rate_how = h_rate, f"the header's frame rate {h_rate:g} Hz (POINT:RATE is 0)"
+    else:
+        rate, rate_how = rate_param, f"POINT:RATE = {rate_param:g} Hz"
+    if points == 0:
+        analog_used = int(ps.first("ANALOG", "USED", 0.0)[0])
+        what = (f"{analog_used} analog channel(s) (force plates, EMG...)" if analog_used else "no analog data either")
+        rot = " and segment rotations (ROTATION)" if ps.has_group("ROTATION") else ""
+        raise fail(filename, f"this C3D file has no 3-D points (POINT:USED = 0); it holds {what}{rot}",
+                   column="POINT:USED", unsupported=True,
+                   expected="a C3D export that includes the marker trajectories")
+    if not (np.isfinite(rate) and 0.0 < rate <= 1e6):
+        raise fail(filename, f"the point rate is {rate:g} Hz ({rate_how})", column="POINT:RATE",
+                   expected="a frame rate above 0 Hz")
+    if frames <= 0:
+        raise fail(filename, f"the file declares {frames} frames ({frames_how})", column="POINT:FRAMES",
+                   expected="at least one frame")
+    scale, _ = ps.first("POINT", "SCALE", -1.0)
+    point_float = scale < 0
+    # analog channels, read by ezc3d with the points (their values are not used here)
+    analog_used_f, _ = ps.first("ANALOG", "USED", 0.0)
+    analog_rate, _ = ps.first("ANALOG", "RATE", 0.0)
+    ps.first("ANALOG", "GEN_SCALE", 1.0)
+    analog_used = int(analog_used_f)
+    if analog_used < 0:
+        raise fail(filename, f"ANALOG:USED is {analog_used}", column="ANALOG:USED", expected="a number ≥ 0")
+    if not np.isfinite(analog_rate) or analog_rate < 0:
+        raise fail(filename, f"the analog rate is {analog_rate:g} Hz", column="ANALOG:RATE",
+                   expected="an analog rate of 0 Hz or more")
+    # analog samples per point frame, decided as ezc3d decides them (from POINT:RATE itself)
+    if int(rate_param) == 0 or (word(10) == 1 and ps.has_group("SHADOW")):
+        per_frame = 1  # SHADOW files leave ANALOG:RATE unset; ezc3d keeps the header's 1 for them
+    else:
+        per_frame = int(analog_rate / rate_param)
+    if analog_used and per_frame:
+        shadow = ps.has_group("SHADOW")
+        for name in ("SCALE", "OFFSET"):
+            n = len(ps.concatenated("ANALOG", name, text=False))
+            if n < analog_used and not (shadow and n == 0):
+                raise fail(filename, f"ANALOG:{name} has {n} value(s) for {analog_used} analog channels",
+                           column=f"ANALOG:{name}", expected=f"{analog_used} values, one per channel")
+    point_bytes = points * (16 if point_float else 8)
+    analog_bytes = per_frame * analog_used * (4 if h_scale < 0 else 2)
+    frame_bytes = point_bytes + analog_bytes
+    available = (len(data) - data_offset) // frame_bytes if len(data) > data_offset else 0
+    if frames > available:
+        raise fail(filename, f"the file is truncated: it declares {frames} frames ({frames_how}) of {frame_bytes} "
+                   f"bytes from block {h_data_start}, but holds only {available} whole frame(s); frame "
+                   f"{available + 1} is incomplete or missing", line=available + 1, column="data",
+                   expected=f"{frames} complete frames")
+    iterations = available + 1 if reads_to_end else frames  # ezc3d reads to the end in that case
+    if points * iterations > MAX_MARKER_SAMPLES:
+        raise fail(filename, f"the file has {points} points × {iterations} frames = {points * iterations:,} marker "
+                   f"samples; hns reads at most {MAX_MARKER_SAMPLES:,}", column="data",
+                   expected="a shorter trial, or fewer points (remove unused markers and model outputs)")
+    if analog_bytes and per_frame * analog_used * iterations > MAX_ANALOG_SAMPLES:
+        raise fail(filename, f"the file has {per_frame * analog_used * iterations:,} analog samples; hns reads at most "
+                   f"{MAX_ANALOG_SAMPLES:,}", column="data",
+                   expected="an export without the analog channels (force plates, EMG), or a shorter trial")
+    rotation_used = _check_rotations(ps, r, rate, frames, iterations, reads_to_end)
+    labels = ps.concatenated("POINT", "LABELS", text=True)
+    units = ps.concatenated("POINT", "UNITS", text=True)
+    model_outputs = {lb for name in _MODEL_OUTPUTS for lb in ps.concatenated("POINT", name, text=True) if lb}
+    return _Layout(_PROCESSORS[proc], points, frames, frames_how, first, float(rate), rate_how, point_float,
+                   float(scale), analog_used, per_frame, float(analog_rate), data_offset, frame_bytes, labels,
+                   units[0].strip() if units and units[0].strip() else None, model_outputs, rotation_used, notes)
+
+
+def _long_trial_frames(ps: _Params, declared: int, p: _Param | None) -> int:
+    """The frame count of a trial longer than 32767 frames: TRIAL:ACTUAL_END_FIELD and
+    ACTUAL_START_FIELD (two 16-bit words each) when present, else POINT:FRAMES read unsigned."""
+    end, start = ps.get("TRIAL", "ACTUAL_END_FIELD"), ps.get("TRIAL", "ACTUAL_START_FIELD")
+    if end is not None and start is not None and end.type == 2 and start.type == 2 and end.count >= 2 \
+            and start.count >= 2:
+        e = [int(v) & 0xFFFF for v in ps.numbers(end)[:2]]
+        s = [int(v) & 0xFFFF for v in ps.numbers(start)[:2]]
+        n = (e[0] + (e[1] << 16)) - (s[0] + (s[1] << 16)) + 1
+        if n > 0:
+            return n
+    if p is not None and p.type == 2:
+        return declared + 65536
+    raise fail(ps.r.filename, f"POINT:FRAMES is {declared}", column="POINT:FRAMES", expected="a number of frames > 0")
+
+
+def _check_rotations(ps: _Params, r: _Reader, rate: float, frames: int, iterations: int, reads_to_end: bool) -> int:
+    """The segments of a ROTATION section (ezc3d writes an empty one into every file it saves)."""
+    if not ps.has_group("ROTATION"):
+        return 0
+    filename = r.filename
+    for name in ("DATA_START", "USED"):
+        if ps.get("ROTATION", name) is None:
+            raise fail(filename, f"the ROTATION group has no {name} parameter", column=f"ROTATION:{name}",
+                       expected=f"ROTATION:{name}")
+    start, _ = ps.first("ROTATION", "DATA_START", 0.0)
+    used = int(ps.first("ROTATION", "USED", 0.0)[0])
+    if ps.get("ROTATION", "RATIO") is not None:
+        ratio = int(ps.first("ROTATION", "RATIO", 0.0)[0])
+    elif ps.get("ROTATION", "RATE") is not None:
+        ratio_f = ps.first("ROTATION", "RATE", 0.0)[0] / rate
+        ratio = int(ratio_f) if np.isfinite(ratio_f) and 0 <= ratio_f < 1e6 else -1
+    else:
+        raise fail(filename, "the ROTATION group has neither RATIO nor RATE", column="ROTATION:RATIO",
+                   expected="ROTATION:RATIO")
+    if used < 0 or ratio < 0:
+        raise fail(filename, f"ROTATION:USED is {used} and its ratio {ratio}", column="ROTATION:USED",
+                   expected="numbers ≥ 0")
+    if reads_to_end:
+        # ezc3d would then index frames it did not read when it adds the rotations
+        raise fail(filename, "this file has more than 32767 frames and a ROTATION section, a combination the C3D "
+                   "library hns uses cannot read safely", column="ROTATION", unsupported=True,
+                   expected="the trial exported without segment rotations, or cropped below 32768 frames")
+    if used and ratio:
+        n = used * ratio * iterations
+        if n > MAX_ROTATION_SAMPLES:
+            raise fail(filename, f"the file has {n:,} segment rotations; hns reads at most {MAX_ROTATION_SAMPLES:,}",
+                       column="ROTATION", expected="an export without segment rotations")
+        begin = (int(start) - 1) * _BLOCK
+        if int(start) < 2 or begin + n * 17 * 4 > len(r.data):
+            raise fail(filename, f"the rotations (ROTATION:DATA_START = block {int(start)}) do not fit in the file",
+                       column="ROTATION:DATA_START", expected="rotation data inside the file")
+    return used
+
+
+# --------------------------------------------------------------------------------------------
+# reading
+
+
+def read(probe: Any, *, time_unit: str | None = None) -> Recording:
+    """Read a C3D file's 3-D marker trajectories.
+
+    Parameters
+    ----------
+    probe:
+        ``probe.data`` (the bytes) and ``probe.filename`` (echoed, never opened).
+    time_unit:
+        Must be None, ``"s"`` or ``"frames@<the file's rate>"``: a C3D states its own time base.
+
+    Returns
+    -------
+    Recording
+        ``format="c3d"``, one :class:`PointChannel` per marker with ``x``, ``y``, ``z`` in the
+        file's axes and ``length_unit`` as stated by ``POINT:UNITS``; ``up_axis="+z"``;
+        ``frame_rate_hz`` the point rate.
+
+    Raises
+    ------
+    UnsupportedFormatError
+        No 3-D points (an analog-only or rotation-only file), or big-endian (MIPS) byte order.
+    ReaderError
+        Not a C3D, truncated, inconsistent counts, over the caps.
+    InputError
+        ``time_unit`` names no unit or contradicts the file's rate.
+    """
+    data, filename = bytes(probe.data), str(probe.filename)
+    lay = _layout(data, filename)
+    time = (lay.first_frame + np.arange(lay.frames, dtype=np.float64)) / lay.rate
+    time_source = (f"frames {lay.first_frame + 1} to {lay.first_frame + lay.frames} at {lay.rate:g} Hz "
+                   f"({lay.rate_how}); frame 1 is 0 s")
+    _check_time_unit(time_unit, lay.rate, filename)
+    xyz, residual = _decode(data, filename, lay)
+    notes = [f"C3D, {lay.processor} byte order, points stored as "
+             + ("32-bit floats" if lay.point_float else f"16-bit integers × {lay.point_scale:g}"),
+             f"time: {time_source}", f"frames: {lay.frames} ({lay.frames_how})", *lay.notes]
+    labels, label_notes = _labels(lay.labels, lay.points)
+    notes += label_notes
+    keep = [k for k, lb in enumerate(labels) if lb not in lay.model_outputs]
+    dropped = [labels[k] for k in range(lay.points) if labels[k] in lay.model_outputs]
+    if dropped:
+        notes.append(f"{len(dropped)} point(s) that the file lists as model outputs (POINT:ANGLES, FORCES, MOMENTS, "
+                     f"POWERS...) are not marker positions and were left out: {_names(dropped)}")
+    if not keep:
+        raise fail(filename, "every point of this C3D file is a model output (angles, forces, moments...), none is a "
+                   "marker", column="POINT:LABELS", unsupported=True,
+                   expected="a C3D export that includes the marker trajectories")
+    if lay.units:
+        notes.append(f"length unit: '{lay.units}' as stated by POINT:UNITS (coordinates are kept in it)")
+    else:
+        notes.append("length unit: the file states none (POINT:UNITS is empty); C3D files are usually in mm, "
+                     "but nothing was assumed")
+    notes.append("axes: the file's lab axes; up is +z by default (the usual C3D lab convention), forward is "
+                 "not stated by the file")
+    if lay.analog_used:
+        notes.append(f"{lay.analog_used} analog channel(s) at {lay.analog_rate:g} Hz (force plates, EMG...) were "
+                     "ignored: hns uses the 3-D points only")
+    if lay.rotation_used:
+        notes.append(f"{lay.rotation_used} segment rotation(s) (ROTATION section) were ignored")
+    invalid = residual < 0
+    nonfinite = ~np.all(np.isfinite(xyz), axis=0) & ~invalid
+    if invalid.any():
+        notes.append(f"{int(invalid[keep].sum())} marker sample(s) with a negative residual (not seen by the "
+                     "cameras) are missing (NaN)")
+    if nonfinite[keep].any():
+        notes.append(f"{int(nonfinite[keep].sum())} marker sample(s) with non-finite coordinates are missing (NaN)")
+    missing = invalid | nonfinite
+    xyz = np.where(missing[None], np.nan, xyz)
+    zeros = np.all(xyz == 0.0, axis=0)
+    if zeros[keep].any():
+        notes.append(f"{int(zeros[keep].sum())} marker sample(s) lie exactly at (0, 0, 0) with a valid residual; "
+                     "they were kept, though some systems write gaps that way")
+    points = tuple(
+        PointChannel(labels[k], labels[k], "", k + 1, _frozen(xyz[0, k]), _frozen(xyz[1, k]), lay.units,
+                     y_up=False, z=_frozen(xyz[2, k]))
+        for k in keep
+    )
+    extra = {"processor": lay.processor, "point_storage": "float" if lay.point_float else "integer",
+             "point_scale": lay.point_scale, "first_frame": lay.first_frame + 1, "frames": lay.frames,
+             "points_in_file": lay.points, "analog_channels": lay.analog_used, "analog_rate_hz": lay.analog_rate,
+             "model_outputs_dropped": dropped}
+    return Recording(
+        filename=filename, format="c3d", format_name=FORMATS[0].name, version=f"C3D ({lay.processor})",
+        time=_frozen(time), time_source=time_source, points=points, frame_rate_hz=lay.rate,
+        notes=tuple(notes), extra=extra, up_axis="+z",
+    )
+
+
+def _check_time_unit(time_unit: str | None, rate: float, filename: str) -> None:
+    if time_unit is None:
+        return
+    unit = parse_time_unit(time_unit, rate)
+    if unit is None:
+        raise InputError(f"time_unit {time_unit!r} is not a unit of time", pointer="/time_unit",
+                         expected="no time_unit: a C3D states its frame rate")
+    if unit.name == "frames" and unit.seconds is not None and abs(unit.seconds * rate - 1.0) < 1e-6:
+        return
+    raise fail(filename, f"this C3D file is timed by its frames at {rate:g} Hz; time_unit={time_unit!r} contradicts "
+               "it", column="time_unit", expected=f"no time_unit, or 'frames@{rate:g}'")
+
+
+def _decode(data: bytes, filename: str, lay: _Layout) -> tuple[np.ndarray, np.ndarray]:
+    """``(3, points, frames)`` coordinates and ``(points, frames)`` residuals, decoded by ezc3d."""
+    import ezc3d  # the native library loads on first use, not when the readers are imported
+
+    fd, path = tempfile.mkstemp(prefix="hns-upload-", suffix=".c3d", dir=tempfile.gettempdir())
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+        try:
+            c = ezc3d.c3d(path)
+            pts = np.asarray(c["data"]["points"], dtype=np.float64)
+            res = np.asarray(c["data"]["meta_points"]["residuals"], dtype=np.float64)
+        except _EZC3D_ERRORS as err:
+            detail = str(err).splitlines()[0] if str(err) else type(err).__name__
+            raise fail(filename, f"the C3D library could not read this file: {detail}", column="data",
+                       expected="a valid C3D file") from None
+    finally:
+        try:
+            os.unlink(path)
+        except FileNotFoundError:
+            pass
+    if pts.ndim != 3 or pts.shape[0] < 3 or pts.shape[1] != lay.points or pts.shape[2] < lay.frames:
+        got = pts.shape[2] if pts.ndim == 3 else 0
+        raise fail(filename, f"the C3D library read {got} frame(s) of {pts.shape[1] if pts.ndim == 3 else 0} points; "
+                   f"the header declares {lay.frames} of {lay.points}", line=min(got, lay.frames) + 1, column="data",
+                   expected="a consistent C3D file")
+    xyz = pts[:3, :, : lay.frames]
+    if res.shape == (1, lay.points, pts.shape[2]):
+        residual = res[0, :, : lay.frames]
+    else:
+        residual = np.zeros((lay.points, lay.frames))
+    return xyz, residual
+
+
+def _labels(raw: Sequence[str], n: int) -> tuple[list[str], list[str]]:
+    labels = [s.strip() for s in raw[:n]]
+    notes = []
+    if len(labels) < n:
+        notes.append(f"POINT:LABELS names {len(labels)} of the {n} points; the others were labelled "
+                     f"'Point {len(labels) + 1}' onwards")
+        labels += [f"Point {k + 1}" for k in range(len(labels), n)]
+    empty = [k for k, lb in enumerate(labels) if not lb]
+    for k in empty:
+        labels[k] = f"Point {k + 1}"
+    if empty:
+        notes.append(f"{len(empty)} point(s) have an empty label and were labelled 'Point <number>'")
+    seen: dict[str, int] = {}
+    renamed = []
+    taken = set(labels)
+    for k, lb in enumerate(labels):
+        seen[lb] = seen.get(lb, 0) + 1
+        if seen[lb] > 1:
+            m = seen[lb]
+            while f"{lb} #{m}" in taken:
+                m += 1
+            labels[k] = f"{lb} #{m}"
+            taken.add(labels[k])
+            renamed.append(f"'{labels[k]}'")
+    if renamed:
+        notes.append(f"point labels repeat; later ones were labelled {', '.join(renamed)} in file order")
+    return labels, notes
+
+
+def _names(names: Sequence[str]) -> str:
+    shown = ", ".join(f"'{n}'" for n in names[:6])
+    return shown + (f" and {len(names) - 6} more" if len(names) > 6 else "")
+
+
+def _frozen(a: np.ndarray) -> np.ndarray:
+    a = np.array(a, dtype=np.float64)
+    a.flags.writeable = False
+    return a
+

@@ -1,0 +1,185 @@
+"""C3D reader: files written by ezc3d (as capture software does) and by a test builder for the
+layouts and faults ezc3d's writer cannot produce."""
+
+from __future__ import annotations
+
+import types
+
+import numpy as np
+import pytest
+
+from hns_core.errors import InputError, ReaderError, UnsupportedFormatError
+from hns_core.readers import c3d
+from tests import mocap_fixtures as fx
+
+from .c3d_builder import DEC, build_c3d
+
+
+def probe(data: bytes, name: str = "trial.c3d") -> types.SimpleNamespace:
+    return types.SimpleNamespace(data=data, head=data[:65536], filename=name)
+
+
+@pytest.fixture(scope="module")
+def trial() -> tuple[fx.Movement, bytes]:
+    mov = fx.movement()
+    return mov, fx.c3d_bytes(mov, first_frame=11)
+
+
+def test_reads_labels_units_rate_time_and_axes(trial: tuple[fx.Movement, bytes]) -> None:
+    mov, data = trial
+    r = c3d.read(probe(data))
+    assert r.format == "c3d" and r.up_axis == "+z" and r.frame_rate_hz == 100.0
+    assert [p.label for p in r.points] == list(fx.MARKERS)
+    assert {p.length_unit for p in r.points} == {"mm"}
+    assert all(p.z is not None and p.z.shape == (mov.time.size,) for p in r.points)
+    # frame 11 is the first stored frame: frame 1 would be 0 s
+    np.testing.assert_allclose(r.time, (10 + np.arange(mov.time.size)) / 100.0, rtol=0, atol=1e-15)
+    lab = fx.lab_markers(mov, up="z")
+    c7 = next(p for p in r.points if p.label == "C7")
+    got = np.column_stack([c7.x, c7.y, c7.z])
+    # float32 storage: each coordinate within half a unit in the last place of a 32-bit float
+    np.testing.assert_allclose(got, lab["C7"], rtol=2.0 ** -24, atol=0)
+    assert any("2 analog channel(s) at 1000 Hz" in n and "ignored" in n for n in r.notes)
+    assert r.extra["analog_channels"] == 2 and r.extra["first_frame"] == 11
+
+
+def test_negative_residual_is_missing(trial: tuple[fx.Movement, bytes]) -> None:
+    _, data = trial
+    r = c3d.read(probe(data))
+    gap = next(p for p in r.points if p.label == fx.GAP_MARKER)
+    missing = np.flatnonzero(np.isnan(gap.x))
+    assert missing.tolist() == list(range(fx.GAP.start, fx.GAP.stop))
+    assert np.isnan(gap.y[missing]).all() and np.isnan(gap.z[missing]).all()
+    assert all(not np.isnan(p.x).any() for p in r.points if p.label != fx.GAP_MARKER)
+    assert any("5 marker sample(s) with a negative residual" in n for n in r.notes)
+
+
+@pytest.mark.parametrize(("processor", "scale"), [(84, -1.0), (84, 0.1), (DEC, -1.0), (DEC, 0.1)],
+                         ids=["intel-float", "intel-int16", "dec-float", "dec-int16"])
+def test_byte_orders_and_integer_storage(processor: int, scale: float) -> None:
+    rng = np.random.default_rng(1)
+    pts = rng.uniform(-1500, 1500, (4, 9, 3)).round(1)
+    data = build_c3d(pts, processor=processor, scale=scale, analog=rng.integers(-50, 50, (2, 27)).astype(float),
+                     analog_per_frame=3)
+    r = c3d.read(probe(data))
+    got = np.stack([np.column_stack([p.x, p.y, p.z]) for p in r.points])
+    # float32 arithmetic: 32-bit floats, or 16-bit integers times a 32-bit scale
+    np.testing.assert_allclose(got, pts, rtol=0, atol=1500 * 2.0 ** -22)
+    assert r.extra["processor"] == ("DEC" if processor == DEC else "Intel")
+    assert r.extra["point_storage"] == ("float" if scale < 0 else "integer")
+
+
+def test_model_outputs_are_left_out_and_labels_repaired() -> None:
+    pts = np.zeros((4, 3, 3))
+    groups = {"POINT": {"LABELS": ["C7", "C7", "LKneeAngles"], "ANGLES": ["LKneeAngles"]}}
+    r = c3d.read(probe(build_c3d(pts, groups=groups)))
+    assert [p.label for p in r.points] == ["C7", "C7 #2", "Point 4"]
+    assert r.extra["model_outputs_dropped"] == ["LKneeAngles"]
+    assert any("model outputs" in n for n in r.notes)
+    assert any("labelled 'Point 4'" in n for n in r.notes)
+    assert any("exactly at (0, 0, 0)" in n for n in r.notes)
+
+
+def test_more_than_32767_frames_stored_as_a_negative_count() -> None:
+    n = 40_000
+    pts = np.zeros((1, n, 3))
+    pts[0, :, 0] = np.arange(n) % 1000
+    data = build_c3d(pts, groups={"POINT": {"FRAMES": n - 65536}}, header_last=65535)
+    r = c3d.read(probe(data))
+    assert r.n_samples == n and r.points[0].x[-1] == (n - 1) % 1000
+    assert any("above 32767" in note for note in r.notes)
+
+
+def test_time_unit_must_agree_with_the_rate(trial: tuple[fx.Movement, bytes]) -> None:
+    _, data = trial
+    assert c3d.read(probe(data), time_unit="frames@100").n_samples == 200
+    with pytest.raises(ReaderError, match="contradicts"):
+        c3d.read(probe(data), time_unit="ms")
+    with pytest.raises(InputError, match="not a unit of time") as e:
+        c3d.read(probe(data), time_unit="fortnights")
+    assert e.value.fault.pointer == "/time_unit"
+
+
+def test_sniff() -> None:
+    data = build_c3d(np.zeros((1, 2, 3)))
+    assert c3d.sniff(probe(data, "x.bin"))
+    assert c3d.sniff(probe(data[:100], "x.c3d"))            # a broken C3D is still answered as one
+    assert not c3d.sniff(probe(b"time,theta1\n0,1\n", "x.c3d"))
+    assert not c3d.sniff(probe(b"PathFileType\t4\n", "x.trc"))
+
+
+# ------------------------------------------------------------------------------- bad files
+
+
+def test_no_points_is_refused_with_what_the_file_holds() -> None:
+    data = build_c3d(np.zeros((0, 5, 3)), analog=np.zeros((3, 10)), analog_per_frame=2)
+    with pytest.raises(UnsupportedFormatError, match="no 3-D points.*3 analog channel") as e:
+        c3d.read(probe(data, "forces.c3d"))
+    assert e.value.fault.file == "forces.c3d" and e.value.fault.column == "POINT:USED"
+
+
+@pytest.mark.parametrize("cut", [1, 8, 600])
+def test_truncated_file_names_the_frame(cut: int) -> None:
+    # 3 float points: 48 bytes a frame; 100 frames = 4800 bytes, padded with 320 zeros to 10 blocks
+    data = build_c3d(np.zeros((3, 100, 3)), truncate=320 + cut)
+    with pytest.raises(ReaderError, match="truncated") as e:
+        c3d.read(probe(data))
+    f = e.value.fault
+    assert f.file == "trial.c3d" and f.column == "data"
+    assert f.line == (4800 - cut) // 48 + 1  # the first incomplete frame, 1-based
+
+
+def test_short_and_foreign_files() -> None:
+    with pytest.raises(ReaderError, match="512-byte header"):
+        c3d.read(probe(b"\x02\x50" + b"\x00" * 100))
+    with pytest.raises(ReaderError, match="not a C3D file"):
+        c3d.read(probe(b"\x02\x51" + b"\x00" * 1000))
+
+
+@pytest.mark.parametrize(
+    ("groups", "column", "message"),
+    [({"POINT": {"USED": []}}, "POINT:USED", "has no value"),
+     ({"POINT": {"RATE": 0.0}}, "POINT:RATE", "point rate is 0"),
+     ({"ANALOG": {"SCALE": [1.0]}}, "ANALOG:SCALE", "1 value.*2 analog channels"),
+     ({"POINT": {"FRAMES": 500}}, "data", "truncated")],
+    ids=["empty-used", "no-rate", "missing-analog-scales", "frames-beyond-the-file"],
+)
+def test_inconsistent_parameters(groups: dict, column: str, message: str) -> None:
+    data = build_c3d(np.zeros((2, 4, 3)), groups=groups, analog=np.zeros((2, 4)), analog_per_frame=1,
+                     **({"rate": 0.0} if column == "POINT:RATE" else {}))
+    with pytest.raises(ReaderError, match=message) as e:
+        c3d.read(probe(data))
+    assert e.value.fault.column == column and e.value.fault.file == "trial.c3d"
+
+
+def test_corrupt_parameter_chain() -> None:
+    data = bytearray(build_c3d(np.zeros((1, 2, 3))))
+    # the first group's "offset to next" (bytes 512+4 + 2 + len('POINT')) now points past its entry
+    at = 512 + 4 + 2 + 5
+    data[at] += 7
+    with pytest.raises(ReaderError, match="parameter section is corrupt"):
+        c3d.read(probe(bytes(data)))
+
+
+def test_big_endian_files_are_refused_by_name() -> None:
+    data = bytearray(build_c3d(np.zeros((1, 2, 3))))
+    data[512 + 3] = 86
+    with pytest.raises(UnsupportedFormatError, match="big-endian"):
+        c3d.read(probe(bytes(data)))
+
+
+def test_caps_are_checked_before_reading(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(c3d, "MAX_MARKER_SAMPLES", 10)
+    calls = []
+    monkeypatch.setattr(c3d, "_decode", lambda *a: calls.append(a))
+    with pytest.raises(ReaderError, match="at most 10"):
+        c3d.read(probe(build_c3d(np.zeros((3, 4, 3)))))
+    assert calls == []  # refused before ezc3d was asked
+
+
+def test_the_temporary_file_is_removed(trial: tuple[fx.Movement, bytes], tmp_path, monkeypatch) -> None:
+    monkeypatch.setattr(c3d.tempfile, "gettempdir", lambda: str(tmp_path))
+    c3d.read(probe(trial[1]))
+    with pytest.raises(ReaderError):
+        c3d.read(probe(build_c3d(np.zeros((2, 4, 3)), groups={"ANALOG": {"OFFSET": "x"}})))
+    assert list(tmp_path.iterdir()) == []
