@@ -1,0 +1,301 @@
+"""OpenSim marker files (``.trc``): 3-D marker trajectories as text.
+
+Layout (what OpenSim's ``TRCFileAdapter`` writes, and Vicon, Cortex, Mokka and OpenCap export)::
+
+    PathFileType  4  (X/Y/Z)  walk.trc
+    DataRate  CameraRate  NumFrames  NumMarkers  Units  OrigDataRate  OrigDataStartFrame  OrigNumFrames
+    100  100  500  8  mm  100  1  500
+    Frame#  Time  LASI      RASI      ...
+                  X1 Y1 Z1  X2 Y2 Z2  ...
+    <blank line, often>
+    1  0.000  101.2  983.1  -12.5  ...
+
+Lines 1-5 are the header: a ``PathFileType`` line, a line of keys, a line of their values, the
+marker names after ``Frame#`` and ``Time`` (one name per marker, padded by empty cells in most
+files), and the ``X1 Y1 Z1 X2...`` component labels. Real files are tab-separated, with trailing
+tabs and empty cells (``\\t\\t\\t``) for a marker not seen in that frame; some are separated by
+spaces, which cannot express an empty cell. Both are read. A marker with any of its three cells
+empty is missing in that frame (NaN), as in OpenSim.
+
+``Time`` is in seconds (the format says so); ``Units`` is the length unit of the coordinates,
+stated on every channel and never converted. The axes are the file's: OpenSim's convention is
+Y up, so :attr:`Recording.up_axis` is ``"+y"``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from hns_core.readers import FormatInfo
+from hns_core.readers.series import resolve_time
+from hns_core.readers.text import decode, fail, shown, split_lines
+from hns_core.recording import PointChannel, Recording
+
+__all__ = ["FORMATS", "MAX_MARKERS", "MAX_MARKER_SAMPLES", "numeric_grid", "read", "sniff"]
+
+FORMATS: tuple[FormatInfo, ...] = (
+    FormatInfo("opensim-trc", "OpenSim marker file (.trc)",
+               ("PathFileType 4 (X/Y/Z), tab-separated", "space-separated"), "positions"),
+)
+
+MAX_MARKERS = 10_000
+"""More marker names than this is not a marker file (checked before anything is split)."""
+MAX_MARKER_SAMPLES = 4_000_000
+"""Markers × frames, as for C3D files: checked from the line count before any number is parsed."""
+
+_KNOWN_KEYS = ("DataRate", "CameraRate", "NumFrames", "NumMarkers", "Units", "OrigDataRate",
+               "OrigDataStartFrame", "OrigNumFrames")
+
+
+def sniff(probe: Any) -> bool:
+    """True when the first line starts with ``PathFileType`` (after an optional byte-order mark)."""
+    head: bytes = probe.head
+    for bom in (b"\xef\xbb\xbf",):
+        head = head.removeprefix(bom)
+    if head.startswith((b"\xff\xfe", b"\xfe\xff")):
+        head = head[2:].replace(b"\x00", b"")
+    return head.lstrip()[:12].lower() == b"pathfiletype"
+
+
+def _cells(line: str, tabs: bool) -> list[str]:
+    return [c.strip() for c in line.split("\t")] if tabs else line.split()
+
+
+def _header_line(lines: list[str], k: int, filename: str, what: str) -> str:
+    if k >= len(lines):
+        raise fail(filename, f"the file ends before line {k + 1} ({what})", line=k + 1,
+                   expected="the five header lines of a TRC file")
+    return lines[k]
+
+
+def read(probe: Any, *, time_unit: str | None = None) -> Recording:
+    """Read a TRC file.
+
+    Parameters
+    ----------
+    probe:
+        ``probe.data`` (the bytes) and ``probe.filename`` (echoed, never opened).
+    time_unit:
+        None or ``"s"``: the ``Time`` column of a TRC is in seconds.
+
+    Returns
+    -------
+    Recording
+        ``format="opensim-trc"``, one :class:`PointChannel` per marker (``x``, ``y``, ``z`` in the
+        file's axes, ``length_unit`` from ``Units``), ``up_axis="+y"``, ``frame_rate_hz`` from
+        ``DataRate``.
+
+    Raises
+    ------
+    ReaderError
+        A header that is not a TRC header, a marker count that disagrees with the names, the
+        component labels or the data columns (naming the line), a cell that is not a number.
+    """
+    data, filename = bytes(probe.data), str(probe.filename)
+    tf = decode(data, filename)
+    lines = split_lines(tf.text)
+    notes: list[str] = list(tf.notes)
+    first = _header_line(lines, 0, filename, "PathFileType").split()
+    if not first or first[0].lower() != "pathfiletype":
+        raise fail(filename, f"the first line does not start with PathFileType (found {shown(' '.join(first[:3]))})",
+                   line=1, column=1, expected="'PathFileType 4 (X/Y/Z) <name>'")
+    path_type = " ".join(first[1:3])
+    keys = _header_line(lines, 1, filename, "the keys").split()
+    values = _header_line(lines, 2, filename, "the values").split()
+    if len(values) != len(keys):
+        raise fail(filename, f"line 2 has {len(keys)} keys but line 3 has {len(values)} values", line=3,
+                   expected=f"{len(keys)} values, one per key of line 2")
+    meta = dict(zip(keys, values, strict=True))
+    lower = {k.lower(): k for k in meta}
+    unknown = [k for k in keys if k not in _KNOWN_KEYS]
+    if unknown:
+        notes.append(f"header keys not used: {', '.join(unknown[:8])}")
+
+    def number(key: str, *, integer: bool = False) -> float | None:
+        name = lower.get(key.lower())
+        if name is None:
+            return None
+        text = meta[name]
+        try:
+            v = float(text)
+        except ValueError:
+            raise fail(filename, f"{name} is {shown(text)}", line=3, column=keys.index(name) + 1,
+                       expected="a number") from None
+        if not math.isfinite(v) or (integer and v != int(v)):
+            raise fail(filename, f"{name} is {shown(text)}", line=3, column=keys.index(name) + 1,
+                       expected="a whole number" if integer else "a finite number")
+        return v
+
+    n_markers = number("NumMarkers", integer=True)
+    if n_markers is None:
+        raise fail(filename, "line 2 has no NumMarkers key", line=2, expected="the TRC keys, NumMarkers among them")
+    n = int(n_markers)
+    if not 0 < n <= MAX_MARKERS:
+        raise fail(filename, f"NumMarkers is {n}", line=3, column=keys.index(lower["nummarkers"]) + 1,
+                   expected=f"1 to {MAX_MARKERS} markers")
+    rate = number("DataRate")
+    n_frames = number("NumFrames", integer=True)
+    units = meta.get(lower.get("units", ""), None)
+    names_line = _header_line(lines, 3, filename, "Frame#, Time and the marker names")
+    tabs = "\t" in names_line
+    labels = [c for c in _cells(names_line, tabs) if c]
+    if len(labels) < 2 or labels[0].lower() != "frame#" or labels[1].lower() != "time":
+        raise fail(filename, f"line 4 should start with 'Frame#' and 'Time', found {shown(' '.join(labels[:2]))}",
+                   line=4, column=1, expected="'Frame#', 'Time', then the marker names")
+    names = labels[2:]
+    if len(names) != n:
+        raise fail(filename, f"the marker count disagrees: NumMarkers is {n} but line 4 names {len(names)} "
+                   f"marker(s)", line=4, expected=f"{n} marker names after 'Frame#' and 'Time'")
+    comps = [c for c in _cells(_header_line(lines, 4, filename, "X1 Y1 Z1 ..."), tabs) if c]
+    if len(comps) != 3 * n:
+        raise fail(filename, f"the marker count disagrees: line 5 has {len(comps)} component labels for NumMarkers "
+                   f"= {n}", line=5, expected=f"{3 * n} labels X1 Y1 Z1 ... X{n} Y{n} Z{n}")
+    for k, c in enumerate(comps):
+        if c[:1].upper() != "XYZ"[k % 3]:
+            raise fail(filename, f"component label {shown(c)} where {'XYZ'[k % 3]}{k // 3 + 1} was expected",
+                       line=5, column=k + 3, expected=f"{'XYZ'[k % 3]}{k // 3 + 1}")
+    # the data: every non-blank line after the header
+    body = [(i + 1, ln) for i, ln in enumerate(lines[5:], start=5) if ln.strip()]
+    if not body:
+        raise fail(filename, "the file has a header but no data rows", line=6, expected="data rows")
+    if len(body) * n > MAX_MARKER_SAMPLES:
+        raise fail(filename, f"{len(body)} frames × {n} markers = {len(body) * n:,} marker samples; hns reads at most "
+                   f"{MAX_MARKER_SAMPLES:,}", line=6, expected="a shorter trial, or fewer markers")
+    tabs = "\t" in body[0][1]
+    width = 2 + 3 * n
+    rows, short = _rows(body, tabs, width, n, filename)
+    if short:
+        notes.append(f"{short} row(s) end before their last marker: the missing cells were read as empty "
+                     "(marker not seen)")
+    grid, empty = numeric_grid(rows, [ln for ln, _ in body], ["Frame#", "Time", *_component_names(names)], filename)
+    bad_time = np.flatnonzero(empty[:, 1])
+    if bad_time.size:
+        raise fail(filename, "the Time cell is empty", line=body[int(bad_time[0])][0], column=2,
+                   expected="a time on every row")
+    rt = resolve_time(grid[:, 1], what="column 2 'Time'", filename=filename, stated="s",
+                      stated_by="the TRC format (its Time column is in seconds)", user=time_unit)
+    xyz = grid[:, 2:].reshape(len(rows), n, 3)
+    gone = empty[:, 2:].reshape(len(rows), n, 3).any(axis=2) | ~np.isfinite(xyz).all(axis=2)
+    partial = int((empty[:, 2:].reshape(len(rows), n, 3).any(axis=2)
+                   & ~empty[:, 2:].reshape(len(rows), n, 3).all(axis=2)).sum())
+    xyz = np.where(gone[:, :, None], np.nan, xyz)
+    notes.append(f"columns separated by {'tabs' if tabs else 'spaces'}; {path_type or 'no PathFileType version'}")
+    notes.append(f"time: {rt.source}")
+    if gone.any():
+        notes.append(f"{int(gone.sum())} marker sample(s) have empty or non-numeric cells and are missing (NaN)"
+                     + (f"; {partial} of them had only some of their three cells empty" if partial else ""))
+    if units:
+        notes.append(f"length unit: '{units}' as stated by the header (coordinates are kept in it)")
+    else:
+        notes.append("length unit: the header states none (no Units key)")
+    notes.append("axes: the file's; up is +y by default (OpenSim's convention), forward is not stated by the file")
+    if n_frames is not None and int(n_frames) != len(rows):
+        notes.append(f"NumFrames says {int(n_frames)} but the file has {len(rows)} data rows: all rows were read")
+    if rate is not None and rate > 0 and len(rows) > 1:
+        # the mean step: times are often rounded to the millisecond (0.017 s at 60 Hz)
+        step = float(rt.seconds[-1] - rt.seconds[0]) / (len(rows) - 1)
+        if abs(step * rate - 1.0) > 0.01:
+            notes.append(f"the Time column steps by {step:.6g} s on average but DataRate is {rate:g} Hz: the Time "
+                         "column was used")
+    labels_out, label_notes = _unique(names)
+    notes += label_notes
+    points = tuple(
+        PointChannel(labels_out[k], names[k], "", 3 + 3 * k, _frozen(xyz[:, k, 0]), _frozen(xyz[:, k, 1]),
+                     units or None, y_up=True, z=_frozen(xyz[:, k, 2]))
+        for k in range(n)
+    )
+    extra: dict[str, Any] = {k: meta[k] for k in keys if k in _KNOWN_KEYS}
+    extra.update({"path_file_type": path_type, "separator": "tab" if tabs else "space"})
+    return Recording(
+        filename=filename, format="opensim-trc", format_name=FORMATS[0].name, version=f"PathFileType {path_type}",
+        time=_frozen(rt.seconds), time_source=rt.source, points=points,
+        frame_rate_hz=rate if rate is not None and rate > 0 else None, encoding=tf.encoding,
+        separator="\t" if tabs else " ", decimal=".", notes=tuple(notes), extra=extra, up_axis="+y",
+    )
+
+
+def _component_names(names: Sequence[str]) -> list[str]:
+    return [f"{name} {axis}" for name in names for axis in "XYZ"]
+
+
+def _rows(body: list[tuple[int, str]], tabs: bool, width: int, n: int, filename: str) -> tuple[list[list[str]], int]:
+    rows: list[list[str]] = []
+    short = 0
+    for line_no, line in body:
+        cells = _cells(line, tabs)
+        if len(cells) > width:
+            extra = [c for c in cells[width:] if c]
+            if extra:
+                raise fail(filename, f"the marker count disagrees: this row has values in {width + len(extra)} or more "
+                           f"columns, NumMarkers = {n} gives {width} (Frame#, Time and 3 per marker)",
+                           line=line_no, column=width + 1, expected=f"{width} columns")
+            cells = cells[:width]
+        elif len(cells) < width:
+            if not tabs or len(cells) < 2:
+                raise fail(filename, f"this row has {len(cells)} cells; NumMarkers = {n} gives {width} (Frame#, Time "
+                           "and 3 per marker)", line=line_no, expected=f"{width} cells")
+            cells = cells + [""] * (width - len(cells))
+            short += 1
+        rows.append(cells)
+    return rows, short
+
+
+def numeric_grid(rows: list[list[str]], line_numbers: Sequence[int], columns: Sequence[str],
+                 filename: str) -> tuple[np.ndarray, np.ndarray]:
+    """Cells as numbers: ``(values, empty)``, both ``(len(rows), len(columns))``.
+
+    Empty cells are NaN in ``values`` and True in ``empty``; ``NaN`` in any case (and the
+    ``-nan(ind)``, ``1.#QNAN`` spellings of some C runtimes) is NaN. Every row must have
+    ``len(columns)`` cells.
+
+    Raises
+    ------
+    ReaderError
+        Naming the line and column of the first cell that is not a number.
+    """
+    m = len(columns)
+    flat = [c for row in rows for c in row]
+    empty = np.fromiter((not c for c in flat), dtype=bool, count=len(flat))
+    try:
+        values = np.array([c or "nan" for c in flat], dtype=np.float64)
+    except ValueError:
+        values = np.empty(len(flat))
+        for k, c in enumerate(flat):
+            try:
+                values[k] = float(c) if c else math.nan
+            except ValueError:
+                if "nan" in c.lower() and len(c) <= 12:
+                    values[k] = math.nan
+                    continue
+                i, j = divmod(k, m)
+                raise fail(filename, f"expected a number, found {shown(c)} (column '{columns[j]}')",
+                           line=line_numbers[i], column=j + 1, expected="a number") from None
+    return values.reshape(len(rows), m), empty.reshape(len(rows), m)
+
+
+def _unique(names: Sequence[str]) -> tuple[list[str], list[str]]:
+    out, seen, renamed = [], {}, []
+    taken = set(names)
+    for name in names:
+        seen[name] = seen.get(name, 0) + 1
+        label = name
+        if seen[name] > 1:
+            k = seen[name]
+            while f"{name} #{k}" in taken:
+                k += 1
+            label = f"{name} #{k}"
+            taken.add(label)
+            renamed.append(f"'{label}'")
+        out.append(label)
+    notes = [f"marker names repeat; later ones were labelled {', '.join(renamed)} in file order"] if renamed else []
+    return out, notes
+
+
+def _frozen(a: np.ndarray) -> np.ndarray:
+    a = np.array(a, dtype=np.float64)
+    a.flags.writeable = False
+    return a
