@@ -38,6 +38,7 @@ What OpenSim's readers require, and how this writer meets it (opensim-core 4.x,
 
 from __future__ import annotations
 
+import math
 import re
 from collections.abc import Sequence
 
@@ -105,7 +106,7 @@ def to_sto(columns: Sequence[tuple[str, np.ndarray]], *, name: str, header_lines
 
 
 def _number(v: float) -> str:
-    return "NaN" if v != v else repr(v)
+    return "NaN" if math.isnan(v) else repr(v)
 
 
 def _comment(text: str) -> str:
