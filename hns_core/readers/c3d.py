@@ -160,10 +160,6 @@ class _Reader:
         return float(struct.unpack("<f", b)[0])
 
 
-def _where(p: _Param) -> str:
-    return f"parameter {p.name}"
-
-
 def _walk_parameters(r: _Reader, start: int, end: int) -> tuple[dict[int, str], dict[int, dict[str, _Param]]]:
     """Every group and parameter, following the ``offset to next`` chain as ezc3d does.
 

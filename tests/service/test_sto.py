@@ -66,7 +66,7 @@ def test_opensim_storage_reads_finite_files(tmp_path) -> None:
         assert [row.getData().get(k) for k in range(len(cols) - 1)] == [float(v[r]) for _, v in cols[1:]]
 
 
-def test_numpy_reads_it_back(tmp_path) -> None:
+def test_numpy_reads_it_back() -> None:
     cols = columns(nan=True)
     text = to_sto(cols, name="hns", header_lines=HEADER).decode()
     head, _, body = text.partition("endheader\n")
