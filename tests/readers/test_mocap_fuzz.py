@@ -27,8 +27,8 @@ _PTS = np.random.default_rng(3).uniform(-900, 900, (3, 4, 3)).round(1)
 VALID = {
     c3d: [fx.c3d_bytes(SHORT), build_c3d(_PTS, scale=0.1), build_c3d(_PTS, processor=DEC),
           build_c3d(_PTS, analog=np.ones((2, 8)), analog_per_frame=2)],
-    trc: [fx.trc_bytes(SHORT), b"PathFileType 4 (X/Y/Z) s.trc\nDataRate NumFrames NumMarkers Units\n50 2 1 mm\n"
-                               b"Frame# Time A\nX1 Y1 Z1\n1 0 1 2 3\n2 0.02 4 5 6\n"],
+    trc: [fx.trc_bytes(SHORT), (b"PathFileType 4 (X/Y/Z) s.trc\nDataRate NumFrames NumMarkers Units\n50 2 1 mm\n"
+                                b"Frame# Time A\nX1 Y1 Z1\n1 0 1 2 3\n2 0.02 4 5 6\n")],
     opensim_table: [fx.mot_bytes(SHORT), b"name ik\ndatacolumns 2\ndatarows 2\nendheader\ntime a\n0 1\n0.1 2\n"],
 }
 NAMES = {c3d: "f.c3d", trc: "f.trc", opensim_table: "f.mot"}
