@@ -45,6 +45,7 @@ __all__ = [
     "out_of_plane_share",
     "parse_axis",
     "project",
+    "sagittal_angles",
     "sagittal_frame",
     "segment_angles",
 ]
@@ -368,6 +369,16 @@ def out_of_plane_share(base: np.ndarray, c7: np.ndarray, head_joint: np.ndarray,
                          f"projection, {100 * (1 - math.sqrt(max(0.0, 1 - shares[k] ** 2))):.0f} % shorter, and "
                          "ignores the lateral bending or turning; check forward and the landmarks")
     return shares, tuple(notes)
+
+
+def sagittal_angles(recording: Recording, *, forward: str | Sequence[float] | np.ndarray,
+                    up: str | Sequence[float] | np.ndarray | None = None,
+                    landmarks: Mapping[str, str | Sequence[str]]) -> tuple[np.ndarray, SagittalFrame]:
+    """:func:`sagittal_frame`, then :func:`segment_angles` of the four landmarks: ``(theta, frame)``
+    with ``theta`` ``(n_samples, 3)`` radians (θ1 trunk, θ2 neck, θ3 head), not unwrapped."""
+    frame = sagittal_frame(recording, forward=forward, up=up, landmarks=landmarks)
+    pts = [landmark_trajectory(recording, landmarks[role], role=role)[0] for role in LANDMARKS]
+    return segment_angles(*pts, frame), frame
 
 
 def _length_unit(recording: Recording, labels: Sequence[str]) -> str | None:

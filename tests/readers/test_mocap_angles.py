@@ -76,6 +76,15 @@ def test_auto_from_progression_without_pelvis_markers() -> None:
     np.testing.assert_allclose(th[ok, 1:], MOV.theta[ok, 1:], rtol=0, atol=1e-9)
 
 
+def test_sagittal_angles_in_one_call() -> None:
+    rec = trc.read(probe(FILES["trc"][1], "walk.trc"))
+    theta, frame = sg.sagittal_angles(rec, forward="auto", landmarks=fx.LANDMARKS)
+    ok = ~np.isnan(theta).any(axis=1)
+    assert ok.sum() == MOV.time.size - 5
+    np.testing.assert_allclose(theta[ok], MOV.theta[ok], rtol=0, atol=1e-9)
+    assert frame.info["landmarks"]["head_joint"] == ["LTRAG", "RTRAG"]
+
+
 def test_mot_angles_reproduce_the_movement() -> None:
     rec = opensim_table.read(probe(fx.mot_bytes(MOV), "angles.mot"))
     th = np.column_stack([np.radians(a.values) for a in rec.angles])
