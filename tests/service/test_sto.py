@@ -8,6 +8,7 @@ import pytest
 from service.sto import to_sto
 
 opensim = pytest.importorskip("opensim", reason="opensim is in the test extra (pip install -e .[test])")
+opensim.Logger.removeFileSink()  # OpenSim would otherwise write opensim.log into the working directory
 
 
 def columns(n: int = 200, *, nan: bool = False) -> list[tuple[str, np.ndarray]]:
