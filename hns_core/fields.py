@@ -31,7 +31,8 @@ class Meta:
     """What a field accepts.
 
     doc:      one-sentence description, with the unit ("Output sample rate in Hz, or ...").
-    kind:     float, int, bool, str, list (of ``choices``) or dict (checked where it is used).
+    kind:     float, int, bool, str, list (of ``choices``), dict or object (both checked where they are
+              used: a mapping of names, an axis given as a word or a vector).
     unit:     the SI unit of a number (None when dimensionless or not a number).
     choices:  for a str field, the accepted words; for a number, a finite set of accepted values.
     auto:     a word accepted instead of a number ("auto", "gcv").
@@ -58,8 +59,8 @@ class Meta:
             return "true or false"
         if self.kind is list:
             return "a list of " + " or ".join(f'"{c}"' for c in self.choices or ())
-        if self.kind is dict:
-            return "an object" + (", or null" if self.nullable else "")
+        if self.kind in (dict, object):
+            return ("an object" if self.kind is dict else "a value") + (", or null" if self.nullable else "")
         if self.choices is not None:
             return " or ".join(f'"{c}"' if isinstance(c, str) else str(c) for c in self.choices)
         what = "an integer" if self.kind is int else "a number"
@@ -83,6 +84,8 @@ class Meta:
             return isinstance(value, (list, tuple)) and all(v in (self.choices or ()) for v in value)
         if self.kind is dict:
             return isinstance(value, dict)
+        if self.kind is object:
+            return True
         if self.kind is str:
             return isinstance(value, str) and (self.choices is None or value in self.choices)
         if isinstance(value, bool) or not isinstance(value, (int, float)):

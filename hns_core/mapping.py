@@ -38,8 +38,10 @@ from typing import Any, Literal
 
 import numpy as np
 
+from hns_core import sagittal
 from hns_core.errors import Fault, InputError, MappingError
 from hns_core.fields import option, validate
+from hns_core.markers import suggest_landmarks
 from hns_core.readers.series import parse_time_unit
 from hns_core.recording import AngleChannel, PointChannel, Recording
 
@@ -115,6 +117,14 @@ class Mapping:
         "differentiated like the angles, and its acceleration enters the forces; in image pixels it cannot be, "
         "and a note says so. \"fixed\": the base is held still.", kind=str, choices=BASE_MOTIONS,
         example="landmarks")
+    forward: str | list[float] | None = option(
+        None, doc="For 3-D marker files (C3D, TRC): the direction the subject faces, in the file's axes: \"+x\", "
+        "\"-y\", ... or three numbers, or \"auto\": from the pelvis markers when they are named (ASIS in front of "
+        "PSIS), else from the direction the base moves; a note says how. Default: \"auto\".", kind=object,
+        nullable=True, example="+x")
+    up: str | list[float] | None = option(
+        None, doc="For 3-D marker files: the upward vertical in the file's axes (\"+z\", \"+y\", ... or three "
+        "numbers). Default: the format's (C3D +z, TRC +y).", kind=object, nullable=True, example="+z")
     length_unit: str | None = option(
         None, doc="Unit of tracked points' coordinates when the file does not state it (Kinovea's Trajectory CSV "
         "writes calibrated values without their unit): " + ", ".join(f"\"{u}\"" for u in METRIC_UNITS) + ". Only "
@@ -171,7 +181,7 @@ def select(recording: Recording, mapping: Mapping, convention: str) -> AngleSele
     """:func:`select_angles` with a :class:`Mapping`."""
     return select_angles(recording, columns=mapping.columns, landmarks=mapping.landmarks, facing=mapping.facing,
                          angle_unit=mapping.angle_unit, convention=convention, base_motion=mapping.base_motion,
-                         length_unit=mapping.length_unit)
+                         length_unit=mapping.length_unit, forward=mapping.forward, up=mapping.up)
 
 
 def select_angles(
@@ -184,6 +194,8 @@ def select_angles(
     convention: str | None = None,
     base_motion: str = "landmarks",
     length_unit: str | None = None,
+    forward: Any = None,
+    up: Any = None,
 ) -> AngleSelection:
     """Pick or compute θ1..θ3 from a recording.
 
@@ -227,7 +239,7 @@ def select_angles(
         if recording.kind == "angles":
             columns = _guess_columns(recording)
         elif recording.kind == "positions":
-            landmarks = _guess_landmarks(recording)
+            landmarks = _guess_markers(recording) if _is_3d(recording) else _guess_landmarks(recording)
         elif recording.kind == "mixed":
             raise MappingError("the file has both angle columns and tracked points: map either columns or landmarks",
                                available=[*_column_names(recording), *_point_labels(recording)])
@@ -239,6 +251,11 @@ def select_angles(
     if columns is not None:
         return _from_columns(recording, columns, unit, conv, side, guessed)
     assert landmarks is not None
+    if _is_3d(recording):
+        return _from_markers(recording, landmarks, forward, up, conv, side, guessed, base_motion)
+    if forward is not None or up is not None:
+        raise MappingError("forward and up are for 3-D marker files (C3D, TRC); for 2-D points give facing",
+                           available=["left", "right"], path=("mapping", "forward" if forward is not None else "up"))
     return _from_landmarks(recording, landmarks, side, conv, guessed, base_motion, length_unit)
 
 
@@ -248,6 +265,8 @@ def suggest_mapping(recording: Recording) -> dict[str, Any] | None:
     try:
         if recording.kind == "angles":
             return {"columns": _guess_columns(recording)}
+        if recording.kind == "positions" and _is_3d(recording):
+            return suggest_landmarks([p.label for p in recording.points])
         if recording.kind == "positions":
             return {"landmarks": _guess_landmarks(recording)}
     except MappingError:
@@ -554,3 +573,94 @@ def _line(rec: Recording, row: int, channel: Any) -> int | None:
     """The file line (or sheet row) a channel's sample was read from, when the reader recorded it."""
     locate = getattr(rec, "locate", None)
     return locate(row, channel) if locate is not None else None
+
+
+# --------------------------------------------------------------------------------------------
+# 3-D markers (C3D, TRC): the sagittal plane first (hns_core.sagittal)
+
+
+def _is_3d(rec: Recording) -> bool:
+    return any(p.z is not None for p in rec.points)
+
+
+def _guess_markers(rec: Recording) -> dict[str, Any]:
+    found = suggest_landmarks(_point_labels(rec))
+    if found is None:
+        raise MappingError("cannot tell which markers are the landmarks from their names: map them with landmarks="
+                           "{'base': name or [names], 'c7': ..., 'head_joint': ..., 'vertex': ...}",
+                           available=_point_labels(rec))
+    return found["landmarks"]
+
+
+def _from_markers(rec: Recording, landmarks: Mapping[str, Any], forward: Any, up: Any, conv: Convention,
+                  facing: str | None, guessed: bool, base_motion: str) -> AngleSelection:
+    """Angles of 3-D markers: landmarks (a marker or the mean of several), the sagittal frame (up, forward
+    given or estimated), then θ = atan2(d·f, d·u) of each segment vector d."""
+    if set(landmarks) != set(LANDMARKS):
+        raise MappingError(f"landmarks must map exactly base, c7, head_joint and vertex, got {sorted(landmarks)}",
+                           available=_point_labels(rec), path=("mapping", "landmarks"))
+    notes: list[str] = []
+    if facing is not None:
+        notes.append("facing is not used for 3-D markers: forward says which way the subject faces")
+    if forward is None:
+        forward = "auto"
+        notes.append("forward not given: estimated from the markers (forward = 'auto')")
+    frame = sagittal.sagittal_frame(rec, forward=forward, up=up, landmarks=landmarks)
+    notes += frame.notes
+    traj = {role: sagittal.landmark_trajectory(rec, landmarks[role], role=role) for role in LANDMARKS}
+    by_label = {p.label: p for p in rec.points}
+    for _, lower, upper in sagittal.SEGMENTS:
+        _refuse_collapsed(rec, lower, upper, traj[lower], traj[upper], by_label)
+    theta = sagittal.segment_angles(*(traj[r][0] for r in LANDMARKS), frame)
+    if conv == "relative":
+        notes.append("angles computed from markers are absolute: convention 'relative' applies to angle columns only")
+    unit = frame.info.get("length_unit")
+    source = {
+        "kind": "markers", "landmarks": {r: traj[r][1] for r in LANDMARKS},
+        "segments": {role: f"{lower}->{upper}" for role, _, lower, upper in _SEGMENTS},
+        "sagittal": frame.info, "unit": "rad", "unit_from": "computed", "length_units": [unit or "unstated"],
+        "convention": "absolute", "guessed": guessed, "format": rec.format,
+    }
+    channels = tuple(tuple(by_label[n] for n in traj[lower][1] + traj[upper][1]) for _, _, lower, upper in _SEGMENTS)
+    base = None
+    if base_motion == "fixed":
+        notes.append("the base of the trunk is held fixed (base_motion = 'fixed')")
+    elif unit is None or unit.lower() not in METRIC_UNITS:
+        notes.append(f"the base of the trunk is held fixed: the markers' unit is {unit or 'unstated'}, not a length")
+    else:
+        x_f, y_u = sagittal.project(traj["base"][0], frame)
+        base = np.column_stack([x_f, y_u]) * METRIC_UNITS[unit.lower()]
+        base.flags.writeable = False
+        notes.append(f"the base of the trunk moves with its landmark ({', '.join(traj['base'][1])}; {unit}, converted "
+                     "to m, in the sagittal plane): its acceleration enters the forces (base_motion = 'fixed' holds "
+                     "it still)")
+    source["base_motion"] = {"requested": base_motion, "used": "landmarks" if base is not None else "fixed"}
+    selection = _result(rec, theta, "absolute", source, notes, channels, "rad")
+    return selection if base is None else replace(selection, base=base)
+
+
+def _refuse_collapsed(rec: Recording, lower: str, upper: str, a: tuple[np.ndarray, list[str]],
+                      b: tuple[np.ndarray, list[str]], by_label: dict[str, PointChannel]) -> None:
+    """The 3-D form of the degenerate-segment rule: refuse a segment of zero median length, or one
+    that shrinks below MIN_SEGMENT_FRACTION of its median length in some frame."""
+    if set(a[1]) == set(b[1]):
+        raise MappingError(f"{lower} and {upper} are both {a[1]}: each landmark needs its own markers",
+                           available=_point_labels(rec), path=("mapping", "landmarks", upper))
+    length = np.linalg.norm(b[0] - a[0], axis=1)
+    ok = np.isfinite(length)
+    if not ok.any():
+        return
+    median = float(np.median(length[ok]))
+    where = f"the segment {lower}→{upper} ({'+'.join(a[1])} to {'+'.join(b[1])})"
+    if median == 0.0:
+        raise MappingError(f"{where} has zero length in every frame: the two landmarks are the same point",
+                           available=_point_labels(rec), path=("mapping", "landmarks", upper))
+    short = np.flatnonzero(ok & (length < MIN_SEGMENT_FRACTION * median))
+    if short.size:
+        ch = by_label[b[1][0]]
+        faults = [Fault(f"{where} is {length[i]:.3g} long at frame {int(i)} (median {median:.3g}): shorter than "
+                        f"{MIN_SEGMENT_FRACTION:g} of its median length", path=("mapping", "landmarks", upper),
+                        line=_line(rec, int(i), ch), column=ch.column, column_name=ch.label) for i in short[:20]]
+        raise MappingError(f"{where} is shorter than {MIN_SEGMENT_FRACTION:g} of its median length in {short.size} "
+                           "frame(s)", available=_point_labels(rec), faults=faults)
+

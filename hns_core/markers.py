@@ -1,6 +1,6 @@
 """Marker names to landmarks: what the usual marker sets call the four points hns needs.
 
-The four landmarks (:data:`hns_core.angles.LANDMARKS`) are ``base`` (base of the trunk, at hip /
+The four landmarks (:data:`hns_core.mapping.LANDMARKS`) are ``base`` (base of the trunk, at hip /
 lumbosacral level), ``c7``, ``head_joint`` (the head-neck joint: tragus, C1) and ``vertex`` (top
 of the head). Motion-capture marker sets rarely have a marker at each, so a landmark may be the
 mean of several markers (:func:`hns_core.sagittal.landmark_trajectory` takes a list of names):

@@ -3,7 +3,7 @@
 A :class:`Recording` is a plain value. It holds what the file says and what the reader had
 to decide to read it (encoding, separators, the unit of the time column); it does not
 filter, resample or choose which columns are the three segment angles. That is
-:mod:`hns_core.angles` (mapping) and :mod:`hns_core.kinematics` (time base, filtering,
+:mod:`hns_core.mapping` (mapping) and :mod:`hns_core.kinematics` (time base, filtering,
 differentiation).
 
 Arrays are float64 of shape ``(n_samples,)``; NaN marks a sample the file does not have

@@ -90,13 +90,13 @@ class SagittalFrame:
     info: dict[str, Any]
 
 
-def parse_axis(spec: str | Sequence[float] | np.ndarray, *, pointer: str | None = None) -> np.ndarray:
+def parse_axis(spec: str | Sequence[float] | np.ndarray, *, path: tuple[str, ...] = ()) -> np.ndarray:
     """A unit 3-vector from an axis name (``"+x"``, ``"-y"``, ``"z"``) or three numbers (normalised).
 
     Raises
     ------
     InputError
-        Anything else, a non-finite number or the zero vector (``pointer`` locates the field).
+        Anything else, a non-finite number or the zero vector (``path`` locates the field).
     """
     if isinstance(spec, str):
         s = spec.strip().lower()
@@ -106,16 +106,16 @@ def parse_axis(spec: str | Sequence[float] | np.ndarray, *, pointer: str | None 
             v = np.zeros(3)
             v[_AXES[name]] = sign
             return v
-        raise InputError(f"{spec!r} is not an axis", pointer=pointer, expected=_AXIS_HELP)
+        raise InputError(f"{spec!r} is not an axis", path=path, expected=_AXIS_HELP)
     try:
         v = np.asarray(spec, dtype=np.float64).reshape(-1)
     except (TypeError, ValueError):
-        raise InputError(f"{spec!r} is not an axis", pointer=pointer, expected=_AXIS_HELP) from None
+        raise InputError(f"{spec!r} is not an axis", path=path, expected=_AXIS_HELP) from None
     if v.shape != (3,) or not np.all(np.isfinite(v)):
-        raise InputError(f"an axis needs three finite numbers, got {spec!r}", pointer=pointer, expected=_AXIS_HELP)
+        raise InputError(f"an axis needs three finite numbers, got {spec!r}", path=path, expected=_AXIS_HELP)
     norm = float(np.linalg.norm(v))
     if norm == 0.0:
-        raise InputError("the zero vector has no direction", pointer=pointer, expected=_AXIS_HELP)
+        raise InputError("the zero vector has no direction", path=path, expected=_AXIS_HELP)
     return v / norm
 
 
@@ -131,7 +131,7 @@ def landmark_trajectory(recording: Recording, ref: str | Sequence[str], *,
         A marker label, or a list of labels whose mean is the landmark (both tragi, the four
         pelvis markers).
     role:
-        The landmark's name, for the error's pointer (``/landmarks/<role>``).
+        The landmark's name, for the error's path (``("mapping", "landmarks", role)``).
 
     Returns
     -------
@@ -146,26 +146,26 @@ def landmark_trajectory(recording: Recording, ref: str | Sequence[str], *,
         A name the recording does not have (``available`` lists its markers), an empty or
         repeated list, or 2-D points.
     """
-    pointer = f"/landmarks/{role}" if role else "/landmarks"
+    path = ("mapping", "landmarks", role) if role else ("mapping", "landmarks")
     what = f"{role}: " if role else ""
     labels = [p.label for p in recording.points]
     names = [ref] if isinstance(ref, str) else list(ref)
     if not names or not all(isinstance(n, str) for n in names):
         raise MappingError(f"{what}expected a marker name or a list of names, got {ref!r}", available=labels,
-                           pointer=pointer, file=recording.filename)
+                           path=path, file=recording.filename)
     if len(set(names)) < len(names):
-        raise MappingError(f"{what}a marker is named twice in {names!r}", available=labels, pointer=pointer,
+        raise MappingError(f"{what}a marker is named twice in {names!r}", available=labels, path=path,
                            file=recording.filename)
     by_label = {p.label: p for p in recording.points}
     missing = [n for n in names if n not in by_label]
     if missing:
         shown = ", ".join(repr(m) for m in missing)
-        raise MappingError(f"{what}the file has no marker {shown}", available=labels, pointer=pointer,
+        raise MappingError(f"{what}the file has no marker {shown}", available=labels, path=path,
                            file=recording.filename)
     flat = [n for n in names if by_label[n].z is None]
     if flat:
         raise MappingError(f"{what}'{flat[0]}' is a 2-D point: the sagittal plane needs 3-D markers (a C3D or TRC "
-                           "file); for 2-D points give facing instead", available=labels, pointer=pointer,
+                           "file); for 2-D points give facing instead", available=labels, path=path,
                            file=recording.filename)
     stack = np.stack([np.column_stack([by_label[n].x, by_label[n].y, by_label[n].z]) for n in names])
     return stack.mean(axis=0), names
@@ -176,7 +176,7 @@ def _trajectories(recording: Recording, landmarks: Mapping[str, str | Sequence[s
     if not isinstance(landmarks, Mapping) or set(landmarks) != set(LANDMARKS):
         got = sorted(landmarks) if isinstance(landmarks, Mapping) else landmarks
         raise MappingError(f"landmarks must map exactly base, c7, head_joint and vertex, got {got!r}",
-                           available=[p.label for p in recording.points], pointer="/landmarks",
+                           available=[p.label for p in recording.points], path=("mapping", "landmarks"),
                            file=recording.filename)
     return {role: landmark_trajectory(recording, landmarks[role], role=role) for role in LANDMARKS}
 
@@ -213,12 +213,12 @@ def sagittal_frame(recording: Recording, *, forward: str | Sequence[float] | np.
     if up is None:
         if recording.up_axis is None:
             raise InputError(f"{recording.filename} states no vertical axis: give up ('+z', '+y', or a vector)",
-                             pointer="/up", file=recording.filename, expected=_AXIS_HELP)
-        u = parse_axis(recording.up_axis, pointer="/up")
+                             path=("mapping", "up"), file=recording.filename, expected=_AXIS_HELP)
+        u = parse_axis(recording.up_axis, path=("mapping", "up"))
         info["up_from"] = f"the format's default {recording.up_axis}"
         notes.append(f"up: {recording.up_axis}, the default of the {recording.format_name}")
     else:
-        u = parse_axis(up, pointer="/up")
+        u = parse_axis(up, path=("mapping", "up"))
         info["up_from"] = "given"
         notes.append(f"up: {_show(u)}, as given")
     traj = _trajectories(recording, landmarks)
@@ -227,7 +227,7 @@ def sagittal_frame(recording: Recording, *, forward: str | Sequence[float] | np.
         f_raw, how = _auto_forward(recording, u, traj, notes)
         info["forward_from"] = how
     else:
-        f_raw = parse_axis(forward, pointer="/forward")
+        f_raw = parse_axis(forward, path=("mapping", "forward"))
         info["forward_from"] = "given"
     f = _horizontal(f_raw, u, recording.filename, notes, given=info["forward_from"] == "given")
     s = np.cross(f, u)
@@ -258,7 +258,7 @@ def _horizontal(f: np.ndarray, u: np.ndarray, filename: str, notes: list[str], *
     angle_from_up = math.degrees(math.atan2(norm, along))
     if norm < math.sin(math.radians(PARALLEL_LIMIT_DEG)):
         raise InputError(f"forward {_show(f)} is {min(angle_from_up, 180 - angle_from_up):.1f}° from the vertical "
-                         f"{_show(u)}: it does not say which way the subject faces", pointer="/forward",
+                         f"{_show(u)}: it does not say which way the subject faces", path=("mapping", "forward"),
                          file=filename, expected=f"a direction more than {PARALLEL_LIMIT_DEG:g}° from up, e.g. a "
                          "horizontal axis such as '+x'")
     tilt = 90.0 - angle_from_up
@@ -314,7 +314,7 @@ def _auto_forward(recording: Recording, u: np.ndarray, traj: Mapping[str, tuple[
         moved = "the base and C7 are never seen together"
     raise InputError(f"forward='auto' cannot tell which way the subject faces: no pelvis markers (both ASIS with both "
                      f"PSIS or a sacrum marker) and {moved}; give forward as an axis ('+x', '-y'...) or a vector",
-                     pointer="/forward", file=recording.filename,
+                     path=("mapping", "forward"), file=recording.filename,
                      expected=f"{_AXIS_HELP}, the direction the subject faces in the file's axes")
 
 

@@ -28,7 +28,8 @@ import os
 from dataclasses import asdict, dataclass
 from typing import Any, Literal
 
-from hns_core.readers import generic, kinovea_csv, kinovea_json, kinovea_sheets, kinovea_txt, kva
+from types import SimpleNamespace
+
 from hns_core.readers.containers import open_zip
 from hns_core.readers.text import decode, fail, load_json
 from hns_core.recording import Recording
@@ -62,6 +63,10 @@ class FormatInfo:
         return d
 
 
+from hns_core.readers import (  # noqa: E402  (the readers import FormatInfo from here)
+    c3d, generic, kinovea_csv, kinovea_json, kinovea_sheets, kinovea_txt, kva, opensim_table, trc,
+)
+
 _XHTML_INSTEAD = "the .kva project file, or the 'Gnuplot (.txt)' or 'Microsoft Excel (.xml)' export"
 
 SUPPORTED_FORMATS: tuple[FormatInfo, ...] = (
@@ -82,6 +87,7 @@ SUPPORTED_FORMATS: tuple[FormatInfo, ...] = (
     FormatInfo("kinovea-kva", "Kinovea project file (KVA)",
                ("0.8.x (UserX values)", "0.9.x", "2023.1-2024.1 (trackable drawings)", "2025.1+ (Trackability tracks)"),
                "positions"),
+    *c3d.FORMATS, *trc.FORMATS, *opensim_table.FORMATS,
     FormatInfo("generic-csv", "CSV with a time column and angle columns", ("any",), "angles"),
     FormatInfo("generic-json", "JSON with a time array and angle arrays", ("any",), "angles"),
     FormatInfo("kinovea-chronometer-csv", "Kinovea Chronometer CSV", ("2023.1+",), "nothing usable", False,
@@ -128,6 +134,10 @@ def read_file(data: bytes, filename: str, *, time_unit: str | None = None) -> Re
     data = bytes(data)
     if not data.strip():
         raise fail(filename, "the file is empty", expected="a Kinovea export or a CSV/JSON file with data")
+    probe = SimpleNamespace(data=data, head=data[:65536], filename=filename)
+    for reader in (c3d, trc, opensim_table):  # motion-capture and OpenSim files say what they are up front
+        if reader.sniff(probe):
+            return reader.read(probe, time_unit=time_unit)
     if data.startswith(b"PK"):
         return _read_zip(data, filename, time_unit)
     xml_root = _xml_root(data)

@@ -590,7 +590,7 @@ def _check_time_unit(time_unit: str | None, rate: float, filename: str) -> None:
         return
     unit = parse_time_unit(time_unit, rate)
     if unit is None:
-        raise InputError(f"time_unit {time_unit!r} is not a unit of time", pointer="/time_unit",
+        raise InputError(f"time_unit {time_unit!r} is not a unit of time", path=("mapping", "time_unit"),
                          expected="no time_unit: a C3D states its frame rate")
     if unit.name == "frames" and unit.seconds is not None and abs(unit.seconds * rate - 1.0) < 1e-6:
         return

@@ -5,6 +5,7 @@ media type                  module
 ==========================  =========================================================
 ``application/json``        :mod:`.json`: the structured answer (orjson, numpy-aware)
 ``text/csv``                :mod:`.csv`: one row per frame, the echo in ``#`` lines
+``application/vnd.opensim.sto`` :mod:`.sto`: an OpenSim Storage (``version=1``), as OpenSim reads it
 ``application/zip``         :mod:`.zip`: a batch, one table per file and a manifest
 ==========================  =========================================================
 
@@ -22,6 +23,7 @@ from dataclasses import dataclass
 from hns_core.analysis import Analysis
 
 from .csv import result_csv
+from .sto import result_sto
 from .json import JSONBytes, dumps, result_dict
 from .zip import safe_stem, to_zip
 
@@ -54,9 +56,15 @@ def _csv(analysis: Analysis, filename: str | None) -> bytes:
     return result_csv(analysis, filename=filename)
 
 
+def _sto(analysis: Analysis, filename: str | None) -> bytes:
+    return result_sto(analysis, filename=filename)
+
+
 #: Table formats, by media type.
 TABLES: dict[str, TableFormat] = {
     "text/csv": TableFormat("csv", "text/csv", "text/csv; charset=utf-8", ".csv", _csv),
+    "application/vnd.opensim.sto": TableFormat("sto", "application/vnd.opensim.sto",
+                                               "application/vnd.opensim.sto; charset=utf-8", ".sto", _sto),
 }
 
 

@@ -18,13 +18,13 @@ import re
 from collections.abc import Iterable, Sequence
 
 import numpy as np
-import orjson
 
 from hns_core.analysis import OMITTABLE, Analysis
 from hns_core.results import table_columns
 
 from .. import __version__
 from .json import dumps
+from .rows import number_rows
 
 __all__ = ["to_csv", "csv_safe", "comment_line", "result_csv", "echo_lines"]
 
@@ -73,9 +73,8 @@ def to_csv(columns: Sequence[tuple[str, np.ndarray]], header_lines: Iterable[str
     for line in header_lines:
         out.write(comment_line(line))
         out.write("\r\n")
-    if columns:
-        out.write(_rows(columns).decode("ascii"))
-    return out.getvalue().encode("utf-8")
+    head = out.getvalue().encode("utf-8")
+    return head + b"".join(number_rows([a for _, a in columns])) if columns else head
 
 
 def result_csv(analysis: Analysis, *, filename: str | None = None) -> bytes:
@@ -83,25 +82,3 @@ def result_csv(analysis: Analysis, *, filename: str | None = None) -> bytes:
     edge and interpolated flags stay, as they qualify every row); subject and processing in # lines."""
     cols = [(c.name, v) for c, v in table_columns(analysis, analysis.options.omit)]
     return to_csv(cols, echo_lines(analysis, filename))
-
-
-def _rows(columns: Sequence[tuple[str, np.ndarray]]) -> bytes:
-    """The data rows. orjson writes each float in its shortest round-trip form, in C: a 2-D
-    array becomes ``[[a,b],[c,d]]``, so rows are the text between ``],[``. NaN (null) becomes
-    an empty cell. Boolean columns, which must come last, are written as 0/1."""
-    flags = [np.asarray(a).dtype == bool for _, a in columns]
-    n_numbers = flags.index(True) if True in flags else len(flags)
-    if any(not f for f in flags[n_numbers:]):
-        raise ValueError("boolean columns must come after the numeric ones")
-
-    def block(arrays: list[np.ndarray], dtype: type) -> list[bytes]:
-        text = orjson.dumps(np.ascontiguousarray(np.column_stack(arrays), dtype=dtype),
-                            option=orjson.OPT_SERIALIZE_NUMPY)
-        return text[2:-2].replace(b"null", b"").split(b"],[")
-
-    arrays = [np.asarray(a) for _, a in columns]
-    rows = block(arrays[:n_numbers], np.float64) if n_numbers else None
-    if n_numbers < len(arrays):
-        bits = block(arrays[n_numbers:], np.int8)
-        rows = bits if rows is None else [a + b"," + f for a, f in zip(rows, bits)]
-    return b"\r\n".join(rows) + b"\r\n"  # type: ignore[arg-type]

@@ -22,7 +22,7 @@ from hns_core.inspection import inspect_recording
 from hns_core.readers import read_file
 
 from ..deps import negotiate, require_media_type
-from ..encoders import JSON, TABLES, ZIP, JSONBytes, dumps, result_dict, safe_stem, to_zip
+from ..encoders import JSON, TABLES, ZIP, JSONBytes, dumps, result_dict, safe_stem, table_for, to_zip
 from ..locations import file_errors, summary
 from ..problems import Problem, problem_body, problem_response
 from ..schemas import TIME_UNIT_PATTERN, BatchResult, FileOptions, InspectResult
@@ -32,11 +32,13 @@ from ._docs import FILE_ERRORS, JSON_ERRORS
 router = APIRouter(prefix="/v1", tags=["files"])
 
 MULTIPART = require_media_type("multipart/form-data")
-FILES_DESCRIPTION = "One or more exported files (Kinovea CSV/TXT/JSON/XLSX/ODS/KVA/XML, generic CSV or JSON)."
+FILES_DESCRIPTION = ("One or more files: Kinovea exports (CSV/TXT/JSON/XLSX/ODS/KVA/XML), motion capture (C3D, TRC), "
+                     "OpenSim tables (.mot/.sto), generic CSV or JSON.")
 OPTIONS_DESCRIPTION = ("A JSON object: the JSON body's settings without the arrays (angle_unit, convention, subject, "
                        "processing, model, include_mass_matrix, cg_margin_deg, omit) plus `columns` (angle files) or "
-                       "`landmarks` and `facing` (position files) and `time_unit`, for every file; `per_file` "
-                       "overrides any of them for single files. See the FileOptions schema.")
+                       "`landmarks` and `facing` (2-D position files) or `landmarks`, `forward` and `up` (3-D marker "
+                       "files), `time_unit`, `base_motion`, `length_unit`, for every file; `per_file` overrides any of "
+                       "them for single files; `table_format` picks the members of a ZIP. See the FileOptions schema.")
 OFFERS = (JSON, *TABLES, ZIP)
 
 
@@ -140,18 +142,18 @@ async def inverse_dynamics_files(
     _check_entries(opts, len(uploads))
     outcomes = [await run_in_threadpool(_outcome, name, data, opts, i, request)
                 for i, (name, data) in enumerate(uploads)]
-    response = await run_in_threadpool(_answer, request, accept, outcomes)
+    response = await run_in_threadpool(_answer, request, accept, outcomes, opts.table_format)
     response.headers[HEADER] = timings_of(request).header()
     return response
 
 
-def _answer(request: Request, accept: str, outcomes: list[Outcome]) -> Response:
+def _answer(request: Request, accept: str, outcomes: list[Outcome], table_format: str) -> Response:
     """The batch's answer in the negotiated representation."""
     with timings_of(request).stage("encode"):
-        return _encode(request, accept, outcomes)
+        return _encode(request, accept, outcomes, table_format)
 
 
-def _encode(request: Request, accept: str, outcomes: list[Outcome]) -> Response:
+def _encode(request: Request, accept: str, outcomes: list[Outcome], table_format: str) -> Response:
     if accept in TABLES:
         table = TABLES[accept]
         outcome = outcomes[0]
@@ -169,7 +171,7 @@ def _encode(request: Request, accept: str, outcomes: list[Outcome]) -> Response:
                 member = f"{stem}.problem.json"
                 members.append((member, dumps(outcome.problem)))
             else:
-                table = TABLES["text/csv"]
+                table = table_for(table_format)
                 member = f"{stem}{table.suffix}"
                 members.append((member, table.encode(outcome.analysis, outcome.filename)))
             manifest.append({"filename": outcome.filename, "status": "ok" if outcome.analysis else "error",
@@ -216,8 +218,9 @@ def _inspect_one(name: str, data: bytes, time_unit: str | None) -> dict[str, Any
         "sample_rate_source": ins.rate.source if ins.rate else None,
         "frame_rate_hz": rec.frame_rate_hz, "time_source": rec.time_source,
         "angles": [{"name": c.name, "column": c.column, "unit": c.unit} for c in rec.angles],
-        "points": [{"label": p.label, "obj": p.obj, "key": p.key, "length_unit": p.length_unit, "y_up": p.y_up}
-                   for p in rec.points],
+        "up_axis": rec.up_axis,
+        "points": [{"label": p.label, "obj": p.obj, "key": p.key, "length_unit": p.length_unit, "y_up": p.y_up,
+                    "z": p.z is not None} for p in rec.points],
         "supplies": {k: {"possible": c.possible, "detail": c.detail} for k, c in ins.supplies.items()},
         "suggested": ins.suggested, "candidates": ins.candidates,
         "encoding": rec.encoding, "separator": rec.separator, "decimal": rec.decimal, "notes": list(rec.notes),

@@ -7,12 +7,13 @@ optional, generated from it, so the two cannot drift apart.
 
 from __future__ import annotations
 
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, Field, create_model
 
 from hns_core.mapping import LANDMARKS, ROLES, Mapping
 
+from ..encoders import TABLES
 from .common import SharedOptions, StrictModel, fields_from
 from .problems import Problem
 from .results import PROBLEM_EXAMPLE, AngleUnit, InverseDynamicsResult, out_field
@@ -24,11 +25,16 @@ __all__ = ["FileOptions", "FileEntry", "FileOutcome", "BatchResult", "Capability
 #: Empty means "not given" (HTML forms send empty fields).
 TIME_UNIT_PATTERN = r"^(s|ms|us|min/100|hour/10000|frames@[0-9]+(\.[0-9]+)?)?$"
 
-MAPPING_FIELDS = ("columns", "landmarks", "facing", "angle_unit", "time_unit", "base_motion", "length_unit")
+MAPPING_FIELDS = ("columns", "landmarks", "facing", "angle_unit", "time_unit", "base_motion", "length_unit", "forward",
+                  "up")
 
 _mapping = fields_from(Mapping)
 _mapping["columns"] = (dict[Literal[ROLES], str | int] | None, _mapping["columns"][1])  # type: ignore[valid-type]
-_mapping["landmarks"] = (dict[Literal[LANDMARKS], str] | None, _mapping["landmarks"][1])  # type: ignore[valid-type]
+_mapping["landmarks"] = (dict[Literal[LANDMARKS], str | Annotated[list[str], Field(min_length=1, max_length=64)]] | None,
+                         _mapping["landmarks"][1])  # type: ignore[valid-type]
+_Axis = str | Annotated[list[Annotated[float, Field(allow_inf_nan=False)]], Field(min_length=3, max_length=3)]
+_mapping["forward"] = (_Axis | None, _mapping["forward"][1])
+_mapping["up"] = (_Axis | None, _mapping["up"][1])
 _mapping["time_unit"] = (str | None, Field(None, pattern=TIME_UNIT_PATTERN, description=_mapping["time_unit"][1].description,
                                            examples=_mapping["time_unit"][1].examples))
 
@@ -38,8 +44,7 @@ class _FileBase(SharedOptions):  # type: ignore[misc, valid-type]
         """The values given, by the names of :meth:`hns_core.analysis.AnalysisOptions.create`."""
         values = super().core_values()
         values.pop("angle_unit", None)  # for files it is the mapping's: the unit of unitless columns
-        mapping = {k: getattr(self, k) for k in MAPPING_FIELDS if k in self.model_fields_set or k == "base_motion"}
-        mapping = {k: v for k, v in mapping.items() if v is not None}
+        mapping = {k: getattr(self, k) for k in MAPPING_FIELDS if getattr(self, k) is not None}
         if mapping.get("time_unit") == "":
             mapping.pop("time_unit")
         return {**values, "mapping": mapping}
@@ -66,6 +71,10 @@ FileEntry.given = _given  # type: ignore[attr-defined]
 class FileOptions(_FileOptions):  # type: ignore[misc, valid-type]
     """The ``options`` field of the file endpoint: the JSON body's settings minus the arrays,
     plus how to find θ1..θ3 in the files."""
+
+    table_format: Literal[tuple(t.name for t in TABLES.values())] = Field(  # type: ignore[valid-type]
+        "csv", description="The members of a ZIP answer (Accept: application/zip): \"csv\" (default) or \"sto\" "
+        "(OpenSim Storage); a single file's table is chosen by its Accept header instead.", examples=["sto"])
 
     per_file: list[FileEntry | None] | None = Field(  # type: ignore[valid-type]
         None, description="Settings for individual files of a batch, one entry per uploaded file in upload "
@@ -110,11 +119,14 @@ class AngleColumnInfo(BaseModel):
 
 
 class PointInfo(BaseModel):
+    """A tracked point (2-D) or a marker (3-D, ``z`` true)."""
+
     label: str = out_field("The name to use in `landmarks`", "C7")
     obj: str = out_field("The object's name in the file", "C7")
     key: str = out_field("The point's key within its object", "0")
     length_unit: str | None = out_field("Unit of the coordinates, when the file states it", "px")
-    y_up: bool = out_field("Whether +y points up in the file's coordinates", True)
+    y_up: bool = out_field("Whether +y points up in the file's coordinates (2-D points)", True)
+    z: bool = out_field("Whether the point has a z coordinate (a 3-D marker)", False)
 
 
 class Capability(BaseModel):
@@ -143,6 +155,8 @@ class FileInspection(BaseModel):
     frame_rate_hz: float | None = out_field("Stated by the file, Hz", None, None)
     time_source: str | None = out_field("How the times were read", "column 1 'Time': seconds", None)
     angles: list[AngleColumnInfo] = out_field("Angle columns", [{"name": "Angle 1", "column": 2, "unit": None}], [])
+    up_axis: str | None = out_field("For 3-D marker files: the format's vertical (C3D +z, TRC +y), the default of "
+                                    "`up`", None, None)
     points: list[PointInfo] = out_field("Tracked points", [{"label": "C7", "obj": "C7", "key": "0", "length_unit": None,
                                                      "y_up": True}], [])
     supplies: Supplies | None = out_field("Whether the file can supply three angles or four landmarks, and why "

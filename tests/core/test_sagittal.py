@@ -38,8 +38,8 @@ def test_parse_axis(spec, expected) -> None:
 @pytest.mark.parametrize("spec", ["+w", "--x", "", (0, 0, 0), (1, 2), (1, float("nan"), 0), "x y"])
 def test_parse_axis_refuses(spec) -> None:
     with pytest.raises(InputError) as e:
-        sg.parse_axis(spec, pointer="/forward")
-    assert e.value.fault.pointer == "/forward"
+        sg.parse_axis(spec, path=("mapping", "forward"))
+    assert e.value.fault.path == ("mapping", "forward")
 
 
 def test_frame_is_orthonormal_and_right_handed() -> None:
@@ -58,7 +58,7 @@ def test_forward_parallel_to_up_is_refused() -> None:
     rec = recording(upright())
     with pytest.raises(InputError, match="from the vertical") as e:
         sg.sagittal_frame(rec, forward=(0.05, 0.0, -1.0), landmarks=LM)  # 2.9° from down
-    assert e.value.fault.pointer == "/forward" and e.value.fault.file == "t.c3d"
+    assert e.value.fault.path == ("mapping", "forward") and e.value.fault.file == "t.c3d"
     sg.sagittal_frame(rec, forward=(0.1, 0.0, 1.0), landmarks=LM)    # 5.7°: accepted
 
 
@@ -66,7 +66,7 @@ def test_up_is_needed_when_the_file_states_none() -> None:
     rec = recording(upright(), up_axis=None)
     with pytest.raises(InputError) as e:
         sg.sagittal_frame(rec, forward="+x", landmarks=LM)
-    assert e.value.fault.pointer == "/up"
+    assert e.value.fault.path == ("mapping", "up")
     fr = sg.sagittal_frame(rec, forward="+x", up="+z", landmarks=LM)
     assert fr.info["up_from"] == "given"
 
@@ -99,7 +99,7 @@ def test_landmark_errors_list_what_is_there() -> None:
     with pytest.raises(MappingError, match="no marker 'RTRAG'") as e:
         sg.sagittal_frame(rec, forward="+x", landmarks={**LM, "head_joint": ["L", "RTRAG"]})
     assert e.value.available == ["B", "C", "L", "R", "V"]
-    assert e.value.fault.pointer == "/landmarks/head_joint" and e.value.fault.file == "t.c3d"
+    assert e.value.fault.path == ("mapping", "landmarks", "head_joint") and e.value.fault.file == "t.c3d"
     with pytest.raises(MappingError, match="named twice"):
         sg.landmark_trajectory(rec, ["L", "L"])
     with pytest.raises(MappingError, match="exactly base, c7"):
@@ -119,7 +119,7 @@ def test_mean_of_markers_and_missing_members() -> None:
 def test_auto_refuses_a_subject_standing_still_without_pelvis_markers() -> None:
     with pytest.raises(InputError, match="cannot tell which way the subject faces") as e:
         sg.sagittal_frame(recording(upright()), forward="auto", landmarks=LM)
-    assert e.value.fault.pointer == "/forward"
+    assert e.value.fault.path == ("mapping", "forward")
 
 
 def test_auto_from_pelvis_markers_notes_a_turning_pelvis() -> None:

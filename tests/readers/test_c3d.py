@@ -97,7 +97,7 @@ def test_time_unit_must_agree_with_the_rate(trial: tuple[fx.Movement, bytes]) ->
         c3d.read(probe(data), time_unit="ms")
     with pytest.raises(InputError, match="not a unit of time") as e:
         c3d.read(probe(data), time_unit="fortnights")
-    assert e.value.fault.pointer == "/time_unit"
+    assert e.value.fault.path == ("mapping", "time_unit")
 
 
 def test_sniff() -> None:

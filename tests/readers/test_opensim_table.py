@@ -7,7 +7,7 @@ import types
 import numpy as np
 import pytest
 
-from hns_core.angles import select_angles
+from hns_core.mapping import select_angles
 from hns_core.errors import ReaderError, UnsupportedFormatError
 from hns_core.readers import opensim_table as ost
 from tests import mocap_fixtures as fx
@@ -30,7 +30,7 @@ def test_generated_mot_in_degrees() -> None:
 
 
 def test_mapped_by_the_columns_option() -> None:
-    """The existing mapping takes the channels as they are (this test follows hns_core.angles' API)."""
+    """The existing mapping takes the channels as they are (this test follows hns_core.mapping' API)."""
     mov = fx.movement()
     r = ost.read(probe(fx.mot_bytes(mov, names=("lumbar", "cervical", "skull"))))
     sel = select_angles(r, columns={"theta1": "lumbar", "theta2": "cervical", "theta3": 4}, convention="absolute")

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from service.sto import to_sto
+from service.encoders.sto import to_sto
 
-opensim = pytest.importorskip("opensim", reason="opensim is in the test extra (pip install -e .[test])")
+import opensim  # noqa: E402  (in the test extra: this check must run, not skip)
 opensim.Logger.removeFileSink()  # OpenSim would otherwise write opensim.log into the working directory
 
 

@@ -38,13 +38,18 @@ What OpenSim's readers require, and how this writer meets it (opensim-core 4.x,
 
 from __future__ import annotations
 
-import math
 import re
 from collections.abc import Sequence
 
 import numpy as np
 
-__all__ = ["to_sto"]
+from hns_core.analysis import Analysis
+from hns_core.results import table_columns
+
+from .csv import echo_lines
+from .rows import number_rows
+
+__all__ = ["to_sto", "result_sto"]
 
 _RESERVED_FIRST_WORDS = {"name", "nr", "nrows", "datarows", "nc", "ncolumns", "datacolumns", "units", "version",
                          "indegrees", "angles", "endheader", "#", "range", "wrap", "enforce_loops",
@@ -87,7 +92,7 @@ def to_sto(columns: Sequence[tuple[str, np.ndarray]], *, name: str, header_lines
             raise ValueError(f"column label {label!r} is empty or contains white space")
     if len(set(labels)) < len(labels):
         raise ValueError(f"column labels repeat: {labels}")
-    arrays = [np.asarray(values, dtype=np.float64) for _, values in columns]
+    arrays = [np.asarray(values, dtype=np.float64) for _, values in columns]  # flags as 0.0/1.0
     n = arrays[0].shape[0] if arrays[0].ndim == 1 else -1
     if n < 1 or any(a.shape != (n,) for a in arrays):
         raise ValueError("every column must be 1-D with the same number (at least one) of rows")
@@ -100,13 +105,8 @@ def to_sto(columns: Sequence[tuple[str, np.ndarray]], *, name: str, header_lines
     lines = [_name_line(name), "version=1", f"nRows={n}", f"nColumns={len(columns)}", "inDegrees=no"]
     lines += [f"# {text}" for text in (_comment(h) for h in header_lines) if text]
     lines += ["endheader", "\t".join(labels)]
-    table = np.column_stack(arrays)
-    lines += ["\t".join(_number(v) for v in row) for row in table.tolist()]
-    return ("\n".join(lines) + "\n").encode("utf-8")
-
-
-def _number(v: float) -> str:
-    return "NaN" if math.isnan(v) else repr(v)
+    head = ("\n".join(lines) + "\n").encode("utf-8")
+    return head + b"".join(number_rows(arrays, sep=b"\t", null=b"NaN", newline=b"\n"))
 
 
 def _comment(text: str) -> str:
@@ -122,3 +122,15 @@ def _name_line(name: str) -> str:
         raise ValueError(f"name {name!r} cannot be the first line of a Storage file: one line, no '=', not a "
                          "header key, not a line of numbers")
     return s
+
+
+def result_sto(analysis: Analysis, *, filename: str | None = None) -> bytes:
+    """One analysis as an OpenSim Storage: ``time``, ``F1``, ``F2``, ``F3``, then the other result columns
+    under their CSV names (the frame flags as 0/1), the echo in ``#`` comment lines."""
+    cols = []
+    for c, v in table_columns(analysis, analysis.options.omit):
+        label = {"time_s": "time", "F1_Nm": "F1", "F2_Nm": "F2", "F3_Nm": "F3"}.get(c.name, c.name)
+        cols.append((label, v))
+    cols.sort(key=lambda cv: ["time", "F1", "F2", "F3"].index(cv[0]) if cv[0] in ("time", "F1", "F2", "F3") else 4)
+    return to_sto(cols, name="hns inverse dynamics (N·m; N; SI units, radians)", header_lines=echo_lines(analysis,
+                                                                                                       filename))
