@@ -488,9 +488,10 @@ def _from_landmarks(rec: Recording, landmarks: Mapping[str, str], facing: str | 
     sign_x = 1.0 if facing == "right" else -1.0
     sign_y = 1.0 if y_up else -1.0
     theta = np.empty((rec.n_samples, 3))
-    for k, (_, _, lower, upper) in enumerate(_SEGMENTS):
+    lengths = {}
+    for k, (role, _, lower, upper) in enumerate(_SEGMENTS):
         p, q = points[lower], points[upper]
-        _refuse_degenerate(rec, lower, upper, p, q)
+        lengths[role] = _refuse_degenerate(rec, lower, upper, p, q)
         theta[:, k] = np.arctan2(sign_x * (q.x - p.x), sign_y * (q.y - p.y))
     notes = [f"absolute angles from the upward vertical, positive tipping forward; subject facing {facing}, "
              f"image Y {'up' if y_up else 'down'}"]
@@ -508,6 +509,7 @@ def _from_landmarks(rec: Recording, landmarks: Mapping[str, str], facing: str | 
         "segments": {role: f"{lower}->{upper}" for role, _, lower, upper in _SEGMENTS},
         "facing": facing, "y_up": y_up, "unit": "rad", "unit_from": "computed", "length_units": units,
         "convention": "absolute", "guessed": guessed, "format": rec.format,
+        "segment_lengths": lengths,
     }
     channels = tuple((points[lower], points[upper]) for _, _, lower, upper in _SEGMENTS)
     stated = {p.length_unit for p in points.values()} - {None}
@@ -543,13 +545,14 @@ def _base_motion(p: PointChannel, units: list[str], sign_x: float, sign_y: float
                   "m): its acceleration enters the forces (base_motion = 'fixed' holds it still)")
 
 
-def _refuse_degenerate(rec: Recording, lower: str, upper: str, p: PointChannel, q: PointChannel) -> None:
+def _refuse_degenerate(rec: Recording, lower: str, upper: str, p: PointChannel, q: PointChannel) -> float | None:
     """Refuse a segment that has no direction: its two points coincide, or it shrinks below
-    MIN_SEGMENT_FRACTION of its median length in some frame (faults at those frames)."""
+    MIN_SEGMENT_FRACTION of its median length in some frame (faults at those frames). Returns the
+    median length (the file's unit), None when no frame has both points."""
     length = np.hypot(q.x - p.x, q.y - p.y)
     ok = np.isfinite(length)
     if not ok.any():
-        return  # no frame has both points: the time base refuses that
+        return None  # no frame has both points: the time base refuses that
     median = float(np.median(length[ok]))
     where = f"the segment {lower}→{upper} ('{p.label}' to '{q.label}')"
     if median == 0.0:
@@ -567,6 +570,7 @@ def _refuse_degenerate(rec: Recording, lower: str, upper: str, p: PointChannel, 
         raise MappingError(f"{where} is shorter than {MIN_SEGMENT_FRACTION:g} of its median length ({median:.3g}) in "
                            f"{short.size} frame(s): {frames}; check the tracking of '{p.label}' and '{q.label}' there",
                            available=_point_labels(rec), faults=faults)
+    return median
 
 
 def _line(rec: Recording, row: int, channel: Any) -> int | None:
@@ -609,8 +613,8 @@ def _from_markers(rec: Recording, landmarks: Mapping[str, Any], forward: Any, up
     notes += frame.notes
     traj = {role: sagittal.landmark_trajectory(rec, landmarks[role], role=role) for role in LANDMARKS}
     by_label = {p.label: p for p in rec.points}
-    for _, lower, upper in sagittal.SEGMENTS:
-        _refuse_collapsed(rec, lower, upper, traj[lower], traj[upper], by_label)
+    lengths = {seg: _refuse_collapsed(rec, lower, upper, traj[lower], traj[upper], by_label)
+               for seg, lower, upper in sagittal.SEGMENTS}
     theta = sagittal.segment_angles(*(traj[r][0] for r in LANDMARKS), frame)
     if conv == "relative":
         notes.append("angles computed from markers are absolute: convention 'relative' applies to angle columns only")
@@ -619,7 +623,7 @@ def _from_markers(rec: Recording, landmarks: Mapping[str, Any], forward: Any, up
         "kind": "markers", "landmarks": {r: traj[r][1] for r in LANDMARKS},
         "segments": {role: f"{lower}->{upper}" for role, _, lower, upper in _SEGMENTS},
         "sagittal": frame.info, "unit": "rad", "unit_from": "computed", "length_units": [unit or "unstated"],
-        "convention": "absolute", "guessed": guessed, "format": rec.format,
+        "convention": "absolute", "guessed": guessed, "format": rec.format, "segment_lengths": lengths,
     }
     channels = tuple(tuple(by_label[n] for n in traj[lower][1] + traj[upper][1]) for _, _, lower, upper in _SEGMENTS)
     base = None
@@ -640,16 +644,17 @@ def _from_markers(rec: Recording, landmarks: Mapping[str, Any], forward: Any, up
 
 
 def _refuse_collapsed(rec: Recording, lower: str, upper: str, a: tuple[np.ndarray, list[str]],
-                      b: tuple[np.ndarray, list[str]], by_label: dict[str, PointChannel]) -> None:
+                      b: tuple[np.ndarray, list[str]], by_label: dict[str, PointChannel]) -> float | None:
     """The 3-D form of the degenerate-segment rule: refuse a segment of zero median length, or one
-    that shrinks below MIN_SEGMENT_FRACTION of its median length in some frame."""
+    that shrinks below MIN_SEGMENT_FRACTION of its median length in some frame. Returns the median
+    length (3-D, the file's unit)."""
     if set(a[1]) == set(b[1]):
         raise MappingError(f"{lower} and {upper} are both {a[1]}: each landmark needs its own markers",
                            available=_point_labels(rec), path=("mapping", "landmarks", upper))
     length = np.linalg.norm(b[0] - a[0], axis=1)
     ok = np.isfinite(length)
     if not ok.any():
-        return
+        return None
     median = float(np.median(length[ok]))
     where = f"the segment {lower}→{upper} ({'+'.join(a[1])} to {'+'.join(b[1])})"
     if median == 0.0:
@@ -663,4 +668,5 @@ def _refuse_collapsed(rec: Recording, lower: str, upper: str, a: tuple[np.ndarra
                         line=_line(rec, int(i), ch), column=ch.column, column_name=ch.label) for i in short[:20]]
         raise MappingError(f"{where} is shorter than {MIN_SEGMENT_FRACTION:g} of its median length in {short.size} "
                            "frame(s)", available=_point_labels(rec), faults=faults)
+    return median
 
