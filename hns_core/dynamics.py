@@ -244,8 +244,12 @@ class Chain:
             a[:, :2] = base  # the base's velocity does not enter: it only translates
         pool = pin.ModelPool(self.base_model, threads)  # this call's own Data workspaces
         tau = np.empty_like(q)
-        # (n, 5) C-ordered arrays are (5, n) column-major matrices for Eigen: no copies.
-        pin.rneaInParallel(threads, pool, q.T, v.T, a.T, tau.T)
+        # (n, 5) C-ordered arrays are (5, n) column-major matrices for Eigen: no copies. Pinocchio's
+        # binding holds the interpreter lock while it runs, so long trajectories go in blocks: no
+        # single call lasts long enough to stall the other threads of the process.
+        for start in range(0, n, _RNEA_BLOCK):
+            sl = slice(start, min(n, start + _RNEA_BLOCK))
+            pin.rneaInParallel(threads, pool, q[sl].T, v[sl].T, a[sl].T, tau[sl].T)
         return forces_from_joint_moments(tau[:, 2:]), tau[:, :2]  # Q_abs = Tᵀ τ_rel
 
 
@@ -312,6 +316,9 @@ MODELS: dict[str, ModelVariant] = {
         "base's acceleration to first order", uses_rnea=False, mass_matrix_is_constant=True, frames=_linear_frames),
 }
 
+
+#: Frames per call of the batched RNEA (about 0.1 s each).
+_RNEA_BLOCK = 200_000
 
 #: Frame-by-frame work runs in threads (numpy releases the GIL in its loops) only for chunks at
 #: least this long; shorter ones cost more in thread hand-offs than they save.

@@ -26,8 +26,15 @@ def main(argv: list[str] | None = None) -> None:
     # effective values on, so every worker runs with the settings this command reports.
     os.environ.update(HNS_HOST=args.host, HNS_PORT=str(args.port), HNS_WORKERS=str(args.workers),
                       HNS_LOG_LEVEL=args.log_level)
+    # limit_concurrency: connections and tasks per worker beyond which uvicorn answers 503 at once (the
+    # connection cap); the request body's own read timeout is BodyLimitMiddleware's (service/limits.py).
+    # timeout_worker_healthcheck: uvicorn kills a worker whose health-check thread does not answer in
+    # time; no call of ours holds the interpreter for more than about a second (long work goes in
+    # chunks), and the margin covers a machine shared with other work.
     uvicorn.run("service.app:app", host=args.host, port=args.port, workers=args.workers,
-                log_level=args.log_level, loop="auto", http="auto", timeout_graceful_shutdown=10)
+                log_level=args.log_level, loop="auto", http="auto", timeout_graceful_shutdown=10,
+                limit_concurrency=env.max_connections, timeout_keep_alive=5,
+                timeout_worker_healthcheck=env.worker_healthcheck_seconds)
 
 
 if __name__ == "__main__":

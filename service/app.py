@@ -8,15 +8,19 @@ limit is enforced while the body streams in (``limits.py``).
 from __future__ import annotations
 
 import gc
+import logging
 from contextlib import asynccontextmanager
 from typing import Any, AsyncIterator
 
 from fastapi import FastAPI
+from fastapi.middleware.cors import CORSMiddleware
 from fastapi.openapi.utils import get_openapi
 from fastapi.routing import APIRoute
 
 from . import __version__
+from .admission import Admission
 from .limits import BodyLimitMiddleware
+from .origins import OriginMiddleware
 from .problems import PROBLEM_TYPES, install_handlers
 from .routes import dynamics, files, health, model, page
 from .runtime import Runtime
@@ -51,8 +55,20 @@ def _operation_id(route: APIRoute) -> str:
     return route.name
 
 
+def _logging(level: str) -> None:
+    """The service's own log lines (hns.*) at the server's level, on stderr like uvicorn's."""
+    log = logging.getLogger("hns")
+    log.setLevel(level.upper())
+    if not log.handlers:
+        handler = logging.StreamHandler()
+        handler.setFormatter(logging.Formatter("%(levelname)s:     %(name)s: %(message)s"))
+        log.addHandler(handler)
+        log.propagate = False
+
+
 def create_app(settings: Settings | None = None) -> FastAPI:
     settings = settings or Settings.from_env()
+    _logging(settings.log_level)
     runtime = Runtime(settings)
 
     @asynccontextmanager
@@ -70,10 +86,16 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                   openapi_url="/openapi.json", docs_url=None, redoc_url=None)  # /docs: routes/page.py
     app.state.runtime = runtime
     app.state.settings = settings
+    app.state.admission = Admission(settings.max_frames_in_flight)
     install_handlers(app)
     for r in (dynamics.router, files.router, model.router, health.router, page.router):
         app.include_router(r)
-    app.add_middleware(BodyLimitMiddleware, max_bytes=settings.max_body_bytes)
+    app.add_middleware(BodyLimitMiddleware, max_bytes=settings.max_body_bytes,
+                       max_bytes_in_flight=settings.max_body_bytes_in_flight, timeout_s=settings.body_timeout_seconds)
+    if settings.origins:  # CORS answers for the allowed origins (their preflights, their reads)
+        app.add_middleware(CORSMiddleware, allow_origins=list(settings.origins), allow_methods=["GET", "POST"],
+                           allow_headers=["content-type", "accept", "x-request-id"], expose_headers=["server-timing"])
+    app.add_middleware(OriginMiddleware, allowed=settings.origins)  # outermost of these: refused before anything
 
     def openapi() -> dict[str, Any]:
         if app.openapi_schema is None:

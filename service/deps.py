@@ -8,6 +8,7 @@ from fastapi import Depends, Request
 from fastapi.exceptions import RequestValidationError
 from pydantic import BaseModel, ValidationError
 
+from .jsonkeys import duplicate_key
 from .problems import Problem
 from .timing import timings_of
 
@@ -29,10 +30,16 @@ def json_body(model: type[M]) -> Any:
         raw = await request.body()
         try:
             with timings_of(request).stage("parse"):
-                return model.model_validate_json(raw)
+                parsed = model.model_validate_json(raw)
+                dup = duplicate_key(raw)
         except ValidationError as e:
             raise RequestValidationError([{**err, "loc": ("body", *err["loc"])}
                                           for err in e.errors(include_url=False)]) from None
+        if dup is not None:
+            raise Problem("invalid-request", f"{dup.pointer or '/'}: {dup}",
+                          errors=[{"detail": str(dup), "pointer": f"{dup.pointer}/{_escape(dup.key)}",
+                                   "expected": "each key once in an object"}])
+        return parsed
 
     return Depends(parse)
 
@@ -93,4 +100,7 @@ def negotiate(request: Request, offers: tuple[str, ...]) -> str:
                                "expected": " or ".join(offers)}])
     return best[2]
 
+
+def _escape(key: str) -> str:
+    return key.replace("~", "~0").replace("/", "~1")
 

@@ -13,6 +13,7 @@ a query parameter, or a file with line and column.
 from __future__ import annotations
 
 import logging
+import re
 from dataclasses import dataclass
 from typing import Any, Iterable
 
@@ -20,6 +21,7 @@ import orjson
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from starlette.exceptions import HTTPException as StarletteHTTPException
+from starlette.requests import ClientDisconnect
 from starlette.responses import Response
 
 from hns_core import errors as core
@@ -77,6 +79,13 @@ PROBLEM_TYPES: dict[str, ProblemType] = {
                           "The file could not be parsed; the error names the line and column."),
     "unsupported-format": _t("unsupported-format", "Unsupported file format", 422,
                              "The file was recognised but carries nothing hns can use; the detail names the export to use instead."),
+    "forbidden-origin": _t("forbidden-origin", "Origin not allowed", 403,
+                           "A browser on another web site sent this request: only the service's own page and the "
+                           "origins in HNS_ALLOWED_ORIGINS may."),
+    "body-timeout": _t("body-timeout", "Request body too slow", 408,
+                       "The request body stopped arriving for longer than the service waits."),
+    "busy": _t("busy", "Busy", 503, "The worker has as much work in flight as its budget allows: retry after "
+               "the Retry-After header's seconds."),
     "internal-error": _t("internal-error", "Internal error", 500, "A bug in hns. The server logged it."),
 }
 
@@ -95,11 +104,13 @@ _CORE_TYPES: tuple[tuple[type[core.InputError], str], ...] = (
 class Problem(Exception):
     """An HTTP-level problem raised by the service itself (limits, media types, ...)."""
 
-    def __init__(self, slug: str, detail: str, *, errors: Iterable[dict[str, Any]] = (), **extra: Any) -> None:
+    def __init__(self, slug: str, detail: str, *, errors: Iterable[dict[str, Any]] = (),
+                 headers: dict[str, str] | None = None, **extra: Any) -> None:
         super().__init__(detail)
         self.type = PROBLEM_TYPES[slug]
         self.detail = detail
         self.errors = list(errors)
+        self.headers = headers or {}
         self.extra = extra
 
 
@@ -129,16 +140,23 @@ def _body(pt: ProblemType, detail: str, request: Request, errors: list[dict[str,
     return body
 
 
+_UNION_TAG = re.compile(r"^(constrained-|literal\[|function-|json-or-python|tagged-union|nullable|list\[|dict\[|"
+                        r"(float|int|str|bool|none|list|dict)$)")
+
+
 def _pointer(loc: Iterable[Any]) -> tuple[str, str]:
-    """FastAPI's error location -> (where, JSON pointer or parameter name)."""
-    parts = list(loc)
+    """FastAPI's error location -> (where, JSON pointer or parameter name). pydantic names the
+    member of a union that failed in the location ("constrained-float", "literal['auto']"): those
+    are not fields, and are left out of the pointer."""
+    parts = [p for p in loc if not (isinstance(p, str) and _UNION_TAG.match(p))]
     where = str(parts.pop(0)) if parts else "body"
     escaped = [str(p).replace("~", "~0").replace("/", "~1") for p in parts]
     return where, "/" + "/".join(escaped) if escaped else ""
 
 
-def validation_errors(exc: RequestValidationError) -> tuple[str, list[dict[str, Any]]]:
-    """Translate pydantic's errors; returns the problem slug and the error list."""
+def validation_errors(exc: RequestValidationError, *, form: bool = False) -> tuple[str, list[dict[str, Any]]]:
+    """Translate pydantic's errors; returns the problem slug and the error list. ``form``: the body is a
+    multipart form, whose fields are named as parameters, not JSON pointers."""
     errors = []
     malformed = False
     for e in exc.errors():
@@ -150,12 +168,24 @@ def validation_errors(exc: RequestValidationError) -> tuple[str, list[dict[str, 
                            "pointer": "", "position": e.get("loc", [None, None])[-1]})
             continue
         item: dict[str, Any] = {"detail": e.get("msg", "invalid value")}
-        if where == "body":
+        if where == "body" and form:
+            item["parameter"] = pointer.lstrip("/").split("/", 1)[0] or "body"
+            item["in"] = "form"
+        elif where == "body":
             item["pointer"] = pointer
         else:
             item["parameter"] = pointer.lstrip("/") or where
             item["in"] = where
         errors.append(item)
+    merged: dict[tuple[Any, ...], dict[str, Any]] = {}  # one entry per place (a union's members fail together)
+    for item in errors:
+        key = (item.get("pointer"), item.get("parameter"), item.get("in"))
+        if key in merged and "position" not in item:
+            if item["detail"] not in merged[key]["detail"]:
+                merged[key]["detail"] += "; or " + item["detail"]
+        else:
+            merged[key] = item
+    errors = list(merged.values())
     return ("malformed-request" if malformed else "invalid-request"), errors
 
 
@@ -171,11 +201,18 @@ def install_handlers(app: FastAPI) -> None:
 
     @app.exception_handler(Problem)
     async def _problem(request: Request, exc: Problem) -> Response:
-        return problem_response(_body(exc.type, exc.detail, request, exc.errors, **exc.extra))
+        return problem_response(_body(exc.type, exc.detail, request, exc.errors, **exc.extra), headers=exc.headers)
+
+    @app.exception_handler(ClientDisconnect)
+    async def _gone(request: Request, exc: ClientDisconnect) -> Response:
+        # The client went away mid-upload: nothing to answer, nothing broken; one line in the log.
+        log.info("client disconnected before its request was read: %s %s", request.method, request.url.path)
+        return Response(status_code=499)
 
     @app.exception_handler(RequestValidationError)
     async def _validation(request: Request, exc: RequestValidationError) -> Response:
-        slug, errors = validation_errors(exc)
+        form = request.headers.get("content-type", "").lower().startswith("multipart/form-data")
+        slug, errors = validation_errors(exc, form=form)
         pt = PROBLEM_TYPES[slug]
         if len(errors) != 1:
             detail = f"{len(errors)} invalid fields"
@@ -188,8 +225,12 @@ def install_handlers(app: FastAPI) -> None:
 
     @app.exception_handler(StarletteHTTPException)
     async def _http(request: Request, exc: StarletteHTTPException) -> Response:
+        if isinstance(exc.__cause__, ClientDisconnect):  # FastAPI wraps a failed form read in a 400
+            return await _gone(request, exc.__cause__)
         slug = {400: "malformed-request", 404: "not-found", 405: "method-not-allowed", 406: "not-acceptable",
                 413: "body-too-large", 415: "unsupported-media-type", 422: "invalid-request"}.get(exc.status_code)
+        if exc.status_code == 400 and str(exc.detail).startswith(("Too many files", "Too many fields")):
+            slug = "body-too-large"  # the form parser's own cap, above the service's: the same kind of refusal
         if slug is None:
             pt = ProblemType("http-error", "HTTP error", exc.status_code, "")
             body = {"type": "about:blank", "title": pt.title, "status": exc.status_code, "detail": str(exc.detail),

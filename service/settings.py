@@ -10,6 +10,12 @@
 | HNS_MAX_FRAMES           | 2000000      | frames per trajectory (JSON or file)                      |
 | HNS_RNEA_THREADS         | 1            | threads for Pinocchio's batched RNEA within one request   |
 | HNS_LOG_LEVEL            | info         | uvicorn log level                                         |
+| HNS_MAX_FRAMES_IN_FLIGHT | 4000000      | frames a worker computes at once; more waits as a 503 with Retry-After |
+| HNS_MAX_BODY_BYTES_IN_FLIGHT | 536870912 | request bytes a worker receives at once (512 MiB); more is a 503 |
+| HNS_BODY_TIMEOUT_SECONDS | 30           | a request body that sends nothing for this long is closed (408) |
+| HNS_MAX_CONNECTIONS      | 256          | connections and tasks per worker (uvicorn's limit_concurrency) |
+| HNS_WORKER_HEALTHCHECK_SECONDS | 20     | uvicorn restarts a worker that does not answer its health check for this long |
+| HNS_ALLOWED_ORIGINS      | (none)       | comma-separated web origins that may POST from a browser (CORS); the service's own is always allowed |
 """
 
 from __future__ import annotations
@@ -31,6 +37,17 @@ class Settings:
     max_frames: int = 2_000_000
     rnea_threads: int = 1
     log_level: str = "info"
+    max_frames_in_flight: int = 4_000_000
+    max_body_bytes_in_flight: int = 512 * 1024 * 1024
+    body_timeout_seconds: int = 30
+    max_connections: int = 256
+    worker_healthcheck_seconds: int = 20
+    allowed_origins: str = ""
+
+    @property
+    def origins(self) -> tuple[str, ...]:
+        """HNS_ALLOWED_ORIGINS as a tuple of origins (scheme://host[:port], no trailing slash)."""
+        return tuple(o.strip().rstrip("/") for o in self.allowed_origins.split(",") if o.strip())
 
     @classmethod
     def from_env(cls, env: Mapping[str, str] | None = None) -> "Settings":

@@ -7,6 +7,7 @@ import socket
 import subprocess
 import sys
 import time
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Iterator
 
@@ -22,13 +23,13 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-@pytest.fixture(scope="session")
-def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
-    """A real `python -m service` with 2 worker processes on a free loopback port."""
+@contextmanager
+def running_server(log_path: Path, **settings: str) -> Iterator[tuple[str, subprocess.Popen]]:
+    """A real `python -m service` on a free loopback port (2 workers unless HNS_WORKERS is given),
+    with HNS_* settings; its output goes to ``log_path``. Yields (url, process)."""
     port = free_port()
     env = {**os.environ, "HNS_HOST": "127.0.0.1", "HNS_PORT": str(port), "HNS_WORKERS": "2",
-           "HNS_LOG_LEVEL": "warning"}
-    log_path = tmp_path_factory.mktemp("server") / "server.log"
+           "HNS_LOG_LEVEL": "warning", **settings}
     url = f"http://127.0.0.1:{port}"
     with open(log_path, "wb") as log:
         proc = subprocess.Popen([sys.executable, "-m", "service"], cwd=ROOT, env=env, stdout=log,
@@ -44,7 +45,7 @@ def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
                 if proc.poll() is not None or time.monotonic() > deadline:
                     raise RuntimeError(f"the service did not start: {log_path.read_text(errors='replace')}")
                 time.sleep(0.2)
-            yield url
+            yield url, proc
         finally:
             proc.terminate()
             try:
@@ -52,3 +53,10 @@ def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
             except subprocess.TimeoutExpired:
                 proc.kill()
                 proc.wait()
+
+
+@pytest.fixture(scope="session")
+def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
+    """A real `python -m service` with 2 worker processes on a free loopback port."""
+    with running_server(tmp_path_factory.mktemp("server") / "server.log") as (url, _):
+        yield url

@@ -13,7 +13,7 @@ from ..errors import ProcessingError
 from ..fields import option, validate
 
 __all__ = ["ProcessingSpec", "FILTERS", "DERIVATIVES", "RESAMPLE", "INTERPOLATIONS", "MAX_SAMPLE_RATE_HZ",
-           "MAX_GAP_S"]
+           "MIN_SAMPLE_RATE_HZ", "MAX_GAP_S"]
 
 FILTERS = ("whittaker", "butterworth", "none")
 DERIVATIVES = ("central", "savgol", "spline")
@@ -24,6 +24,8 @@ INTERPOLATIONS = ("cubic", "linear", "pchip")
 #: (mocap 100–2000 Hz, IMUs up to a few kHz), far below a rate that would turn a short clip into
 #: millions of frames. The frame budget (HNS_MAX_FRAMES in the service) is checked on top of it.
 MAX_SAMPLE_RATE_HZ = 100_000.0
+#: The slowest output grid accepted: slower sampling cannot describe a head–neck movement.
+MIN_SAMPLE_RATE_HZ = 0.01
 #: The longest gap that may be interpolated: a head–neck movement is not recoverable across more.
 MAX_GAP_S = 10.0
 
@@ -53,7 +55,8 @@ class ProcessingSpec:
 
     sample_rate_hz: float | str = option(
         "auto", doc="Output sample rate in Hz, or \"auto\": detected from the times (a least-squares fit to a "
-        "uniform grid, quoted to the precision the times allow).", unit="Hz", gt=0, le=MAX_SAMPLE_RATE_HZ,
+        "uniform grid, quoted to the precision the times allow).", unit="Hz", ge=MIN_SAMPLE_RATE_HZ,
+        le=MAX_SAMPLE_RATE_HZ,
         auto="auto", example="auto")
     snap_tolerance_s: float | str = option(
         "auto", doc="How far a time (s) may lie from a uniform grid and still be snapped to it (Kinovea rounds "

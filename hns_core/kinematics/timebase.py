@@ -32,7 +32,7 @@ import numpy as np
 from scipy import interpolate
 
 from ..errors import LimitError, ProcessingError, TrajectoryError
-from .spec import MAX_SAMPLE_RATE_HZ, ProcessingSpec
+from .spec import MAX_SAMPLE_RATE_HZ, MIN_SAMPLE_RATE_HZ, ProcessingSpec
 
 __all__ = ["TimeBase", "RateEstimate", "time_base", "estimate_rate", "ANGLE_NAMES", "ARRAY_NAMES", "COLUMN_NAMES",
            "MIN_FRAMES", "MIN_SAMPLE_RATE_HZ", "MAX_ABS_TIME_S"]
@@ -46,8 +46,6 @@ COLUMN_NAMES: dict[str, tuple[str, ...]] = {"theta": ANGLE_NAMES, "theta_dot": A
                                            "base": ("base x", "base y"), "base_ddot": ("base x", "base y")}
 
 MIN_FRAMES = 6
-#: Slower sampling than this cannot describe a head–neck movement; it is refused as a unit error.
-MIN_SAMPLE_RATE_HZ = 0.01
 #: Times beyond ±this many seconds (about 3 years) are refused as a unit error.
 MAX_ABS_TIME_S = 1e8
 _TIME_SLACK_S = 1e-9  # float noise allowed on top of any tolerance on times

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import io
 import re
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Iterator, Sequence
 
 import numpy as np
 
@@ -26,7 +26,7 @@ from .. import __version__
 from .json import dumps
 from .rows import number_rows
 
-__all__ = ["to_csv", "csv_safe", "comment_line", "result_csv", "echo_lines"]
+__all__ = ["to_csv", "csv_chunks", "csv_safe", "comment_line", "result_csv", "echo_lines"]
 
 _FORMULA_START = ("=", "+", "-", "@", "\t", "\r", "|", "%")
 _CONTROL = re.compile(r"[\x00-\x1f\x7f]")
@@ -67,18 +67,25 @@ def echo_lines(analysis: Analysis, filename: str | None) -> list[str]:
 
 def to_csv(columns: Sequence[tuple[str, np.ndarray]], header_lines: Iterable[str] = ()) -> bytes:
     """CSV with one column per (name, array): the names, the ``#`` lines, the rows."""
+    return b"".join(csv_chunks(columns, header_lines))
+
+
+def csv_chunks(columns: Sequence[tuple[str, np.ndarray]], header_lines: Iterable[str] = ()) -> Iterator[bytes]:
+    """:func:`to_csv` in pieces: the head, then the rows in chunks (see ``rows.py``)."""
     out = io.StringIO()
     out.write(",".join(csv_safe(name) if not name.isidentifier() else name for name, _ in columns))
     out.write("\r\n")
     for line in header_lines:
         out.write(comment_line(line))
         out.write("\r\n")
-    head = out.getvalue().encode("utf-8")
-    return head + b"".join(number_rows([a for _, a in columns])) if columns else head
+    yield out.getvalue().encode("utf-8")
+    if columns:
+        yield from number_rows([a for _, a in columns])
 
 
-def result_csv(analysis: Analysis, *, filename: str | None = None) -> bytes:
+def result_csv(analysis: Analysis, *, filename: str | None = None) -> Iterator[bytes]:
     """One row per frame, the columns of the core's table (without the parts the options omit; the
-    edge and interpolated flags stay, as they qualify every row); subject and processing in # lines."""
+    edge and interpolated flags stay, as they qualify every row); subject and processing in # lines.
+    In pieces: ``b"".join(result_csv(...))`` is the file."""
     cols = [(c.name, v) for c, v in table_columns(analysis, analysis.options.omit)]
-    return to_csv(cols, echo_lines(analysis, filename))
+    return csv_chunks(cols, echo_lines(analysis, filename))

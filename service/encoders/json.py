@@ -8,6 +8,7 @@ columns (:mod:`hns_core.results`), the echo from the analysis itself.
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from typing import Any
 
 import numpy as np
@@ -19,7 +20,12 @@ from hns_core.results import UNITS, present_columns
 
 from .. import __version__
 
-__all__ = ["JSONBytes", "dumps", "result_dict"]
+__all__ = ["JSONBytes", "dumps", "result_dict", "json_chunks", "STREAM_CHUNK_BYTES"]
+
+#: Pieces of a streamed answer are about this size: no single write is large (uvloop cuts off a
+#: body written in one piece past 2 GiB) and no single encoding call is long.
+STREAM_CHUNK_BYTES = 1 << 20
+_ROWS = 50_000  # rows of an array encoded per call
 
 _OPTS = orjson.OPT_SERIALIZE_NUMPY | orjson.OPT_NON_STR_KEYS
 
@@ -88,3 +94,35 @@ def result_dict(analysis: Analysis) -> dict[str, Any]:
 def _matrices(out: dict[str, Any], analysis: Analysis) -> None:
     d = analysis.dynamics
     out.update({"M": d.M, "M0": d.M0, "K": d.K, "K_g": d.K_g, "K_s": d.K_s})
+
+
+def json_chunks(obj: Any) -> Iterator[bytes]:
+    """``dumps(obj)`` as a sequence of pieces of about :data:`STREAM_CHUNK_BYTES`, byte for byte the
+    same text: dicts are written key by key and long arrays :data:`_ROWS` rows at a time, so each
+    step is short (no call holds the interpreter for long on a 2,000,000-frame answer)."""
+    buf = bytearray()
+    for piece in _pieces(obj):
+        buf += piece
+        if len(buf) >= STREAM_CHUNK_BYTES:
+            yield bytes(buf)
+            buf.clear()
+    if buf:
+        yield bytes(buf)
+
+
+def _pieces(obj: Any) -> Iterator[bytes]:
+    if isinstance(obj, dict):
+        yield b"{"
+        for i, (key, value) in enumerate(obj.items()):
+            yield (b"," if i else b"") + orjson.dumps(str(key)) + b":"
+            yield from _pieces(value)
+        yield b"}"
+    elif isinstance(obj, np.ndarray) and obj.ndim >= 1 and obj.shape[0] > _ROWS:
+        yield b"["
+        for start in range(0, obj.shape[0], _ROWS):
+            text = dumps(np.ascontiguousarray(obj[start:start + _ROWS]))
+            yield (b"," if start else b"") + text[1:-1]
+        yield b"]"
+    else:
+        yield dumps(obj)
+

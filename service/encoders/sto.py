@@ -39,7 +39,7 @@ What OpenSim's readers require, and how this writer meets it (opensim-core 4.x,
 from __future__ import annotations
 
 import re
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 
 import numpy as np
 
@@ -49,7 +49,7 @@ from hns_core.results import table_columns
 from .csv import echo_lines
 from .rows import number_rows
 
-__all__ = ["to_sto", "result_sto"]
+__all__ = ["to_sto", "sto_chunks", "result_sto"]
 
 _RESERVED_FIRST_WORDS = {"name", "nr", "nrows", "datarows", "nc", "ncolumns", "datacolumns", "units", "version",
                          "indegrees", "angles", "endheader", "#", "range", "wrap", "enforce_loops",
@@ -59,6 +59,12 @@ _ENDHEADER = re.compile("endheader", re.IGNORECASE)
 
 
 def to_sto(columns: Sequence[tuple[str, np.ndarray]], *, name: str, header_lines: Sequence[str] = ()) -> bytes:
+    """:func:`sto_chunks`, whole."""
+    return b"".join(sto_chunks(columns, name=name, header_lines=header_lines))
+
+
+def sto_chunks(columns: Sequence[tuple[str, np.ndarray]], *, name: str, header_lines: Sequence[str] = ()
+               ) -> Iterator[bytes]:
     """An OpenSim Storage file of the given columns.
 
     Parameters
@@ -105,8 +111,8 @@ def to_sto(columns: Sequence[tuple[str, np.ndarray]], *, name: str, header_lines
     lines = [_name_line(name), "version=1", f"nRows={n}", f"nColumns={len(columns)}", "inDegrees=no"]
     lines += [f"# {text}" for text in (_comment(h) for h in header_lines) if text]
     lines += ["endheader", "\t".join(labels)]
-    head = ("\n".join(lines) + "\n").encode("utf-8")
-    return head + b"".join(number_rows(arrays, sep=b"\t", null=b"NaN", newline=b"\n"))
+    yield ("\n".join(lines) + "\n").encode("utf-8")
+    yield from number_rows(arrays, sep=b"\t", null=b"NaN", newline=b"\n")
 
 
 def _comment(text: str) -> str:
@@ -124,7 +130,7 @@ def _name_line(name: str) -> str:
     return s
 
 
-def result_sto(analysis: Analysis, *, filename: str | None = None) -> bytes:
+def result_sto(analysis: Analysis, *, filename: str | None = None) -> Iterator[bytes]:
     """One analysis as an OpenSim Storage: ``time``, ``F1``, ``F2``, ``F3``, then the other result columns
     under their CSV names (the frame flags as 0/1), the echo in ``#`` comment lines."""
     cols = []
@@ -132,5 +138,5 @@ def result_sto(analysis: Analysis, *, filename: str | None = None) -> bytes:
         label = {"time_s": "time", "F1_Nm": "F1", "F2_Nm": "F2", "F3_Nm": "F3"}.get(c.name, c.name)
         cols.append((label, v))
     cols.sort(key=lambda cv: ["time", "F1", "F2", "F3"].index(cv[0]) if cv[0] in ("time", "F1", "F2", "F3") else 4)
-    return to_sto(cols, name="hns inverse dynamics (N·m; N; SI units, radians)", header_lines=echo_lines(analysis,
+    return sto_chunks(cols, name="hns inverse dynamics (N·m; N; SI units, radians)", header_lines=echo_lines(analysis,
                                                                                                        filename))

@@ -21,9 +21,16 @@ def safe_stem(filename: str, index: int) -> str:
     return f"{index:02d}_{stem[:80]}"
 
 
-def to_zip(members: Iterable[tuple[str, bytes]]) -> bytes:
+def to_zip(members: Iterable[tuple[str, bytes | Iterable[bytes]]]) -> bytes:
+    """A ZIP of the members, each given whole or in pieces (compressed piece by piece, so that no
+    single call works on a whole long table)."""
     buf = io.BytesIO()
     with zipfile.ZipFile(buf, "w", compression=zipfile.ZIP_DEFLATED, compresslevel=6) as zf:
         for name, data in members:
-            zf.writestr(name, data)
+            if isinstance(data, (bytes, bytearray)):
+                zf.writestr(name, data)
+                continue
+            with zf.open(name, "w", force_zip64=True) as out:
+                for piece in data:
+                    out.write(piece)
     return buf.getvalue()

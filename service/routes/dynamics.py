@@ -7,11 +7,13 @@ from typing import Annotated
 from fastapi import APIRouter, Request
 from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import Response
+from starlette.background import BackgroundTask
 
 from hns_core.analysis import AnalysisOptions, analyse
 
+from ..admission import frames_estimate
 from ..deps import json_body, json_body_doc, negotiate, require_media_type
-from ..encoders import JSON, TABLES, JSONBytes, result_dict
+from ..encoders import JSON, TABLES, json_response, result_dict
 from ..problems import Problem
 from ..schemas import InverseDynamicsRequest, InverseDynamicsResult
 from ..timing import HEADER, HEADER_DOC, timings_of
@@ -44,17 +46,23 @@ def _inverse_dynamics(body: InverseDynamicsRequest, request: Request, accept: st
                       errors=[{"detail": "too many frames", "pointer": "/time"}])
     options = AnalysisOptions.create(**body.core_values())
     arrays = body.arrays()
-    analysis = analyse(arrays["time"], arrays["theta"], options, theta_dot=arrays["theta_dot"],
-                       theta_ddot=arrays["theta_ddot"], base=arrays["base"], base_ddot=arrays["base_ddot"], chain=request.app.state.runtime.chain(options.subject),
-                       threads=settings.rnea_threads, max_frames=settings.max_frames)
-    timings = timings_of(request)
-    timings.merge(analysis.timings)
-    with timings.stage("encode"):
-        if accept == JSON:
-            response: Response = JSONBytes(result_dict(analysis))
-        else:
-            table = TABLES[accept]
-            response = Response(table.encode(analysis, None), media_type=table.content_type,
-                                headers={"Content-Disposition": f'attachment; filename="hns_result{table.suffix}"'})
+    admission = request.app.state.admission
+    taken = admission.acquire(frames_estimate(arrays["time"], options.processing, settings.max_frames))
+    try:
+        analysis = analyse(arrays["time"], arrays["theta"], options, theta_dot=arrays["theta_dot"],
+                           theta_ddot=arrays["theta_ddot"], base=arrays["base"], base_ddot=arrays["base_ddot"],
+                           chain=request.app.state.runtime.chain(options.subject), threads=settings.rnea_threads,
+                           max_frames=settings.max_frames)
+        timings = timings_of(request)
+        timings.merge(analysis.timings)
+        with timings.stage("encode"):
+            if accept == JSON:
+                response: Response = json_response(result_dict(analysis), analysis.kinematics.n_frames)
+            else:
+                response = TABLES[accept].response(analysis, None, "hns_result")
+    except BaseException:
+        admission.release(taken)
+        raise
     response.headers[HEADER] = timings.header()
+    response.background = BackgroundTask(admission.release, taken)  # once the answer has been sent
     return response

@@ -15,14 +15,18 @@ from fastapi import APIRouter, File, Form, Request, UploadFile
 from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import Response
 from pydantic import ValidationError
+from starlette.background import BackgroundTask
 
-from hns_core.analysis import Analysis, AnalysisOptions, analyse_file
+from hns_core.analysis import Analysis, AnalysisOptions, analyse_recording
 from hns_core.errors import InputError
 from hns_core.inspection import inspect_recording
 from hns_core.readers import read_file
 
 from ..deps import negotiate, require_media_type
-from ..encoders import JSON, TABLES, ZIP, JSONBytes, dumps, result_dict, safe_stem, table_for, to_zip
+from ..jsonkeys import duplicate_key
+from ..admission import frames_estimate
+from ..encoders import (JSON, TABLES, ZIP, JSONBytes, bytes_response, dumps, json_response, result_dict, safe_stem,
+                        table_for, to_zip)
 from ..locations import file_errors, summary
 from ..problems import Problem, problem_body, problem_response
 from ..schemas import TIME_UNIT_PATTERN, BatchResult, FileOptions, InspectResult
@@ -62,7 +66,7 @@ def _options(raw: str | None) -> FileOptions:
     if raw is None or not raw.strip():
         return FileOptions()
     try:
-        return FileOptions.model_validate_json(raw)
+        opts = FileOptions.model_validate_json(raw)
     except ValidationError as e:
         errors = []
         malformed = False
@@ -74,6 +78,13 @@ def _options(raw: str | None) -> FileOptions:
         slug = "malformed-request" if malformed else "invalid-request"
         detail = "options is not valid JSON" if malformed else f"options{errors[0]['pointer']}: {errors[0]['detail']}"
         raise Problem(slug, detail, errors=errors) from None
+    dup = duplicate_key(raw.encode("utf-8", "surrogatepass"))
+    if dup is not None:
+        pointer = f"{dup.pointer}/{dup.key.replace('~', '~0').replace('/', '~1')}"
+        raise Problem("invalid-request", f"options{dup.pointer}: {dup}",
+                      errors=[{"detail": str(dup), "parameter": "options", "in": "form", "pointer": pointer,
+                               "expected": "each key once in an object"}])
+    return opts
 
 
 async def _read(files: list[UploadFile], request: Request) -> list[tuple[str, bytes]]:
@@ -101,20 +112,26 @@ def _check_entries(opts: FileOptions, n_files: int) -> None:
                                "pointer": "/per_file"}])
 
 
-def _outcome(name: str, data: bytes, opts: FileOptions, index: int, request: Request) -> Outcome:
+def _outcome(name: str, data: bytes, opts: FileOptions, index: int, request: Request, tickets: list[int]
+             ) -> Outcome:
+    """One file: its options, read, admitted (its frames against the worker's budget: the ticket is
+    kept in ``tickets`` until the batch has been answered), analysed."""
     settings = request.app.state.settings
     own, given = opts.for_file(index)
     entry = index if given else None
+    timings = timings_of(request)
     try:
         options = AnalysisOptions.create(**own.core_values())
-        analysis = analyse_file(data, name, options, chain=request.app.state.runtime.chain(options.subject),
-                                threads=settings.rnea_threads, max_frames=settings.max_frames)
+        with timings.stage("read"):
+            recording = read_file(data, name, time_unit=options.mapping.time_unit)
+        tickets.append(request.app.state.admission.acquire(
+            frames_estimate(recording.time, options.processing, settings.max_frames)))
+        analysis = analyse_recording(recording, options, chain=request.app.state.runtime.chain(options.subject),
+                                     threads=settings.rnea_threads, max_frames=settings.max_frames)
     except InputError as e:
         errors = file_errors(e, name, entry=entry, entry_fields=given)
         return Outcome(name, problem={**problem_body(e, summary(e, errors), errors), "file": name})
-    timings = timings_of(request)
-    timings.add("read", analysis.timings.get("read", 0.0))
-    timings.merge({k: v for k, v in analysis.timings.items() if k != "read"})
+    timings.merge(analysis.timings)
     return Outcome(name, analysis)
 
 
@@ -140,10 +157,18 @@ async def inverse_dynamics_files(
                       "ask for application/zip", errors=[{"detail": "one table per file", "parameter": "Accept",
                                                           "in": "header", "expected": "application/zip"}])
     _check_entries(opts, len(uploads))
-    outcomes = [await run_in_threadpool(_outcome, name, data, opts, i, request)
-                for i, (name, data) in enumerate(uploads)]
-    response = await run_in_threadpool(_answer, request, accept, outcomes, opts.table_format)
+    admission = request.app.state.admission
+    tickets: list[int] = []
+    try:
+        outcomes = [await run_in_threadpool(_outcome, name, data, opts, i, request, tickets)
+                    for i, (name, data) in enumerate(uploads)]
+        del uploads  # the bytes of every file: not needed once read
+        response = await run_in_threadpool(_answer, request, accept, outcomes, opts.table_format)
+    except BaseException:
+        admission.release(sum(tickets))
+        raise
     response.headers[HEADER] = timings_of(request).header()
+    response.background = BackgroundTask(admission.release, sum(tickets))  # once the answer has been sent
     return response
 
 
@@ -159,9 +184,7 @@ def _encode(request: Request, accept: str, outcomes: list[Outcome], table_format
         outcome = outcomes[0]
         if outcome.analysis is None:
             return problem_response({**outcome.problem, "instance": request.url.path})
-        stem = safe_stem(outcome.filename, 1)
-        return Response(table.encode(outcome.analysis, outcome.filename), media_type=table.content_type,
-                        headers={"Content-Disposition": f'attachment; filename="{stem}{table.suffix}"'})
+        return table.response(outcome.analysis, outcome.filename, safe_stem(outcome.filename, 1))
     if accept == ZIP:
         members: list[tuple[str, bytes]] = []
         manifest = []
@@ -173,15 +196,16 @@ def _encode(request: Request, accept: str, outcomes: list[Outcome], table_format
             else:
                 table = table_for(table_format)
                 member = f"{stem}{table.suffix}"
-                members.append((member, table.encode(outcome.analysis, outcome.filename)))
+                members.append((member, table.chunks(outcome.analysis, outcome.filename)))
             manifest.append({"filename": outcome.filename, "status": "ok" if outcome.analysis else "error",
                              "member": member})
         members.insert(0, ("manifest.json", dumps({"files": manifest})))
-        return Response(to_zip(members), media_type="application/zip",
-                        headers={"Content-Disposition": 'attachment; filename="hns_results.zip"'})
+        return bytes_response(to_zip(members), "application/zip",
+                              headers={"Content-Disposition": 'attachment; filename="hns_results.zip"'})
     listed = [o.as_dict() for o in outcomes]
     ok = sum(1 for o in outcomes if o.analysis is not None)
-    return JSONBytes({"files": listed, "ok": ok, "failed": len(listed) - ok})
+    frames = sum(o.analysis.kinematics.n_frames for o in outcomes if o.analysis is not None)
+    return json_response({"files": listed, "ok": ok, "failed": len(listed) - ok}, frames)
 
 
 @router.post(

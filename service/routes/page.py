@@ -17,8 +17,7 @@ from importlib.resources import files as package_files
 from pathlib import Path
 
 from fastapi import APIRouter, Request
-from fastapi.openapi.docs import get_swagger_ui_html
-from fastapi.responses import FileResponse, HTMLResponse, Response
+from fastapi.responses import FileResponse, Response
 
 from ..problems import Problem
 
@@ -78,12 +77,11 @@ def static(name: str, request: Request) -> Response:
 
 
 @router.api_route("/docs", methods=["GET", "HEAD"])
-def docs(request: Request) -> HTMLResponse:
+def docs(request: Request) -> Response:
     """Swagger UI over /openapi.json, with its assets served here (FastAPI's default loads them
-    from a CDN, which fails offline)."""
-    return get_swagger_ui_html(openapi_url="/openapi.json", title=f"{request.app.title} — API reference",
-                               swagger_js_url="/vendor/swagger-ui-bundle.js", swagger_css_url="/vendor/swagger-ui.css",
-                               swagger_favicon_url="/static/icon.svg")
+    from a CDN, which fails offline, and starts them with an inline script, which the page's
+    Content-Security-Policy forbids): static/docs.html and static/js/docs.js, with the page's headers."""
+    return _file(ASSETS["docs.html"], request)
 
 
 @router.api_route("/vendor/{name}", methods=["GET", "HEAD"])

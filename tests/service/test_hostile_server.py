@@ -1,0 +1,136 @@
+"""Hostile clients and heavy answers against a real 2-worker server: nothing kills a worker.
+
+Sizes are the ones CI can run; every wait here has a deadline, and the assertions are on what
+arrives (status, bytes, log lines), never on how long it took, except the issue's own bounds
+("closed within 60 s", "small requests within 2 s"), checked with wide margins.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures
+import io
+import socket
+import time
+from urllib.parse import urlparse
+
+import httpx
+import numpy as np
+import pytest
+
+from tests.conftest import running_server
+
+pytestmark = pytest.mark.server
+
+
+def _socket(url: str) -> socket.socket:
+    u = urlparse(url)
+    s = socket.create_connection((u.hostname, u.port), timeout=30)
+    return s
+
+
+def _read_all(s: socket.socket, deadline: float) -> bytes:
+    out = b""
+    while time.monotonic() < deadline:
+        try:
+            chunk = s.recv(65536)
+        except TimeoutError:
+            break
+        if not chunk:
+            break
+        out += chunk
+    return out
+
+
+@pytest.fixture(scope="module")
+def guarded(tmp_path_factory):
+    """A server with a short body timeout and a small bytes-in-flight budget, logging at info."""
+    log = tmp_path_factory.mktemp("guarded") / "server.log"
+    with running_server(log, HNS_BODY_TIMEOUT_SECONDS="2", HNS_MAX_BODY_BYTES_IN_FLIGHT=str(8 * 1024 * 1024),
+                        HNS_LOG_LEVEL="info", HNS_WORKERS="1") as (url, proc):
+        yield url, log
+
+
+def test_a_stalled_body_is_closed_with_408(guarded) -> None:
+    url, _ = guarded
+    s = _socket(url)
+    head = (b"POST /v1/model HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\n"
+            b"Content-Length: 1000\r\n\r\n{\"subject\":")
+    s.sendall(head)
+    started = time.monotonic()
+    reply = _read_all(s, started + 60)
+    s.close()
+    assert reply.startswith(b"HTTP/1.1 408"), reply[:200]
+    assert b"application/problem+json" in reply and b"body-timeout" in reply
+    assert time.monotonic() - started < 60
+
+
+def test_bodies_in_flight_beyond_the_budget_get_503_not_memory(guarded) -> None:
+    url, _ = guarded
+    hog = _socket(url)
+    hog.sendall(b"POST /v1/inverse-dynamics HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\n"
+                b"Content-Length: 7000000\r\n\r\n{\"time\": [")
+    time.sleep(0.3)
+    r = httpx.post(url + "/v1/inverse-dynamics", content=b"{" + b" " * 3_000_000 + b"}",
+                   headers={"content-type": "application/json"}, timeout=30)
+    hog.close()
+    assert r.status_code == 503 and r.headers["retry-after"] == "1"
+    assert r.headers["content-type"] == "application/problem+json"
+    assert httpx.get(url + "/livez", timeout=10).status_code == 200
+
+
+def test_a_client_that_disconnects_mid_upload_is_one_info_line(guarded) -> None:
+    url, log = guarded
+    before = log.read_text(errors="replace")
+    for _ in range(3):
+        s = _socket(url)
+        s.sendall(b"POST /v1/inverse-dynamics/files HTTP/1.1\r\nHost: x\r\n"
+                  b"Content-Type: multipart/form-data; boundary=b\r\nContent-Length: 100000\r\n\r\n"
+                  b"--b\r\nContent-Disposition: form-data; name=\"files\"; filename=\"a.csv\"\r\n\r\n0,1,2,3\n")
+        time.sleep(0.2)
+        s.close()
+    time.sleep(1.0)
+    assert httpx.get(url + "/livez", timeout=10).status_code == 200
+    new = log.read_text(errors="replace")[len(before):]
+    assert "Traceback" not in new and "internal error" not in new, new
+    assert new.count("disconnected") >= 1, new
+
+
+def big_body(n: int) -> bytes:
+    """A JSON request of n frames written compactly (short numbers), so that 2M frames fit the 64 MiB body."""
+    t = np.arange(n) / 500.0
+    th = np.round(10 * np.sin(2 * np.pi * 0.7 * t), 3)
+    times = b"[" + ",".join(f"{v:.4f}".rstrip("0").rstrip(".") or "0" for v in t.tolist()).encode() + b"]"
+    col = b"[" + ",".join(f"{v:g}" for v in th.tolist()).encode() + b"]"
+    return (b'{"time":' + times + b',"theta1":' + col + b',"theta2":' + col + b',"theta3":' + col
+            + b',"omit":["components"]}')
+
+
+def test_a_2m_frame_csv_answer_arrives_whole_while_small_requests_are_served(server) -> None:
+    """The largest legal request (HNS_MAX_FRAMES = 2,000,000 frames) answered as CSV through a real
+    2-worker server: every row arrives (the answer is streamed), and meanwhile small requests on
+    the same server keep being answered within 2 s."""
+    n = 2_000_000
+    body = big_body(n)
+    assert len(body) < 64 * 1024 * 1024
+    small = {"time": [i / 100 for i in range(200)], "theta1": [0.1] * 200, "theta2": [0.2] * 200,
+             "theta3": [0.3] * 200}
+    latencies: list[float] = []
+    with concurrent.futures.ThreadPoolExecutor(2) as ex:
+        big = ex.submit(httpx.post, server + "/v1/inverse-dynamics", content=body,
+                        headers={"content-type": "application/json", "accept": "text/csv"}, timeout=600)
+        time.sleep(2.0)
+        while not big.done():
+            t0 = time.monotonic()
+            r = httpx.post(server + "/v1/inverse-dynamics", json=small, timeout=30)
+            latencies.append(time.monotonic() - t0)
+            assert r.status_code == 200
+            time.sleep(0.2)
+        answer = big.result()
+    assert answer.status_code == 200, answer.text[:500]
+    lines = answer.content.split(b"\r\n")
+    assert lines[-1] == b""
+    rows = [ln for ln in lines[1:-1] if not ln.startswith(b"#")]
+    assert len(rows) == n
+    last = np.genfromtxt(io.BytesIO(b"\n".join([lines[0], rows[-1]])), delimiter=",", names=True)
+    assert last["time_s"] == pytest.approx((n - 1) / 500.0)
+    assert latencies and max(latencies) < 2.0, latencies
