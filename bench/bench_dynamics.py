@@ -17,7 +17,7 @@ from __future__ import annotations
 import argparse
 import statistics
 import time
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 import pinocchio as pin
@@ -56,10 +56,12 @@ def main() -> None:
     print(f"{'what':58s} {'threads':>7s} {'ms':>9s} {'frames/s':>13s} {'vs bare':>8s}")
     for threads in (1, 2):
         pool = pin.ModelPool(model, threads)
-        bare = median_seconds(lambda: pin.rneaInParallel(threads, pool, q, v, a), args.repeats)
-        full = median_seconds(lambda: chain.inverse_dynamics(th, thd, thdd, threads=threads), args.repeats)
-        no_m = median_seconds(lambda: chain.inverse_dynamics(th, thd, thdd, threads=threads, mass_matrix=False),
+        bare = median_seconds(lambda threads=threads, pool=pool: pin.rneaInParallel(threads, pool, q, v, a),
                               args.repeats)
+        full = median_seconds(lambda threads=threads: chain.inverse_dynamics(th, thd, thdd, threads=threads),
+                              args.repeats)
+        no_m = median_seconds(lambda threads=threads: chain.inverse_dynamics(th, thd, thdd, threads=threads,
+                                                                             mass_matrix=False), args.repeats)
         for label, s in (("bare pin.rneaInParallel (baseline)", bare),
                          ("full pipeline (F, moments, parts, M per frame, K, CG)", full),
                          ("full pipeline without M per frame", no_m)):

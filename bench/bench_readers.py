@@ -34,8 +34,8 @@ from pathlib import Path
 
 import numpy as np
 
-from hns_core.mapping import select_angles
 from hns_core.kinematics import process
+from hns_core.mapping import select_angles
 from hns_core.readers import read_file
 
 HEADER = '"Time","C7/0/X","C7/0/Y","Tragus/0/X","Tragus/0/Y","Hip/0/X","Hip/0/Y","Vertex/0/X","Vertex/0/Y"'

@@ -85,7 +85,7 @@ class Server:
             except httpx.HTTPError:
                 if self.proc.poll() is not None or time.monotonic() > deadline:
                     self.log.seek(0)
-                    raise RuntimeError(self.log.read().decode(errors="replace"))
+                    raise RuntimeError(self.log.read().decode(errors="replace")) from None
                 time.sleep(0.2)
 
     def workers(self) -> list[int]:

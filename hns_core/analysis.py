@@ -83,7 +83,7 @@ class AnalysisOptions:
     @classmethod
     def create(cls, *, subject: MappingType[str, Any] | None = None,
                processing: MappingType[str, Any] | None = None, mapping: MappingType[str, Any] | None = None,
-               **rest: Any) -> "AnalysisOptions":
+               **rest: Any) -> AnalysisOptions:
         """Options from plain values (what a request or a script gives): ``subject`` as the keyword
         arguments of :meth:`Subject.create`, ``processing`` of :class:`ProcessingSpec`, ``mapping``
         of :class:`Mapping`, the rest by name. Every fault is reported at once, each with its path;
@@ -102,7 +102,8 @@ class AnalysisOptions:
 
         known = {f.name for f in fields(cls)} - {"subject", "processing", "mapping"}
         for name in sorted(set(rest) - known):
-            faults.append(Fault(f"unknown option {name!r}", path=(name,), expected="one of " + ", ".join(sorted(known))))
+            faults.append(Fault(f"unknown option {name!r}", path=(name,),
+                                expected="one of " + ", ".join(sorted(known))))
         built = {
             "subject": part(lambda: Subject.create(**_segments(subject or {}), at=("subject",))),
             "processing": part(lambda: ProcessingSpec(**_known(processing or {}, ProcessingSpec, "processing"))),
@@ -123,7 +124,7 @@ class AnalysisOptions:
         assert options is not None
         return options
 
-    def replaced(self, **changes: Any) -> "AnalysisOptions":
+    def replaced(self, **changes: Any) -> AnalysisOptions:
         """A copy with some fields changed (validated again)."""
         return replace(self, **changes)
 

@@ -40,7 +40,7 @@ import numpy as np
 import pinocchio as pin
 
 from . import equations as eq
-from .chain import T, T_INV, build_model, relative_from_absolute
+from .chain import T_INV, T, build_model, relative_from_absolute
 from .errors import TrajectoryError
 from .subject import Subject
 
@@ -110,7 +110,7 @@ class ModelVariant:
     description: str
     uses_rnea: bool
     mass_matrix_is_constant: bool
-    frames: Callable[["Chain", "_Workspace", slice], None]
+    frames: Callable[[Chain, _Workspace, slice], None]
 
 
 @dataclass(frozen=True, eq=False)

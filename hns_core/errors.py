@@ -103,7 +103,7 @@ class Fault:
             d["path"] = list(self.path)
         return d
 
-    def within(self, *prefix: str | int) -> "Fault":
+    def within(self, *prefix: str | int) -> Fault:
         """The same fault, its path under ``prefix`` (for a value validated on its own)."""
         return replace(self, path=tuple(prefix) + self.path)
 
@@ -154,11 +154,11 @@ class InputError(HnsError):
         """The first (often the only) fault."""
         return self.faults[0]
 
-    def within(self, *prefix: str | int) -> "InputError":
+    def within(self, *prefix: str | int) -> InputError:
         """The same error with every fault's path under ``prefix``."""
         return self.replaced([f.within(*prefix) for f in self.faults])
 
-    def replaced(self, faults: list[Fault], detail: str | None = None) -> "InputError":
+    def replaced(self, faults: list[Fault], detail: str | None = None) -> InputError:
         """The same error (class, detail, extra attributes) with other faults (and another detail)."""
         err = type(self).__new__(type(self))
         err.__dict__.update(self.__dict__)

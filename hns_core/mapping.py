@@ -1,4 +1,4 @@
-"""The mapping: from a :class:`~hns_core.recording.Recording` to the three segment angles θ1 (trunk), θ2 (neck), θ3 (head).
+"""The mapping: from a :class:`~hns_core.recording.Recording` to the segment angles θ1 (trunk), θ2 (neck), θ3 (head).
 
 :class:`Mapping` is how to find them (a frozen value, part of the analysis options);
 :func:`select_angles` applies it.
@@ -32,7 +32,8 @@ from __future__ import annotations
 import math
 import re
 import unicodedata
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping as MappingType
+from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any, Literal
 
@@ -45,8 +46,10 @@ from hns_core.markers import suggest_landmarks
 from hns_core.readers.series import parse_time_unit
 from hns_core.recording import AngleChannel, PointChannel, Recording
 
-__all__ = ["LANDMARKS", "ROLES", "MIN_SEGMENT_FRACTION", "METRIC_UNITS", "BASE_MOTIONS", "Mapping", "AngleSelection", "select_angles", "select",
-           "suggest_mapping", "candidates"]
+__all__ = [
+    "LANDMARKS", "ROLES", "MIN_SEGMENT_FRACTION", "METRIC_UNITS", "BASE_MOTIONS", "Mapping", "AngleSelection",
+    "select_angles", "select", "suggest_mapping", "candidates"
+]
 
 ROLES = ("theta1", "theta2", "theta3")
 """The three angles: trunk, neck, head."""
@@ -187,8 +190,8 @@ def select(recording: Recording, mapping: Mapping, convention: str) -> AngleSele
 def select_angles(
     recording: Recording,
     *,
-    columns: Mapping[str, str | int] | None = None,
-    landmarks: Mapping[str, str] | None = None,
+    columns: MappingType[str, str | int] | None = None,
+    landmarks: MappingType[str, str] | None = None,
     facing: str | None = None,
     angle_unit: str | None = None,
     convention: str | None = None,
@@ -365,7 +368,8 @@ def _find_column(rec: Recording, role: str, ref: str | int) -> AngleChannel:
     found = [a for a in rec.angles if a.name == ref] or [a for a in rec.angles if a.name.strip().lower()
                                                          == ref.strip().lower()]
     if not found:
-        raise MappingError(f"{role}: the file has no angle column {ref!r}", available=names, path=("mapping", "columns", role))
+        raise MappingError(f"{role}: the file has no angle column {ref!r}", available=names,
+                           path=("mapping", "columns", role))
     if len(found) > 1:
         cols = " and ".join(str(a.column) for a in found)
         raise MappingError(f"{role}: columns {cols} are all named {ref!r}: give the column number instead",
@@ -373,7 +377,7 @@ def _find_column(rec: Recording, role: str, ref: str | int) -> AngleChannel:
     return found[0]
 
 
-def _from_columns(rec: Recording, columns: Mapping[str, str | int], unit: str | None, conv: Convention,
+def _from_columns(rec: Recording, columns: MappingType[str, str | int], unit: str | None, conv: Convention,
                   facing: str | None, guessed: bool) -> AngleSelection:
     names = _column_names(rec)
     if not rec.angles:
@@ -410,10 +414,11 @@ def _from_columns(rec: Recording, columns: Mapping[str, str | int], unit: str | 
     source = {"kind": "columns", "columns": used, "convention": conv, "guessed": guessed, "facing": facing,
               "format": rec.format}
     units = {used[r]["unit"] for r in ROLES}
-    return _result(rec, theta, conv, source, notes, tuple((c,) for c in chans), units.pop() if len(units) == 1 else None)
+    unit_in = units.pop() if len(units) == 1 else None
+    return _result(rec, theta, conv, source, notes, tuple((c,) for c in chans), unit_in)
 
 
-def _unit_warnings(chans: Sequence[AngleChannel], used: Mapping[str, Any]) -> list[str]:
+def _unit_warnings(chans: Sequence[AngleChannel], used: MappingType[str, Any]) -> list[str]:
     notes = []
     by_user = [(c, used[r]["unit"]) for c, r in zip(chans, ROLES, strict=True) if used[r]["unit_from"] == "user"]
     user_deg = [c for c, u in by_user if u == "deg"]
@@ -452,7 +457,7 @@ def _guess_landmarks(rec: Recording) -> dict[str, str]:
                        available=labels)
 
 
-def _from_landmarks(rec: Recording, landmarks: Mapping[str, str], facing: str | None, conv: Convention,
+def _from_landmarks(rec: Recording, landmarks: MappingType[str, str], facing: str | None, conv: Convention,
                     guessed: bool, base_motion: str = "landmarks", length_unit: str | None = None
                     ) -> AngleSelection:
     labels = _point_labels(rec)
@@ -566,7 +571,8 @@ def _refuse_degenerate(rec: Recording, lower: str, upper: str, p: PointChannel, 
                         line=_line(rec, int(i), q), column=q.column, column_name=q.label,
                         expected=f"a segment at least {MIN_SEGMENT_FRACTION:g} × its median length in every frame")
                   for i in short[:20]]
-        frames = ", ".join(str(int(i)) for i in short[:10]) + (f" and {short.size - 10} more" if short.size > 10 else "")
+        more = f" and {short.size - 10} more" if short.size > 10 else ""
+        frames = ", ".join(str(int(i)) for i in short[:10]) + more
         raise MappingError(f"{where} is shorter than {MIN_SEGMENT_FRACTION:g} of its median length ({median:.3g}) in "
                            f"{short.size} frame(s): {frames}; check the tracking of '{p.label}' and '{q.label}' there",
                            available=_point_labels(rec), faults=faults)
@@ -596,7 +602,7 @@ def _guess_markers(rec: Recording) -> dict[str, Any]:
     return found["landmarks"]
 
 
-def _from_markers(rec: Recording, landmarks: Mapping[str, Any], forward: Any, up: Any, conv: Convention,
+def _from_markers(rec: Recording, landmarks: MappingType[str, Any], forward: Any, up: Any, conv: Convention,
                   facing: str | None, guessed: bool, base_motion: str) -> AngleSelection:
     """Angles of 3-D markers: landmarks (a marker or the mean of several), the sagittal frame (up, forward
     given or estimated), then θ = atan2(d·f, d·u) of each segment vector d."""

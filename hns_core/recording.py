@@ -76,7 +76,8 @@ class Recording:
 
     filename:     the file's name as the caller gave it (echoed, never used as a path).
     format:       stable identifier of the format family, e.g. ``"kinovea-kinematics-csv"``,
-                  ``"kinovea-trajectory-csv"``, ``"kinovea-scatter-csv"``, ``"kinovea-trajectory-txt"``, ``"kinovea-json"``,
+                  ``"kinovea-trajectory-csv"``, ``"kinovea-scatter-csv"``, ``"kinovea-trajectory-txt"``,
+                  ``"kinovea-json"``,
                   ``"kinovea-xlsx"``, ``"kinovea-ods"``, ``"kinovea-kva"``, ``"kinovea-msxml"``,
                   ``"generic-csv"``, ``"generic-json"``, ``"c3d"``, ``"opensim-trc"``,
                   ``"opensim-storage"``.

@@ -48,22 +48,22 @@ class ResultColumn:
     group: str | None
     table_group: str | None
     order: int
-    get: Callable[["Analysis"], np.ndarray | None]
+    get: Callable[[Analysis], np.ndarray | None]
 
     @property
     def is_flag(self) -> bool:
         return self.unit == ""
 
 
-def _column(j: int, arr: Callable[["Analysis"], np.ndarray | None]) -> Callable[["Analysis"], np.ndarray | None]:
-    def get(a: "Analysis") -> np.ndarray | None:
+def _column(j: int, arr: Callable[[Analysis], np.ndarray | None]) -> Callable[[Analysis], np.ndarray | None]:
+    def get(a: Analysis) -> np.ndarray | None:
         x = arr(a)
         return None if x is None else x[:, j]
     return get
 
 
-def _matrix(i: int, j: int) -> Callable[["Analysis"], np.ndarray | None]:
-    def get(a: "Analysis") -> np.ndarray | None:
+def _matrix(i: int, j: int) -> Callable[[Analysis], np.ndarray | None]:
+    def get(a: Analysis) -> np.ndarray | None:
         M = a.dynamics.M
         return None if M is None else M[:, i, j]
     return get
@@ -75,7 +75,7 @@ def _build() -> tuple[ResultColumn, ...]:
     rank: dict[str, int] = {}
 
     def add(key: tuple[str, ...], name: str, unit: str, group: str | None, order_group: str,
-            get: Callable[["Analysis"], np.ndarray | None], table_group: str | None | bool = False) -> None:
+            get: Callable[[Analysis], np.ndarray | None], table_group: str | bool | None = False) -> None:
         # tables: time, kinematics, F, joint moments, parts, CG forces, M, base, flags
         base = {"time": 0, "kinematics": 100, "F": 200, "joint_moments": 300, "components": 400,
                 "cg_forces": 500, "M": 600, "base_force": 700, "flags": 900}[order_group]
@@ -140,7 +140,7 @@ UNITS: dict[str, str] = {
 }
 
 
-def present_columns(analysis: "Analysis", omit: Sequence[str] = (), *, table: bool = False
+def present_columns(analysis: Analysis, omit: Sequence[str] = (), *, table: bool = False
                     ) -> list[tuple[ResultColumn, np.ndarray]]:
     """The columns this analysis has and the caller did not omit, with their values, in the
     structured answer's order (``table=True``: the tables' rule for omitting)."""
@@ -155,6 +155,6 @@ def present_columns(analysis: "Analysis", omit: Sequence[str] = (), *, table: bo
     return out
 
 
-def table_columns(analysis: "Analysis", omit: Sequence[str] = ()) -> list[tuple[ResultColumn, np.ndarray]]:
+def table_columns(analysis: Analysis, omit: Sequence[str] = ()) -> list[tuple[ResultColumn, np.ndarray]]:
     """The columns of a table (CSV, Storage), in the tables' order: numbers first, flags last."""
     return sorted(present_columns(analysis, omit, table=True), key=lambda cv: cv[0].order)

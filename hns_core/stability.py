@@ -86,7 +86,7 @@ def upright_stability(subject: Subject, *, at: tuple[str, ...] = ()) -> Stabilit
     except np.linalg.LinAlgError:  # M0 not positive definite to rounding
         raise _no_rotational_inertia(subject, at) from None
     scale = max(float(np.max(np.abs(lam))), np.finfo(float).tiny)
-    modes = tuple(_mode(float(l), vecs[:, i], scale) for i, l in enumerate(lam))
+    modes = tuple(_mode(float(value), vecs[:, i], scale) for i, value in enumerate(lam))
 
     critical_common = critical_scale = None
     if subject.gravity > 0:

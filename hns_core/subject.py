@@ -17,8 +17,9 @@ from __future__ import annotations
 
 import math
 import numbers
+from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any, Mapping
+from typing import Any
 
 from .errors import Fault, SubjectError
 
@@ -136,7 +137,7 @@ class Subject:
         return (self.trunk, self.neck, self.head)
 
     @classmethod
-    def default(cls) -> "Subject":
+    def default(cls) -> Subject:
         """The embedded default subject (1.75 m, 75 kg, no springs)."""
         return cls.create()
 
@@ -152,7 +153,7 @@ class Subject:
         neck: Mapping[str, float | None] | None = None,
         head: Mapping[str, float | None] | None = None,
         at: tuple[str, ...] = (),
-    ) -> "Subject":
+    ) -> Subject:
         """Resolve a subject from body height and mass plus any overrides.
 
         Parameters

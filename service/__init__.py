@@ -1,6 +1,7 @@
 """hns service: the HTTP surface over hns_core. It validates, calls hns_core, and answers."""
 
-from importlib.metadata import PackageNotFoundError, version as _version
+from importlib.metadata import PackageNotFoundError
+from importlib.metadata import version as _version
 
 try:
     __version__ = _version("hns")

@@ -19,7 +19,8 @@ def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(prog="python -m service", description="Run the hns inverse-dynamics service.")
     ap.add_argument("--host", default=env.host, help=f"bind address (HNS_HOST, default {env.host})")
     ap.add_argument("--port", type=int, default=env.port, help=f"port (HNS_PORT, default {env.port})")
-    ap.add_argument("--workers", type=int, default=env.workers, help=f"worker processes (HNS_WORKERS, default {env.workers})")
+    ap.add_argument("--workers", type=int, default=env.workers,
+                    help=f"worker processes (HNS_WORKERS, default {env.workers})")
     ap.add_argument("--log-level", default=env.log_level, help="uvicorn log level (HNS_LOG_LEVEL)")
     args = ap.parse_args(argv)
     # Workers are separate processes that build their app from the environment: pass the

@@ -1,16 +1,17 @@
 """The ASGI application (``service.app:app``) and its composition.
 
 Routers are thin: they parse with the models in ``schemas/``, call one hns_core function with
-one frozen options value, and answer through ``encoders/``. Every error becomes an RFC 9457 problem (``problems.py``); the body
-limit is enforced while the body streams in (``limits.py``).
+one frozen options value, and answer through ``encoders/``. Every error becomes an RFC 9457
+problem (``problems.py``); the body limits are enforced while the body streams in (``limits.py``).
 """
 
 from __future__ import annotations
 
 import gc
 import logging
+from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
-from typing import Any, AsyncIterator
+from typing import Any
 
 from fastapi import FastAPI
 from fastapi.middleware.cors import CORSMiddleware
@@ -103,10 +104,10 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                                  routes=app.routes)
             components = schema.setdefault("components", {}).setdefault("schemas", {})
             # Models the routes reference by hand: problem documents, and bodies parsed by json_body.
-            for model in (Problem, InverseDynamicsRequest, FileOptions):
-                doc = model.model_json_schema(ref_template="#/components/schemas/{model}")
+            for by_hand in (Problem, InverseDynamicsRequest, FileOptions):
+                doc = by_hand.model_json_schema(ref_template="#/components/schemas/{model}")
                 components.update(doc.pop("$defs", {}))
-                components[model.__name__] = doc
+                components[by_hand.__name__] = doc
             components["Problem"]["description"] = "RFC 9457 problem details. `type` is one of: " + ", ".join(
                 f"`{t.uri}` ({t.status}: {t.title})" for t in PROBLEM_TYPES.values())
             schema["components"]["schemas"] = dict(sorted(components.items()))

@@ -14,7 +14,8 @@
 from __future__ import annotations
 
 import asyncio
-from typing import Any, Awaitable, Callable, MutableMapping
+from collections.abc import Awaitable, Callable, MutableMapping
+from typing import Any
 
 import orjson
 
@@ -75,7 +76,7 @@ class BodyLimitMiddleware:
             try:
                 message = await (asyncio.wait_for(receive(), self.timeout_s) if self.timeout_s and more
                                  else receive())
-            except asyncio.TimeoutError:
+            except TimeoutError:
                 refused = _BodyRefused("body-timeout", f"the body sent nothing for {self.timeout_s:g} s; the "
                                        "connection is closed")
                 raise refused from None

@@ -114,7 +114,7 @@ def summary(err: InputError, errors: list[dict[str, Any]]) -> str:
             where.append(f"column {first['column_name']!r}")
         if first.get("parameter") == "options":
             where.append(f"options{first['pointer']}")
-        elif "pointer" in first and first["pointer"]:
+        elif first.get("pointer"):
             where.append(first["pointer"])
     elif first.get("pointer"):
         where.append(first["pointer"])

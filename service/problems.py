@@ -14,8 +14,9 @@ from __future__ import annotations
 
 import logging
 import re
+from collections.abc import Iterable
 from dataclasses import dataclass
-from typing import Any, Iterable
+from typing import Any
 
 import orjson
 from fastapi import FastAPI, Request
@@ -56,7 +57,8 @@ PROBLEM_TYPES: dict[str, ProblemType] = {
     "malformed-request": _t("malformed-request", "Malformed request", 400,
                             "The body is not valid JSON, or a multipart form could not be parsed."),
     "not-found": _t("not-found", "Not found", 404, "No such resource."),
-    "method-not-allowed": _t("method-not-allowed", "Method not allowed", 405, "The resource does not accept this method."),
+    "method-not-allowed": _t("method-not-allowed", "Method not allowed", 405,
+                             "The resource does not accept this method."),
     "not-acceptable": _t("not-acceptable", "Not acceptable", 406,
                          "The Accept header asks for a representation this operation cannot give."),
     "body-too-large": _t("body-too-large", "Request too large", 413,
@@ -67,18 +69,21 @@ PROBLEM_TYPES: dict[str, ProblemType] = {
     "invalid-request": _t("invalid-request", "Invalid request", 422,
                           "A field is missing, has the wrong type or is out of range."),
     "invalid-subject": _t("invalid-subject", "Invalid subject", 422,
-                          "The anthropometry is impossible (non-positive length or mass, CG outside its segment, ...)."),
+                          "The anthropometry is impossible (non-positive length or mass, CG outside its segment, "
+                          "...)."),
     "invalid-trajectory": _t("invalid-trajectory", "Invalid trajectory", 422,
                              "The time or angle arrays cannot be used (unequal lengths, time not increasing, ...)."),
     "invalid-processing": _t("invalid-processing", "Invalid processing", 422,
-                             "A filtering, resampling or differentiation choice cannot be applied (e.g. cutoff at or above Nyquist)."),
+                             "A filtering, resampling or differentiation choice cannot be applied (e.g. cutoff at or "
+                             "above Nyquist)."),
     "mapping-required": _t("mapping-required", "Column or landmark mapping needed", 422,
                            "Which columns are theta1..theta3, or which tracked points are the landmarks, is missing, "
                            "ambiguous or names something the file does not have; `available` lists what the file has."),
     "unreadable-file": _t("unreadable-file", "Unreadable file", 422,
                           "The file could not be parsed; the error names the line and column."),
     "unsupported-format": _t("unsupported-format", "Unsupported file format", 422,
-                             "The file was recognised but carries nothing hns can use; the detail names the export to use instead."),
+                             "The file was recognised but carries nothing hns can use; the detail names the export "
+                             "to use instead."),
     "forbidden-origin": _t("forbidden-origin", "Origin not allowed", 403,
                            "A browser on another web site sent this request: only the service's own page and the "
                            "origins in HNS_ALLOWED_ORIGINS may."),
@@ -126,7 +131,8 @@ def problem_body(err: core.InputError, detail: str, errors: list[dict[str, Any]]
     return body
 
 
-def problem_response(body: dict[str, Any], *, status: int | None = None, headers: dict[str, str] | None = None) -> Response:
+def problem_response(body: dict[str, Any], *, status: int | None = None,
+                     headers: dict[str, str] | None = None) -> Response:
     return Response(orjson.dumps(body), status_code=status or body["status"], media_type=PROBLEM_JSON, headers=headers)
 
 

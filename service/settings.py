@@ -14,15 +14,15 @@
 | HNS_MAX_BODY_BYTES_IN_FLIGHT | 536870912 | request bytes a worker receives at once (512 MiB); more is a 503 |
 | HNS_BODY_TIMEOUT_SECONDS | 30           | a request body that sends nothing for this long is closed (408) |
 | HNS_MAX_CONNECTIONS      | 256          | connections and tasks per worker (uvicorn's limit_concurrency) |
-| HNS_WORKER_HEALTHCHECK_SECONDS | 20     | uvicorn restarts a worker that does not answer its health check for this long |
-| HNS_ALLOWED_ORIGINS      | (none)       | comma-separated web origins that may POST from a browser (CORS); the service's own is always allowed |
+| HNS_WORKER_HEALTHCHECK_SECONDS | 20     | a worker silent to uvicorn's health check this long is restarted |
+| HNS_ALLOWED_ORIGINS      | (none)       | web origins (comma-separated) that may POST from a browser; CORS |
 """
 
 from __future__ import annotations
 
 import os
+from collections.abc import Mapping
 from dataclasses import dataclass, fields
-from typing import Mapping
 
 __all__ = ["Settings"]
 
@@ -50,7 +50,7 @@ class Settings:
         return tuple(o.strip().rstrip("/") for o in self.allowed_origins.split(",") if o.strip())
 
     @classmethod
-    def from_env(cls, env: Mapping[str, str] | None = None) -> "Settings":
+    def from_env(cls, env: Mapping[str, str] | None = None) -> Settings:
         """Read HNS_<FIELD> variables; a malformed value stops start-up with a clear message."""
         env = os.environ if env is None else env
         values: dict[str, object] = {}

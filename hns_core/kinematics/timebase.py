@@ -294,7 +294,8 @@ def _merge_repeats(t: np.ndarray, arrays: list[np.ndarray | None], notes: list[s
             r0 = int(first[group[i], j])
             raise TrajectoryError(
                 f"samples {r0} and {i} have the same time ({float(t[i]):.9g} s) but different values of "
-                f"{ARRAY_NAMES[ai]} {COLUMN_NAMES[ARRAY_NAMES[ai]][j]} ({a[r0, j]!r} and {a[i, j]!r})", path=(ARRAY_NAMES[ai], i, j),
+                f"{ARRAY_NAMES[ai]} {COLUMN_NAMES[ARRAY_NAMES[ai]][j]} ({a[r0, j]!r} and {a[i, j]!r})",
+                path=(ARRAY_NAMES[ai], i, j),
                 expected="one value per time (rows at the same time are merged where they agree)")
         merged_arrays.append(firstval)
     repeats = np.flatnonzero(~start)
@@ -493,8 +494,8 @@ def _check_gaps_times(t: np.ndarray, ok: np.ndarray, dt: float, max_gap_s: float
         g = int(long_[0])
         r = int(rows[iv[g] + 1])
         raise ProcessingError(
-            f"{ARRAY_NAMES[ai]}: {COLUMN_NAMES[ARRAY_NAMES[ai]][j]} has no sample for {tv[g + 1] - tv[g]:.3g} s between "
-            f"{tv[g]:.6g} s and {tv[g + 1]:.6g} s, a gap longer than max_gap_s = {max_gap_s:g} s; "
+            f"{ARRAY_NAMES[ai]}: {COLUMN_NAMES[ARRAY_NAMES[ai]][j]} has no sample for {tv[g + 1] - tv[g]:.3g} s "
+            f"between {tv[g]:.6g} s and {tv[g + 1]:.6g} s, a gap longer than max_gap_s = {max_gap_s:g} s; "
             "raise max_gap_s or cut the recording there", path=(ARRAY_NAMES[ai], r, j),
             expected=f"gaps of at most {max_gap_s:g} s")
     big = np.flatnonzero(missing > 0.5 * dt)

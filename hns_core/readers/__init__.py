@@ -26,9 +26,8 @@ from __future__ import annotations
 
 import os
 from dataclasses import asdict, dataclass
-from typing import Any, Literal
-
 from types import SimpleNamespace
+from typing import Any, Literal
 
 from hns_core.readers.containers import open_zip
 from hns_core.readers.text import decode, fail, load_json
@@ -64,7 +63,15 @@ class FormatInfo:
 
 
 from hns_core.readers import (  # noqa: E402  (the readers import FormatInfo from here)
-    c3d, generic, kinovea_csv, kinovea_json, kinovea_sheets, kinovea_txt, kva, opensim_table, trc,
+    c3d,
+    generic,
+    kinovea_csv,
+    kinovea_json,
+    kinovea_sheets,
+    kinovea_txt,
+    kva,
+    opensim_table,
+    trc,
 )
 
 _XHTML_INSTEAD = "the .kva project file, or the 'Gnuplot (.txt)' or 'Microsoft Excel (.xml)' export"

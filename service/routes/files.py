@@ -22,11 +22,22 @@ from hns_core.errors import InputError
 from hns_core.inspection import inspect_recording
 from hns_core.readers import read_file
 
-from ..deps import negotiate, require_media_type
-from ..jsonkeys import duplicate_key
 from ..admission import frames_estimate
-from ..encoders import (JSON, TABLES, ZIP, JSONBytes, bytes_response, dumps, json_response, result_dict, safe_stem,
-                        table_for, to_zip)
+from ..deps import negotiate, require_media_type
+from ..encoders import (
+    JSON,
+    TABLES,
+    ZIP,
+    JSONBytes,
+    bytes_response,
+    dumps,
+    json_response,
+    result_dict,
+    safe_stem,
+    table_for,
+    to_zip,
+)
+from ..jsonkeys import duplicate_key
 from ..locations import file_errors, summary
 from ..problems import Problem, problem_body, problem_response
 from ..schemas import TIME_UNIT_PATTERN, BatchResult, FileOptions, InspectResult

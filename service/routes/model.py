@@ -2,12 +2,10 @@
 
 from __future__ import annotations
 
-from typing import Annotated
+from typing import Annotated, Any
 
 from fastapi import APIRouter, Query, Request
 from fastapi.responses import Response
-
-from typing import Any
 
 from hns_core.chain import to_urdf
 from hns_core.errors import InputError
@@ -75,7 +73,8 @@ def model_urdf(
     values: dict[str, Any] = {k: v for k, v in (("height", height), ("mass", mass), ("gravity", gravity),
                                                  ("stiffness", stiffness)) if v is not None}
     for name in SEGMENT_NAMES:
-        seg = {f: given[f"{name}_{f}"] for f in ("length", "mass", "com", "inertia") if given[f"{name}_{f}"] is not None}
+        seg = {f: given[f"{name}_{f}"] for f in ("length", "mass", "com", "inertia")
+               if given[f"{name}_{f}"] is not None}
         if seg:
             values[name] = seg
     try:

@@ -16,7 +16,7 @@ module          models
 
 from .common import ProcessingIn, SegmentIn, SharedOptions, SubjectIn
 from .dynamics import InverseDynamicsRequest
-from .files import BatchResult, FileEntry, FileInspection, FileOptions, InspectResult, TIME_UNIT_PATTERN
+from .files import TIME_UNIT_PATTERN, BatchResult, FileEntry, FileInspection, FileOptions, InspectResult
 from .health import Health, Version
 from .model import ModelRequest, ModelResponse
 from .problems import Problem, ProblemError

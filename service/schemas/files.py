@@ -30,12 +30,14 @@ MAPPING_FIELDS = ("columns", "landmarks", "facing", "angle_unit", "time_unit", "
 
 _mapping = fields_from(Mapping)
 _mapping["columns"] = (dict[Literal[ROLES], str | int] | None, _mapping["columns"][1])  # type: ignore[valid-type]
-_mapping["landmarks"] = (dict[Literal[LANDMARKS], str | Annotated[list[str], Field(min_length=1, max_length=64)]] | None,
-                         _mapping["landmarks"][1])  # type: ignore[valid-type]
+_Markers = Annotated[list[str], Field(min_length=1, max_length=64)]  # a landmark as the mean of several markers
+_mapping["landmarks"] = (dict[Literal[LANDMARKS], str | _Markers] | None,  # type: ignore[valid-type]
+                         _mapping["landmarks"][1])
 _Axis = str | Annotated[list[Annotated[float, Field(allow_inf_nan=False)]], Field(min_length=3, max_length=3)]
 _mapping["forward"] = (_Axis | None, _mapping["forward"][1])
 _mapping["up"] = (_Axis | None, _mapping["up"][1])
-_mapping["time_unit"] = (str | None, Field(None, pattern=TIME_UNIT_PATTERN, description=_mapping["time_unit"][1].description,
+_mapping["time_unit"] = (str | None, Field(None, pattern=TIME_UNIT_PATTERN,
+                                           description=_mapping["time_unit"][1].description,
                                            examples=_mapping["time_unit"][1].examples))
 
 
@@ -85,7 +87,7 @@ class FileOptions(_FileOptions):  # type: ignore[misc, valid-type]
         examples=[[None, {"columns": {"theta1": "Trunk", "theta2": "Cou", "theta3": "Tete"},
                           "subject": {"height": 1.62, "mass": 58.0}}]])
 
-    def for_file(self, index: int) -> tuple["FileOptions", set[str]]:
+    def for_file(self, index: int) -> tuple[FileOptions, set[str]]:
         """This file's options (the shared ones with its ``per_file`` entry applied) and the fields
         its entry gave (faults in those point into the entry)."""
         entry = self.per_file[index] if self.per_file is not None else None
@@ -146,7 +148,8 @@ class FileInspection(BaseModel):
     format: str | None = out_field("The format recognised", "kinovea-trajectory-csv", None)
     format_name: str | None = out_field("The format, for people", "Kinovea Trajectory CSV", None)
     version: str | None = out_field("The version family of the layout", "Kinovea 2023.1+", None)
-    kind: Literal["angles", "positions", "mixed", "empty"] | None = out_field("What the file carries", "positions", None)
+    kind: Literal["angles", "positions", "mixed", "empty"] | None = out_field("What the file carries", "positions",
+                                                                               None)
     samples: int | None = out_field("Rows of samples (count)", 300, None)
     duration_s: float | None = out_field("Last time minus first time, s", 9.97, None)
     sample_rate_hz: float | None = out_field("The sample rate the forces would be computed at (the time base's "

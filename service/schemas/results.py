@@ -78,7 +78,8 @@ class Components(BaseModel):
 
     inertial: Forces3 = out_field("M(θ) θ̈ (linear model: M0 θ̈), N·m", _FORCES_EXAMPLE)
     coriolis: Forces3 = out_field("Coriolis and centrifugal h(θ, θ̇) (zero in the linear model), N·m", _FORCES_EXAMPLE)
-    gravity: Forces3 = out_field("G(θ) = −g (γ1 sin θ1, γ2 sin θ2, γ3 sin θ3) (linear model: K_g θ), N·m", _FORCES_EXAMPLE)
+    gravity: Forces3 = out_field("G(θ) = −g (γ1 sin θ1, γ2 sin θ2, γ3 sin θ3) (linear model: K_g θ), N·m",
+                                 _FORCES_EXAMPLE)
     spring: Forces3 = out_field("S(θ), the springs (linear model: K_s θ), N·m", _FORCES_EXAMPLE)
     base: Forces3 = out_field("B = γ_j (a_x cos θ_j − a_y sin θ_j), the base's acceleration acting on every mass "
                               "(zero for a fixed base; linear model: γ_j (a_x − a_y θ_j)), N·m", _FORCES_EXAMPLE)
@@ -120,8 +121,8 @@ class KinematicsOut(BaseModel):
     theta3_raw: list[float] = out_field("Head angle on the output time base, before smoothing, rad", _SERIES_RAD)
     edge: list[bool] = out_field("Frames whose derivative estimates are unreliable (ends of the record; no unit)",
                           [True, False, False])
-    interpolated: list[bool] = out_field("Frames where an angle was filled by interpolation (gaps, resampling; no unit)",
-                                  [False, False, False])
+    interpolated: list[bool] = out_field("Frames where an angle was filled by interpolation (gaps, resampling; no "
+                                         "unit)", [False, False, False])
     base_x: list[float] | None = out_field("When the base moves: its forward position, smoothed, m", None, None)
     base_y: list[float] | None = out_field("When the base moves: its upward position, smoothed, m", None, None)
     base_x_dot: list[float] | None = out_field("The base's forward velocity, m/s", None, None)
@@ -177,8 +178,8 @@ class InverseDynamicsResult(BaseModel):
                                     "omitted)", {"F1": [2.1, 2.2], "F2": [0.4, 0.4], "F3": [2.7, 2.9],
                                                  "singular_frames": 0, "margin_deg": 5.0}, None)
     kinematics: KinematicsOut | None = out_field("θ, θ̇, θ̈ used (rad, rad/s, rad/s²), the raw angles, and frame flags "
-                                          "(absent when omitted)", {"theta1": _SERIES_RAD, "edge": [True, False, False]},
-                                          None)
+                                          "(absent when omitted)",
+                                          {"theta1": _SERIES_RAD, "edge": [True, False, False]}, None)
     omitted: list[Omittable] = out_field("The parts left out at the request's `omit`", [])
     model: ModelKind = out_field("The model used", "nonlinear")
     input: InputEcho = out_field("The input as received", {"angle_unit": "deg", "convention": "absolute",

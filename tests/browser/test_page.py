@@ -163,7 +163,8 @@ def test_trajectory_mapped_in_the_page_plots_and_downloads_what_the_api_gives(op
     c = card(page, "trial_points.csv")
     facts = c.locator(".figures").inner_text()
     assert "Kinovea Trajectory CSV" in facts and "2023.1+" in facts and str(TRAJECTORY_FRAMES) in facts
-    assert c.get_by_label("C7").locator("option").all_inner_texts()[1:] == ["Marker A", "Marker B", "Marker C", "Marker D"]
+    assert c.get_by_label("C7").locator("option").all_inner_texts()[1:] == ["Marker A", "Marker B", "Marker C",
+                                                                            "Marker D"]
     map_landmarks(page, "trial_points.csv")
     compute(page)
     screenshot(page, "laptop_results")

@@ -35,7 +35,7 @@ class Params:
     g: float
 
     @classmethod
-    def of(cls, s: Subject) -> "Params":
+    def of(cls, s: Subject) -> Params:
         t, n, h = s.trunk, s.neck, s.head
         return cls(t.length, n.length, h.length, t.com, n.com, h.com, t.mass, n.mass, h.mass,
                    t.inertia, n.inertia, h.inertia, *s.stiffness, s.gravity)

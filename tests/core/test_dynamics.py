@@ -9,7 +9,7 @@ import pinocchio as pin
 import pytest
 
 from hns_core import equations as eq
-from hns_core.chain import T, T_INV, absolute_from_relative, build_model, relative_from_absolute, to_urdf
+from hns_core.chain import T_INV, T, absolute_from_relative, build_model, relative_from_absolute, to_urdf
 from hns_core.dynamics import Chain
 from hns_core.errors import TrajectoryError
 from hns_core.subject import Subject
@@ -83,7 +83,8 @@ def test_pipeline_matches_closed_form(subject: Subject) -> None:
         assert_rel(r.coriolis[i], ref.coriolis(p, th[i], thd[i]), 1e-9, scale)
         assert_rel(r.gravity[i], ref.gravity(p, th[i]), 1e-9, scale)
         assert_rel(r.spring[i], ref.spring(p, th[i]), 1e-9, scale)
-    np.testing.assert_allclose(r.inertial + r.coriolis + r.gravity + r.spring, r.F, rtol=0, atol=1e-12 * np.abs(r.F).max())
+    np.testing.assert_allclose(r.inertial + r.coriolis + r.gravity + r.spring, r.F, rtol=0,
+                               atol=1e-12 * np.abs(r.F).max())
 
 
 def test_vectorised_mass_matrix_equals_crba() -> None:
@@ -203,7 +204,8 @@ def test_mirror_symmetry_and_cg_geometry() -> None:
         assert cg[0] > 0 and cg[1] == 0
         np.testing.assert_allclose([cg[0], cg[2]], [ref.cg_x(p, theta)[j - 1], ref.cg_y(p, theta)[j - 1]], rtol=1e-12)
     vertex = data.oMi[3].act(np.array([0.0, 0.0, subject.head.length]))
-    np.testing.assert_allclose(vertex[0], sum(s.length * np.sin(a) for s, a in zip(subject.segments, theta)), rtol=1e-12)
+    np.testing.assert_allclose(vertex[0], sum(s.length * np.sin(a) for s, a in zip(subject.segments, theta)),
+                               rtol=1e-12)
     np.testing.assert_allclose(eq.cg_positions(subject, theta[None])[0],
                                np.array([ref.cg_x(p, theta), ref.cg_y(p, theta)]).T, rtol=1e-12)
     # Holding a forward lean still takes a backward (negative) moment: gravity pulls forward.
@@ -372,5 +374,6 @@ def test_spring_vector_is_the_gradient_of_the_spring_energy() -> None:
     p0 = ref.Params(**{**p.__dict__, "g": 0.0})  # springs only
     h = 1e-6
     for t in random_states(RNG, 20)[0]:
-        grad = [(ref.potential_energy(p0, t + h * e) - ref.potential_energy(p0, t - h * e)) / (2 * h) for e in np.eye(3)]
+        grad = [(ref.potential_energy(p0, t + h * e) - ref.potential_energy(p0, t - h * e)) / (2 * h)
+                for e in np.eye(3)]
         assert_rel(eq.spring_vector(subject, t[None])[0], np.array(grad), 1e-7)

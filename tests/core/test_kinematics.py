@@ -18,9 +18,6 @@ import pytest
 from scipy import signal
 from scipy.interpolate import make_smoothing_spline
 
-from hns_core.kinematics.auto import spectral_trace
-from hns_core.kinematics.derivatives import reinsch_gain, spline_lambda_for
-from hns_core.kinematics.edges import EDGE_PERIODS
 from hns_core.errors import ProcessingError, TrajectoryError
 from hns_core.kinematics import (
     Kinematics,
@@ -28,6 +25,9 @@ from hns_core.kinematics import (
     process,
     winter_correction_factor,
 )
+from hns_core.kinematics.auto import spectral_trace
+from hns_core.kinematics.derivatives import reinsch_gain, spline_lambda_for
+from hns_core.kinematics.edges import EDGE_PERIODS
 
 
 def _load_bench():
@@ -261,8 +261,9 @@ def test_dropped_frames_are_interpolated_and_flagged():
     a = k.applied["time"]
     assert k.n_frames == 150 and a["dropped_frames"] == 2 and a["method"] == "snapped"
     assert np.flatnonzero(k.interpolated).tolist() == drop
-    assert a["gaps"] == [{"kind": "dropped frames", "array": None, "angle": None, "start_s": pytest.approx(2.0, abs=1e-3),
-                          "end_s": pytest.approx(61 / fps, abs=1e-3), "frames": 2}]
+    assert a["gaps"] == [{"kind": "dropped frames", "array": None, "angle": None,
+                          "start_s": pytest.approx(2.0, abs=1e-3), "end_s": pytest.approx(61 / fps, abs=1e-3),
+                          "frames": 2}]
     np.testing.assert_allclose(k.theta_raw[drop], x[drop], atol=2e-4)
     assert any("dropped frame" in n for n in k.notes)
 

@@ -113,7 +113,7 @@ def test_sniff() -> None:
 
 def test_no_points_is_refused_with_what_the_file_holds() -> None:
     data = build_c3d(np.zeros((0, 5, 3)), analog=np.zeros((3, 10)), analog_per_frame=2)
-    with pytest.raises(UnsupportedFormatError, match="no 3-D points.*3 analog channel") as e:
+    with pytest.raises(UnsupportedFormatError, match=r"no 3-D points.*3 analog channel") as e:
         c3d.read(probe(data, "forces.c3d"))
     assert e.value.fault.file == "forces.c3d" and e.value.fault.column == "POINT:USED"
 

@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from hns_core.mapping import select_angles
 from hns_core.errors import InputError, MappingError
+from hns_core.mapping import select_angles
 from hns_core.readers import read_file
 from hns_core.recording import AngleChannel, PointChannel, Recording
 
@@ -208,7 +208,7 @@ def test_a_landmark_on_the_same_point_as_another_is_refused_not_answered_with_ze
     """Two labels tracked at the same place (vertex copied from the tragus): θ3 would be 0 in every frame."""
     coords = {**UPRIGHT, "Vertex": UPRIGHT["Tragus"] * 1}
     rec = _points({k: v * 5 for k, v in coords.items()})
-    with pytest.raises(MappingError, match="head_joint→vertex .* zero length in every frame") as e:
+    with pytest.raises(MappingError, match=r"head_joint→vertex .* zero length in every frame") as e:
         select_angles(rec, landmarks=MAP, facing="right", convention="absolute")
     assert e.value.fault.path == ("mapping", "landmarks", "vertex")
 

@@ -7,8 +7,8 @@ import types
 import numpy as np
 import pytest
 
-from hns_core.mapping import select_angles
 from hns_core.errors import ReaderError, UnsupportedFormatError
+from hns_core.mapping import select_angles
 from hns_core.readers import opensim_table as ost
 from tests import mocap_fixtures as fx
 

@@ -39,7 +39,8 @@ def run(*args: str) -> subprocess.CompletedProcess:
     return subprocess.run([HNS, "batch", *args, "--no-progress"], capture_output=True, text=True, timeout=600)
 
 
-EXPECTED = {"a.csv": "a.csv", "day2/b.csv": "day2/b.csv", "day2/flexion.csv": "day2/flexion.csv", "walk.csv": "walk.csv"}
+EXPECTED = {"a.csv": "a.csv", "day2/b.csv": "day2/b.csv", "day2/flexion.csv": "day2/flexion.csv",
+            "walk.csv": "walk.csv"}
 
 
 def api_answer(client, source: Path, accept: str) -> bytes:

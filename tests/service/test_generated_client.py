@@ -45,8 +45,12 @@ def hns_client(tmp_path_factory):
 
 def test_generated_client_calls_the_json_endpoint(hns_client, server) -> None:
     from hns_client.api.inverse_dynamics import inverse_dynamics
-    from hns_client.models import (InverseDynamicsRequest, InverseDynamicsRequestAngleUnit, InverseDynamicsResult,
-                                   SubjectIn)
+    from hns_client.models import (
+        InverseDynamicsRequest,
+        InverseDynamicsRequestAngleUnit,
+        InverseDynamicsResult,
+        SubjectIn,
+    )
 
     t = np.arange(40) / 20
     th = np.radians(np.column_stack([5 * np.sin(t), 10 * np.sin(2 * t), 15 * np.sin(3 * t)]))

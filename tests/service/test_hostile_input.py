@@ -18,7 +18,7 @@ from service.admission import Admission
 from service.app import create_app
 from service.problems import Problem
 from service.settings import Settings
-from tests.service.test_files_api import generic_csv, upload
+from tests.service.test_files_api import generic_csv
 
 PROBLEM = "application/problem+json"
 

@@ -39,9 +39,12 @@ def exact_forces(mov: fx.Movement) -> np.ndarray:
 
 
 CASES = {
-    "c3d": ("walk.c3d", lambda: fx.c3d_bytes(MOV), {"landmarks": fx.LANDMARKS, "forward": fx.lab_axes("z")[0].tolist()}),
-    "trc": ("walk.trc", lambda: fx.trc_bytes(MOV), {"landmarks": fx.LANDMARKS, "forward": fx.lab_axes("y")[0].tolist()}),
-    "mot": ("walk.mot", lambda: fx.mot_bytes(MOV), {"columns": {"theta1": "trunk", "theta2": "neck", "theta3": "head"}}),
+    "c3d": ("walk.c3d", lambda: fx.c3d_bytes(MOV),
+            {"landmarks": fx.LANDMARKS, "forward": fx.lab_axes("z")[0].tolist()}),
+    "trc": ("walk.trc", lambda: fx.trc_bytes(MOV),
+            {"landmarks": fx.LANDMARKS, "forward": fx.lab_axes("y")[0].tolist()}),
+    "mot": ("walk.mot", lambda: fx.mot_bytes(MOV),
+            {"columns": {"theta1": "trunk", "theta2": "neck", "theta3": "head"}}),
 }
 
 

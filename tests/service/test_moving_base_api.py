@@ -16,7 +16,8 @@ def walking(fs: float = FS, seconds: float = 5.0):
     t = np.arange(0, seconds, 1 / fs)
     w = 2 * np.pi * np.array([[0.5, 0.8, 1.1]])
     amp = np.radians([8.0, 20.0, 30.0])
-    th, thd, thdd = amp * np.sin(w * t[:, None]), amp * w * np.cos(w * t[:, None]), -amp * w ** 2 * np.sin(w * t[:, None])
+    wt = w * t[:, None]
+    th, thd, thdd = amp * np.sin(wt), amp * w * np.cos(wt), -amp * w ** 2 * np.sin(wt)
     f = 2 * np.pi * 1.8
     base = np.column_stack([1.2 * t + 0.02 * np.sin(f * t), 0.9 + 0.025 * np.cos(f * t)])
     acc = np.column_stack([-0.02 * f ** 2 * np.sin(f * t), -0.025 * f ** 2 * np.cos(f * t)])
@@ -81,8 +82,9 @@ def test_unusable_base_input_is_a_422_with_the_pointer(client, extra, pointer) -
 
 def test_nan_in_a_base_series_is_refused(client) -> None:
     t = np.arange(60) / 30.0
-    text = ('{"time": %s, "angle_unit": "rad", "theta1": %s, "theta2": %s, "theta3": %s, "base_x": %s, '
-            '"base_y": %s}') % (t.tolist(), [0.0] * 60, [0.0] * 60, [0.0] * 60, [0.0] * 59 + ["NaN"], [0.0] * 60)
+    zeros = [0.0] * 60
+    text = (f'{{"time": {t.tolist()}, "angle_unit": "rad", "theta1": {zeros}, "theta2": {zeros}, "theta3": {zeros}, '
+            f'"base_x": {[0.0] * 59 + ["NaN"]}, "base_y": {zeros}}}')
     r = client.post("/v1/inverse-dynamics", content=text.replace("'NaN'", "NaN"),
                     headers={"content-type": "application/json"})
     assert r.status_code in (400, 422) and r.headers["content-type"] == "application/problem+json"

@@ -3,11 +3,11 @@
 from __future__ import annotations
 
 import numpy as np
+import opensim
 import pytest
 
 from service.encoders.sto import to_sto
 
-import opensim  # noqa: E402  (in the test extra: this check must run, not skip)
 opensim.Logger.removeFileSink()  # OpenSim would otherwise write opensim.log into the working directory
 
 

@@ -8,10 +8,12 @@ import json
 
 import numpy as np
 import pytest
+from pydantic import ValidationError
 
+from hns_core.analysis import AnalysisOptions
+from hns_core.errors import ProcessingError
 from hns_core.fields import described_fields
 from hns_core.kinematics import ProcessingSpec
-from hns_core.analysis import AnalysisOptions
 from service.schemas import FileOptions, ProcessingIn
 from tests.service.test_files_api import SHARED, kinovea_trajectory_csv, motion, upload
 
@@ -158,9 +160,9 @@ def test_request_models_are_generated_from_the_cores_declarations() -> None:
                                  ("le", "maximum")):
                 assert numeric.get(theirs) == getattr(meta, ours), (name, ours)
     assert ProcessingIn.model_validate({"filter_order": 8}).filter_order == ProcessingSpec(filter_order=8).filter_order
-    with pytest.raises(Exception):
+    with pytest.raises(ValidationError):
         ProcessingIn.model_validate({"filter_order": 9})
-    with pytest.raises(Exception):
+    with pytest.raises(ProcessingError):
         ProcessingSpec(filter_order=9)
     cg = FileOptions.model_json_schema()["properties"]["cg_margin_deg"]
     assert cg["default"] == AnalysisOptions().cg_margin_deg and cg["exclusiveMaximum"] == 90
