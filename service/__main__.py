@@ -11,6 +11,7 @@ import os
 
 import uvicorn
 
+from .observability import log_config, multiprocess_dir
 from .settings import Settings
 
 
@@ -26,8 +27,12 @@ def main(argv: list[str] | None = None) -> None:
     # effective values on, so every worker runs with the settings this command reports.
     os.environ.update(HNS_HOST=args.host, HNS_PORT=str(args.port), HNS_WORKERS=str(args.workers),
                       HNS_LOG_LEVEL=args.log_level)
-    uvicorn.run("service.app:app", host=args.host, port=args.port, workers=args.workers,
-                log_level=args.log_level, loop="auto", http="auto", timeout_graceful_shutdown=10)
+    # Metrics from every worker: the multiprocess directory exists, empty, before any worker starts.
+    with multiprocess_dir(env.metrics_dir or os.environ.get("PROMETHEUS_MULTIPROC_DIR")):
+        uvicorn.run("service.app:app", host=args.host, port=args.port, workers=args.workers,
+                    log_level=args.log_level, loop="auto", http="auto",
+                    timeout_graceful_shutdown=env.graceful_shutdown_seconds,
+                    log_config=log_config(args.log_level), access_log=False)  # JSON lines; hns.access logs requests
 
 
 if __name__ == "__main__":

@@ -17,6 +17,7 @@ from fastapi.routing import APIRoute
 
 from . import __version__
 from .limits import BodyLimitMiddleware
+from .observability import instrument
 from .problems import PROBLEM_TYPES, install_handlers
 from .routes import dynamics, files, health, model, page
 from .runtime import Runtime
@@ -74,6 +75,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     for r in (dynamics.router, files.router, model.router, health.router, page.router):
         app.include_router(r)
     app.add_middleware(BodyLimitMiddleware, max_bytes=settings.max_body_bytes)
+    instrument(app, settings)  # GET /metrics; X-Request-ID, JSON access log, metrics around every answer
 
     def openapi() -> dict[str, Any]:
         if app.openapi_schema is None:

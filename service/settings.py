@@ -10,6 +10,8 @@
 | HNS_MAX_FRAMES           | 2000000      | frames per trajectory (JSON or file)                      |
 | HNS_RNEA_THREADS         | 1            | threads for Pinocchio's batched RNEA within one request   |
 | HNS_LOG_LEVEL            | info         | uvicorn log level                                         |
+| HNS_METRICS_DIR          | (temporary)  | prometheus multiprocess directory, wiped at start         |
+| HNS_GRACEFUL_SHUTDOWN_SECONDS | 10      | on SIGTERM, how long in-flight requests may finish        |
 """
 
 from __future__ import annotations
@@ -31,6 +33,8 @@ class Settings:
     max_frames: int = 2_000_000
     rnea_threads: int = 1
     log_level: str = "info"
+    metrics_dir: str = ""  # empty: PROMETHEUS_MULTIPROC_DIR, else a fresh temporary directory per launch
+    graceful_shutdown_seconds: int = 10
 
     @classmethod
     def from_env(cls, env: Mapping[str, str] | None = None) -> "Settings":
