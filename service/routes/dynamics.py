@@ -37,6 +37,7 @@ def _inverse_dynamics(body: InverseDynamicsRequest, request: Request) -> JSONByt
     if len(body.time) > settings.max_frames:
         raise Problem("body-too-large", f"{len(body.time)} frames; the limit is {settings.max_frames}",
                       errors=[{"detail": "too many frames", "pointer": "/time"}])
+    request.state.frames = len(body.time)  # counted by service/observability.py (metrics, access log)
     chain = request.app.state.runtime.chain(subject_from(body.subject))
     analysis = analyse(
         body.time, body.theta1, body.theta2, body.theta3, chain=chain,

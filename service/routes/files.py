@@ -65,6 +65,7 @@ async def _read(files: list[UploadFile], request: Request) -> list[tuple[str, by
     if len(files) > limit:
         raise Problem("body-too-large", f"{len(files)} files; the limit is {limit} per request",
                       errors=[{"detail": "too many files", "parameter": "files", "in": "form"}])
+    request.state.files = len(files)  # counted by service/observability.py (metrics, access log)
     return [(_upload_name(f.filename, i), await f.read()) for i, f in enumerate(files)]
 
 
@@ -163,6 +164,7 @@ async def inverse_dynamics_files(
     per_file = _per_file(opts, len(uploads))
     outcomes = [await run_in_threadpool(_outcome, name, data, file_opts, request, given)
                 for (name, data), (file_opts, given) in zip(uploads, per_file)]
+    request.state.frames = sum(a.input["frames"] for _, a in outcomes if a is not None)  # observability.py
 
     response = await run_in_threadpool(_answer, request, accept, outcomes)
     response.headers[HEADER] = timings_of(request).header()
