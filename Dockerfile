@@ -18,7 +18,9 @@ RUN /opt/venv/bin/pip install . \
 
 # --- run: the venv and an unprivileged user, nothing else ----------------------------------
 FROM python:3.11-slim-bookworm
-RUN groupadd --system hns && useradd --system --gid hns --no-create-home --home-dir /nonexistent hns
+# A fixed numeric UID/GID, and USER by number: Kubernetes' runAsNonRoot can only verify a numeric user.
+RUN groupadd --system --gid 10001 hns \
+ && useradd --system --uid 10001 --gid hns --no-create-home --home-dir /nonexistent hns
 COPY --from=build /opt/venv /opt/venv
 ENV PATH=/opt/venv/bin:$PATH \
     PYTHONDONTWRITEBYTECODE=1 \
@@ -26,7 +28,7 @@ ENV PATH=/opt/venv/bin:$PATH \
     HNS_HOST=0.0.0.0 \
     HNS_PORT=8000 \
     HNS_WORKERS=2
-USER hns
+USER 10001:10001
 WORKDIR /tmp
 EXPOSE 8000
 HEALTHCHECK --interval=30s --timeout=5s --start-period=20s --retries=3 \
