@@ -272,5 +272,5 @@ def test_dead_workers_lose_their_live_gauges_and_keep_their_counters(tmp_path) -
     assert f"gauge_livesum_{dead}.db" in os.listdir(tmp_path)
     result = json.loads(run(LIVE))
     assert f"counter_{dead}.db" in result["files"] and f"gauge_livesum_{dead}.db" not in result["files"]
-    assert result["samples"] == ['hns_http_requests_total{method="GET",route="/livez",status="200"} 6.0',
-                                 "hns_http_requests_in_flight 1.0"]
+    assert sorted(result["samples"]) == ["hns_http_requests_in_flight 1.0",
+                                         'hns_http_requests_total{method="GET",route="/livez",status="200"} 6.0']
