@@ -212,7 +212,7 @@ class ObservabilityMiddleware:
                 kind = _problem_kind(message.get("body", b""))
             await send(message)
 
-        self.m.IN_FLIGHT.inc()
+        counted = self._in_flight(1)
         try:
             await self.app(scope, receive, send_with_id)
         except BaseException:
@@ -220,10 +220,19 @@ class ObservabilityMiddleware:
                 status = 500
             raise
         finally:
-            self.m.IN_FLIGHT.dec()
+            if counted:
+                self._in_flight(-1)
             if not status:
                 status = 499  # the client went away before an answer (nginx's convention)
             self._record(scope, state, status, kind if problem else None, perf_counter() - started)
+
+    def _in_flight(self, change: int) -> bool:
+        try:
+            self.m.IN_FLIGHT.inc(change)
+            return True
+        except Exception:  # observing must never fail a request
+            log.exception("could not count the request in flight")
+            return False
 
     def _record(self, scope: Scope, state: dict[str, Any], status: int, kind: str | None, seconds: float) -> None:
         try:
