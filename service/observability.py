@@ -269,13 +269,17 @@ class ObservabilityMiddleware:
         template = getattr(scope.get("route"), "path", None)
         if isinstance(template, str) and template:
             return template
-        # Answered before routing (the body limit's 413 on Content-Length) or no route matched
-        # (404): the documented path templates, compiled once, say which route it was meant for.
+        # Answered before routing (the body limit's 413 on Content-Length), by a route that does
+        # not name itself in the scope (Starlette's plain routes, such as /openapi.json, under
+        # FastAPI's router) or by no route (404): the app's own top-level routes and the
+        # documented path templates, compiled once, say which route it was meant for.
         if self._templates is None:
             try:
-                self._templates = [(compile_path(p)[0], p) for p in self.fastapi.openapi().get("paths", {})]
-            except Exception:  # no document: every such answer is "unmatched"
-                log.exception("could not read the OpenAPI paths for route labels")
+                paths = [p for r in self.fastapi.routes if isinstance(p := getattr(r, "path", None), str)]
+                paths += list(self.fastapi.openapi().get("paths", {}))
+                self._templates = [(compile_path(p)[0], p) for p in dict.fromkeys(paths)]
+            except Exception:  # every such answer is then "unmatched"
+                log.exception("could not list the app's paths for route labels")
                 self._templates = []
         path = scope.get("path", "")
         return next((template for regex, template in self._templates if regex.match(path)), UNMATCHED)

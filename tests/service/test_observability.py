@@ -165,6 +165,15 @@ def test_requests_are_counted_by_route_template_not_by_path(client) -> None:
     assert not any(p and p.startswith("/test/items/") and p != "/test/items/{item_id}" for p in paths)
 
 
+def test_every_route_of_the_app_is_labelled_with_its_own_template(client) -> None:
+    paths = {"/": "/", "/docs": "/docs", "/openapi.json": "/openapi.json", "/static/js/app.js": "/static/{name:path}",
+             "/v1/model/urdf?height=1.7&mass=70": "/v1/model/urdf", "/version": "/version", "/metrics": "/metrics"}
+    for path, route in paths.items():
+        before = count("hns_http_requests_total", method="GET", route=route, status="200")
+        assert client.get(path).status_code == 200, path
+        assert count("hns_http_requests_total", method="GET", route=route, status="200") == before + 1, path
+
+
 def test_unmatched_paths_and_odd_methods_share_one_label_value(client) -> None:
     before = count("hns_http_requests_total", method="GET", route="unmatched", status="404")
     for i in range(4):
