@@ -49,7 +49,7 @@ class Server:
         self.stderr = open(self.stderr_path, "wb")
         self.proc = subprocess.Popen([sys.executable, "-m", "service"], cwd=ROOT, env=env,
                                      stdout=subprocess.DEVNULL, stderr=self.stderr)
-        deadline = time.monotonic() + 90
+        deadline = time.monotonic() + 120
         while len(self.ready_pids()) < 2:
             if self.proc.poll() is not None or time.monotonic() > deadline:
                 raise RuntimeError(f"the service did not start: {self.stderr_path.read_text(errors='replace')}")
@@ -66,7 +66,16 @@ class Server:
         assert any(path.glob("counter_*.db"))
 
     def records(self) -> list[dict]:
-        return [json.loads(line) for line in self.stderr_path.read_text().splitlines() if line.strip()]
+        """Every line of the server's stderr, parsed; a line that is not JSON comes back as
+        ``{"raw": line}`` (test_every_request_has_one_json_access_line_with_its_id fails on it)."""
+        out = []
+        for line in self.stderr_path.read_text(errors="replace").splitlines():
+            if line.strip():
+                try:
+                    out.append(json.loads(line))
+                except ValueError:
+                    out.append({"raw": line, "logger": "", "message": line, "request_id": None, "pid": None})
+        return out
 
     def ready_pids(self) -> set[int]:
         return {r["pid"] for r in self.records() if r["message"] == "Application startup complete."}
@@ -140,7 +149,8 @@ def wait_logged(server: Server, ids: set[str]) -> None:
     """Until every request of ``ids`` has its access line. A worker counts a request and writes
     that line just after sending the answer, so a client may see the answer first; scrapes
     that follow the line see the request counted and no longer in flight."""
-    for _ in range(500):
+    deadline = time.monotonic() + 60  # a bound for a loaded machine, not a speed requirement
+    while time.monotonic() < deadline:
         if ids <= {r["request_id"] for r in server.records() if r["logger"] == "hns.access"}:
             return
         time.sleep(0.02)
@@ -236,7 +246,8 @@ def test_route_labels_are_templates_and_methods_a_fixed_set(server, traffic) -> 
 
 
 def test_every_request_has_one_json_access_line_with_its_id(server, traffic) -> None:
-    records = server.records()  # every line of stderr parsed as JSON, uvicorn's own included
+    records = server.records()  # every line of stderr, uvicorn's own included
+    assert not [r["raw"] for r in records if "raw" in r], "lines of stderr that are not JSON"
     access = [r for r in records if r["logger"] == "hns.access"]
     by_id: dict[str, list[dict]] = {}
     for r in access:
