@@ -82,8 +82,8 @@ spec:
             limits:
               cpu: "2"
               memory: 14Gi
-          # A worker accepts connections only once its warm-up is done (uvicorn starts serving
-          # after the lifespan startup), so until then probes get no answer and fail; ~4 s here.
+          # A worker listens only once its warm-up is done (uvicorn serves after the lifespan
+          # startup): until the first is warm, probes are refused; ~4 s here. Up to 2 minutes.
           startupProbe:
             httpGet: {path: /livez, port: http}
             periodSeconds: 2
