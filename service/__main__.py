@@ -11,6 +11,7 @@ import os
 
 import uvicorn
 
+from .observability import log_config, multiprocess_dir
 from .settings import Settings
 
 
@@ -32,10 +33,14 @@ def main(argv: list[str] | None = None) -> None:
     # timeout_worker_healthcheck: uvicorn kills a worker whose health-check thread does not answer in
     # time; no call of ours holds the interpreter for more than about a second (long work goes in
     # chunks), and the margin covers a machine shared with other work.
-    uvicorn.run("service.app:app", host=args.host, port=args.port, workers=args.workers,
-                log_level=args.log_level, loop="auto", http="auto", timeout_graceful_shutdown=10,
-                limit_concurrency=env.max_connections, timeout_keep_alive=5,
-                timeout_worker_healthcheck=env.worker_healthcheck_seconds)
+    # Metrics from every worker: the multiprocess directory exists, empty, before any worker starts.
+    with multiprocess_dir(env.metrics_dir or os.environ.get("PROMETHEUS_MULTIPROC_DIR")):
+        uvicorn.run("service.app:app", host=args.host, port=args.port, workers=args.workers,
+                    log_level=args.log_level, loop="auto", http="auto",
+                    timeout_graceful_shutdown=env.graceful_shutdown_seconds,
+                    limit_concurrency=env.max_connections, timeout_keep_alive=5,
+                    timeout_worker_healthcheck=env.worker_healthcheck_seconds,
+                    log_config=log_config(args.log_level), access_log=False)  # JSON lines: hns.access
 
 
 if __name__ == "__main__":

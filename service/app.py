@@ -8,7 +8,6 @@ problem (``problems.py``); the body limits are enforced while the body streams i
 from __future__ import annotations
 
 import gc
-import logging
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 from typing import Any
@@ -21,6 +20,7 @@ from fastapi.routing import APIRoute
 from . import __version__
 from .admission import Admission
 from .limits import BodyLimitMiddleware
+from .observability import instrument
 from .origins import OriginMiddleware
 from .problems import PROBLEM_TYPES, install_handlers
 from .routes import dynamics, files, health, model, page
@@ -56,20 +56,8 @@ def _operation_id(route: APIRoute) -> str:
     return route.name
 
 
-def _logging(level: str) -> None:
-    """The service's own log lines (hns.*) at the server's level, on stderr like uvicorn's."""
-    log = logging.getLogger("hns")
-    log.setLevel(level.upper())
-    if not log.handlers:
-        handler = logging.StreamHandler()
-        handler.setFormatter(logging.Formatter("%(levelname)s:     %(name)s: %(message)s"))
-        log.addHandler(handler)
-        log.propagate = False
-
-
 def create_app(settings: Settings | None = None) -> FastAPI:
     settings = settings or Settings.from_env()
-    _logging(settings.log_level)
     runtime = Runtime(settings)
 
     @asynccontextmanager
@@ -97,6 +85,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         app.add_middleware(CORSMiddleware, allow_origins=list(settings.origins), allow_methods=["GET", "POST"],
                            allow_headers=["content-type", "accept", "x-request-id"], expose_headers=["server-timing"])
     app.add_middleware(OriginMiddleware, allowed=settings.origins)  # outermost of these: refused before anything
+    instrument(app, settings)  # GET /metrics; X-Request-ID, JSON access log, metrics around every answer
 
     def openapi() -> dict[str, Any]:
         if app.openapi_schema is None:

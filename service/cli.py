@@ -14,7 +14,8 @@
 * Without ``--server`` the analysis runs here, on ``--jobs`` processes (default: the CPUs), through
   the same core calls and encoders as the service, so the outputs are the service's bytes.
 * With one or more ``--server URL`` the files are sent to them, spread over the servers, ``--jobs``
-  at a time; a 503 is retried after its ``Retry-After``; every request has a timeout.
+  at a time; a 503 is retried after its ``Retry-After`` until ``--timeout``; every request has that
+  timeout too.
 * Existing outputs are skipped unless ``--overwrite``. A progress bar goes to stderr, then a summary
   of what failed and why. The exit status is 0 when every file has its output, 1 when some failed,
   2 for a usage error.
@@ -38,7 +39,7 @@ __all__ = ["main", "discover", "Job", "EXTENSIONS"]
 #: What a folder is searched for: the extensions of the formats hns reads.
 EXTENSIONS = {".csv", ".txt", ".json", ".xlsx", ".ods", ".xml", ".kva", ".c3d", ".trc", ".mot", ".sto"}
 ACCEPT = {"csv": "text/csv", "sto": "application/vnd.opensim.sto", "json": "application/json"}
-RETRIES = 8
+RETRIES = 5  # attempts when a server cannot be reached (a 503 is retried until --timeout)
 
 
 @dataclass(frozen=True)
@@ -105,25 +106,33 @@ def _local(source: str, options_json: str | None, fmt: str) -> tuple[bool, bytes
 
 
 def _remote(source: str, server: str, options_json: str | None, fmt: str, timeout: float) -> tuple[bool, bytes]:
-    """One file sent to a server: (ok, output bytes or problem JSON). 503s are retried."""
+    """One file sent to a server: (ok, output bytes or problem JSON). A 503 is retried after its
+    Retry-After for as long as ``timeout`` allows; a connection that fails, a few times with backoff."""
     import httpx
     import orjson
 
     name = Path(source).name
     data = Path(source).read_bytes()
     form = {"options": options_json} if options_json else {}
-    for attempt in range(RETRIES):
+    deadline = time.monotonic() + timeout
+    attempt = 0
+    while True:
         try:
             r = httpx.post(server.rstrip("/") + "/v1/inverse-dynamics/files", files={"files": (name, data)},
                            data=form, headers={"accept": ACCEPT[fmt]},
                            timeout=httpx.Timeout(timeout, connect=10.0))
         except httpx.HTTPError as e:
-            if attempt == RETRIES - 1:
+            attempt += 1
+            if attempt >= RETRIES or time.monotonic() > deadline:
                 return False, orjson.dumps({"title": "Unreachable server", "detail": f"{server}: {e}", "file": name})
             time.sleep(min(2.0 ** attempt, 30.0))
             continue
         if r.status_code == 503:
-            time.sleep(_retry_after(r.headers.get("retry-after")))
+            wait = _retry_after(r.headers.get("retry-after"))
+            if time.monotonic() + wait > deadline:
+                return False, orjson.dumps({"title": "Busy", "detail": f"{server} stayed busy for {timeout:g} s",
+                                            "file": name})
+            time.sleep(wait)
             continue
         if r.status_code != 200:
             return False, r.content
@@ -133,7 +142,6 @@ def _remote(source: str, server: str, options_json: str | None, fmt: str, timeou
         if outcome["status"] != "ok":
             return False, orjson.dumps(outcome["problem"])
         return True, orjson.dumps(outcome["result"])
-    return False, orjson.dumps({"title": "Busy", "detail": f"{server} stayed busy after {RETRIES} tries", "file": name})
 
 
 def _retry_after(value: str | None) -> float:

@@ -16,6 +16,8 @@
 | HNS_MAX_CONNECTIONS      | 256          | connections and tasks per worker (uvicorn's limit_concurrency) |
 | HNS_WORKER_HEALTHCHECK_SECONDS | 20     | a worker silent to uvicorn's health check this long is restarted |
 | HNS_ALLOWED_ORIGINS      | (none)       | web origins (comma-separated) that may POST from a browser; CORS |
+| HNS_METRICS_DIR          | (temporary)  | prometheus multiprocess directory, wiped at start         |
+| HNS_GRACEFUL_SHUTDOWN_SECONDS | 10      | on SIGTERM, how long in-flight requests may finish        |
 """
 
 from __future__ import annotations
@@ -48,6 +50,8 @@ class Settings:
     def origins(self) -> tuple[str, ...]:
         """HNS_ALLOWED_ORIGINS as a tuple of origins (scheme://host[:port], no trailing slash)."""
         return tuple(o.strip().rstrip("/") for o in self.allowed_origins.split(",") if o.strip())
+    metrics_dir: str = ""  # empty: PROMETHEUS_MULTIPROC_DIR, else a fresh temporary directory per launch
+    graceful_shutdown_seconds: int = 10
 
     @classmethod
     def from_env(cls, env: Mapping[str, str] | None = None) -> Settings:

@@ -46,6 +46,7 @@ def _inverse_dynamics(body: InverseDynamicsRequest, request: Request, accept: st
                       errors=[{"detail": "too many frames", "pointer": "/time"}])
     options = AnalysisOptions.create(**body.core_values())
     arrays = body.arrays()
+    request.state.frames = len(body.time)  # counted by service/observability.py (metrics, access log)
     admission = request.app.state.admission
     taken = admission.acquire(frames_estimate(arrays["time"], options.processing, settings.max_frames))
     try:

@@ -103,6 +103,7 @@ async def _read(files: list[UploadFile], request: Request) -> list[tuple[str, by
     if len(files) > limit:
         raise Problem("body-too-large", f"{len(files)} files; the limit is {limit} per request",
                       errors=[{"detail": "too many files", "parameter": "files", "in": "form"}])
+    request.state.files = len(files)  # counted by service/observability.py (metrics, access log)
     return [(_upload_name(f.filename, i), await f.read()) for i, f in enumerate(files)]
 
 
@@ -174,6 +175,7 @@ async def inverse_dynamics_files(
         outcomes = [await run_in_threadpool(_outcome, name, data, opts, i, request, tickets)
                     for i, (name, data) in enumerate(uploads)]
         del uploads  # the bytes of every file: not needed once read
+        request.state.frames = sum(o.analysis.input.frames for o in outcomes if o.analysis is not None)
         response = await run_in_threadpool(_answer, request, accept, outcomes, opts.table_format)
     except BaseException:
         admission.release(sum(tickets))

@@ -43,6 +43,21 @@ EXPECTED = {"a.csv": "a.csv", "day2/b.csv": "day2/b.csv", "day2/flexion.csv": "d
             "walk.csv": "walk.csv"}
 
 
+def access(log: Path) -> list[dict]:
+    """The server's JSON access lines: one per request (service/observability.py)."""
+    out = []
+    for line in log.read_text(errors="replace").splitlines():
+        if line.startswith("{"):
+            rec = json.loads(line)
+            if rec.get("logger") == "hns.access":
+                out.append(rec)
+    return out
+
+
+def statuses(log: Path, route: str = "/v1/inverse-dynamics/files") -> list[int]:
+    return [rec["status"] for rec in access(log) if rec.get("route") == route and rec.get("method") == "POST"]
+
+
 def api_answer(client, source: Path, accept: str) -> bytes:
     r = upload(client, [(source.name, source.read_bytes())], OPTIONS, accept=accept)
     assert r.status_code == 200, r.text
@@ -102,7 +117,7 @@ def test_batch_against_real_servers_spreads_the_files_and_writes_the_same_bytes(
     for rel in EXPECTED:
         assert (out / rel).read_bytes() == api_answer(client, folder / rel, "text/csv"), rel
     assert json.loads((out / "broken.problem.json").read_text())["errors"][0]["line"] == 3
-    posts = [(tmp_path / f"{n}.log").read_text().count("POST /v1/inverse-dynamics/files") for n in "ab"]
+    posts = [len(statuses(tmp_path / f"{n}.log")) for n in "ab"]
     assert posts == [3, 2], posts  # five files, spread over the two servers in turn
 
 
@@ -125,7 +140,6 @@ def test_a_busy_server_is_retried_after_retry_after(folder, tmp_path) -> None:
         finally:
             hog.close()
     assert p.returncode == 1 and "4 written" in p.stderr, p.stderr
-    log = (tmp_path / "s.log").read_text()
-    assert 'POST /v1/inverse-dynamics/files HTTP/1.1" 503' in log
-    assert log.count('POST /v1/inverse-dynamics/files HTTP/1.1" 200') == 4
-    assert log.count('POST /v1/inverse-dynamics/files HTTP/1.1" 422') == 1  # the broken file, as a CSV answer
+    seen = statuses(tmp_path / "s.log")
+    assert 503 in seen and seen.count(200) == 4
+    assert seen.count(422) == 1  # the broken file, as a CSV answer
