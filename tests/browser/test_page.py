@@ -356,10 +356,9 @@ def test_keyboard_only_flow(open_page, screenshot) -> None:
     page.keyboard.press("Enter")
     card(page, "angles.csv").wait_for()
 
-    for i in (1, 2, 3):  # the i-th column for θi: ArrowDown i times from "Choose a column…"
+    for i in (1, 2, 3):  # one ArrowDown from "Choose a column…": the columns already taken are skipped
         tab_to(page, f"e.getAttribute('aria-label') === 'θ{i} {('trunk', 'neck', 'head')[i - 1]} column'")
-        for _ in range(i):
-            page.keyboard.press("ArrowDown")
+        page.keyboard.press("ArrowDown")
     page.keyboard.press("Tab")
     page.keyboard.press("ArrowDown")  # degrees
     c = card(page, "angles.csv")

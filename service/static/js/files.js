@@ -1,9 +1,10 @@
 // Files: the drop zone (also a button that opens the picker), and one card per file showing what
-// POST /v1/inspect detected, with the mapping to θ1–θ3 or to the four landmarks.
+// POST /v1/inspect detected (format, rate, units, up axis, what the file can supply), with the
+// mapping to θ1–θ3, to four tracked points (2-D) or to four landmarks of 3-D markers.
 
 import { field, fmt, h, select } from "./dom.js";
 import { problemBlock } from "./messages.js";
-import { flag } from "./numbers.js";
+import { flag, parseNumber } from "./numbers.js";
 
 const THETAS = [["theta1", "θ1 trunk"], ["theta2", "θ2 neck"], ["theta3", "θ3 head"]];
 const LANDMARKS = [
@@ -14,6 +15,9 @@ const LANDMARKS = [
 ];
 const KINDS = { angles: "angle columns", positions: "tracked points", mixed: "angle columns and tracked points",
   empty: "nothing usable" };
+const ANGLE_UNITS = { deg: "degrees (°)", rad: "radians (rad)" };
+const LENGTH_UNITS = ["m", "cm", "mm", "in", "ft", "yd"];
+const AXES = ["+x", "-x", "+y", "-y", "+z", "-z"];
 
 /** Wire the drop zone button and the hidden file input; `onFiles(File[])` receives what was picked or dropped. */
 export function setupDropZone(zone, input, onFiles) {
@@ -36,23 +40,85 @@ export function setupDropZone(zone, input, onFiles) {
   });
 }
 
+const unique = (values) => [...new Set(values)];
+const is3d = (info) => info.points.some((p) => p.z);
+
+/** The units the file's data are in, in words. */
+function unitsText(info) {
+  const parts = [];
+  if (info.angles.length) {
+    const units = unique(info.angles.map((c) => (c.unit ? ANGLE_UNITS[c.unit] ?? c.unit : "not stated")));
+    parts.push(`angles: ${units.join(", ")}`);
+  }
+  if (info.points.length) {
+    const units = unique(info.points.map((p) => (p.length_unit === "px" ? "image pixels (px)" : p.length_unit ?? "not stated")));
+    parts.push(`${is3d(info) ? "markers" : "points"}: ${units.join(", ")}`);
+  }
+  return parts.join("; ") || "—";
+}
+
 function facts(info) {
   const figures = [
     ["Format", `${info.format_name} · ${info.version}`],
-    ["Holds", KINDS[info.kind] ?? info.kind],
+    ["Holds", `${KINDS[info.kind] ?? info.kind}${is3d(info) ? " (3-D markers)" : ""}`],
     ["Samples", String(info.samples)],
     ["Duration", info.duration_s === null ? "—" : `${fmt(info.duration_s)} s`],
-    ["Sample rate (estimated)", info.sample_rate_hz === null ? "—" : `${fmt(info.sample_rate_hz)} Hz`],
-    ["Frame rate (stated)", info.frame_rate_hz === null ? "not stated" : `${fmt(info.frame_rate_hz)} fps`],
-  ];
+    ["Sample rate (used for the forces)", info.sample_rate_hz === null ? "—" : `${fmt(info.sample_rate_hz)} Hz`],
+    ["Frame rate (stated)", info.frame_rate_hz === null ? "not stated" : `${fmt(info.frame_rate_hz)} Hz`],
+    ["Units", unitsText(info)],
+    info.up_axis ? ["Up axis (the format's)", info.up_axis] : null,
+  ].filter(Boolean);
   return [
     h("dl", { class: "figures" }, figures.map(([term, value]) => h("div", {}, h("dt", {}, term), h("dd", {}, value)))),
     info.time_source ? h("p", { class: "note" }, `Time: ${info.time_source}`) : null,
+    info.sample_rate_source ? h("p", { class: "note" }, `Rate: ${info.sample_rate_source}`) : null,
   ];
 }
 
+/** What the file can supply (three angles, four landmarks), said before any mapping is attempted. */
+function suppliesList(info) {
+  if (!info.supplies) return null;
+  const rows = [["angles", "Three angles (θ1–θ3)"], ["landmarks", "Four landmarks"]];
+  return h("ul", { class: "supplies", "aria-label": "What this file can supply" }, rows.map(([key, what]) => {
+    const s = info.supplies[key];
+    return h("li", { class: s.possible ? "ok" : "failed", "data-supplies": key },
+      h("strong", {}, `${what}: ${s.possible ? "yes" : "no"}`), ` — ${s.detail}`);
+  }));
+}
+
 function columnLabel(c) {
-  return `${c.name} · column ${c.column} · ${c.unit ?? "no unit"}`;
+  return `${c.name} · column ${c.column} · ${c.unit ? ANGLE_UNITS[c.unit] ?? c.unit : "no unit"}`;
+}
+
+/**
+ * Keep one choice per role: an option already chosen by another picker is disabled there, with
+ * the role that holds it named, so the same column or point cannot be picked twice.
+ */
+function exclusive(pickers, labelOf) {
+  const sync = () => {
+    for (const p of pickers) {
+      for (const option of p.control.options) {
+        if (!option.value) continue;
+        const holder = pickers.find((q) => q !== p && q.control.value === option.value);
+        option.disabled = Boolean(holder);
+        option.textContent = labelOf(option.value) + (holder ? ` (used for ${holder.short})` : "");
+      }
+    }
+  };
+  pickers.forEach((p) => p.control.addEventListener("change", sync));
+  sync();
+}
+
+/** A check of duplicates at read time (prefills may clash): one error per repeated choice. */
+function duplicates(pickers, value, errors) {
+  pickers.forEach((p, i) => {
+    const v = value(p);
+    const first = pickers.findIndex((q) => value(q) === v);
+    if (v && first < i) {
+      flag(p.control, true);
+      errors.push({ control: p.control, message: `${p.label} uses the same ${p.what} as ${pickers[first].label}` });
+    }
+  });
 }
 
 /**
@@ -62,16 +128,28 @@ function columnLabel(c) {
 function anglesMapping(info) {
   const suggested = info.suggested?.columns ?? {};
   const columnOf = (wanted) => info.angles.find((c) => c.column === wanted || c.name === wanted)?.column;
+  const taken = new Set();
   const pickers = THETAS.map(([key, label]) => {
+    // the service's suggestion, else the first column whose name fits the role and is not taken
+    let initial = columnOf(suggested[key]);
+    let from = initial ? "suggested" : null;
+    if (!initial) {
+      initial = (info.candidates?.[key] ?? []).map(columnOf).find((c) => c && !taken.has(c));
+      if (initial) from = "candidate";
+    }
+    if (initial) taken.add(initial);
     const control = select([["", "Choose a column…"], ...info.angles.map((c) => [String(c.column), columnLabel(c)])],
-      { value: String(columnOf(suggested[key]) ?? ""), "aria-label": `${label} column` });
-    return { key, label, control };
+      { value: String(initial ?? ""), "aria-label": `${label} column` });
+    return { key, label, short: label.split(" ")[0], what: "column", control, from };
   });
+  const byColumn = new Map(info.angles.map((c) => [String(c.column), columnLabel(c)]));
+  exclusive(pickers, (v) => byColumn.get(v));
   const unstated = info.angles.some((c) => !c.unit);
-  const unit = select([["", unstated ? "Choose a unit…" : "as stated by the file"], ["deg", "degrees"], ["rad", "radians"]]);
+  const unit = select([["", unstated ? "Choose a unit…" : "as stated by the file"], ["deg", "degrees (°)"], ["rad", "radians (rad)"]]);
   const convention = select([["absolute", "absolute (default)"], ["relative", "relative (joint angles)"]]);
+  const hintOf = (p) => (p.from === "candidate" ? "Preselected because its name fits: check it." : undefined);
   const node = h("fieldset", {}, h("legend", {}, "Angle columns to θ1–θ3"),
-    h("div", { class: "grid" }, pickers.map((p) => field(p.label, p.control))));
+    h("div", { class: "grid" }, pickers.map((p) => field(p.label, p.control, hintOf(p)))));
   const extras = [
     field("Angle unit", unit, unstated ? "The file does not state it: choose one; it is never guessed." : "Stated by the file."),
     field("Convention", convention, "Absolute: each segment from the upward vertical, positive forward. " +
@@ -85,6 +163,7 @@ function anglesMapping(info) {
       if (p.control.value) columns[p.key] = Number(p.control.value);
       else errors.push({ control: p.control, message: `choose the column for ${p.label}` });
     }
+    duplicates(pickers, (p) => p.control.value, errors);
     flag(unit, unstated && !unit.value);
     if (unstated && !unit.value) errors.push({ control: unit, message: "choose the angle unit" });
     return { columns, ...(unit.value ? { angle_unit: unit.value } : {}), convention: convention.value };
@@ -92,33 +171,178 @@ function anglesMapping(info) {
   return { node, extras, read };
 }
 
+/** The base's motion, and for points without a stated unit the unit they are in. */
+function baseFields(info) {
+  const motion = select([["landmarks", "moves with its landmark (default)"], ["fixed", "held fixed"]]);
+  const unstated = info.points.some((p) => p.length_unit === null);
+  const unit = unstated
+    ? select([["", "not stated (the base is then held fixed)"], ...LENGTH_UNITS.map((u) => [u, u])]) : null;
+  const nodes = [
+    field("Motion of the base", motion, "When the points are lengths, the base moves with its landmark and its " +
+      "acceleration enters the forces; in image pixels it is held fixed."),
+    unit ? field("Length unit of the points", unit, "The file does not state it. Needed only for a moving base.") : null,
+  ].filter(Boolean);
+  const read = (options) => {
+    if (motion.value !== "landmarks") options.base_motion = motion.value;
+    if (unit?.value) options.length_unit = unit.value;
+    return options;
+  };
+  return { nodes, read };
+}
+
 function landmarksMapping(info, id) {
   const suggested = info.suggested?.landmarks ?? {};
+  const taken = new Set();
   const pickers = LANDMARKS.map(([key, name, where]) => {
+    let initial = typeof suggested[key] === "string" ? suggested[key] : "";
+    let from = initial ? "suggested" : null;
+    if (!initial) {
+      initial = (info.candidates?.[key] ?? []).find((label) => !taken.has(label)) ?? "";
+      if (initial) from = "candidate";
+    }
+    if (initial) taken.add(initial);
     const control = select([["", "Choose a point…"], ...info.points.map((p) => [p.label, p.label])],
-      { value: suggested[key] ?? "", "aria-label": `${name} (${where})` });
-    return { key, name, where, control };
+      { value: initial, "aria-label": `${name} (${where})` });
+    return { key, label: name, short: name, what: "point", where, control, from };
   });
+  exclusive(pickers, (v) => v);
   const radios = ["left", "right"].map((side) => h("input", { type: "radio", name: `facing-${id}`, value: side,
     checked: info.suggested?.facing === side }));
+  const base = baseFields(info);
+  const hintOf = (p) => (p.from === "candidate" ? `${p.where}; preselected because its name fits: check it` : p.where);
   const node = h("fieldset", {}, h("legend", {}, "Tracked points to landmarks"),
-    h("div", { class: "grid" }, pickers.map((p) => field(p.name, p.control, p.where))));
+    h("div", { class: "grid" }, pickers.map((p) => field(p.label, p.control, hintOf(p)))));
   const extras = [h("fieldset", { class: "radios" }, h("legend", {}, "The subject faces, in the image"),
-    radios.map((r) => h("label", {}, r, ` ${r.value}`)))];
+    radios.map((r) => h("label", {}, r, ` ${r.value}`))), ...base.nodes];
 
   function read(errors) {
     const landmarks = {};
     for (const p of pickers) {
       flag(p.control, !p.control.value);
       if (p.control.value) landmarks[p.key] = p.control.value;
-      else errors.push({ control: p.control, message: `choose the point for ${p.name}` });
+      else errors.push({ control: p.control, message: `choose the point for ${p.label}` });
     }
+    duplicates(pickers, (p) => p.control.value, errors);
     const chosen = radios.find((r) => r.checked);
     radios.forEach((r) => flag(r, !chosen));
     if (!chosen) errors.push({ control: radios[0], message: "choose the direction the subject faces" });
-    return { landmarks, facing: chosen?.value };
+    return base.read({ landmarks, facing: chosen?.value });
   }
   return { node, extras, read };
+}
+
+/** Three numbers typed as "0.87 0.5 0", "0.87; 0.5; 0" or "0.87, 0.5, 0" (a decimal comma is read too). */
+export function parseVector(text) {
+  let parts = text.trim().split(/[\s;]+/).filter(Boolean);
+  if (parts.length !== 3) parts = text.split(",").map((s) => s.trim()).filter(Boolean);
+  if (parts.length !== 3) return null;
+  const values = parts.map(parseNumber);
+  return values.every((v) => Number.isFinite(v)) ? values : null;
+}
+
+/** A direction: one of the six axes, or three numbers. `fixed` are the options before the axes. */
+function directionControl(label, fixed, hint) {
+  const choice = select([...fixed, ...AXES.map((a) => [a, a]), ["vector", "three numbers…"]]);
+  const vector = h("input", { type: "text", autocomplete: "off", inputmode: "decimal", placeholder: "e.g. 0.87 0.5 0" });
+  const vectorField = field(`${label.split(" (")[0]} as three numbers`, vector,
+    "x y z in the file's axes, separated by spaces or semicolons.");
+  // a class, not `hidden`: the card shows and hides its mapping's fields with `hidden`
+  const sync = () => vectorField.classList.toggle("off", choice.value !== "vector");
+  choice.addEventListener("change", sync);
+  sync();
+  const read = (errors) => {
+    if (choice.value !== "vector") return choice.value || undefined;
+    const v = parseVector(vector.value);
+    flag(vector, !v || v.every((x) => x === 0));
+    if (!v || v.every((x) => x === 0)) {
+      errors.push({ control: vector, message: `${label}: give three numbers, not all zero` });
+      return undefined;
+    }
+    return v;
+  };
+  return { nodes: [field(label, choice, hint), vectorField], choice, read };
+}
+
+/** The unit vector along an axis name or three numbers, for comparing forward with up. */
+function direction(value) {
+  if (Array.isArray(value)) return value;
+  const v = [0, 0, 0];
+  v["xyz".indexOf(value[1])] = value[0] === "-" ? -1 : 1;
+  return v;
+}
+
+function markersMapping(info) {
+  const suggested = info.suggested?.landmarks ?? {};
+  const why = info.suggested?.why ?? {};
+  const names = info.points.map((p) => p.label);
+  const pickers = LANDMARKS.map(([key, name, where]) => {
+    let initial = [].concat(suggested[key] ?? []);
+    let from = initial.length ? "suggested" : null;
+    if (!initial.length && info.candidates?.[key]?.length) {
+      initial = [info.candidates[key][0]];
+      from = "candidate";
+    }
+    const control = h("select", { multiple: true, size: Math.min(6, Math.max(3, names.length)),
+      "aria-label": `${name} (${where}): one marker, or several for their mean` },
+    names.map((n) => h("option", { value: n, selected: initial.includes(n) }, n)));
+    const count = h("span", { class: "chosen" });
+    const hint = from === "suggested" ? `${where}. Suggested: ${why[key] ?? "from the marker names"}.`
+      : from === "candidate" ? `${where}. Preselected because its name fits: check it.`
+        : `${where}. One marker, or several (Ctrl- or Shift-click, Shift+arrows) for their mean.`;
+    const node = field(name, control, hint);
+    node.querySelector(".hint").append(" ", count);
+    const values = () => [...control.selectedOptions].map((o) => o.value);
+    const sync = () => {
+      const v = values();
+      count.textContent = v.length > 1 ? `Chosen: the mean of ${v.join(", ")}.` : v.length ? `Chosen: ${v[0]}.` : "";
+    };
+    control.addEventListener("change", sync);
+    sync();
+    return { key, label: name, what: "markers", control, node, values };
+  });
+  const forward = directionControl("Forward (the way the subject faces)",
+    [["auto", "auto (default): from the pelvis markers, else the way the base moves"]],
+    "In the file's axes. Auto uses ASIS in front of PSIS when they are named; the notes say what was used.");
+  const up = directionControl("Up", [["", `${info.up_axis ?? "the format's"} (the format's default)`]],
+    "The upward vertical in the file's axes; change it only for a lab calibrated otherwise.");
+  const base = baseFields(info);
+  const node = h("fieldset", {}, h("legend", {}, "Markers to landmarks (3-D, projected into the sagittal plane)"),
+    h("div", { class: "grid" }, pickers.map((p) => p.node)));
+  const extras = [...forward.nodes, ...up.nodes, ...base.nodes];
+
+  function read(errors) {
+    const landmarks = {};
+    for (const p of pickers) {
+      const v = p.values();
+      flag(p.control, !v.length);
+      if (v.length) landmarks[p.key] = v.length === 1 ? v[0] : v;
+      else errors.push({ control: p.control, message: `choose one or more markers for ${p.label}` });
+    }
+    duplicates(pickers, (p) => p.values().join("\u0000"), errors);
+    const options = { landmarks };
+    const f = forward.read(errors);
+    const u = up.read(errors);
+    if (f && f !== "auto") options.forward = f;
+    if (u) options.up = u;
+    if (f && f !== "auto") {
+      const a = direction(f);
+      const b = direction(u ?? info.up_axis ?? "+z");
+      const cross = [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]];
+      if (cross.every((x) => Math.abs(x) < 1e-12)) {
+        flag(forward.choice, true);
+        errors.push({ control: forward.choice, message: "forward is along the vertical: it cannot say which way the subject faces" });
+      } else flag(forward.choice, false);
+    }
+    return base.read(options);
+  }
+  return { node, extras, read };
+}
+
+/** The mappings a file allows: by what it can supply when the service says, else by what it holds. */
+function possible(info) {
+  const points = info.status === "ok" && info.points.length > 0 && (info.supplies?.landmarks.possible ?? true);
+  const angles = info.status === "ok" && info.angles.length > 0 && (info.supplies?.angles.possible ?? true);
+  return { points, angles };
 }
 
 /**
@@ -132,37 +356,41 @@ export function fileCard(entry, onRemove) {
     "Remove");
   const node = h("article", { class: "file-card", "aria-labelledby": heading.id },
     h("header", {}, heading, remove));
+  const notes = info.notes?.length
+    ? h("details", { class: "disclosure" }, h("summary", {}, `How the file was read (${info.notes.length} notes)`),
+      h("ul", { class: "notes" }, info.notes.map((n) => h("li", {}, n))))
+    : null;
 
-  const usesPoints = info.status === "ok" && info.points.length > 0;
-  const usesAngles = info.status === "ok" && info.angles.length > 0;
+  const { points: usesPoints, angles: usesAngles } = possible(info);
   if (!usesPoints && !usesAngles) {
     node.classList.add("failed");
-    node.append(...(info.status === "ok" ? facts(info) : [problemBlock(info.problem)]),
-      h("p", { class: "note" }, "This file cannot be used and will be skipped; the others are not affected."));
+    node.dataset.usable = "false";
+    const why = info.status === "ok"
+      ? "This file cannot supply three angles or four landmarks, so it will be skipped; the others are not affected."
+      : "This file cannot be used and will be skipped; the others are not affected.";
+    node.append(...(info.status === "ok" ? [...facts(info), suppliesList(info)] : [problemBlock(info.problem)]),
+      h("p", { class: "note unusable", role: info.status === "ok" ? "alert" : null }, why), notes);
     return { node, read: () => null };
   }
 
   const mappings = {
     ...(usesAngles ? { angles: anglesMapping(info) } : {}),
-    ...(usesPoints ? { positions: landmarksMapping(info, id) } : {}),
+    ...(usesPoints ? { positions: is3d(info) ? markersMapping(info) : landmarksMapping(info, id) } : {}),
   };
   const choice = usesPoints && usesAngles
-    ? select([["positions", "tracked points"], ["angles", "angle columns"]],
+    ? select([["positions", is3d(info) ? "3-D markers" : "tracked points"], ["angles", "angle columns"]],
       { value: info.suggested?.columns ? "angles" : "positions" })
     : null;
   const kind = () => (choice ? choice.value : Object.keys(mappings)[0]);
   const timeUnit = h("input", { type: "text", autocomplete: "off", placeholder: "as detected",
     pattern: "s|ms|us|min/100|hour/10000|frames@[0-9]+(\\.[0-9]+)?" });
 
-  node.append(...facts(info));
+  node.append(...facts(info), suppliesList(info));
   if (choice) node.append(h("div", { class: "grid" }, field("Compute the angles from", choice)));
   Object.values(mappings).forEach((m) => node.append(m.node));
   node.append(h("div", { class: "grid options" }, Object.values(mappings).flatMap((m) => m.extras),
     field("Time unit", timeUnit, "Only to correct the detected one: s, ms, us, min/100, hour/10000, or frames@30.")));
-  if (info.notes.length) {
-    node.append(h("details", { class: "disclosure" }, h("summary", {}, `How the file was read (${info.notes.length} notes)`),
-      h("ul", { class: "notes" }, info.notes.map((n) => h("li", {}, n)))));
-  }
+  if (notes) node.append(notes);
   const sync = () => Object.entries(mappings).forEach(([k, m]) => {
     [m.node, ...m.extras].forEach((n) => { n.hidden = k !== kind(); });
   });
