@@ -76,8 +76,10 @@ def upload(name: str, data: bytes) -> dict[str, Any]:
 
 # --- helpers -------------------------------------------------------------------------------------
 
+#: The plots of a result whose base is fixed (angle files, uncalibrated points): the base's part
+#: of F is not drawn (it is zero), the force at the base (the support force) is.
 PLOT_TRACES = {"angles": 6, "velocity": 3, "acceleration": 3, "forces": 3, "moments": 3,
-               "parts-F1": 5, "parts-F2": 5, "parts-F3": 5}
+               "parts-F1": 5, "parts-F2": 5, "parts-F3": 5, "base-force": 2}
 
 PLOTS_JS = """() => [...document.querySelectorAll('.plot')].map(d => ({
     id: d.dataset.plot, traces: d.data.map(t => ({name: t.name, x: t.x, y: t.y})),

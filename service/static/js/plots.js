@@ -1,13 +1,16 @@
 // Plots of one result (plotly.js, served by the service): angles, velocities, accelerations in
-// degrees, F1–F3, joint moments and the parts of each F. Edge frames and interpolated frames are
-// shaded; zooming the time axis of one plot zooms them all.
+// degrees, F1–F3, joint moments, the parts of each F (with the base's part when the base moves),
+// the force at the base and the base's trajectory. Edge frames and interpolated frames are
+// shaded; zooming the time axis of one plot zooms them all; a cursor line marks the frame the
+// stick figure shows, and hovering any plot tells which time is under the pointer.
 
 import { h } from "./dom.js";
 
 const DEG = 180 / Math.PI;
 const SEGMENTS = ["θ1 trunk", "θ2 neck", "θ3 head"];
 const COLOURS = ["#1f5fa8", "#c0392b", "#1e8449"];
-const PART_COLOURS = { inertial: "#1f5fa8", coriolis: "#8e44ad", gravity: "#c0392b", spring: "#1e8449" };
+const PART_COLOURS = { inertial: "#1f5fa8", coriolis: "#8e44ad", gravity: "#c0392b", spring: "#1e8449", base: "#d35400" };
+const BASE_COLOURS = ["#6c3483", "#117a65"];
 export const SHADES = { edge: "rgba(90, 100, 115, 0.16)", interpolated: "rgba(230, 145, 0, 0.30)" };
 
 /** Above this many frames a trace is drawn from the minimum and maximum of each of
@@ -62,10 +65,26 @@ function plotSpecs(r) {
   const forces = ["F1", "F2", "F3"].map((f, i) => line(`${f} (${SEGMENTS[i].split(" ")[1]})`, t, r[f], COLOURS[i]));
   const joints = [["lumbosacral", "lumbosacral (τ1)"], ["cervicothoracic", "cervicothoracic (τ2)"], ["craniocervical", "craniocervical (τ3)"]];
   const moments = joints.map(([key, name], i) => line(name, t, r.joint_moments[key], COLOURS[i]));
+  // the base's part only when the base moves (for a fixed base it is zero throughout)
+  const partNames = Object.keys(PART_COLOURS).filter((part) => r.components[part] && (part !== "base" || r.input?.base));
   const parts = (f) => [
-    ...Object.entries(PART_COLOURS).map(([part, colour]) => line(part, t, r.components[part][f], colour)),
+    ...partNames.map((part) => line(part, t, r.components[part][f], PART_COLOURS[part])),
     line(`${f} total`, t, r[f], "#222", { line: { dash: "dash", width: 1.5 } }),
   ];
+  const baseForce = Array.isArray(r.base_force_x) ? [{
+    id: "base-force", title: r.input?.base ? "Force at the base of the trunk" : "Force at the base of the trunk (support, fixed base)",
+    yTitle: "force (N)",
+    traces: [line("horizontal, forward (x)", t, r.base_force_x, BASE_COLOURS[0]),
+      line("vertical, up (y)", t, r.base_force_y, BASE_COLOURS[1])],
+  }] : [];
+  const baseMotion = Array.isArray(k.base_x) ? [{
+    id: "base-motion", title: "Trajectory of the base, raw (dotted) and smoothed", yTitle: "position (m)",
+    traces: [["x", "forward"], ["y", "up"]].flatMap(([axis, word], i) => [
+      line(`base ${axis} (${word}) smoothed`, t, k[`base_${axis}`], BASE_COLOURS[i]),
+      line(`base ${axis} (${word}) raw`, t, k[`base_${axis}_raw`], BASE_COLOURS[i],
+        { line: { dash: "dot", width: 1.5 }, trace: { opacity: 0.75 } }),
+    ]),
+  }] : [];
   return [
     { id: "angles", title: "Segment angles, raw (dotted) and filtered", yTitle: "angle (deg)", traces: angles },
     { id: "velocity", title: "Angular velocities", yTitle: "angular velocity (deg/s)", traces: perSegment("_dot", degrees) },
@@ -74,6 +93,8 @@ function plotSpecs(r) {
     { id: "moments", title: "Joint moments", yTitle: "moment (N·m)", traces: moments },
     ...["F1", "F2", "F3"].map((f, i) => ({ id: `parts-${f}`, title: `Parts of ${f} (${SEGMENTS[i].split(" ")[1]})`,
       yTitle: `${f} (N·m)`, traces: parts(f) })),
+    ...baseForce,
+    ...baseMotion,
   ];
 }
 
@@ -133,8 +154,56 @@ function link(divs) {
   }
 }
 
-/** Draw every plot of `result` into `container` (emptied first); `name` names image downloads. */
-export async function renderPlots(container, result, name) {
+/**
+ * The cursor of one plot: a vertical line over its plotting area at time `t`, an element laid
+ * over the plot rather than a plotly shape (relayouting a shape redraws the plot, ~30 ms a plot,
+ * too slow to follow playback). It is placed from the plot's x axis after every redraw (zoom,
+ * resize), hidden outside the shown time range, and tells its time in data-time.
+ */
+function cursorOverlay(div, wrap) {
+  const line = h("div", { class: "plot-cursor", "aria-hidden": "true", hidden: true });
+  wrap.append(line);
+  let t = null;
+  const place = () => {
+    const full = div._fullLayout; // plotly's resolved layout: axis offsets and the data-to-pixel map
+    if (!full?.xaxis || t === null) return;
+    const ax = full.xaxis;
+    const x = ax._offset + ax.l2p(t);
+    line.hidden = !(x >= ax._offset - 0.5 && x <= ax._offset + ax._length + 0.5);
+    line.style.left = `${x}px`;
+    line.style.top = `${full._size.t}px`;
+    line.style.height = `${full._size.h}px`;
+    line.dataset.time = String(t);
+    line.dataset.x = String(x);
+  };
+  div.on("plotly_afterplot", place);
+  div.on("plotly_relayout", place);
+  return (time) => {
+    t = time;
+    place();
+  };
+}
+
+/** Move every plot's cursor to time `t`, at most once per animation frame. */
+function cursorMover(movers) {
+  let wanted = null;
+  let scheduled = false;
+  return (t) => {
+    wanted = t;
+    if (scheduled) return;
+    scheduled = true;
+    requestAnimationFrame(() => {
+      scheduled = false;
+      movers.forEach((move) => move(wanted));
+    });
+  };
+}
+
+/**
+ * Draw every plot of `result` into `container` (emptied first); `name` names image downloads.
+ * `onHover(t)` hears the time under the pointer on any plot. Returns { setCursor(t) }.
+ */
+export async function renderPlots(container, result, name, { onHover = () => {} } = {}) {
   container.querySelectorAll(".plot").forEach((div) => window.Plotly.purge(div));
   container.replaceChildren();
   const shapes = shadeShapes(result);
@@ -142,18 +211,29 @@ export async function renderPlots(container, result, name) {
     toImageButtonOptions: { filename: name } };
   const narrow = container.clientWidth < 560;
   const divs = [];
+  const movers = [];
   for (const spec of plotSpecs(result)) {
     const div = h("div", { class: "plot", "data-plot": spec.id, role: "img",
       "aria-label": `${spec.title}: ${spec.yTitle} against time, ${result.time.length} frames` +
         (result.time.length > MAX_POINTS ? ` (drawn from the extremes of ${MAX_POINTS / 2} time buckets)` : "") });
-    container.append(h("figure", { class: "plot-card" }, h("figcaption", {}, spec.title), div));
+    const wrap = h("div", { class: "plot-wrap" }, div);
+    container.append(h("figure", { class: "plot-card" }, h("figcaption", {}, spec.title), wrap));
     divs.push(div);
     await window.Plotly.newPlot(div, spec.traces, layout(spec, shapes, narrow), config);
+    movers.push(cursorOverlay(div, wrap));
   }
   link(divs);
+  for (const div of divs) {
+    div.on("plotly_hover", (event) => {
+      const x = event?.points?.[0]?.x;
+      if (typeof x === "number") onHover(x);
+    });
+  }
+  const setCursor = cursorMover(movers);
   if (result.time.length > MAX_POINTS) {
     container.prepend(h("p", { class: "note thinned" }, `${result.time.length} frames: each line is drawn from the `,
       `lowest and highest value in each of ${MAX_POINTS / 2} time buckets, so every peak is shown. `,
       "The CSV and ZIP downloads have every frame."));
   }
+  return { setCursor };
 }
