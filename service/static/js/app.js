@@ -101,7 +101,9 @@ async function run() {
   try {
     await Promise.all(runs.map(async (r) => {
       try {
-        r.outcome = await api.analyseFile(r.file, r.options);
+        // the page shows no per-frame mass matrix: leaving it out of its own answer keeps long
+        // recordings light (the downloads and the repeatable request keep the options as chosen)
+        r.outcome = await api.analyseFile(r.file, { ...r.options, include_mass_matrix: false });
       } catch (error) {
         r.outcome = { filename: r.file.name, status: "error", problem: api.problemOf(error) };
       }
