@@ -1,12 +1,18 @@
-// The results of a run: one status line per file, then for the chosen file a summary, the plots,
-// a keyboard-operable time window, and the downloads (CSV, ZIP, the request and its curl).
+// The results of a run: one status line per file, then for the chosen file a summary, the stick
+// figure of the mapped chain beside every note of the service, the plots (linked to the figure),
+// a keyboard-operable time window, and the downloads (CSV, OpenSim .sto, JSON, ZIP, the request
+// and its curl).
 
 import * as api from "./api.js";
 import { field, fmt, h, replace, saveBlob, select } from "./dom.js";
+import { createFigure, frameAt } from "./figure.js";
 import { problemBlock, say, sayProblem } from "./messages.js";
+import { notesPanel } from "./notes.js";
 import { flag, parseNumber } from "./numbers.js";
 import { renderPlots, SHADES, spans } from "./plots.js";
 import { acceptFor, repeatDocument } from "./repeat.js";
+
+const STO = "application/vnd.opensim.sto";
 
 function statusList(batch) {
   const items = batch.runs.map(({ file, outcome }) => {
@@ -23,7 +29,14 @@ function statusList(batch) {
   return h("ul", { class: "status-list" }, items, skipped);
 }
 
+const markerText = (names) => (names.length === 1 ? names[0] : `mean of ${names.join(", ")}`);
+
 function mappingText(source) {
+  if (source.kind === "markers" && source.landmarks) {
+    const lm = source.landmarks;
+    return `markers ${["base", "c7", "head_joint", "vertex"].map((k) => markerText([].concat(lm[k]))).join(" → ")}` +
+      " (3-D, projected into the sagittal plane)";
+  }
   if (source.kind === "landmarks" && source.landmarks) {
     const lm = source.landmarks;
     return `points ${lm.base.label} → ${lm.c7.label} → ${lm.head_joint.label} → ${lm.vertex.label}, facing ${source.facing}`;
@@ -47,8 +60,12 @@ function summary(outcome) {
   const p = r.processing;
   const gaps = p.time.gaps.map((g) =>
     `${g.angle ? `θ${g.angle} ` : ""}${fmt(g.start_s)}–${fmt(g.end_s)} s (${g.kind}, ${g.frames} frames)`);
+  const base = r.input.base
+    ? `moves (${r.input.base}); its acceleration enters the forces`
+    : "fixed: the force at the base is the support force";
   const rows = [
     ["Mapping", `${mappingText(outcome.source)}${outcome.source.guessed ? " (chosen by the service)" : ""}`],
+    ["Base of the trunk", base],
     ["Time base", `${fmt(p.time.sample_rate_hz)} Hz, ${p.time.method}; ${p.time.output_frames} frames`],
     ["Filter", filterText(p.filter)],
     ["Derivatives", p.derivative.method],
@@ -56,10 +73,7 @@ function summary(outcome) {
     ["Gaps filled", gaps.length ? `${gaps.join("; ")}, shaded amber` : "none"],
     ["Model", `${r.model}; CG forces undefined in ${r.cg_forces.singular_frames} frames`],
   ];
-  return h("div", {},
-    h("dl", { class: "facts" }, rows.map(([term, value]) => [h("dt", {}, term), h("dd", {}, value)])),
-    h("details", { class: "disclosure" }, h("summary", {}, `Notes from the service (${r.notes.length})`),
-      h("ul", { class: "notes" }, r.notes.map((n) => h("li", {}, n)))));
+  return h("dl", { class: "facts" }, rows.map(([term, value]) => [h("dt", {}, term), h("dd", {}, value)]));
 }
 
 function legendKey(result) {
@@ -97,11 +111,11 @@ function timeWindow(plots, result) {
     h("button", { type: "button", class: "ghost", onclick: reset }, "Show all"));
 }
 
-async function download(button, status, files, options, fallback) {
+async function download(button, status, files, options, fallback, accept = acceptFor(files.length)) {
   button.disabled = true;
   say(status, `Preparing ${fallback}…`);
   try {
-    const response = await api.analyse(files, options, acceptFor(files.length));
+    const response = await api.analyse(files, options, accept);
     saveBlob(await response.blob(), api.attachmentName(response, fallback));
     say(status, `Downloaded ${fallback}.`);
   } catch (error) {
@@ -115,8 +129,15 @@ function downloads(batch, current) {
   const status = h("div", { class: "download-status", role: "status", "aria-live": "polite" });
   const csv = h("button", { type: "button" }, "CSV of this file");
   csv.addEventListener("click", () => download(csv, status, [current().file], current().options, "results.csv"));
+  const sto = h("button", { type: "button" }, "OpenSim .sto of this file");
+  sto.addEventListener("click", () => download(sto, status, [current().file], current().options, "results.sto", STO));
+  const json = h("button", { type: "button", class: "ghost" }, "JSON of this file");
+  json.addEventListener("click", () => download(json, status, [current().file], current().options, "results.json",
+    "application/json"));
+  const tables = select([["csv", "CSV (default)"], ["sto", "OpenSim Storage (.sto)"]]);
   const zip = h("button", { type: "button", disabled: !batch.shared }, "ZIP of every file");
-  zip.addEventListener("click", () => download(zip, status, batch.files, batch.shared, "hns_results.zip"));
+  zip.addEventListener("click", () => download(zip, status, batch.files,
+    tables.value === "csv" ? batch.shared : { ...batch.shared, table_format: tables.value }, "hns_results.zip"));
   const doc = repeatDocument(batch);
   const request = h("button", { type: "button", class: "ghost" }, "The request (JSON)");
   request.addEventListener("click", () => saveBlob(new Blob([JSON.stringify(doc, null, 2)], { type: "application/json" }),
@@ -133,7 +154,11 @@ function downloads(batch, current) {
   });
   return h("section", { class: "downloads", "aria-labelledby": "downloads-h" },
     h("h3", { id: "downloads-h" }, "Download and repeat"),
-    h("div", { class: "buttons" }, csv, batch.files.length > 1 ? zip : null, request, copy), status,
+    h("div", { class: "buttons" }, csv, sto, json, request, copy),
+    batch.files.length > 1
+      ? h("div", { class: "zip-row" }, field("Tables in the ZIP", tables, "Each file's table as CSV or as an OpenSim Storage."), zip)
+      : null,
+    status,
     h("details", { class: "disclosure" }, h("summary", {}, "The equivalent curl command"),
       h("p", { class: "note" }, "Run the same analysis through the API from the folder holding the files:"), curl));
 }
@@ -149,20 +174,36 @@ export async function renderResults(container, batch) {
   }
   const chooser = select(ok.map((run, i) => [String(i), run.file.name]));
   const detail = h("div", { class: "result-summary" });
+  const figureSlot = h("div", { class: "figure" });
+  const notesSlot = h("div", { class: "notes-slot" });
+  const chain = h("section", { class: "chain-panel", "aria-labelledby": "chain-h" },
+    h("div", { class: "chain-figure" }, h("h3", { id: "chain-h" }, "The mapped chain"),
+      h("p", { class: "note" }, "Base, C7, head–neck joint and vertex at one frame, drawn from the angles. Hover a plot ",
+        "to move the frame; the slider moves the cursor line on the plots."), figureSlot),
+    notesSlot);
   const plots = h("div", { class: "plots" });
   const windowSlot = h("div");
   const keySlot = h("div");
   const current = () => ok[Number(chooser.value)];
+  let figure = null;
   const show = async () => {
     const { outcome, file } = current();
+    const result = outcome.result;
+    figure?.stop();
     replace(detail, summary(outcome));
-    replace(keySlot, legendKey(outcome.result));
-    replace(windowSlot, timeWindow(plots, outcome.result));
-    await renderPlots(plots, outcome.result, file.name.replace(/\.[^.]*$/, ""));
+    replace(notesSlot, notesPanel(file.name, result.notes));
+    replace(keySlot, legendKey(result));
+    replace(windowSlot, timeWindow(plots, result));
+    let linked = null;
+    figure = createFigure(figureSlot, result, { onFrame: (i) => linked?.setCursor(result.time[i]) });
+    const shown = figure;
+    linked = await renderPlots(plots, result, file.name.replace(/\.[^.]*$/, ""),
+      { onHover: (t) => shown.setFrame(frameAt(result.time, t), "hover") });
+    linked.setCursor(result.time[figure.frame()]);
   };
   chooser.addEventListener("change", show);
   replace(container, heading, statusList(batch),
     ok.length > 1 ? h("div", { class: "grid" }, field("Show the results of", chooser)) : null,
-    detail, downloads(batch, current), keySlot, windowSlot, plots);
+    detail, downloads(batch, current), chain, keySlot, windowSlot, plots);
   await show();
 }
