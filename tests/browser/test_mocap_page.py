@@ -203,7 +203,7 @@ def test_c3d_with_its_suggested_mapping_computes_and_draws_the_chain(open_page, 
     assert notes_shown(page) == expected["notes"]
     chain = page.locator(".chain-panel").inner_text()
     assert "projected into the sagittal plane" in chain and "forward (0.866, 0.5, 0)" in chain
-    assert "trunk 0.504 m" in chain  # the measured median length, mm converted to m
+    assert "trunk 0.504, neck 0.091, head 0.2275 m" in chain  # the measured median lengths, mm converted to m
 
     # the OpenSim Storage download is the API's, byte for byte
     assert download(page, "OpenSim .sto of this file") == api(server, [("walk.c3d", data)], options, STO).content
@@ -282,7 +282,7 @@ def test_a_trajectory_with_base_and_c7_swapped_says_the_trunk_points_down_beside
     assert_figure_at(page, expected, 0)
     fig = page.evaluate(FIGURE_JS)
     assert fig["joints"][1]["y"] < fig["joints"][0]["y"]
-    assert "the neck (59 file units (unstated)) is longer than the trunk" in page.locator(".figure-checks").inner_text()
+    assert "the neck (59 file units) is longer than the trunk (50 file units)" in page.locator(".figure-checks").inner_text()
 
 
 @pytest.mark.browser
@@ -311,3 +311,70 @@ def test_a_one_angle_export_is_flagged_before_compute_and_columns_cannot_repeat(
     a.get_by_label("Angle unit").select_option("deg")
     compute(page)
     assert "one_angle.csv: skipped" in page.locator(".status-list li.failed").inner_text()
+
+
+@pytest.mark.browser
+def test_the_figure_follows_the_keyboard_and_the_plots_on_100000_frames(open_page, server) -> None:
+    """A long recording: the slider is keyboard-operable (End, arrows, Page keys), the figure is
+    right at any frame, and hovering a plot drawn from bucket extremes still picks the real frame."""
+    page = open_page()
+    frames = 100_000
+    data = angles_csv(frames=frames)
+    add_files(page, upload("long.csv", data))
+    c = card(page, "long.csv")
+    for i, label in enumerate(("θ1 trunk", "θ2 neck", "θ3 head")):
+        c.get_by_label(label).select_option(str(i + 2))
+    c.get_by_label("Angle unit").select_option("deg")
+    page.get_by_role("button", name="Compute forces").click()
+    page.wait_for_selector('.plot[data-plot="base-force"] .main-svg', timeout=60_000)
+    expected = api_result(server, "long.csv", data, {"columns": {"theta1": 2, "theta2": 3, "theta3": 4},
+                                                     "angle_unit": "deg", "convention": "absolute",
+                                                     "include_mass_matrix": False})
+    assert len(expected["time"]) == frames
+
+    slider = page.locator(".frame-slider")
+    slider.focus()
+    page.keyboard.press("End")
+    page.wait_for_function(f"() => document.querySelector('.figure-svg').dataset.frame === '{frames - 1}'")
+    assert_figure_at(page, expected, frames - 1)
+    page.keyboard.press("ArrowLeft")
+    page.wait_for_function(f"() => document.querySelector('.figure-svg').dataset.frame === '{frames - 2}'")
+    assert_figure_at(page, expected, frames - 2)
+    wait_for_cursor(page, expected["time"][frames - 2])
+    assert slider.get_attribute("aria-valuetext").startswith(f"frame {frames - 2}, t = ")
+
+    # mid-recording, several drawn points share each pixel: the frame is the one of the point plotly
+    # hovers, a real frame of the recording within a pixel of the pointer
+    drawn = set(plots(page)["forces"]["traces"][0]["x"])
+    t = expected["time"][frames // 2]
+    hover_plot_at(page, "forces", t)
+    page.wait_for_function(f"() => document.querySelector('.figure-svg').dataset.frame !== '{frames - 2}'")
+    i = page.evaluate(FIGURE_JS)["frame"]
+    pixel = page.evaluate("() => { const ax = document.querySelector('.plot[data-plot=forces]')._fullLayout.xaxis; "
+                          "return (ax.range[1] - ax.range[0]) / ax._length; }")
+    assert expected["time"][i] in drawn and abs(expected["time"][i] - t) <= 2 * pixel
+    assert_figure_at(page, expected, i)
+
+
+@pytest.mark.browser
+def test_a_forward_along_the_vertical_is_refused_with_where_it_points(open_page) -> None:
+    """Forward along up is stopped in the page; one 2° off it is the service's problem, shown with
+    the file and the setting it points at."""
+    page = open_page()
+    add_files(page, upload("walk.c3d", mocap.c3d_bytes()))
+    c = card(page, "walk.c3d")
+    forward = c.get_by_label("Forward (the way the subject faces)", exact=True)
+    forward.select_option("+z")  # the C3D's up
+    page.get_by_role("button", name="Compute forces").click()
+    alert = page.locator("#run-status").get_by_role("alert")
+    assert "walk.c3d: forward is along the vertical" in alert.inner_text()
+    assert forward.get_attribute("aria-invalid") == "true"
+
+    forward.select_option("vector")
+    c.get_by_label("Forward as three numbers").fill("0,03; 0; 1")  # decimal commas, about 1.7° from up
+    page.get_by_role("button", name="Compute forces").click()
+    failed = page.locator(".status-list li.failed")
+    failed.wait_for()
+    text = failed.inner_text()
+    assert "walk.c3d, setting forward, field options: forward (0.02999, 0, 0.9996) is 1.7° from the vertical" in text
+    assert "Expected: a direction more than 5° from up" in text

@@ -10,7 +10,7 @@ import { field, fmt, h, replace, select } from "./dom.js";
 
 const SVG = "http://www.w3.org/2000/svg";
 const DEG = 180 / Math.PI;
-const JOINTS = [["base", "base"], ["c7", "C7"], ["head_joint", "head–neck joint"], ["vertex", "vertex"]];
+const JOINTS = [["base", "base"], ["c7", "C7"], ["head_joint", "head–neck"], ["vertex", "vertex"]];
 const SEGMENTS = [["trunk", "trunk"], ["neck", "neck"], ["head", "head"]];
 const COLOURS = ["#1f5fa8", "#c0392b", "#1e8449"];
 const TO_METRES = { m: 1, cm: 0.01, mm: 0.001, in: 0.0254, ft: 0.3048, yd: 0.9144 };
@@ -76,8 +76,8 @@ export function chainGeometry(result) {
           lengthsFrom: `measured in the file (median over the recording, ${unit} converted to m)` };
       } else if (!moving) {
         const stated = [...new Set(source.length_units ?? [])].join(", ") || "unstated";
-        chain = { lengths, unit: stated === "px" ? "px" : `file units (${stated})`,
-          lengthsFrom: "measured in the file (median over the recording), in the file's own unit" };
+        chain = { lengths, unit: stated === "px" ? "px" : "file units",
+          lengthsFrom: `measured in the file (median over the recording), in its own unit (${stated === "px" ? "image pixels" : stated})` };
       }
     }
   }
@@ -182,7 +182,7 @@ export function createFigure(container, result, { onFrame = () => {} } = {}) {
   const pad = total * 0.12;
   const viewBox = (base) => {
     const height = box.y1 - box.y0 + 2 * pad;
-    const width = follow() ? 2 * total : box.x1 - box.x0 + 2 * pad;
+    const width = follow() ? 2 * total : box.x1 - box.x0 + 2 * pad + total * 0.3; // room for the labels
     const left = follow() ? base[0] - total : box.x0 - pad;
     return [left, -(box.y1 + pad), width, height];
   };
@@ -294,7 +294,7 @@ export function createFigure(container, result, { onFrame = () => {} } = {}) {
     draw(current);
   });
 
-  const lengthsText = SEGMENTS.map(([, name], j) => `${name} ${fmt(geometry.lengths[j], 4)} ${geometry.unit}`).join(", ");
+  const lengthsText = `${SEGMENTS.map(([, name], j) => `${name} ${fmt(geometry.lengths[j], 4)}`).join(", ")} ${geometry.unit}`;
   const problems = checks(geometry);
   const sagittal = result.input?.source?.sagittal;
   const plane = sagittal
