@@ -494,9 +494,9 @@ def _from_landmarks(rec: Recording, landmarks: MappingType[str, str], facing: st
     sign_y = 1.0 if y_up else -1.0
     theta = np.empty((rec.n_samples, 3))
     lengths = {}
-    for k, (role, _, lower, upper) in enumerate(_SEGMENTS):
+    for k, (_, segment, lower, upper) in enumerate(_SEGMENTS):
         p, q = points[lower], points[upper]
-        lengths[role] = _refuse_degenerate(rec, lower, upper, p, q)
+        lengths[segment] = _refuse_degenerate(rec, lower, upper, p, q)
         theta[:, k] = np.arctan2(sign_x * (q.x - p.x), sign_y * (q.y - p.y))
     notes = [f"absolute angles from the upward vertical, positive tipping forward; subject facing {facing}, "
              f"image Y {'up' if y_up else 'down'}"]
@@ -514,7 +514,7 @@ def _from_landmarks(rec: Recording, landmarks: MappingType[str, str], facing: st
         "segments": {role: f"{lower}->{upper}" for role, _, lower, upper in _SEGMENTS},
         "facing": facing, "y_up": y_up, "unit": "rad", "unit_from": "computed", "length_units": units,
         "convention": "absolute", "guessed": guessed, "format": rec.format,
-        "segment_lengths": lengths,
+        "segment_lengths": lengths, "segment_lengths_unit": units[0] if len(units) == 1 else None,
     }
     channels = tuple((points[lower], points[upper]) for _, _, lower, upper in _SEGMENTS)
     stated = {p.length_unit for p in points.values()} - {None}
@@ -630,6 +630,7 @@ def _from_markers(rec: Recording, landmarks: MappingType[str, Any], forward: Any
         "segments": {role: f"{lower}->{upper}" for role, _, lower, upper in _SEGMENTS},
         "sagittal": frame.info, "unit": "rad", "unit_from": "computed", "length_units": [unit or "unstated"],
         "convention": "absolute", "guessed": guessed, "format": rec.format, "segment_lengths": lengths,
+        "segment_lengths_unit": unit,
     }
     channels = tuple(tuple(by_label[n] for n in traj[lower][1] + traj[upper][1]) for _, _, lower, upper in _SEGMENTS)
     base = None

@@ -16,8 +16,8 @@ import httpx
 import pytest
 
 from tests import mocap_fixtures as mocap
-from tests.browser.test_page import (LANDMARKS as TRAJECTORY_LANDMARKS, PLOTS_JS, add_files, angles_csv, card,
-                                     compute, download, trajectory_csv)
+from tests.browser.test_page import LANDMARKS as TRAJECTORY_LANDMARKS
+from tests.browser.test_page import PLOTS_JS, add_files, angles_csv, card, compute, download, trajectory_csv
 
 STO = "application/vnd.opensim.sto"
 TO_METRES = {"m": 1.0, "cm": 0.01, "mm": 0.001}
@@ -97,7 +97,8 @@ def assert_figure_at(page: Any, result: dict[str, Any], i: int) -> None:
         assert drawn["y"] == pytest.approx(y, rel=1e-9, abs=1e-12)
         assert (drawn["cx"], drawn["cy"]) == pytest.approx((x, -y), rel=1e-9, abs=1e-12)  # y up on screen
     ends = [(j["cx"], j["cy"]) for j in fig["joints"]]
-    assert [v for s in fig["segments"] for v in s] == pytest.approx([v for j in range(3) for v in (*ends[j], *ends[j + 1])])
+    expected_segments = [v for j in range(3) for v in (*ends[j], *ends[j + 1])]
+    assert [v for s in fig["segments"] for v in s] == pytest.approx(expected_segments)
 
 
 def set_slider(page: Any, i: int) -> None:
@@ -148,7 +149,8 @@ def test_c3d_with_its_suggested_mapping_computes_and_draws_the_chain(open_page, 
     assert "Three angles (θ1–θ3): no" in c.locator('[data-supplies="angles"]').inner_text()
     # prefilled from `suggested`: a list is a multi-selection (the mean of those markers)
     for key, names in mocap.LANDMARKS.items():
-        chosen = c.get_by_label(LABELS[key], exact=False).first.evaluate("s => [...s.selectedOptions].map(o => o.value)")
+        chosen = c.get_by_label(LABELS[key], exact=False).first.evaluate(
+            "s => [...s.selectedOptions].map(o => o.value)")
         assert chosen == ([names] if isinstance(names, str) else names)
     assert "mean of both tragi" in c.inner_text()
     assert c.get_by_label("Forward (the way the subject faces)").input_value() == "auto"
@@ -163,7 +165,8 @@ def test_c3d_with_its_suggested_mapping_computes_and_draws_the_chain(open_page, 
     # the base: its force, its trajectory, and its part of each F with the other parts
     assert [t["y"] for t in drawn["base-force"]["traces"]] == [expected["base_force_x"], expected["base_force_y"]]
     k = expected["kinematics"]
-    assert [t["y"] for t in drawn["base-motion"]["traces"]] == [k["base_x"], k["base_x_raw"], k["base_y"], k["base_y_raw"]]
+    assert [t["y"] for t in drawn["base-motion"]["traces"]] == [k["base_x"], k["base_x_raw"], k["base_y"],
+                                                                k["base_y_raw"]]
     parts = {t["name"]: t["y"] for t in drawn["parts-F1"]["traces"]}
     assert parts["base"] == expected["components"]["base"]["F1"]
     assert set(parts) == {"inertial", "coriolis", "gravity", "spring", "base", "F1 total"}
@@ -282,7 +285,8 @@ def test_a_trajectory_with_base_and_c7_swapped_says_the_trunk_points_down_beside
     assert_figure_at(page, expected, 0)
     fig = page.evaluate(FIGURE_JS)
     assert fig["joints"][1]["y"] < fig["joints"][0]["y"]
-    assert "the neck (59 file units) is longer than the trunk (50 file units)" in page.locator(".figure-checks").inner_text()
+    checks = page.locator(".figure-checks").inner_text()
+    assert "the neck (59 file units) is longer than the trunk (50 file units)" in checks
 
 
 @pytest.mark.browser

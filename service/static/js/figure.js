@@ -46,9 +46,8 @@ export function timeText(t, step) {
 
 /** The file's length unit for its segment lengths, or null when unstated, in pixels or mixed. */
 function lengthUnit(source) {
-  const stated = source.sagittal?.length_unit ?? null;
-  const units = stated ? [stated] : [...new Set(source.length_units ?? [])];
-  return units.length === 1 && units[0] in TO_METRES ? units[0] : null;
+  const unit = source.segment_lengths_unit ?? null;  // the unit of segment_lengths, as the service states it
+  return unit in TO_METRES ? unit : null;
 }
 
 /**
@@ -67,8 +66,7 @@ export function chainGeometry(result) {
   };
   let chain = fromSubject;
   if (measured) {
-    // the service names them trunk/neck/head (3-D markers) or theta1..3 (2-D points)
-    const lengths = [["trunk", "theta1"], ["neck", "theta2"], ["head", "theta3"]].map(([a, b]) => measured[a] ?? measured[b]);
+    const lengths = ["trunk", "neck", "head"].map((segment) => measured[segment]);
     const unit = lengthUnit(source);
     if (lengths.every(Number.isFinite)) {
       if (unit) {
