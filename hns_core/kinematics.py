@@ -18,7 +18,9 @@ data). Three stages, each a plain function of arrays:
    cutoff given or chosen by residual analysis), or the default ``"whittaker"`` smoother:
    a penalised least-squares fit with natural ends, the discrete counterpart of a smoothing
    spline (Woltring's GCVSPL; order 4 by default, a septic spline, which beat the quintic in
-   the benchmark), its smoothing chosen per angle by generalized cross-validation (GCV).
+   the benchmark), its smoothing chosen per angle as the larger of what generalized
+   cross-validation (GCV) and block cross-validation choose (:mod:`hns_core.bandwidth`; block CV
+   is not fooled by noise correlated over tens of ms, as motion-capture artifacts are).
 3. **Derivatives.** ``"central"`` differences (default: 5-point, 4th-order accurate),
    ``"savgol"`` (Savitzky–Golay), or ``"spline"`` (a natural cubic smoothing spline,
    Reinsch's algorithm, GCV or a given λ; the same fit as
@@ -38,6 +40,7 @@ from typing import Any
 import numpy as np
 from scipy import interpolate, linalg, signal
 
+from . import bandwidth
 from .errors import Fault, ProcessingError, TrajectoryError
 from .whittaker import Whittaker
 
@@ -136,8 +139,17 @@ class ProcessingSpec:
     whittaker_order: the difference penalised by the Whittaker smoother, m (default 4). The smoother
         is the discrete counterpart of a smoothing spline of degree 2m − 1: 2 cubic, 3 quintic
         (Woltring's choice for accelerations), 4 septic (best in the benchmark).
-    whittaker_lambda: the smoother's λ (dimensionless, per frame), or ``"gcv"`` (default):
-        chosen per angle by generalized cross-validation.
+    whittaker_lambda: the smoother's λ (dimensionless, per frame, > 0), or chosen per angle from
+        the data: ``"block_cv"`` (default): the larger λ (more smoothing) of generalized
+        cross-validation's and block cross-validation's (:mod:`hns_core.bandwidth`), robust to
+        noise correlated over less than ``cv_block_s``; ``"gcv"``: generalized cross-validation
+        alone, which assumes white noise (the default before block CV; right for video tracking
+        noise, fooled by correlated motion-capture artifacts at 100 Hz and above).
+    cv_block_s: half-width of the block of frames that block cross-validation leaves out around
+        each predicted frame, in s, ≥ 0 (default 0.05: longer than the correlation time of
+        marker noise and soft-tissue wobble, short against the period of voluntary motion).
+        Rounded up to whole frames (2 at 30 fps, 10 at 200 Hz); 0 gives leave-one-out cross-validation.
+        Used only with ``whittaker_lambda = "block_cv"``.
 
     Derivatives
     -----------
@@ -168,7 +180,8 @@ class ProcessingSpec:
     winter_correction: bool = True
     pad_s: float | str = "auto"
     whittaker_order: int = 4
-    whittaker_lambda: float | str = "gcv"
+    whittaker_lambda: float | str = "block_cv"
+    cv_block_s: float = bandwidth.BLOCK_S
     derivative: str = "central"
     central_accuracy: int = 4
     savgol_window_s: float = 0.6
@@ -189,17 +202,18 @@ class ProcessingSpec:
                 bad(name, f"must be one of {', '.join(map(repr, options))}, got {v!r}",
                     " or ".join(f'"{o}"' for o in options))
 
-        def number(name: str, *, auto: str | None = None, positive: bool = True,
+        def number(name: str, *, auto: str | tuple[str, ...] | None = None, positive: bool = True,
                    allow_zero: bool = False) -> None:
             v = getattr(self, name)
-            if auto is not None and v == auto:
+            words = (auto,) if isinstance(auto, str) else (auto or ())
+            if isinstance(v, str) and v in words:
                 return
             ok = isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
             ok = ok and (v > 0 or (allow_zero and v == 0) or not positive)
             if not ok:
                 need = "a non-negative number" if allow_zero else "a positive number"
-                bad(name, f"must be {need}{f' or {auto!r}' if auto else ''}, got {v!r}",
-                    need + (f' or "{auto}"' if auto else ""))
+                bad(name, f"must be {need}{''.join(f' or {w!r}' for w in words)}, got {v!r}",
+                    need + "".join(f' or "{w}"' for w in words))
 
         def integer(name: str, allowed: tuple[int, ...] | None = None, minimum: int = 1) -> None:
             v = getattr(self, name)
@@ -222,7 +236,8 @@ class ProcessingSpec:
             bad("winter_correction", f"must be true or false, got {self.winter_correction!r}", "a boolean")
         number("pad_s", auto="auto", allow_zero=True)
         integer("whittaker_order", allowed=(2, 3, 4))
-        number("whittaker_lambda", auto="gcv")
+        number("whittaker_lambda", auto=("block_cv", "gcv"))
+        number("cv_block_s", allow_zero=True)
         choice("derivative", _DERIVATIVES)
         integer("central_accuracy", allowed=(2, 4))
         number("savgol_window_s")
@@ -443,7 +458,9 @@ def _check_input(time: Any, theta: Any, theta_dot: Any, theta_ddot: Any
 def _ignored_fields(spec: ProcessingSpec, given: dict[str, bool]) -> list[str]:
     """Fields the caller changed that have no effect with the chosen methods."""
     relevant = {"butterworth": {"cutoff_hz", "filter_order", "winter_correction", "pad_s"},
-                "whittaker": {"whittaker_order", "whittaker_lambda"}, "none": set()}
+                "whittaker": {"whittaker_order", "whittaker_lambda", "cv_block_s"}, "none": set()}
+    if spec.whittaker_lambda != "block_cv":
+        relevant["whittaker"] = relevant["whittaker"] - {"cv_block_s"}
     dependent = {"central": {"central_accuracy"}, "savgol": {"savgol_window_s", "savgol_polyorder"},
                  "spline": {"spline_lambda"}}
     method_fields = set().union(*relevant.values(), *dependent.values())
@@ -1001,7 +1018,7 @@ def _whittaker_stage(x: np.ndarray, fs: float, spec: ProcessingSpec, notes: list
                                        "smoothing spline with natural ends", "zero_lag": True}
     wins = _windows(n, spec.auto_max_frames)
     parts = [Whittaker(x[w], m) for w in wins]
-    if spec.whittaker_lambda == "gcv":
+    if spec.whittaker_lambda in ("gcv", "block_cv"):
         grid = _auto_lambda_grid(lambda f: _whittaker_lambda_for(f, fs, m), fs, _CONDITION_MAX / 4.0 ** m)
 
         def curve(lam_: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -1013,18 +1030,31 @@ def _whittaker_stage(x: np.ndarray, fs: float, spec: ProcessingSpec, notes: list
 
         lam, gcv = _gcv_choose(curve, grid, wins, "RSS and tr H exact (solved in the sine basis, "
                                                   "hns_core/whittaker.py)")
-        info["lambda_source"] = "gcv"
+        info["lambda_source"] = spec.whittaker_lambda
         info["gcv"] = gcv
-        quiet = [ANGLE_NAMES[j] for j, b in enumerate(gcv["at_search_bound"]) if b == "least smoothing"]
-        if quiet:
-            notes.append(f"GCV found no noise to remove in {what} of {', '.join(quiet)}: smoothed only above "
-                         f"{_AUTO_F_MAX:g} × the sample rate")
-        capped = [ANGLE_NAMES[j] for j, b in enumerate(gcv["at_search_bound"]) if b == "most smoothing"]
-        if capped:
-            floor = _whittaker_cutoff(float(grid[-1]), fs, m)
-            notes.append(f"GCV wanted more smoothing of {what} in {', '.join(capped)} than the search allows at "
-                         f"{fs:.6g} Hz (equivalent cutoff floor {floor:.3g} Hz, set by float64 accuracy); "
-                         "whittaker_order = 3 reaches lower, or give whittaker_lambda")
+        bound = gcv["at_search_bound"]
+        who = ["GCV"] * 3
+        if spec.whittaker_lambda == "block_cv":
+            lam, sel, sel_notes = bandwidth.choose(x, fs, m, grid, wins, float(spec.cv_block_s), lam, bound,
+                                                   names=ANGLE_NAMES, what=what)
+            info["block_cv"] = sel
+            notes.extend(sel_notes)
+            bound = sel["at_search_bound"]
+            who = ["block cross-validation" if d == "block_cv" else "GCV" for d in sel["decided_by"]]
+        for kind, say in (("least smoothing", "found no noise to remove in"),
+                          ("most smoothing", "wanted more smoothing of")):
+            for crit in dict.fromkeys(who):
+                hit = [ANGLE_NAMES[j] for j, b in enumerate(bound) if b == kind and who[j] == crit]
+                if not hit:
+                    continue
+                if kind == "least smoothing":
+                    notes.append(f"{crit} {say} {what} of {', '.join(hit)}: smoothed only above "
+                                 f"{_AUTO_F_MAX:g} × the sample rate")
+                else:
+                    floor = _whittaker_cutoff(float(grid[-1]), fs, m)
+                    notes.append(f"{crit} {say} {what} in {', '.join(hit)} than the search allows at "
+                                 f"{fs:.6g} Hz (equivalent cutoff floor {floor:.3g} Hz, set by float64 accuracy); "
+                                 "whittaker_order = 3 reaches lower, or give whittaker_lambda")
     else:
         lam = np.full(3, float(spec.whittaker_lambda))
         info["lambda_source"] = "given"
