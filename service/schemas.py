@@ -86,6 +86,7 @@ class SubjectIn(_In):
 _P = ProcessingSpec()  # the core's defaults: the single source of every default below
 Auto = Literal["auto"]
 GCV = Literal["gcv"]
+BlockCV = Literal["block_cv"]
 
 
 class ProcessingIn(_In):
@@ -109,8 +110,9 @@ class ProcessingIn(_In):
         _P.max_gap_s, description="Longest run of missing samples that is interpolated, in s; longer gaps "
         "are refused with their location.", examples=[0.1])
     filter: Literal["whittaker", "butterworth", "none"] = Field(
-        _P.filter, description="Smoothing before differentiation: a Whittaker smoother with GCV (the "
-        "discrete counterpart of a smoothing spline), a zero-lag Butterworth, or none.", examples=["whittaker"])
+        _P.filter, description="Smoothing before differentiation: a Whittaker smoother with its smoothing "
+        "chosen from the data (the discrete counterpart of a smoothing spline), a zero-lag Butterworth, or none.",
+        examples=["whittaker"])
     cutoff_hz: Annotated[float, Field(gt=0)] | Auto = Field(
         _P.cutoff_hz, description="Butterworth cutoff of the whole zero-lag filter in Hz (below Nyquist), or "
         "\"auto\": by residual analysis, per angle.", examples=["auto"])
@@ -125,9 +127,16 @@ class ProcessingIn(_In):
     whittaker_order: Literal[2, 3, 4] = Field(
         _P.whittaker_order, description="Order of the difference the Whittaker smoother penalises (2 cubic, "
         "3 quintic, 4 septic spline equivalent).", examples=[4])
-    whittaker_lambda: Annotated[float, Field(gt=0)] | GCV = Field(
-        _P.whittaker_lambda, description="Whittaker smoothing λ (dimensionless), or \"gcv\": by generalized "
-        "cross-validation, per angle.", examples=["gcv"])
+    whittaker_lambda: Annotated[float, Field(gt=0)] | BlockCV | GCV = Field(
+        _P.whittaker_lambda, description="Whittaker smoothing λ (dimensionless, > 0), or chosen per angle: "
+        "\"block_cv\" (default): the larger λ of generalized and block cross-validation's, robust to noise "
+        "correlated over less than cv_block_s (motion-capture marker noise, soft-tissue wobble); \"gcv\": "
+        "generalized cross-validation alone, which assumes white noise (the default before block_cv).",
+        examples=["block_cv"])
+    cv_block_s: Annotated[float, Field(ge=0)] = Field(
+        _P.cv_block_s, description="Block cross-validation: half-width in s (≥ 0) of the block of frames left "
+        "out around each predicted frame, rounded up to whole frames; 0: leave-one-out. Used only with "
+        "whittaker_lambda \"block_cv\".", examples=[0.05])
     derivative: Literal["central", "savgol", "spline"] = Field(
         _P.derivative, description="How θ̇ and θ̈ are computed from the smoothed angles.", examples=["central"])
     central_accuracy: Literal[2, 4] = Field(

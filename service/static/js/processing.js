@@ -13,6 +13,7 @@ const LABELS = {
   filter_order: "Butterworth order per pass", winter_correction: "Winter correction", pad_s: "Butterworth padding (s)",
   whittaker_order: "Whittaker difference order", central_accuracy: "Central-difference accuracy",
   savgol_window_s: "Savitzky–Golay window (s)", savgol_polyorder: "Savitzky–Golay order",
+  cv_block_s: "Cross-validation block (± s)",
   spline_lambda: "Spline smoothing λ (s³)", edge_s: "Edge frames within (s)",
   auto_max_frames: "Frames used by automatic choices", model: "Equations", cg_margin_deg: "CG-force margin (deg)",
   include_mass_matrix: "Mass matrix per frame (in the CSV)",
@@ -23,6 +24,7 @@ const WHEN = {
   cutoff_hz: ["filter", "butterworth"], filter_order: ["filter", "butterworth"],
   winter_correction: ["filter", "butterworth"], pad_s: ["filter", "butterworth"],
   whittaker_order: ["filter", "whittaker"], whittaker_lambda: ["filter", "whittaker"],
+  cv_block_s: ["filter", "whittaker"],
   central_accuracy: ["derivative", "central"], savgol_window_s: ["derivative", "savgol"],
   savgol_polyorder: ["derivative", "savgol"], spline_lambda: ["derivative", "spline"],
 };
@@ -46,16 +48,17 @@ function schemaControl(name, prop, pointer) {
     control = h("input", { type: "checkbox", checked: prop.default });
     read = () => (control.checked === prop.default ? undefined : control.checked);
   } else {
-    const word = (prop.anyOf || []).find((alt) => "const" in alt)?.const;
+    const words = (prop.anyOf || []).filter((alt) => "const" in alt).map((alt) => alt.const);
     const integer = prop.type === "integer" || (prop.anyOf || []).some((alt) => alt.type === "integer");
     control = h("input", { type: "text", inputmode: "decimal", autocomplete: "off", placeholder: shown(prop.default) });
     read = () => {
       const text = control.value.trim();
-      if (word !== undefined && text.toLowerCase() === word) return word;
+      const word = words.find((w) => w === text.toLowerCase());
+      if (word !== undefined) return word;
       const value = parseNumber(text);
       const bad = Number.isNaN(value) || (integer && value !== undefined && !Number.isInteger(value));
       flag(control, bad);
-      if (bad) throw new Error(`${label}: “${text}” is not ${integer ? "a whole number" : "a number"}${word ? ` or “${word}”` : ""}`);
+      if (bad) throw new Error(`${label}: “${text}” is not ${integer ? "a whole number" : "a number"}${words.map((w) => ` or “${w}”`).join("")}`);
       return value;
     };
   }
