@@ -27,6 +27,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from scipy import signal
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
@@ -83,30 +84,57 @@ def motion(name: str, seed: int) -> Motion:
     return Motion(spec[..., 0] * DEG, spec[..., 1], phases)
 
 
+def wobble_deg(t: np.ndarray, rng: np.random.Generator, freq_hz: tuple[float, float] = WOBBLE_FREQ_HZ,
+               decay_s: float = WOBBLE_DECAY_S) -> np.ndarray:
+    """(n, 3) wobble in degrees: every WOBBLE_PERIOD_S from WOBBLE_START_S, on each angle, the impulse
+    response A·sin(2πf(t − t₀))·exp(−(t − t₀)/decay_s) of a damped oscillator, f uniform in freq_hz
+    (a single value when both ends are equal), A uniform in WOBBLE_AMP_DEG with a random sign."""
+    out = np.zeros((t.shape[0], 3))
+    for t0 in np.arange(WOBBLE_START_S, t[-1], WOBBLE_PERIOD_S):
+        f = rng.uniform(*freq_hz, 3)
+        a = rng.uniform(*WOBBLE_AMP_DEG, 3) * rng.choice([-1.0, 1.0], 3)
+        s = t - t0
+        on = s >= 0
+        out[on] += a * np.sin(2 * np.pi * f * s[on, None]) * np.exp(-s[on, None] / decay_s)
+    return out
+
+
+def ar1_deg(t: np.ndarray, rng: np.random.Generator, rms_deg: float, tau_s: float) -> np.ndarray:
+    """(n, 3) AR(1) noise in degrees, x_k = φ x_(k−1) + e_k, φ = exp(−Δt/τ), RMS rms_deg, started in
+    its stationary state."""
+    dt = float(t[1] - t[0])
+    phi = np.exp(-dt / tau_s)
+    e = rng.normal(0.0, rms_deg * np.sqrt(1 - phi ** 2), (t.shape[0], 3))
+    e[0] = rng.normal(0.0, rms_deg, 3)
+    return signal.lfilter([1.0], [1.0, -phi], e, axis=0)
+
+
 def noise(kind: str, t: np.ndarray, seed: int) -> np.ndarray:
-    """(n, 3) noise in rad for the sample times t (uniform)."""
+    """(n, 3) noise in rad for the sample times t (uniform): one of NOISES, or of EXTRA_NOISES."""
     rng = np.random.default_rng(1_000 + seed)
     n = t.shape[0]
     if kind == "white":
         return rng.normal(0.0, WHITE_DEG, (n, 3)) * DEG
     if kind == "wobble":
-        out = rng.normal(0.0, WOBBLE_WHITE_DEG, (n, 3))
-        for t0 in np.arange(WOBBLE_START_S, t[-1], WOBBLE_PERIOD_S):
-            f = rng.uniform(*WOBBLE_FREQ_HZ, 3)
-            a = rng.uniform(*WOBBLE_AMP_DEG, 3) * rng.choice([-1.0, 1.0], 3)
-            s = t - t0
-            on = s >= 0
-            out[on] += a * np.sin(2 * np.pi * f * s[on, None]) * np.exp(-s[on, None] / WOBBLE_DECAY_S)
-        return out * DEG
+        return (rng.normal(0.0, WOBBLE_WHITE_DEG, (n, 3)) + wobble_deg(t, rng)) * DEG
     if kind == "marker":
-        dt = float(t[1] - t[0])
-        phi = np.exp(-dt / MARKER_TAU_S)
-        e = rng.normal(0.0, MARKER_AR_DEG * np.sqrt(1 - phi ** 2), (n, 3))
-        e[0] = rng.normal(0.0, MARKER_AR_DEG, 3)  # stationary start
-        from scipy.signal import lfilter
-        ar = lfilter([1.0], [1.0, -phi], e, axis=0)
-        return (ar + rng.normal(0.0, MARKER_WHITE_DEG, (n, 3))) * DEG
+        return (ar1_deg(t, rng, MARKER_AR_DEG, MARKER_TAU_S) + rng.normal(0.0, MARKER_WHITE_DEG, (n, 3))) * DEG
+    if kind in EXTRA_NOISES:
+        return EXTRA_NOISES[kind](t, rng) * DEG
     raise ValueError(f"unknown noise {kind!r}")
+
+
+#: Noise models outside the issue's matrix, to check that the default is right for the reason and
+#: not for these three signals: a wobble of one fixed frequency (as a given soft-tissue mass has)
+#: decaying twice as slowly, and AR(1) noise of longer and shorter correlation time.
+EXTRA_NOISES = {
+    "wobble 15 Hz, 120 ms": lambda t, rng: rng.normal(0.0, WOBBLE_WHITE_DEG, (t.shape[0], 3))
+    + wobble_deg(t, rng, (15.0, 15.0), 0.120),
+    "AR(1) 0.4° 50 ms": lambda t, rng: rng.normal(0.0, MARKER_WHITE_DEG, (t.shape[0], 3))
+    + ar1_deg(t, rng, 0.4, 0.050),
+    "AR(1) 0.3° 10 ms": lambda t, rng: rng.normal(0.0, MARKER_WHITE_DEG, (t.shape[0], 3))
+    + ar1_deg(t, rng, 0.3, 0.010),
+}
 
 
 def recording(motion_name: str, noise_kind: str, fs: float, seed: int

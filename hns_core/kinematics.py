@@ -459,12 +459,12 @@ def _ignored_fields(spec: ProcessingSpec, given: dict[str, bool]) -> list[str]:
     """Fields the caller changed that have no effect with the chosen methods."""
     relevant = {"butterworth": {"cutoff_hz", "filter_order", "winter_correction", "pad_s"},
                 "whittaker": {"whittaker_order", "whittaker_lambda", "cv_block_s"}, "none": set()}
-    if spec.whittaker_lambda != "block_cv":
-        relevant["whittaker"] = relevant["whittaker"] - {"cv_block_s"}
     dependent = {"central": {"central_accuracy"}, "savgol": {"savgol_window_s", "savgol_polyorder"},
                  "spline": {"spline_lambda"}}
     method_fields = set().union(*relevant.values(), *dependent.values())
     used = relevant[spec.filter] | (set() if given["theta_ddot"] else dependent[spec.derivative])
+    if spec.whittaker_lambda != "block_cv":
+        used = used - {"cv_block_s"}
     return [name for name in spec.changed() if name in method_fields and name not in used]
 
 
