@@ -78,6 +78,9 @@ MIN_BLOCKS_PER_WINDOW = 8
 #: Cutoff ratios above which the diagnostics speak (informational only; they never change λ).
 CORRELATED_RATIO = 1.5
 UNSTABLE_RATIO = 1.5
+#: ... and for the doubled block, only when the two smoothings' θ̈ differ by more than this (RMS,
+#: relative to θ̈): a cutoff that moves where the data hold nothing is no ambiguity.
+UNSTABLE_THETA_DDOT = 0.1
 
 _COARSE = 4  # the coarse pass takes every 4th λ of the grid
 
@@ -90,13 +93,14 @@ def equivalent_cutoff_hz(lam: float, fs: float, m: int) -> float | None:
 
 
 def block_frames(block_s: float, fs: float, window_frames: int) -> tuple[int, bool]:
-    """Frames h on each side of the predicted frame: the fewest that span at least block_s,
-    ceil(block_s · fs) (a part per million of slack, so that 0.05 s at a detected 29.99998 Hz is
-    2 frames as at 30 Hz), and at most what leaves MIN_BLOCKS_PER_WINDOW blocks in a window.
-    Returns (h, shortened)."""
+    """Frames h on each side of the predicted frame: the most whole frames within block_s,
+    floor(block_s · fs) (with a part per million of slack, so that 0.05 s is 10 frames at 200 Hz
+    however it rounds), at least 1, and at most what leaves MIN_BLOCKS_PER_WINDOW blocks in a
+    window. Rounding down keeps the block near 0.1 s at video rates too (3 frames at 30 fps) instead
+    of 0.17 s, which would hide motion of 3–4 Hz from the prediction. Returns (h, shortened)."""
     if block_s <= 0:
         return 0, False
-    h = max(1, math.ceil(block_s * fs * (1 - 1e-6)))
+    h = max(1, math.floor(block_s * fs * (1 + 1e-6)))
     h_max = max(1, (window_frames - 1) // (2 * MIN_BLOCKS_PER_WINDOW))
     return (h, False) if h <= h_max else (h_max, True)
 
@@ -133,6 +137,7 @@ class _Spectrum:
         K = omega.size
         self.nf = 2 * (K - 1) if omega[-1] >= np.pi * (1 - 1e-12) else 2 * K - 1  # the FFT length
         self.P = P
+        self.omega = omega
         self.s = (2.0 * np.sin(omega / 2.0)) ** (2 * m)
         self.table = None
         if 2 * max_h + 1 <= self._TABLE_MAX_LAGS:
@@ -153,6 +158,17 @@ class _Spectrum:
                     T[j] -= T[j - 2]
             self.table = T.T  # (K, 2 max_h + 1)
             self.table_a = self.table * a[:, None]
+
+    def theta_ddot_difference(self, lam_a: np.ndarray, lam_b: np.ndarray) -> np.ndarray:
+        """RMS of the difference between the second differences of the signal smoothed with λ_a and
+        with λ_b, relative to that of λ_a, per column (spectral estimate, away from the ends)."""
+        s2 = (2.0 * np.sin(self.omega[1:] / 2.0)) ** 4  # second difference's power gain
+        A = self.P[1:] * (s2 / self.s[1:])[:, None]  # spectrum of the second differences of the data
+        ga = 1.0 / (1.0 + np.outer(self.s[1:], lam_a))
+        gb = 1.0 / (1.0 + np.outer(self.s[1:], lam_b))
+        num = ((ga - gb) ** 2 * A).sum(axis=0)
+        den = (ga ** 2 * A).sum(axis=0)
+        return np.sqrt(num / np.maximum(den, np.finfo(float).tiny))
 
     def curves(self, lam: np.ndarray, blocks: tuple[int, ...]) -> list[np.ndarray]:
         """V_h(λ) (len(lam), k) for each h of ``blocks``; the gain and its impulse response are shared."""
@@ -319,7 +335,9 @@ def choose(x: np.ndarray, fs: float, m: int, grid: np.ndarray, windows: list[sli
 
     fc_final, fc_gcv, fc_block, fc_doubled = fc(lam), fc(gcv_lambda), fc(lam_b), fc(lam_doubled)
     correlated = [bool(by_block[j] and ratio(fc_gcv[j], fc_final[j]) > CORRELATED_RATIO) for j in range(k)]
-    unstable = [bool(ratio(fc_final[j], fc_doubled[j]) > UNSTABLE_RATIO) for j in range(k)]
+    moved = spectrum.theta_ddot_difference(lam, lam_doubled)
+    unstable = [bool(ratio(fc_final[j], fc_doubled[j]) > UNSTABLE_RATIO and moved[j] > UNSTABLE_THETA_DDOT)
+                for j in range(k)]
     bound = [bound_b[j] if by_block[j] else gcv_bound[j] for j in range(k)]
     info: dict[str, Any] = {
         "rule": "per angle the larger λ (more smoothing) of GCV and block cross-validation",
@@ -336,6 +354,7 @@ def choose(x: np.ndarray, fs: float, m: int, grid: np.ndarray, windows: list[sli
         "block_cv_searched": f"{sub.size} λ of the grid from {sub[0]:.6g} (one step below GCV's smallest λ: "
                              "block CV can only add smoothing) up, coarse to fine",
         "doubled_block_frames_each_side": h2, "doubled_block_equivalent_cutoff_hz": fc_doubled,
+        "doubled_block_theta_ddot_change": moved.tolist(),
         "correlated_residuals": correlated, "not_separated": unstable,
         "at_search_bound": bound,
     }
@@ -357,8 +376,9 @@ def choose(x: np.ndarray, fs: float, m: int, grid: np.ndarray, windows: list[sli
                      f"{', '.join(names[j] for j in which)}: doubling the cross-validation block "
                      f"(±{h2 / fs * 1e3:.3g} ms) moves the cutoff from "
                      f"{', '.join(hz(fc_final[j]) for j in which)} (chosen) to "
-                     f"{', '.join(hz(fc_doubled[j]) for j in which)}; give whittaker_lambda or a Butterworth "
-                     "cutoff_hz if the motion's band is known")
+                     f"{', '.join(hz(fc_doubled[j]) for j in which)}, which changes θ̈ by "
+                     f"{', '.join(f'{100 * moved[j]:.0f} %' for j in which)} (RMS); give whittaker_lambda or a "
+                     "Butterworth cutoff_hz if the motion's band is known")
     if shortened:
         notes.append(f"the cross-validation block of ±{block_s:g} s was shortened to ±{h} frames: the clip "
                      f"({window_frames} frames per window) is too short for {MIN_BLOCKS_PER_WINDOW} blocks")

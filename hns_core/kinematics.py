@@ -148,7 +148,7 @@ class ProcessingSpec:
     cv_block_s: half-width of the block of frames that block cross-validation leaves out around
         each predicted frame, in s, ≥ 0 (default 0.05: longer than the correlation time of
         marker noise and soft-tissue wobble, short against the period of voluntary motion).
-        Rounded up to whole frames (2 at 30 fps, 10 at 200 Hz); 0 gives leave-one-out cross-validation.
+        Rounded down to whole frames, at least 1 (1 at 30 fps, 10 at 200 Hz); 0: leave-one-out.
         Used only with ``whittaker_lambda = "block_cv"``.
 
     Derivatives

@@ -135,7 +135,7 @@ class ProcessingIn(_In):
         examples=["block_cv"])
     cv_block_s: Annotated[float, Field(ge=0)] = Field(
         _P.cv_block_s, description="Block cross-validation: half-width in s (≥ 0) of the block of frames left "
-        "out around each predicted frame, rounded up to whole frames; 0: leave-one-out. Used only with "
+        "out around each predicted frame, rounded down to whole frames (at least 1); 0: leave-one-out. Used only with "
         "whittaker_lambda \"block_cv\".", examples=[0.05])
     derivative: Literal["central", "savgol", "spline"] = Field(
         _P.derivative, description="How θ̇ and θ̈ are computed from the smoothed angles.", examples=["central"])

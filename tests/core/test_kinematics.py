@@ -473,7 +473,7 @@ def test_applied_records_everything_and_is_json():
     assert len(f["lambda"]) == 3 and all(1.0 < c < 6.0 for c in f["equivalent_cutoff_hz"])
     assert f["gcv"]["frames_used"] == k.n_frames
     b = f["block_cv"]  # every choice made from the data, and what each criterion chose
-    assert b["frames_used"] == k.n_frames and b["block_s"] == 0.05 and b["block_frames_each_side"] == 2  # 1.5 → 2
+    assert b["frames_used"] == k.n_frames and b["block_s"] == 0.05 and b["block_frames_each_side"] == 1  # floor(1.5)
     assert f["lambda"] == [max(g, c) for g, c in zip(b["gcv_lambda"], b["block_cv_lambda"])]
     assert b["decided_by"] == ["block_cv" if c > g else "gcv" for g, c in zip(b["gcv_lambda"], b["block_cv_lambda"])]
     d = a["derivative"]

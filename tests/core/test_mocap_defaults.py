@@ -250,10 +250,10 @@ def test_default_is_the_larger_lambda_and_gcv_alone_is_the_previous_default():
     np.testing.assert_array_equal(again.theta_ddot, k.theta_ddot)
 
 
-@pytest.mark.parametrize("block_s, fs, frames", [(0.05, 30.0, 2), (0.05, 29.99998, 2), (0.05, 25.0, 2),
+@pytest.mark.parametrize("block_s, fs, frames", [(0.05, 30.0, 1), (0.05, 29.99998, 1), (0.05, 25.0, 1), (0.05, 60.0, 3),
                                                  (0.05, 200.0, 10), (0.05, 500.0, 25), (0.0, 200.0, 0),
                                                  (0.001, 100.0, 1)])
-def test_block_frames_span_at_least_the_block(block_s, fs, frames):
+def test_block_frames_are_the_whole_frames_within_the_block(block_s, fs, frames):
     assert bandwidth.block_frames(block_s, fs, 10_000) == (frames, False)
 
 
@@ -279,3 +279,24 @@ def test_cv_block_s_is_validated_echoed_and_reported_when_unused():
     assert k.applied["ignored"] == []
     k = process(t, x, ProcessingSpec(whittaker_lambda="gcv", cv_block_s=0.1))
     assert k.applied["ignored"] == ["cv_block_s"]
+
+
+@pytest.mark.parametrize("fps", [30, 60])
+def test_noise_free_video_gives_no_ambiguity_note(fps):
+    """Without noise the cutoff may move freely above the motion: θ̈ does not change, so no note."""
+    bench = _load("bench_differentiation")
+    for seed in range(3):
+        mv = bench.reference_movement(seed)
+        _, tw, th = bench.kinovea_export(mv, fps, 0.0, seed)
+        k = process(tw, th)
+        assert not any("do not let the smoothing tell" in n for n in k.notes)
+        assert not any("correlated over more than one frame" in n for n in k.notes)
+
+
+def test_theta_ddot_difference_is_zero_for_the_same_smoothing_and_one_for_all_removed():
+    t = np.arange(1000) / 100.0
+    x = _sines(t, 2.0) + np.random.default_rng(0).normal(0, 0.01, (1000, 3))
+    sp = bandwidth._Spectrum(*bandwidth.difference_spectrum(x, 4, [slice(0, 1000)]), 4, 1)
+    lam = np.full(3, 1e4)
+    np.testing.assert_allclose(sp.theta_ddot_difference(lam, lam), 0.0, atol=1e-15)
+    np.testing.assert_allclose(sp.theta_ddot_difference(lam, np.full(3, 1e30)), 1.0, rtol=1e-6)
