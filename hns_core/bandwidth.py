@@ -32,12 +32,14 @@ than it is; on short clips at video rates this moved the cutoff up by up to 40 %
 used is the larger λ of the two, per angle: with white noise that is nearly always GCV's (the
 video-rate defaults are unchanged), with correlated noise block CV's.
 
-Two diagnostics are reported. When block CV smooths much more than GCV, the residuals were
+Two diagnostics are reported; neither changes λ. When block CV smooths much more than GCV (a
+cutoff lower by more than a factor 1.5, and θ̈ different by more than 10 % RMS), the residuals were
 correlated over more than a frame, and a note says what GCV would have chosen. The choice is
-repeated with the block doubled; if that moves the cutoff by more than a factor 1.5, the motion
-and the artifacts are not separated by the block's time scale (the artifacts stay correlated
-longer than the block, or the motion changes within it), and a note says that the data do not
-let the method tell them apart, with the cutoff chosen.
+repeated with the block doubled; if that moves the cutoff by more than a factor 1.5 and θ̈ by more
+than 10 %, the motion and the artifacts are not separated by the block's time scale (the artifacts
+stay correlated longer than the block, or the motion changes within it), and a note says that the
+data do not let the method tell them apart, with the cutoff chosen. (The doubled block's choice is
+not used: a block as long as the motion's period discards the motion, as ±150 ms does to 4 Hz.)
 
 Pure functions of numpy arrays; no loop over frames.
 """
@@ -75,11 +77,11 @@ TAPER_ALPHA = 0.3
 #: A window holds at least this many blocks; a longer block is shortened (and said so).
 MIN_BLOCKS_PER_WINDOW = 8
 
-#: Cutoff ratios above which the diagnostics speak (informational only; they never change λ).
+#: Cutoff ratios above which the diagnostics speak (informational only; they never change λ) ...
 CORRELATED_RATIO = 1.5
 UNSTABLE_RATIO = 1.5
-#: ... and for the doubled block, only when the two smoothings' θ̈ differ by more than this (RMS,
-#: relative to θ̈): a cutoff that moves where the data hold nothing is no ambiguity.
+#: ... when the two smoothings' θ̈ also differ by more than this (RMS, relative to θ̈): a cutoff
+#: that moves where the data hold next to nothing (noise-free clips) changes nothing worth a note.
 UNSTABLE_THETA_DDOT = 0.1
 
 _COARSE = 4  # the coarse pass takes every 4th λ of the grid
@@ -334,7 +336,9 @@ def choose(x: np.ndarray, fs: float, m: int, grid: np.ndarray, windows: list[sli
         return max(a, b) / min(a, b)
 
     fc_final, fc_gcv, fc_block, fc_doubled = fc(lam), fc(gcv_lambda), fc(lam_b), fc(lam_doubled)
-    correlated = [bool(by_block[j] and ratio(fc_gcv[j], fc_final[j]) > CORRELATED_RATIO) for j in range(k)]
+    kept = spectrum.theta_ddot_difference(lam, gcv_lambda)
+    correlated = [bool(by_block[j] and ratio(fc_gcv[j], fc_final[j]) > CORRELATED_RATIO
+                       and kept[j] > UNSTABLE_THETA_DDOT) for j in range(k)]
     moved = spectrum.theta_ddot_difference(lam, lam_doubled)
     unstable = [bool(ratio(fc_final[j], fc_doubled[j]) > UNSTABLE_RATIO and moved[j] > UNSTABLE_THETA_DDOT)
                 for j in range(k)]
@@ -349,6 +353,7 @@ def choose(x: np.ndarray, fs: float, m: int, grid: np.ndarray, windows: list[sli
         "frames_used": int(sum(w.stop - w.start for w in windows)), "windows": len(windows),
         "decided_by": ["block_cv" if b else "gcv" for b in by_block],
         "gcv_lambda": gcv_lambda.tolist(), "gcv_equivalent_cutoff_hz": fc_gcv,
+        "gcv_theta_ddot_change": kept.tolist(),
         "block_cv_lambda": lam_b.tolist(), "block_cv_equivalent_cutoff_hz": fc_block,
         "block_cv_at_search_bound": bound_b,
         "block_cv_searched": f"{sub.size} λ of the grid from {sub[0]:.6g} (one step below GCV's smallest λ: "
@@ -367,9 +372,9 @@ def choose(x: np.ndarray, fs: float, m: int, grid: np.ndarray, windows: list[sli
         which = [j for j in range(k) if correlated[j]]
         notes.append(f"the noise in {what} of {', '.join(names[j] for j in which)} is correlated over more than one "
                      "frame (coloured noise or artifacts such as soft-tissue wobble): GCV, which assumes white "
-                     f"noise, would have kept it (equivalent cutoffs {', '.join(hz(fc_gcv[j]) for j in which)}); "
-                     f"block cross-validation (±{h / fs * 1e3:.3g} ms) chose "
-                     f"{', '.join(hz(fc_final[j]) for j in which)}")
+                     f"noise, would have kept it (equivalent cutoffs {', '.join(hz(fc_gcv[j]) for j in which)}, "
+                     f"θ̈ different by {', '.join(f'{100 * kept[j]:.0f} %' for j in which)} RMS); block "
+                     f"cross-validation (±{h / fs * 1e3:.3g} ms) chose {', '.join(hz(fc_final[j]) for j in which)}")
     if any(unstable):
         which = [j for j in range(k) if unstable[j]]
         notes.append(f"the data do not let the smoothing tell motion from artifact in {what} of "
