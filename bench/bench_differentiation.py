@@ -187,13 +187,14 @@ METHODS: dict[str, ProcessingSpec | Callable[[float], ProcessingSpec]] = {
     "Savitzky-Golay 0.5 s, p4": ProcessingSpec(filter="none", derivative="savgol", savgol_window_s=0.5,
                                                savgol_polyorder=4),
     "cubic spline GCV": ProcessingSpec(filter="none", derivative="spline"),
-    "Whittaker m=2 GCV": ProcessingSpec(whittaker_order=2),
-    "Whittaker m=3 GCV": ProcessingSpec(whittaker_order=3),
-    "Whittaker m=4 GCV (default)": ProcessingSpec(),
+    "Whittaker m=2 GCV": ProcessingSpec(whittaker_order=2, whittaker_lambda="gcv"),
+    "Whittaker m=3 GCV": ProcessingSpec(whittaker_order=3, whittaker_lambda="gcv"),
+    "Whittaker m=4 GCV (previous default)": ProcessingSpec(whittaker_lambda="gcv"),
+    "Whittaker m=4 GCV + block CV (default)": ProcessingSpec(),
     "OpenSim-like, no filter": lambda duration: opensim_like(duration),
     "OpenSim-like, 6 Hz": lambda duration: opensim_like(duration, 6.0),
 }
-DEFAULT_NAME = "Whittaker m=4 GCV (default)"
+DEFAULT_NAME = "Whittaker m=4 GCV + block CV (default)"
 FIXED_CUTOFFS_HZ = (1.25, 1.5, 1.75, 2.0, 2.25, 2.5, 2.75, 3.0, 3.5, 4.0, 4.5, 5.0, 6.0, 7.0, 8.0, 10.0)
 
 
@@ -247,7 +248,7 @@ def section_edges(seeds) -> None:
     print("| smoother | fps | noise ° | cutoff (Hz) | reach (frames) | reach × cutoff / fps (periods) | "
           "flagged by the rule (frames) |")
     print("|---|---:|---:|---:|---:|---:|---:|")
-    cases = {"Whittaker m=4 GCV (default)": ProcessingSpec(), "Whittaker m=3 GCV": ProcessingSpec(whittaker_order=3),
+    cases = {DEFAULT_NAME: ProcessingSpec(), "Whittaker m=3 GCV": ProcessingSpec(whittaker_order=3, whittaker_lambda="gcv"),
              "Butterworth auto": ProcessingSpec(filter="butterworth"),
              "cubic spline GCV": ProcessingSpec(filter="none", derivative="spline")}
     for name, spec in cases.items():
@@ -322,24 +323,27 @@ def faster_movement(seed: int) -> Movement:
 
 
 def section_other_movements(seeds) -> None:
-    """Whittaker order 3 against 4 (the default) on movements the defaults were not chosen on."""
-    print("\n## Other movements: Whittaker order 3 and 4 (GCV), F RMS % (mean over seeds) / F worst %\n")
-    print("| movement | fps | noise ° | m = 3 | m = 4 (default) |")
-    print("|---|---:|---:|---:|---:|")
+    """Whittaker order 3 against 4, and GCV alone against the default selection, on movements the
+    defaults were not chosen on."""
+    print("\n## Other movements: Whittaker order 3 and 4, F RMS % (mean over seeds) / F worst %\n")
+    print("| movement | fps | noise ° | m = 3 GCV | m = 4 GCV (previous default) | m = 4 GCV + block CV (default) |")
+    print("|---|---:|---:|---:|---:|---:|")
+    specs = (ProcessingSpec(whittaker_order=3, whittaker_lambda="gcv"), ProcessingSpec(whittaker_lambda="gcv"),
+             ProcessingSpec())
     for label, make in (("minimum-jerk flexion and return", MinimumJerkFlexion),
                         ("reference at 2× the frequencies", faster_movement)):
         for fps in (30, 60):
             for noise in (0.0, 0.3):
                 cells = []
-                for m in (3, 4):
+                for spec in specs:
                     errs = []
                     for s in seeds:
                         mv = make(s)
                         _, tw, th = kinovea_export(mv, fps, noise, s)
-                        errs.append(evaluate(mv, process(tw, th, ProcessingSpec(whittaker_order=m))))
+                        errs.append(evaluate(mv, process(tw, th, spec)))
                     r = summarise(errs)
                     cells.append(f"{r['f_rms']:.3g} / {r['f_worst']:.3g}")
-                print(f"| {label} | {fps} | {noise} | {cells[0]} | {cells[1]} |")
+                print(f"| {label} | {fps} | {noise} | " + " | ".join(cells) + " |")
 
 
 def section_main(seeds, rates, noises) -> dict:
@@ -420,7 +424,7 @@ def section_speed() -> None:
     t = np.arange(n) / 240.0
     th = np.stack([0.1 * np.sin(t), 0.3 * np.sin(2.1 * t), 0.4 * np.sin(3.3 * t)], 1) + rng.normal(0, 0.3 * DEG, (n, 3))
     tw = np.rint(t * 1000) / 1000
-    for name in ("Whittaker m=4 GCV (default)", "Butterworth auto (residual)", "Butterworth 6 Hz, central-4",
+    for name in (DEFAULT_NAME, "Whittaker m=4 GCV (previous default)", "Butterworth auto (residual)", "Butterworth 6 Hz, central-4",
                  "Savitzky-Golay 0.6 s, p6", "cubic spline GCV"):
         times = []
         for _ in range(3):

@@ -266,7 +266,7 @@ def section_cost() -> None:
         for _ in range(20):
             process(t, th, GCV_ALONE)
             process(t, th)
-        a, b = _interleaved(lambda: process(t, th, GCV_ALONE), lambda: process(t, th), 400)
+        a, b = _interleaved(lambda: process(t, th, GCV_ALONE), lambda: process(t, th), 1000)
         print(f"| {label} | {1e3 * a.min():.2f} / {1e3 * np.median(a):.2f} | {1e3 * b.min():.2f} / "
               f"{1e3 * np.median(b):.2f} | {b.min() / a.min():.2f} | {np.median(b) / np.median(a):.2f} |")
     n = 1_000_000

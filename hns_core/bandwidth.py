@@ -336,12 +336,13 @@ def choose(x: np.ndarray, fs: float, m: int, grid: np.ndarray, windows: list[sli
         return max(a, b) / min(a, b)
 
     fc_final, fc_gcv, fc_block, fc_doubled = fc(lam), fc(gcv_lambda), fc(lam_b), fc(lam_doubled)
-    kept = spectrum.theta_ddot_difference(lam, gcv_lambda)
-    correlated = [bool(by_block[j] and ratio(fc_gcv[j], fc_final[j]) > CORRELATED_RATIO
-                       and kept[j] > UNSTABLE_THETA_DDOT) for j in range(k)]
-    moved = spectrum.theta_ddot_difference(lam, lam_doubled)
-    unstable = [bool(ratio(fc_final[j], fc_doubled[j]) > UNSTABLE_RATIO and moved[j] > UNSTABLE_THETA_DDOT)
-                for j in range(k)]
+    # θ̈ changes, computed only where a cutoff moved enough to ask (most clips: nowhere)
+    far_gcv = [bool(by_block[j] and ratio(fc_gcv[j], fc_final[j]) > CORRELATED_RATIO) for j in range(k)]
+    far_doubled = [ratio(fc_final[j], fc_doubled[j]) > UNSTABLE_RATIO for j in range(k)]
+    kept = spectrum.theta_ddot_difference(lam, gcv_lambda) if any(far_gcv) else np.zeros(k)
+    moved = spectrum.theta_ddot_difference(lam, lam_doubled) if any(far_doubled) else np.zeros(k)
+    correlated = [bool(far_gcv[j] and kept[j] > UNSTABLE_THETA_DDOT) for j in range(k)]
+    unstable = [bool(far_doubled[j] and moved[j] > UNSTABLE_THETA_DDOT) for j in range(k)]
     bound = [bound_b[j] if by_block[j] else gcv_bound[j] for j in range(k)]
     info: dict[str, Any] = {
         "rule": "per angle the larger λ (more smoothing) of GCV and block cross-validation",
@@ -353,13 +354,13 @@ def choose(x: np.ndarray, fs: float, m: int, grid: np.ndarray, windows: list[sli
         "frames_used": int(sum(w.stop - w.start for w in windows)), "windows": len(windows),
         "decided_by": ["block_cv" if b else "gcv" for b in by_block],
         "gcv_lambda": gcv_lambda.tolist(), "gcv_equivalent_cutoff_hz": fc_gcv,
-        "gcv_theta_ddot_change": kept.tolist(),
+        "gcv_theta_ddot_change": [float(v) if far_gcv[j] else None for j, v in enumerate(kept)],
         "block_cv_lambda": lam_b.tolist(), "block_cv_equivalent_cutoff_hz": fc_block,
         "block_cv_at_search_bound": bound_b,
         "block_cv_searched": f"{sub.size} λ of the grid from {sub[0]:.6g} (one step below GCV's smallest λ: "
                              "block CV can only add smoothing) up, coarse to fine",
         "doubled_block_frames_each_side": h2, "doubled_block_equivalent_cutoff_hz": fc_doubled,
-        "doubled_block_theta_ddot_change": moved.tolist(),
+        "doubled_block_theta_ddot_change": [float(v) if far_doubled[j] else None for j, v in enumerate(moved)],
         "correlated_residuals": correlated, "not_separated": unstable,
         "at_search_bound": bound,
     }
