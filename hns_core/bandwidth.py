@@ -149,7 +149,7 @@ class _Spectrum:
             if self.nf % 2 == 0:
                 a[-1] = 1.0 / self.nf
             # cos jω, j = 0..2 max_h, by the recurrence cos jω = 2 cos ω cos (j−1)ω − cos (j−2)ω
-            # (exact to a few ulp over these few lags, and several times faster than np.cos)
+            # (a few ulp off over these few lags, and faster than np.cos on the outer product)
             T = np.empty((2 * max_h + 1, K))
             T[0] = 1.0
             if max_h:
@@ -182,6 +182,9 @@ class _Spectrum:
             impulse = g @ self.table_a[:, :lags]
         else:
             impulse = fft.irfft(g, n=self.nf, axis=1)[:, :lags]
+        weight = g * g  # λ² s g², the residual's power gain on the spectrum P of the m-th differences
+        weight *= self.s
+        weight *= (lam * lam)[:, None]
         out = []
         for h in blocks:
             t = -impulse[:, :2 * h + 1]  # first column of I − H_BB
@@ -195,14 +198,26 @@ class _Spectrum:
                 z = np.zeros((lam.size, self.nf))
                 z[:, :h + 1] = u
                 C = fft.rfft(z, axis=1).real
-            C *= g
             C *= C
-            C *= self.s
-            out.append((C @ self.P) * (lam * lam)[:, None])
+            C *= weight
+            out.append(C @ self.P)
         return out
 
 
 _FOLDED_MAX = 32  # up to this many unknowns a batched dense solve is faster than Levinson per λ
+
+
+@lru_cache(maxsize=64)
+def _fold_index(h: int) -> tuple[np.ndarray, np.ndarray]:
+    """Indices into a row t_0..t_2h (and a zero at 2h + 1) of the folded matrix's two terms:
+    t_|i−l| and, for l > 0, t_(i+l)."""
+    i = np.arange(h + 1)
+    near = np.abs(i[:, None] - i[None, :])
+    far = i[:, None] + i[None, :]
+    far[:, 0] = 2 * h + 1
+    for a in (near, far):
+        a.setflags(write=False)
+    return near, far
 
 
 def _middle_column(t: np.ndarray, h: int) -> np.ndarray:
@@ -211,9 +226,9 @@ def _middle_column(t: np.ndarray, h: int) -> np.ndarray:
     equations, M_il = t_|i−l| + [l > 0] t_(i+l), solved in one batch while small; larger ones by
     Levinson's recursion (scipy.linalg.solve_toeplitz), one λ at a time."""
     if h + 1 <= _FOLDED_MAX:
-        i = np.arange(h + 1)
-        M = t[:, np.abs(i[:, None] - i[None, :])]
-        M[:, :, 1:] += t[:, (i[:, None] + i[None, 1:])]
+        near, far = _fold_index(h)
+        padded = np.concatenate([t, np.zeros((t.shape[0], 1))], axis=1)  # column 2h+1: a zero
+        M = padded[:, near] + padded[:, far]
         rhs = np.zeros((t.shape[0], h + 1, 1))
         rhs[:, 0, 0] = 1.0
         return np.linalg.solve(M, rhs)[:, :, 0]
@@ -236,11 +251,12 @@ def block_cv_curve(omega: np.ndarray, P: np.ndarray, lam: np.ndarray, m: int, h:
     return _Spectrum(omega, P, m, h).curves(lam, (h,))[0]
 
 
-def _parabola(V: np.ndarray, i: int) -> float:
-    """The offset (−1..1 steps) of the vertex of the parabola through log V at i − 1, i, i + 1."""
-    y0, y1, y2 = np.log(V[i - 1:i + 2])
+def _parabola(v0: float, v1: float, v2: float) -> float:
+    """The offset (−1..1 steps) of the vertex of the parabola through log v at three equally
+    spaced points; 0 where it opens down."""
+    y0, y1, y2 = math.log(v0), math.log(v1), math.log(v2)
     den = y0 - 2 * y1 + y2
-    return float(np.clip(0.5 * (y0 - y2) / den, -1, 1)) if den > 0 else 0.0
+    return min(max(0.5 * (y0 - y2) / den, -1.0), 1.0) if den > 0 else 0.0
 
 
 def minimise_curve(curve, grid: np.ndarray, k: int, *,
@@ -253,43 +269,43 @@ def minimise_curve(curve, grid: np.ndarray, k: int, *,
     A column whose 5 points and the step beyond all lie at or below ``floor`` (per column) is not
     refined: its coarse minimum is returned, since only whether it exceeds the floor matters.
     Returns λ (k,) and, per column, None or the search bound reached ("least smoothing", "most
-    smoothing")."""
+    smoothing"). (Plain Python on the few values: cheaper than numpy calls on arrays this small.)"""
     L = grid.size
-    V = np.full((L, k), np.nan)
+    g = grid.tolist()
+    vals: dict[int, list[float]] = {}
     if known is not None:
-        V[known[0]] = known[1]
+        vals.update(zip(np.asarray(known[0]).tolist(), np.asarray(known[1]).tolist()))
 
-    def evaluate(idx: np.ndarray) -> None:
-        todo = idx[np.isnan(V[idx, 0])]
-        if todo.size:
-            V[todo] = curve(grid[todo])
+    def evaluate(idx: list[int]) -> None:
+        todo = [i for i in idx if i not in vals]
+        if todo:
+            vals.update(zip(todo, curve(grid[todo]).tolist()))
 
-    coarse = np.unique(np.r_[np.arange(0, L, _COARSE), L - 1])
+    coarse = sorted(set(range(0, L, _COARSE)) | {L - 1})
     evaluate(coarse)
     fine: set[int] = set()
-    Vc = V[coarse]
     for col in range(k):
-        ic = int(np.argmin(Vc[:, col]))
+        v = [vals[i][col] for i in coarse]
+        ic = min(range(len(v)), key=v.__getitem__)
         centre = float(coarse[ic])
-        if 0 < ic < coarse.size - 1 and np.all(Vc[ic - 1:ic + 2, col] > 0):
-            centre += _parabola(Vc[:, col], ic) * (coarse[ic + 1] - coarse[ic])
+        if 0 < ic < len(v) - 1 and min(v[ic - 1:ic + 2]) > 0:
+            centre += _parabola(*v[ic - 1:ic + 2]) * (coarse[ic + 1] - coarse[ic])
         c = int(round(centre))
-        if floor is not None and grid[min(c + 3, L - 1)] <= floor[col] and c + 3 < L:
+        if floor is not None and c + 3 < L and g[c + 3] <= floor[col]:
             continue
         fine.update(range(max(c - 2, 0), min(c + 3, L)))
-    evaluate(np.array(sorted(fine), dtype=int))
-    loglam = np.log10(grid)
-    step = loglam[1] - loglam[0] if L > 1 else 0.0
-    best = np.where(np.isnan(V), np.inf, V).argmin(axis=0)
+    evaluate(sorted(fine))
+    step = math.log10(g[1] / g[0]) if L > 1 else 0.0
     lam = np.empty(k)
     bound: list[str | None] = []
     for col in range(k):
-        i = int(best[col])
-        if 0 < i < L - 1 and not np.isnan(V[i - 1:i + 2, col]).any() and np.all(V[i - 1:i + 2, col] > 0):
-            lam[col] = 10 ** (loglam[i] + _parabola(V[:, col], i) * step)
+        i = min(vals, key=lambda j: vals[j][col])
+        trio = (vals.get(i - 1), vals[i], vals.get(i + 1))
+        if 0 < i < L - 1 and trio[0] is not None and trio[2] is not None and min(t[col] for t in trio) > 0:
+            lam[col] = 10 ** (math.log10(g[i]) + _parabola(*(t[col] for t in trio)) * step)
             bound.append(None)
         else:
-            lam[col] = grid[i]
+            lam[col] = g[i]
             bound.append(None if 0 < i < L - 1 else ("least smoothing" if i == 0 else "most smoothing"))
     return lam, bound
 
