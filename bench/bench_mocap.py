@@ -54,26 +54,27 @@ def case_row(motion: str, noise: str, fs: float, seeds) -> dict:
     best_c, best, every = ms.best_fixed(motion, noise, fs, seeds)
     default = float(np.mean([x[0] for x in d]))
     decided = [x[1].applied["filter"]["block_cv"]["decided_by"] for x in d]
-    notes = [n for x in d for n in x[1].notes]
+    correlated = sum(any("is correlated over more than one frame" in n for n in x[1].notes) for x in d)
+    not_separated = sum(any("do not let the smoothing tell" in n for n in x[1].notes) for x in d)
     return {"default": default, "fc": np.mean([cutoffs(x[1]) for x in d], axis=0),
             "block_share": float(np.mean([[v == "block_cv" for v in row] for row in decided])),
             "gcv": float(np.mean([x[0] for x in g])), "gcv_fc": np.mean([cutoffs(x[1]) for x in g], axis=0),
             "b6": every[6.0], "best_c": best_c, "best": best, "ratio": default / best,
             "target": 1.5 * best + 0.5, "pass": ms.within_target(default, best),
-            "not_separated": any("do not let the smoothing tell" in n for n in notes),
-            "correlated": any("is correlated over more than one frame" in n for n in notes)}
+            "notes": f"{correlated}/{len(d)} correlated, {not_separated}/{len(d)} cannot tell",
+            "not_separated": not_separated > 0, "correlated": correlated > 0}
 
 
 def print_table(rows: list[tuple[str, str, float, dict]]) -> None:
     print("| motion | noise | Hz | default % | its cutoffs θ1/θ2/θ3 (Hz) | GCV alone % (cutoffs) | "
-          "Butterworth 6 Hz % | best fixed cutoff | its % | ratio default / best | target % | pass |")
-    print("|---|---|---:|---:|---|---:|---:|---:|---:|---:|---:|---|")
+          "Butterworth 6 Hz % | best fixed cutoff | its % | ratio default / best | target % | pass | notes (seeds) |")
+    print("|---|---|---:|---:|---|---:|---:|---:|---:|---:|---:|---|---|")
     for motion, noise, fs, r in rows:
         fc = "/".join(f"{f:.2g}" for f in r["fc"])
         gfc = "/".join(f"{f:.2g}" for f in r["gcv_fc"])
         print(f"| {motion} | {noise} | {fs:g} | {r['default']:.3g} | {fc} | {r['gcv']:.3g} ({gfc}) | {r['b6']:.3g} | "
               f"{r['best_c']:g} Hz | {r['best']:.3g} | {r['ratio']:.2f} | {r['target']:.3g} | "
-              f"{'pass' if r['pass'] else 'FAIL'} |")
+              f"{'pass' if r['pass'] else 'FAIL'} | {r['notes']} |")
 
 
 def section_matrix(seeds) -> None:

@@ -126,7 +126,8 @@ def noise(kind: str, t: np.ndarray, seed: int) -> np.ndarray:
 
 #: Noise models outside the issue's matrix, to check that the default is right for the reason and
 #: not for these three signals: a wobble of one fixed frequency (as a given soft-tissue mass has)
-#: decaying twice as slowly, and AR(1) noise of longer and shorter correlation time.
+#: decaying twice as slowly, and AR(1) noise of longer and shorter correlation time (100 ms: longer
+#: than the block of the block cross-validation, where the method is expected to struggle).
 EXTRA_NOISES = {
     "wobble 15 Hz, 120 ms": lambda t, rng: rng.normal(0.0, WOBBLE_WHITE_DEG, (t.shape[0], 3))
     + wobble_deg(t, rng, (15.0, 15.0), 0.120),
@@ -134,6 +135,8 @@ EXTRA_NOISES = {
     + ar1_deg(t, rng, 0.4, 0.050),
     "AR(1) 0.3° 10 ms": lambda t, rng: rng.normal(0.0, MARKER_WHITE_DEG, (t.shape[0], 3))
     + ar1_deg(t, rng, 0.3, 0.010),
+    "AR(1) 0.4° 100 ms": lambda t, rng: rng.normal(0.0, MARKER_WHITE_DEG, (t.shape[0], 3))
+    + ar1_deg(t, rng, 0.4, 0.100),
 }
 
 

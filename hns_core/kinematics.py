@@ -165,8 +165,8 @@ class ProcessingSpec:
     edge_s: frames within this many seconds of either end are flagged ``edge``; ``"auto"``
         (default): the reach of the smoother's and the stencil's end effects (see
         docs/processing.md).
-    auto_max_frames: GCV and residual analysis look at most at this many frames, taken in 4
-        evenly spaced windows, so long recordings stay fast (default 20000).
+    auto_max_frames: GCV, block cross-validation and residual analysis look at most at this many
+        frames, taken in 4 evenly spaced windows, so long recordings stay fast (default 20000).
     """
 
     sample_rate_hz: float | str = "auto"

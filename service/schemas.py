@@ -153,8 +153,8 @@ class ProcessingIn(_In):
         _P.edge_s, description="Frames this close to either end (s) are flagged `edge`; \"auto\": the reach "
         "of the smoother's end effects.", examples=["auto"])
     auto_max_frames: Annotated[int, Field(ge=100, le=10_000_000)] = Field(
-        _P.auto_max_frames, description="GCV and residual analysis look at most at this many frames (in 4 "
-        "windows), so long recordings stay fast.", examples=[20000])
+        _P.auto_max_frames, description="GCV, block cross-validation and residual analysis look at most at "
+        "this many frames (in 4 windows), so long recordings stay fast.", examples=[20000])
 
 
 # --- inverse dynamics -----------------------------------------------------------------------------
