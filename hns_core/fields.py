@@ -35,7 +35,7 @@ class Meta:
               used: a mapping of names, an axis given as a word or a vector).
     unit:     the SI unit of a number (None when dimensionless or not a number).
     choices:  for a str field, the accepted words; for a number, a finite set of accepted values.
-    auto:     a word accepted instead of a number ("auto", "gcv").
+    auto:     a word (or a tuple of words) accepted instead of a number ("auto"; "block_cv", "gcv").
     gt, ge, lt, le: bounds of a number.
     example:  one example value for the documentation.
     nullable: None is accepted (an optional field).
@@ -45,13 +45,18 @@ class Meta:
     kind: type = float
     unit: str | None = None
     choices: tuple[Any, ...] | None = None
-    auto: str | None = None
+    auto: str | tuple[str, ...] | None = None
     gt: float | None = None
     ge: float | None = None
     lt: float | None = None
     le: float | None = None
     example: Any = None
     nullable: bool = False
+
+    @property
+    def words(self) -> tuple[str, ...]:
+        """The words accepted instead of a number."""
+        return (self.auto,) if isinstance(self.auto, str) else tuple(self.auto or ())
 
     def describe(self) -> str:
         """What would be accepted, in words ("a number > 0 and ≤ 100000 Hz, or "auto"")."""
@@ -67,8 +72,8 @@ class Meta:
         bounds = [f"{op} {v:g}" for op, v in ((">", self.gt), ("≥", self.ge), ("<", self.lt), ("≤", self.le))
                   if v is not None]
         text = what + (" " + " and ".join(bounds) if bounds else "") + (f" {self.unit}" if self.unit else "")
-        if self.auto:
-            text += f', or "{self.auto}"'
+        for word in self.words:
+            text += f', or "{word}"'
         if self.nullable:
             text += ", or null"
         return text
@@ -76,7 +81,7 @@ class Meta:
     def accepts(self, value: Any) -> bool:
         if value is None:
             return self.nullable
-        if self.auto is not None and value == self.auto:
+        if isinstance(value, str) and value in self.words:
             return True
         if self.kind is bool:
             return isinstance(value, bool)

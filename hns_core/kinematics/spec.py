@@ -42,7 +42,7 @@ class ProcessingSpec:
       ``max_gap_s``;
     * filter: ``filter`` and, for ``"butterworth"``, ``cutoff_hz``, ``filter_order``,
       ``winter_correction``, ``pad_s``; for ``"whittaker"``, ``whittaker_order``,
-      ``whittaker_lambda``;
+      ``whittaker_lambda``, ``cv_block_s``;
     * derivatives: ``derivative`` and ``central_accuracy``, ``savgol_window_s``,
       ``savgol_polyorder``, ``spline_lambda``;
     * edges and automatic choices: ``edge_s``, ``auto_max_frames``.
@@ -92,8 +92,17 @@ class ProcessingSpec:
         4, doc="Order m of the difference the Whittaker smoother penalises (2 cubic, 3 quintic, 4 septic spline "
         "equivalent).", kind=int, choices=(2, 3, 4), example=4)
     whittaker_lambda: float | str = option(
-        "gcv", doc="Whittaker smoothing λ (dimensionless, per frame), or \"gcv\": chosen per angle from the data.",
-        gt=0, le=1e15, auto="gcv", example="gcv")
+        "block_cv", doc="Whittaker smoothing λ (dimensionless, per frame), or chosen per angle from the data: "
+        "\"block_cv\" (default): the larger λ (more smoothing) of generalized cross-validation's and block "
+        "cross-validation's, robust to noise correlated over less than cv_block_s (motion-capture artifacts); "
+        "\"gcv\": generalized cross-validation alone, which assumes white noise (right for video tracking noise, "
+        "fooled by correlated artifacts at 100 Hz and above).", gt=0, le=1e15, auto=("block_cv", "gcv"),
+        example="block_cv")
+    cv_block_s: float = option(
+        0.05, doc="Half-width (s) of the block of frames block cross-validation leaves out around each predicted "
+        "frame: longer than the correlation time of marker noise and soft-tissue wobble, short against the "
+        "period of voluntary motion. Rounded down to whole frames, at least 1; 0: leave-one-out. Used with "
+        "whittaker_lambda = \"block_cv\" only.", unit="s", ge=0, le=1.0, example=0.05)
     derivative: str = option(
         "central", doc="How θ̇ and θ̈ are computed from the smoothed angles: central differences, Savitzky–Golay, "
         "or a natural cubic smoothing spline.", kind=str, choices=DERIVATIVES, example="central")

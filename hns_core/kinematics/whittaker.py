@@ -44,6 +44,7 @@ import numpy as np
 from scipy import fft
 
 from ..errors import ProcessingError
+from . import bandwidth
 from .auto import AUTO_F_MAX, CONDITION_MAX, gcv_choose, lambda_grid, windows
 from .edges import EDGE_PERIODS
 from .spec import ProcessingSpec
@@ -281,7 +282,7 @@ def whittaker_stage(x: np.ndarray, fs: float, spec: ProcessingSpec, notes: list[
                                        "smoothing spline with natural ends", "zero_lag": True}
     wins = windows(n, spec.auto_max_frames)
     parts = [Whittaker(x[w], m) for w in wins]
-    if spec.whittaker_lambda == "gcv":
+    if spec.whittaker_lambda in ("gcv", "block_cv"):
         grid = lambda_grid(lambda f: lambda_for(f, fs, m), fs, CONDITION_MAX / 4.0 ** m)
 
         def curve(lam_: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -292,19 +293,32 @@ def whittaker_stage(x: np.ndarray, fs: float, spec: ProcessingSpec, notes: list[
             return rss, tr
 
         lam, gcv = gcv_choose(curve, grid, wins, "RSS and tr H exact (solved in the sine basis, "
-                                                  "hns_core/kinematics/whittaker.py)", x.shape[1])
-        info["lambda_source"] = "gcv"
+                                                 "hns_core/kinematics/whittaker.py)", x.shape[1])
+        info["lambda_source"] = spec.whittaker_lambda
         info["gcv"] = gcv
-        quiet = [names[j] for j, b in enumerate(gcv["at_search_bound"]) if b == "least smoothing"]
-        if quiet:
-            notes.append(f"GCV found no noise to remove in {what} of {', '.join(quiet)}: smoothed only above "
-                         f"{AUTO_F_MAX:g} × the sample rate")
-        capped = [names[j] for j, b in enumerate(gcv["at_search_bound"]) if b == "most smoothing"]
-        if capped:
-            floor = equivalent_cutoff(float(grid[-1]), fs, m)
-            notes.append(f"GCV wanted more smoothing of {what} in {', '.join(capped)} than the search allows at "
-                         f"{fs:.6g} Hz (equivalent cutoff floor {floor:.3g} Hz, set by float64 accuracy); "
-                         "whittaker_order = 3 reaches lower, or give whittaker_lambda")
+        bound = gcv["at_search_bound"]
+        who = ["GCV"] * x.shape[1]
+        if spec.whittaker_lambda == "block_cv":
+            lam, sel, sel_notes = bandwidth.choose(x, fs, m, grid, wins, float(spec.cv_block_s), lam, bound,
+                                                   names=names, what=what)
+            info["block_cv"] = sel
+            notes.extend(sel_notes)
+            bound = sel["at_search_bound"]
+            who = ["block cross-validation" if d == "block_cv" else "GCV" for d in sel["decided_by"]]
+        for kind, say in (("least smoothing", "found no noise to remove in"),
+                          ("most smoothing", "wanted more smoothing of")):
+            for crit in dict.fromkeys(who):
+                hit = [names[j] for j, b in enumerate(bound) if b == kind and who[j] == crit]
+                if not hit:
+                    continue
+                if kind == "least smoothing":
+                    notes.append(f"{crit} {say} {what} of {', '.join(hit)}: smoothed only above "
+                                 f"{AUTO_F_MAX:g} × the sample rate")
+                else:
+                    floor = equivalent_cutoff(float(grid[-1]), fs, m)
+                    notes.append(f"{crit} {say} {what} in {', '.join(hit)} than the search allows at "
+                                 f"{fs:.6g} Hz (equivalent cutoff floor {floor:.3g} Hz, set by float64 accuracy); "
+                                 "whittaker_order = 3 reaches lower, or give whittaker_lambda")
     else:
         lam = np.full(x.shape[1], float(spec.whittaker_lambda))
         info["lambda_source"] = "given"

@@ -41,8 +41,8 @@ def _annotation(meta: Meta) -> Any:
         t = Annotated[float, Field(allow_inf_nan=False, **bounds)]
     else:
         t = meta.kind
-    if meta.auto is not None:
-        t = t | Literal[meta.auto]  # type: ignore[operator]
+    if meta.words:
+        t = t | Literal[meta.words]  # type: ignore[operator, valid-type]
     if meta.nullable:
         t = t | None
     return t

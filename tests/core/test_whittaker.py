@@ -1,4 +1,4 @@
-"""The Whittaker smoother in the sine basis (hns_core.whittaker), against independent solutions:
+"""The Whittaker smoother in the sine basis (hns_core.kinematics.whittaker), against independent solutions:
 exact rational arithmetic, LAPACK's banded Cholesky solve of I + λDᵀD, and the dense hat
 matrix; and the structural facts the method rests on."""
 

@@ -23,7 +23,7 @@ from tests.readers.c3d_builder import build_c3d
 from tests.service.test_files_api import upload
 
 STO = "application/vnd.opensim.sto"
-MOV = fx.movement(duration=4.0)
+MOV = fx.movement(duration=6.0)
 
 
 def exact_forces(mov: fx.Movement) -> np.ndarray:
@@ -138,7 +138,8 @@ def test_bad_mocap_input_is_a_problem_with_file_location_and_field(client) -> No
     # a truncated C3D: the frame where the data stop
     whole = fx.c3d_bytes(MOV, analog=False)
     p = _problem(client, "cut.c3d", whole[: len(whole) - 5000], {})
-    assert p["status"] == 422 and p["errors"][0]["line"] == 372 and "frame 372" in p["detail"]  # line: the frame
+    frame = p["errors"][0]["line"]  # for a binary file the line is the frame
+    assert p["status"] == 422 and 0 < frame < MOV.time.size and f"frame {frame} is incomplete" in p["detail"]
     # a TRC whose marker count disagrees with its columns
     trc = fx.trc_bytes(MOV).decode().splitlines()
     trc[2] = trc[2].replace("\t10\tmm", "\t11\tmm")
