@@ -113,8 +113,15 @@ def _grid(fs: float, m: int = 4) -> np.ndarray:
     return lambda_grid(lambda f: lambda_for(f, fs, m), fs, CONDITION_MAX / 4.0 ** m)
 
 
+# The alternatives are selection rules for λ at order 4, each applied by _smoothed at order 4; the
+# default and GCV rows here take λ from process() with the order held at 4 (whittaker_order "auto"
+# steps down to 3 where order 4's search floors out, which the matrix section above includes).
+DEFAULT_4 = ProcessingSpec(whittaker_order=4)
+GCV_ALONE_4 = ProcessingSpec(whittaker_lambda="gcv", whittaker_order=4)
+
+
 def _gcv(t, th):
-    return np.array(process(t, th, GCV_ALONE).applied["filter"]["lambda"])
+    return np.array(process(t, th, GCV_ALONE_4).applied["filter"]["lambda"])
 
 
 def _block_alone(h_s: float | None):
@@ -181,7 +188,7 @@ def _spectral_gap(t, th):
 
 
 ALTERNATIVES = {
-    "default: max(GCV, block CV ±50 ms)": lambda t, th: np.array(process(t, th).applied["filter"]["lambda"]),
+    "default: max(GCV, block CV ±50 ms)": lambda t, th: np.array(process(t, th, DEFAULT_4).applied["filter"]["lambda"]),
     "GCV alone (previous default)": _gcv,
     "GCV, cutoff at most 6 Hz (band prior)": _capped(6.0),
     "GCV, cutoff at most 10 Hz (band prior)": _capped(10.0),

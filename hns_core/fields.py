@@ -67,7 +67,8 @@ class Meta:
         if self.kind in (dict, object):
             return ("an object" if self.kind is dict else "a value") + (", or null" if self.nullable else "")
         if self.choices is not None:
-            return " or ".join(f'"{c}"' if isinstance(c, str) else str(c) for c in self.choices)
+            return " or ".join([f'"{c}"' if isinstance(c, str) else str(c) for c in self.choices]
+                               + [f'"{w}"' for w in self.words])
         what = "an integer" if self.kind is int else "a number"
         bounds = [f"{op} {v:g}" for op, v in ((">", self.gt), ("≥", self.ge), ("<", self.lt), ("≤", self.le))
                   if v is not None]

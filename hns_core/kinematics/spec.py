@@ -88,9 +88,11 @@ class ProcessingSpec:
     pad_s: float | str = option(
         "auto", doc="Odd-reflection padding at each end before Butterworth filtering, s; \"auto\": two periods of "
         "the cutoff, at most the clip's length.", unit="s", ge=0, le=3600.0, auto="auto", example="auto")
-    whittaker_order: int = option(
-        4, doc="Order m of the difference the Whittaker smoother penalises (2 cubic, 3 quintic, 4 septic spline "
-        "equivalent).", kind=int, choices=(2, 3, 4), example=4)
+    whittaker_order: int | str = option(
+        "auto", doc="Order m of the difference the Whittaker smoother penalises (2 cubic, 3 quintic, 4 septic "
+        "spline equivalent); \"auto\": 4, and 3 for an angle whose λ search at order 4 ends at its floor, which "
+        "float64 accuracy sets (6.8 Hz at 1000 Hz, 3.4 Hz at 500 Hz; order 3 reaches 0.002 × the sample rate).",
+        kind=int, choices=(2, 3, 4), auto="auto", example="auto")
     whittaker_lambda: float | str = option(
         "block_cv", doc="Whittaker smoothing λ (dimensionless, per frame), or chosen per angle from the data: "
         "\"block_cv\" (default): the larger λ (more smoothing) of generalized cross-validation's and block "

@@ -45,7 +45,7 @@ from scipy import fft
 
 from ..errors import ProcessingError
 from . import bandwidth
-from .auto import AUTO_F_MAX, CONDITION_MAX, gcv_choose, lambda_grid, windows
+from .auto import AUTO_F_MAX, CONDITION_MAX, GCV_STEP_LOG10, gcv_choose, lambda_grid, windows
 from .edges import EDGE_PERIODS
 from .spec import ProcessingSpec
 from .timebase import ANGLE_NAMES
@@ -271,65 +271,168 @@ def equivalent_cutoff(lam: float, fs: float, m: int) -> float | None:
 def whittaker_stage(x: np.ndarray, fs: float, spec: ProcessingSpec, notes: list[str], what: str,
                     names: tuple[str, ...] = ANGLE_NAMES) -> tuple[np.ndarray, dict[str, Any], float]:
     """Smooth the ``(n, k)`` columns ``x`` (named ``names``) sampled at ``fs``; returns the result, what
-    was applied and how far (s) the smoother's end effects reach (for the edge flags)."""
+    was applied and how far (s) the smoother's end effects reach (for the edge flags).
+
+    ``whittaker_order = "auto"`` (the default) is order 4 per column, except where λ is searched and
+    order 4's search ends at its most smoothing, a floor set by float64 accuracy (about 0.0068 × the
+    sample rate: 6.8 Hz at 1000 Hz). That column's search is redone at order 3, whose floor is lower,
+    and order 3 is kept for it when its search ends inside its range; the echo's ``order`` is per
+    column and a note says which. An order the caller gave is used for every column."""
     n = x.shape[0]
-    m = spec.whittaker_order
+    auto = spec.whittaker_order == "auto"
+    m = DEFAULT_ORDER if auto else int(spec.whittaker_order)
     if n < 2 * m + 2:
         raise ProcessingError(f"the Whittaker smoother of order {m} needs at least {2 * m + 2} frames, got {n}",
                               path=("processing", "whittaker_order"), expected="a longer clip or a lower order")
-    info: dict[str, Any] = {"type": "whittaker", "order": m,
-                            "penalty": f"λ·Σ(Δ^{m} θ)², the discrete counterpart of a degree-{2 * m - 1} "
-                                       "smoothing spline with natural ends", "zero_lag": True}
+    k = x.shape[1]
+    info: dict[str, Any] = {"type": "whittaker", "order": [m] * k,
+                            "penalty": "λ·Σ(Δ^m θ)² per angle, m its order: the discrete counterpart of a "
+                                       "degree-(2m − 1) smoothing spline with natural ends", "zero_lag": True}
+    if spec.whittaker_lambda not in ("gcv", "block_cv"):
+        info["lambda_source"] = "given"
+        return _apply(x, fs, np.full(k, float(spec.whittaker_lambda)), info, notes, what, names)
     wins = windows(n, spec.auto_max_frames)
+    main = _search(x, fs, m, spec, wins, names, what)
+    info.update(main["info"])
+    lam = main["lam"].copy()
+    floored = [j for j, b in enumerate(main["bound"]) if b == "most smoothing"]
+    stay = set(range(k))  # columns whose order-m search stands
+    tried: list[int] = []  # columns whose order m − 1 search ended at (or next to) its floor too
+    if auto and floored:
+        sub = _search(x[:, floored], fs, m - 1, spec, wins, tuple(names[j] for j in floored), what)
+        # An optimum within one grid step of the bound is not told from the bound (a trajectory with
+        # no curvature to keep, plus noise, lands there by chance).
+        inside = float(_grid(fs, m - 1)[-1]) / 10.0 ** GCV_STEP_LOG10
+        moved = [j for i, j in enumerate(floored)
+                 if sub["bound"][i] != "most smoothing" and sub["lam"][i] <= inside]
+        tried = [j for j in floored if j not in moved]
+        if moved and tried:  # the notes of the lower order's search name only the columns it is kept for
+            sub = _search(x[:, moved], fs, m - 1, spec, wins, tuple(names[j] for j in moved), what)
+        if moved:
+            stay -= set(moved)
+            for i, j in enumerate(moved):
+                info["order"][j] = m - 1
+                lam[j] = sub["lam"][i]
+            notes.append(f"the λ search at order {m} ended at its most smoothing in {what} of "
+                         f"{', '.join(names[j] for j in moved)} (equivalent cutoff floor {main['floor']:.3g} Hz at "
+                         f"{fs:.6g} Hz, set by float64 accuracy); order {m - 1} used there instead (floor "
+                         f"{sub['floor']:.3g} Hz); whittaker_order = {m} keeps order {m} for every angle")
+            info[f"order_{m - 1}_search"] = {
+                "angles": [names[j] for j in moved],
+                "reason": f"whittaker_order \"auto\": order {m}'s λ search ended at its floor "
+                          f"({main['floor']:.3g} Hz) for these, and order {m - 1}'s more than one grid step "
+                          "inside its range",
+                **sub["info"]}
+        if tried:
+            info[f"order_{m - 1}_tried"] = {
+                "angles": [names[j] for j in tried],
+                "reason": f"order {m - 1}'s λ search ended at or within one grid step of its floor "
+                          f"({sub['floor']:.3g} Hz) too, so order {m} was kept"}
+    if len(stay) == k:
+        notes.extend(main["notes"])
+    else:  # each order's selection notes about the columns it smooths
+        kept = sorted(stay)
+        if kept:
+            notes.extend(_search(x[:, kept], fs, m, spec, wins, tuple(names[j] for j in kept), what)["notes"])
+        notes.extend(sub["notes"])
+    notes.extend(_bound_notes(main, [j in stay for j in range(k)], [j in tried for j in range(k)], fs, m,
+                              names, what))
+    if len(stay) < k:
+        notes.extend(_bound_notes(sub, [True] * len(sub["bound"]), [False] * len(sub["bound"]), fs, m - 1,
+                                  tuple(names[j] for j in range(k) if j not in stay), what))
+    return _apply(x, fs, lam, info, notes, what, names, main["whole"] if len(wins) == 1 else None)
+
+
+DEFAULT_ORDER = 4
+"""whittaker_order "auto": this order, and one lower for a column whose λ search ends at the float64 floor."""
+
+
+def _grid(fs: float, m: int) -> np.ndarray:
+    """The λ searched at order m: cutoffs AUTO_F_MIN to AUTO_F_MAX × fs, as far as float64 allows."""
+    return lambda_grid(lambda f: lambda_for(f, fs, m), fs, CONDITION_MAX / 4.0 ** m)
+
+
+def _search(x: np.ndarray, fs: float, m: int, spec: ProcessingSpec, wins: list[slice],
+            names: tuple[str, ...], what: str) -> dict[str, Any]:
+    """λ per column by GCV (and block cross-validation), at order m: λ, what was applied, the notes of the
+    selection, which search bound each column ended at and who decided it."""
     parts = [Whittaker(x[w], m) for w in wins]
-    if spec.whittaker_lambda in ("gcv", "block_cv"):
-        grid = lambda_grid(lambda f: lambda_for(f, fs, m), fs, CONDITION_MAX / 4.0 ** m)
+    grid = _grid(fs, m)
 
-        def curve(lam_: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-            rss, tr = parts[0].gcv(lam_)
-            for part in parts[1:]:
-                r, t = part.gcv(lam_)
-                rss, tr = rss + r, tr + t
-            return rss, tr
+    def curve(lam_: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        rss, tr = parts[0].gcv(lam_)
+        for part in parts[1:]:
+            r, t = part.gcv(lam_)
+            rss, tr = rss + r, tr + t
+        return rss, tr
 
-        lam, gcv = gcv_choose(curve, grid, wins, "RSS and tr H exact (solved in the sine basis, "
-                                                 "hns_core/kinematics/whittaker.py)", x.shape[1])
-        info["lambda_source"] = spec.whittaker_lambda
-        info["gcv"] = gcv
-        bound = gcv["at_search_bound"]
-        who = ["GCV"] * x.shape[1]
-        if spec.whittaker_lambda == "block_cv":
-            lam, sel, sel_notes = bandwidth.choose(x, fs, m, grid, wins, float(spec.cv_block_s), lam, bound,
-                                                   names=names, what=what)
-            info["block_cv"] = sel
-            notes.extend(sel_notes)
-            bound = sel["at_search_bound"]
-            who = ["block cross-validation" if d == "block_cv" else "GCV" for d in sel["decided_by"]]
-        for kind, say in (("least smoothing", "found no noise to remove in"),
-                          ("most smoothing", "wanted more smoothing of")):
-            for crit in dict.fromkeys(who):
-                hit = [names[j] for j, b in enumerate(bound) if b == kind and who[j] == crit]
-                if not hit:
+    lam, gcv = gcv_choose(curve, grid, wins, "RSS and tr H exact (solved in the sine basis, "
+                                             "hns_core/kinematics/whittaker.py)", x.shape[1])
+    info: dict[str, Any] = {"lambda_source": spec.whittaker_lambda, "gcv": gcv}
+    bound = gcv["at_search_bound"]
+    who = ["GCV"] * x.shape[1]
+    sel_notes: list[str] = []
+    if spec.whittaker_lambda == "block_cv":
+        lam, sel, sel_notes = bandwidth.choose(x, fs, m, grid, wins, float(spec.cv_block_s), lam, bound,
+                                               names=names, what=what)
+        info["block_cv"] = sel
+        bound = sel["at_search_bound"]
+        who = ["block cross-validation" if d == "block_cv" else "GCV" for d in sel["decided_by"]]
+    return {"lam": np.asarray(lam, dtype=float), "info": info, "bound": list(bound), "who": who,
+            "notes": sel_notes, "floor": equivalent_cutoff(float(grid[-1]), fs, m), "whole": parts[0]}
+
+
+def _bound_notes(search: dict[str, Any], keep: list[bool], tried_lower: list[bool], fs: float, m: int,
+                 names: tuple[str, ...], what: str) -> list[str]:
+    """Which of the columns kept at order m ended at an end of the search, said once per criterion
+    (``tried_lower[j]``: order m − 1 was searched for column j and ended at its floor too)."""
+    out = []
+    bound, who = search["bound"], search["who"]
+    reaches_lower = m > 2 and equivalent_cutoff(float(_grid(fs, m - 1)[-1]), fs, m - 1) < search["floor"]
+    for kind, say in (("least smoothing", "found no noise to remove in"),
+                      ("most smoothing", "wanted more smoothing of")):
+        for crit in dict.fromkeys(who):
+            for tried in (False, True):
+                hit = [names[j] for j, b in enumerate(bound)
+                       if keep[j] and b == kind and who[j] == crit and tried_lower[j] == tried]
+                if not hit or (tried and kind == "least smoothing"):
                     continue
                 if kind == "least smoothing":
-                    notes.append(f"{crit} {say} {what} of {', '.join(hit)}: smoothed only above "
-                                 f"{AUTO_F_MAX:g} × the sample rate")
+                    out.append(f"{crit} {say} {what} of {', '.join(hit)}: smoothed only above "
+                               f"{AUTO_F_MAX:g} × the sample rate")
+                    continue
+                if tried:
+                    lower = (f"order {m - 1}, tried, ended at or next to its floor too: the motion has little "
+                             "curvature to keep (a base at constant speed), or give whittaker_lambda")
+                elif reaches_lower:
+                    lower = f"whittaker_order = {m - 1} reaches lower, or give whittaker_lambda"
                 else:
-                    floor = equivalent_cutoff(float(grid[-1]), fs, m)
-                    notes.append(f"{crit} {say} {what} in {', '.join(hit)} than the search allows at "
-                                 f"{fs:.6g} Hz (equivalent cutoff floor {floor:.3g} Hz, set by float64 accuracy); "
-                                 "whittaker_order = 3 reaches lower, or give whittaker_lambda")
-    else:
-        lam = np.full(x.shape[1], float(spec.whittaker_lambda))
-        info["lambda_source"] = "given"
-    y = (parts[0] if len(wins) == 1 else Whittaker(x, m)).smooth(lam)
-    fc = [equivalent_cutoff(float(v), fs, m) for v in lam]
-    fc_min = min((f for f in fc if f is not None), default=fs / 2.0)
+                    lower = "give whittaker_lambda"
+                out.append(f"{crit} {say} {what} in {', '.join(hit)} than the search allows at "
+                           f"{fs:.6g} Hz (equivalent cutoff floor {search['floor']:.3g} Hz, set by float64 "
+                           f"accuracy); {lower}")
+    return out
+
+
+def _apply(x: np.ndarray, fs: float, lam: np.ndarray, info: dict[str, Any], notes: list[str], what: str,
+           names: tuple[str, ...], whole: Whittaker | None = None) -> tuple[np.ndarray, dict[str, Any], float]:
+    """Smooth each column at its order and λ (``whole``: the smoother of all of x at the first order,
+    already built); record λ and the equivalent cutoffs; the reach of the end effects (s)."""
+    order = info["order"]
+    y = np.empty_like(x)
+    for m in sorted(set(order), reverse=True):
+        cols = [j for j, o in enumerate(order) if o == m]
+        smoother = whole if whole is not None and whole.m == m and len(cols) == x.shape[1] else Whittaker(x[:, cols], m)
+        y[:, cols] = smoother.smooth(lam[cols])
+    fc = [equivalent_cutoff(float(v), fs, o) for v, o in zip(lam, order)]
+    reach = max(max(EDGE_PERIODS["whittaker"] / (fs / 2.0 if f is None else f), o / fs) for f, o in zip(fc, order))
     info.update({"lambda": lam.tolist(), "equivalent_cutoff_hz": fc,
                  "equivalent_cutoff_note": "−3 dB point of the smoother's gain 1/(1 + λ(2 sin(πf/fs))^(2m)) "
                                            "away from the ends; null when above Nyquist"})
-    notes.append(f"{what} smoothed by a Whittaker smoother (order {m}, λ by {info['lambda_source']}); "
+    orders = (f"order {order[0]}" if len(set(order)) == 1 else
+              "order " + ", ".join(f"{o} for {names[j]}" for j, o in enumerate(order)))
+    notes.append(f"{what} smoothed by a Whittaker smoother ({orders}, λ by {info['lambda_source']}); "
                  "equivalent cutoffs " + ", ".join(
                      f"{names[j]} {'above Nyquist' if fc[j] is None else f'{fc[j]:.3g} Hz'}"
                      for j in range(x.shape[1])))
-    return y, info, max(EDGE_PERIODS["whittaker"] / fc_min, m / fs)
+    return y, info, reach

@@ -492,7 +492,7 @@ def test_applied_records_everything_and_is_json():
     assert t["method"] == "snapped" and t["sample_rate_hz"] == pytest.approx(30, rel=1e-5)
     assert t["input_frames"] == tw.shape[0] == t["output_frames"]
     f = a["filter"]
-    assert f["type"] == "whittaker" and f["order"] == 4 and f["lambda_source"] == "block_cv"
+    assert f["type"] == "whittaker" and f["order"] == [4, 4, 4] and f["lambda_source"] == "block_cv"
     assert len(f["lambda"]) == 3 and all(1.0 < c < 6.0 for c in f["equivalent_cutoff_hz"])
     assert f["gcv"]["frames_used"] == k.n_frames
     b = f["block_cv"]  # every choice made from the data, and what each criterion chose
@@ -589,10 +589,16 @@ def test_a_million_frames_are_snapped_smoothed_and_differentiated():
     k = process(t, x)
     assert k.n_frames == n and k.applied["time"]["method"] == "snapped"
     assert k.applied["filter"]["gcv"]["windows"] == 4
-    # A 0.11 Hz movement at 240 fps wants more smoothing than float64 allows (the search bound):
-    # said so, and the noise (0.005 rad) is still cut nearly tenfold in θ.
-    assert k.applied["filter"]["gcv"]["at_search_bound"] == ["most smoothing"] * 3
-    assert any("GCV wanted more smoothing" in note for note in k.notes)
+    # A 0.11 Hz movement at 240 fps wants more smoothing than order 4 reaches in float64 (its
+    # search floor, 1.62 Hz): said so, the search redone at order 3, and the noise (0.005 rad) is
+    # still cut nearly tenfold in θ.
+    f = k.applied["filter"]
+    assert f["order"] == [4, 4, 3] and f["order_3_tried"]["angles"] == ["θ1 (trunk)", "θ2 (neck)"]
+    assert any("order 3 used there instead" in note and "1.62 Hz" in note for note in k.notes), k.notes
+    assert any("order 3, tried, ended at or next to its floor too" in note for note in k.notes), k.notes
+    kept = process(t[:100_000], x[:100_000], ProcessingSpec(whittaker_order=4))
+    assert kept.applied["filter"]["gcv"]["at_search_bound"] == ["most smoothing"] * 3
+    assert any("GCV wanted more smoothing" in note for note in kept.notes)
     inner = ~k.edge
     truth = three(np.sin(0.7 * k.time))[inner]
     assert np.all(np.sqrt(np.mean((k.theta[inner] - truth) ** 2, axis=0)) < 0.001)

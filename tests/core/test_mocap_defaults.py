@@ -20,6 +20,7 @@ from scipy import linalg
 
 from hns_core.errors import ProcessingError
 from hns_core.kinematics import ProcessingSpec, bandwidth, process
+from hns_core.kinematics.timebase import ANGLE_NAMES
 from hns_core.kinematics.whittaker import Whittaker, difference_stencil, equivalent_cutoff
 
 
@@ -59,6 +60,61 @@ def test_gcv_alone_misses_the_target_where_the_noise_is_correlated(motion, noise
     _, best, _ = ms.best_fixed(motion, noise, fs, SEEDS[:1])
     gcv = ms.mean_score(ProcessingSpec(whittaker_lambda="gcv"), motion, noise, fs, SEEDS[:1])
     assert gcv > 3 * (1.5 * best + 0.5)
+
+
+# At 1000 Hz order 4's λ search cannot reach below 6.8 Hz (float64 accuracy): "auto" redoes it at order 3.
+
+@pytest.mark.parametrize("noise", ["white", "marker"])
+def test_at_1000_hz_the_default_order_steps_down_and_meets_the_target(noise):
+    best_c, best, _ = ms.best_fixed("brisk", noise, 1000.0, SEEDS)
+    default = ms.mean_score(ProcessingSpec(), "brisk", noise, 1000.0, SEEDS)
+    assert ms.within_target(default, best), (default, best_c, best)
+    kept = ms.mean_score(ProcessingSpec(whittaker_order=4), "brisk", noise, 1000.0, SEEDS)
+    assert not ms.within_target(kept, best), (kept, best)  # so the step down is what meets it
+
+
+def test_the_step_down_is_echoed_and_noted_and_a_given_order_is_kept():
+    _, k = ms.run(ProcessingSpec(), "brisk", "white", 1000.0, 0)
+    f = k.applied["filter"]
+    assert f["order"] == [3, 3, 3] and f["order_3_search"]["angles"] == list(ANGLE_NAMES)
+    assert "order 4's λ search ended at its floor (6.76 Hz)" in f["order_3_search"]["reason"]
+    assert f["gcv"]["at_search_bound"] == ["most smoothing"] * 3  # the order-4 search, as it ended
+    assert any("order 3 used there instead" in n and "6.76 Hz" in n for n in k.notes), k.notes
+    _, kept = ms.run(ProcessingSpec(whittaker_order=4), "brisk", "white", 1000.0, 0)
+    assert kept.applied["filter"]["order"] == [4, 4, 4] and "order_3_search" not in kept.applied["filter"]
+    assert any("than the search allows" in n and "whittaker_order = 3 reaches lower" in n for n in kept.notes)
+    _, low = ms.run(ProcessingSpec(), "brisk", "white", 200.0, 0)
+    assert low.applied["filter"]["order"] == [4, 4, 4]  # the floor (1.35 Hz) is not reached
+
+
+def test_only_the_angles_at_the_floor_step_down_each_smoothed_at_its_own_order():
+    """The fast motion at 1000 Hz: only the trunk wants less than order 4's 6.76 Hz floor."""
+    mv, t, th = ms.recording("fast", "white", 1000.0, 0)
+    k = process(t, th, ProcessingSpec())
+    f = k.applied["filter"]
+    assert f["order"] == [3, 4, 4], f["equivalent_cutoff_hz"]
+    assert f["order_3_search"]["angles"] == [ANGLE_NAMES[0]]
+    assert any("order 3 for θ1 (trunk), 4 for θ2 (neck), 4 for θ3 (head)" in n for n in k.notes), k.notes
+    # Each column is that order's smoother at that λ, applied alone (the angles do not mix).
+    lam = f["lambda"]
+    for j, m in enumerate(f["order"]):
+        alone = Whittaker(th[:, [j]], m).smooth(lam[j])[:, 0]
+        assert np.allclose(k.theta[:, j], alone, rtol=0, atol=1e-8)  # λ·4ᵐ near 1e13: float64 gives ~1e-9
+    # Its equivalent cutoff is read at its own order, and lies inside order 3's range.
+    assert f["equivalent_cutoff_hz"][0] == pytest.approx(equivalent_cutoff(lam[0], 1000.0, 3))
+    assert 2.0 < f["equivalent_cutoff_hz"][0] < 6.76
+
+
+def test_a_trajectory_without_curvature_keeps_order_4_and_says_order_3_was_tried():
+    t = np.arange(600) / 100.0
+    rng = np.random.default_rng(0)
+    # A base walking at constant speed, with marker noise: no curvature, so every search wants the
+    # most smoothing it has; order 3's lands next to its floor by chance, which is not an optimum.
+    x = np.column_stack([0.8 * t, 0.3 * t + 0.01]) + rng.normal(0, 1e-3, (600, 2))
+    k = process(t, np.column_stack([x, np.sin(t)]), ProcessingSpec())
+    assert k.applied["filter"]["order"] == [4, 4, 4] and "order_3_search" not in k.applied["filter"]
+    assert any("order 3, tried, ended at or next to its floor too" in n and "θ1 (trunk), θ2 (neck)" in n
+               for n in k.notes), k.notes
 
 
 def test_the_matrix_is_the_issues():

@@ -37,12 +37,15 @@ function schemaControl(name, prop, pointer) {
   const hint = [plain(prop.description), " ", h("span", { class: "default" }, `Default: ${shown(prop.default)}.`)];
   let control;
   let read;
-  if (prop.enum) {
-    control = select(prop.enum.map((v) => [String(v), v === prop.default ? `${v} (default)` : String(v)]),
+  // A choice: an enum, or an enum of numbers beside words ("auto"), as pydantic writes Literal[2, 3, 4] | "auto".
+  const listed = prop.enum ?? (prop.anyOf?.some((alt) => alt.enum) && prop.anyOf.every((alt) => alt.enum || "const" in alt)
+    ? prop.anyOf.flatMap((alt) => alt.enum ?? [alt.const]) : null);
+  if (listed) {
+    control = select(listed.map((v) => [String(v), v === prop.default ? `${v} (default)` : String(v)]),
       { value: String(prop.default) });
     read = () => {
       if (control.value === String(prop.default)) return undefined;
-      return prop.type === "integer" ? Number(control.value) : control.value;
+      return listed.find((v) => String(v) === control.value);
     };
   } else if (prop.type === "boolean") {
     control = h("input", { type: "checkbox", checked: prop.default });
