@@ -3,7 +3,7 @@
 A :class:`Recording` is a plain value. It holds what the file says and what the reader had
 to decide to read it (encoding, separators, the unit of the time column); it does not
 filter, resample or choose which columns are the three segment angles. That is
-:mod:`hns_core.angles` (mapping) and :mod:`hns_core.kinematics` (time base, filtering,
+:mod:`hns_core.mapping` (mapping) and :mod:`hns_core.kinematics` (time base, filtering,
 differentiation).
 
 Arrays are float64 of shape ``(n_samples,)``; NaN marks a sample the file does not have
@@ -49,7 +49,7 @@ class AngleChannel:
 
 @dataclass(frozen=True, eq=False)
 class PointChannel:
-    """One tracked point: its x and y coordinates over time.
+    """One tracked point: its x and y (and, for 3-D files, z) coordinates over time.
 
     label:  the name users map to a landmark: ``"<object>"`` for single-point objects
             (markers, tracks: ``"C7"``), ``"<object>/<point>"`` for multi-point drawings
@@ -61,8 +61,12 @@ class PointChannel:
     length_unit: "px", "cm", "m", ... when the file states it, else None.
     y_up:   True when +y points up (Kinovea's calibrated "world" export, the default),
             False for image pixels (KVA files, Kinovea's "pixels" export mode).
-    lines:  as :attr:`AngleChannel.lines`: where each sample's x and y were read (one line, or one
-            sheet row, holds both).
+    z:      ``(n_samples,)`` third coordinate of a 3-D file (C3D, TRC), in the file's own
+            axes; None for 2-D formats. For 3-D points ``y_up`` is True only when the
+            file's default vertical (:attr:`Recording.up_axis`) is +y; which way is up and
+            forward is :mod:`hns_core.sagittal`'s business, not this flag's.
+    lines:  as :attr:`AngleChannel.lines`: where each sample's x, y (and z) were read (one line, or
+            one sheet row, holds them all).
     """
 
     label: str
@@ -73,6 +77,8 @@ class PointChannel:
     y: np.ndarray
     length_unit: str | None = None
     y_up: bool = True
+    # -- 3-D files (C3D, TRC); additive, defaulted: 2-D readers leave it None --
+    z: np.ndarray | None = None
     lines: np.ndarray | None = None
 
 
@@ -82,7 +88,7 @@ class Recording:
 
     filename:     the file's name as the caller gave it (echoed, never used as a path).
     format:       stable identifier of the format family, e.g. ``"kinovea-kinematics-csv"``, ``"kinovea-kva"``,
-                  ``"generic-csv"``: the ``id`` of an entry of ``readers.SUPPORTED_FORMATS``.
+                  ``"c3d"``: the ``id`` of an entry of ``readers.SUPPORTED_FORMATS``.
     format_name:  the same for people (the reader's catalogue entry); ``readers.SUPPORTED_FORMATS`` lists them.
     version:      the version family the layout belongs to ("Kinovea 2023.1+", "Kinovea 0.8.26-0.9.5").
     time:         ``(n_samples,)`` seconds, in file order (may be negative, non-uniform, repeated).
@@ -93,6 +99,9 @@ class Recording:
     encoding, separator, decimal: what the reader detected (None where not applicable).
     notes:        every decision the reader made that a user should know about.
     extra:        format-specific facts worth echoing (JSON-serialisable values only).
+    up_axis:      for 3-D files, the format's default vertical in the file's axes: ``"+y"``
+                  (TRC, OpenSim's convention) or ``"+z"`` (C3D, the lab convention of Vicon,
+                  Qualisys and OptiTrack exports); None for 2-D formats.
     line_kind:    what the channels' ``lines`` count: "line" (1-based lines of a text file: CSV, TXT,
                   KVA) or "row" (1-based sheet rows: XLSX, ODS, MS-XML). JSON files have no lines
                   (``lines`` is None: their samples are located by JSON pointer).
@@ -112,6 +121,8 @@ class Recording:
     decimal: str | None = None
     notes: tuple[str, ...] = ()
     extra: dict[str, Any] = field(default_factory=dict)
+    # -- 3-D files (C3D, TRC); additive, defaulted: 2-D readers leave it None --
+    up_axis: str | None = None
     line_kind: LineKind = "line"
 
     @property

@@ -11,6 +11,7 @@ import os
 
 import uvicorn
 
+from .observability import log_config, multiprocess_dir
 from .settings import Settings
 
 
@@ -19,15 +20,27 @@ def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(prog="python -m service", description="Run the hns inverse-dynamics service.")
     ap.add_argument("--host", default=env.host, help=f"bind address (HNS_HOST, default {env.host})")
     ap.add_argument("--port", type=int, default=env.port, help=f"port (HNS_PORT, default {env.port})")
-    ap.add_argument("--workers", type=int, default=env.workers, help=f"worker processes (HNS_WORKERS, default {env.workers})")
+    ap.add_argument("--workers", type=int, default=env.workers,
+                    help=f"worker processes (HNS_WORKERS, default {env.workers})")
     ap.add_argument("--log-level", default=env.log_level, help="uvicorn log level (HNS_LOG_LEVEL)")
     args = ap.parse_args(argv)
     # Workers are separate processes that build their app from the environment: pass the
     # effective values on, so every worker runs with the settings this command reports.
     os.environ.update(HNS_HOST=args.host, HNS_PORT=str(args.port), HNS_WORKERS=str(args.workers),
                       HNS_LOG_LEVEL=args.log_level)
-    uvicorn.run("service.app:app", host=args.host, port=args.port, workers=args.workers,
-                log_level=args.log_level, loop="auto", http="auto", timeout_graceful_shutdown=10)
+    # limit_concurrency: connections and tasks per worker beyond which uvicorn answers 503 at once (the
+    # connection cap); the request body's own read timeout is BodyLimitMiddleware's (service/limits.py).
+    # timeout_worker_healthcheck: uvicorn kills a worker whose health-check thread does not answer in
+    # time; no call of ours holds the interpreter for more than about a second (long work goes in
+    # chunks), and the margin covers a machine shared with other work.
+    # Metrics from every worker: the multiprocess directory exists, empty, before any worker starts.
+    with multiprocess_dir(env.metrics_dir or os.environ.get("PROMETHEUS_MULTIPROC_DIR")):
+        uvicorn.run("service.app:app", host=args.host, port=args.port, workers=args.workers,
+                    log_level=args.log_level, loop="auto", http="auto",
+                    timeout_graceful_shutdown=env.graceful_shutdown_seconds,
+                    limit_concurrency=env.max_connections, timeout_keep_alive=5,
+                    timeout_worker_healthcheck=env.worker_healthcheck_seconds,
+                    log_config=log_config(args.log_level), access_log=False)  # JSON lines: hns.access
 
 
 if __name__ == "__main__":

@@ -1,22 +1,27 @@
 """The ASGI application (``service.app:app``) and its composition.
 
-Routers are thin: they validate with the models in ``schemas.py``, call hns_core, and answer
-through ``encoding.py``. Every error becomes an RFC 9457 problem (``problems.py``); the body
-limit is enforced while the body streams in (``limits.py``).
+Routers are thin: they parse with the models in ``schemas/``, call one hns_core function with
+one frozen options value, and answer through ``encoders/``. Every error becomes an RFC 9457
+problem (``problems.py``); the body limits are enforced while the body streams in (``limits.py``).
 """
 
 from __future__ import annotations
 
 import gc
+from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
-from typing import Any, AsyncIterator
+from typing import Any
 
 from fastapi import FastAPI
+from fastapi.middleware.cors import CORSMiddleware
 from fastapi.openapi.utils import get_openapi
 from fastapi.routing import APIRoute
 
 from . import __version__
+from .admission import Admission
 from .limits import BodyLimitMiddleware
+from .observability import instrument
+from .origins import OriginMiddleware
 from .problems import PROBLEM_TYPES, install_handlers
 from .routes import dynamics, files, health, model, page
 from .runtime import Runtime
@@ -70,10 +75,17 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                   openapi_url="/openapi.json", docs_url=None, redoc_url=None)  # /docs: routes/page.py
     app.state.runtime = runtime
     app.state.settings = settings
+    app.state.admission = Admission(settings.max_frames_in_flight)
     install_handlers(app)
     for r in (dynamics.router, files.router, model.router, health.router, page.router):
         app.include_router(r)
-    app.add_middleware(BodyLimitMiddleware, max_bytes=settings.max_body_bytes)
+    app.add_middleware(BodyLimitMiddleware, max_bytes=settings.max_body_bytes,
+                       max_bytes_in_flight=settings.max_body_bytes_in_flight, timeout_s=settings.body_timeout_seconds)
+    if settings.origins:  # CORS answers for the allowed origins (their preflights, their reads)
+        app.add_middleware(CORSMiddleware, allow_origins=list(settings.origins), allow_methods=["GET", "POST"],
+                           allow_headers=["content-type", "accept", "x-request-id"], expose_headers=["server-timing"])
+    app.add_middleware(OriginMiddleware, allowed=settings.origins)  # outermost of these: refused before anything
+    instrument(app, settings)  # GET /metrics; X-Request-ID, JSON access log, metrics around every answer
 
     def openapi() -> dict[str, Any]:
         if app.openapi_schema is None:
@@ -81,10 +93,10 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                                  routes=app.routes)
             components = schema.setdefault("components", {}).setdefault("schemas", {})
             # Models the routes reference by hand: problem documents, and bodies parsed by json_body.
-            for model in (Problem, InverseDynamicsRequest, FileOptions):
-                doc = model.model_json_schema(ref_template="#/components/schemas/{model}")
+            for by_hand in (Problem, InverseDynamicsRequest, FileOptions):
+                doc = by_hand.model_json_schema(ref_template="#/components/schemas/{model}")
                 components.update(doc.pop("$defs", {}))
-                components[model.__name__] = doc
+                components[by_hand.__name__] = doc
             components["Problem"]["description"] = "RFC 9457 problem details. `type` is one of: " + ", ".join(
                 f"`{t.uri}` ({t.status}: {t.title})" for t in PROBLEM_TYPES.values())
             schema["components"]["schemas"] = dict(sorted(components.items()))

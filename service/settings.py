@@ -10,13 +10,21 @@
 | HNS_MAX_FRAMES           | 2000000      | frames per trajectory (JSON or file)                      |
 | HNS_RNEA_THREADS         | 1            | threads for Pinocchio's batched RNEA within one request   |
 | HNS_LOG_LEVEL            | info         | uvicorn log level                                         |
+| HNS_MAX_FRAMES_IN_FLIGHT | 4000000      | frames a worker computes at once; more waits as a 503 with Retry-After |
+| HNS_MAX_BODY_BYTES_IN_FLIGHT | 536870912 | request bytes a worker receives at once (512 MiB); more is a 503 |
+| HNS_BODY_TIMEOUT_SECONDS | 30           | a request body that sends nothing for this long is closed (408) |
+| HNS_MAX_CONNECTIONS      | 256          | connections and tasks per worker (uvicorn's limit_concurrency) |
+| HNS_WORKER_HEALTHCHECK_SECONDS | 20     | a worker silent to uvicorn's health check this long is restarted |
+| HNS_ALLOWED_ORIGINS      | (none)       | web origins (comma-separated) that may POST from a browser; CORS |
+| HNS_METRICS_DIR          | (temporary)  | prometheus multiprocess directory, wiped at start         |
+| HNS_GRACEFUL_SHUTDOWN_SECONDS | 10      | on SIGTERM, how long in-flight requests may finish        |
 """
 
 from __future__ import annotations
 
 import os
+from collections.abc import Mapping
 from dataclasses import dataclass, fields
-from typing import Mapping
 
 __all__ = ["Settings"]
 
@@ -31,9 +39,22 @@ class Settings:
     max_frames: int = 2_000_000
     rnea_threads: int = 1
     log_level: str = "info"
+    max_frames_in_flight: int = 4_000_000
+    max_body_bytes_in_flight: int = 512 * 1024 * 1024
+    body_timeout_seconds: int = 30
+    max_connections: int = 256
+    worker_healthcheck_seconds: int = 20
+    allowed_origins: str = ""
+
+    @property
+    def origins(self) -> tuple[str, ...]:
+        """HNS_ALLOWED_ORIGINS as a tuple of origins (scheme://host[:port], no trailing slash)."""
+        return tuple(o.strip().rstrip("/") for o in self.allowed_origins.split(",") if o.strip())
+    metrics_dir: str = ""  # empty: PROMETHEUS_MULTIPROC_DIR, else a fresh temporary directory per launch
+    graceful_shutdown_seconds: int = 10
 
     @classmethod
-    def from_env(cls, env: Mapping[str, str] | None = None) -> "Settings":
+    def from_env(cls, env: Mapping[str, str] | None = None) -> Settings:
         """Read HNS_<FIELD> variables; a malformed value stops start-up with a clear message."""
         env = os.environ if env is None else env
         values: dict[str, object] = {}

@@ -14,6 +14,9 @@ module                      formats
 :mod:`.kinovea_txt`         trajectory text ("gnuplot"), 0.8.x, 0.9.x and 2025.1+
 :mod:`.kinovea_csv`         kinematics-dialog CSV, Trajectory CSV, scatter CSV (chronometer
                             and angle-angle CSV are recognised and refused)
+:mod:`.c3d`                 C3D motion capture (3-D markers)
+:mod:`.trc`                 OpenSim / Vicon TRC marker tables
+:mod:`.opensim_table`       OpenSim .mot / .sto tables
 :mod:`.generic`             any CSV or JSON with a time column and angle columns
 :mod:`.containers`          any other zip or XML: refused
 ==========================  ==============================================================
@@ -28,7 +31,12 @@ column, or an :class:`~hns_core.errors.UnsupportedFormatError` naming the export
 from __future__ import annotations
 
 from hns_core.errors import InputError
+from hns_core.readers.registry import FormatInfo, Probe, Reader, as_reader, catalogue, formats_markdown
+
+# isort: split
+# (after FormatInfo is defined here: the reader modules import it from hns_core.readers)
 from hns_core.readers import (
+    c3d,
     containers,
     generic,
     kinovea_csv,
@@ -36,14 +44,8 @@ from hns_core.readers import (
     kinovea_sheets,
     kinovea_txt,
     kva,
-)
-from hns_core.readers.registry import (
-    FormatInfo,
-    Probe,
-    Reader,
-    as_reader,
-    catalogue,
-    formats_markdown,
+    opensim_table,
+    trc,
 )
 from hns_core.readers.text import fail
 from hns_core.recording import Recording
@@ -51,6 +53,9 @@ from hns_core.recording import Recording
 __all__ = ["READERS", "SUPPORTED_FORMATS", "FormatInfo", "Probe", "Reader", "formats_markdown", "read_file"]
 
 READERS: tuple[Reader, ...] = tuple(as_reader(r) for r in (
+    c3d,                            # motion-capture and OpenSim files say what they are up front
+    trc,
+    opensim_table,
     kinovea_sheets.ODS_READER,      # zip with an ODS mimetype (or .ods with content.xml); flat ODF
     kinovea_sheets.XLSX_READER,     # zip with [Content_Types].xml or xl/
     containers.ZIP_READER,          # any other zip: refused

@@ -162,7 +162,7 @@ def resolve_time(
     if user is not None:
         user_unit = parse_time_unit(user, frame_rate)
         if user_unit is None:
-            raise InputError(f"time_unit {shown(user)} is not a unit of time", pointer="/time_unit",
+            raise InputError(f"time_unit {shown(user)} is not a unit of time", path=("mapping", "time_unit"),
                              expected=TIME_UNIT_HELP)
     if stated is not None:
         unit = parse_time_unit(stated, frame_rate)
@@ -171,7 +171,8 @@ def resolve_time(
                        "knows",
                        expected=f"a time_unit from the caller: {TIME_UNIT_HELP}")
         if unit is not None and user_unit is not None and unit.name != user_unit.name:
-            raise fail(filename, f"{what} is in {unit.describe()} ({stated_by}); time_unit={shown(user)} contradicts it",
+            raise fail(filename, f"{what} is in {unit.describe()} ({stated_by}); time_unit={shown(user)} "
+                       "contradicts it",
                        expected=f"no time_unit, or one that agrees with {stated_by}")
         if unit is not None:
             if unit.name == "frames" and unit.seconds is None and user_unit is not None:
@@ -219,7 +220,7 @@ def check_frame_rate(rate: float, what: str, filename: str | None, pointer: str 
     ReaderError
         For a rate the file states (``filename`` given).
     InputError
-        For the caller's ``time_unit`` (``filename`` None).
+        For the caller's ``time_unit`` (``filename`` None), at ``("mapping", "time_unit")``.
     """
     lo, hi = limits.FRAME_RATE_MIN_HZ, limits.FRAME_RATE_MAX_HZ
     if lo <= rate <= hi:
@@ -228,7 +229,7 @@ def check_frame_rate(rate: float, what: str, filename: str | None, pointer: str 
               "ten times the fastest high-speed cameras)")
     expected = f"a frame rate between {lo:g} and {hi:,.0f} per second"
     if filename is None:
-        raise InputError(detail, pointer="/time_unit", expected=expected)
+        raise InputError(detail, path=("mapping", "time_unit"), expected=expected)
     raise fail(filename, detail, pointer=pointer, expected=expected)
 
 

@@ -76,8 +76,10 @@ def upload(name: str, data: bytes) -> dict[str, Any]:
 
 # --- helpers -------------------------------------------------------------------------------------
 
+#: The plots of a result whose base is fixed (angle files, uncalibrated points): the base's part
+#: of F is not drawn (it is zero), the force at the base (the support force) is.
 PLOT_TRACES = {"angles": 6, "velocity": 3, "acceleration": 3, "forces": 3, "moments": 3,
-               "parts-F1": 5, "parts-F2": 5, "parts-F3": 5}
+               "parts-F1": 5, "parts-F2": 5, "parts-F3": 5, "base-force": 2}
 
 PLOTS_JS = """() => [...document.querySelectorAll('.plot')].map(d => ({
     id: d.dataset.plot, traces: d.data.map(t => ({name: t.name, x: t.x, y: t.y})),
@@ -96,7 +98,7 @@ def api_result(server: str, name: str, data: bytes, options: dict[str, Any]) -> 
 
 def csv_columns(text: str) -> dict[str, list[float]]:
     """The data columns of a result CSV (its leading `#` lines skipped)."""
-    lines = [line for line in text.splitlines() if not line.startswith('"#')]
+    lines = [line for line in text.splitlines() if not line.startswith('#')]
     reader = csv.reader(lines)
     header = next(reader)
     rows = list(reader)
@@ -163,7 +165,8 @@ def test_trajectory_mapped_in_the_page_plots_and_downloads_what_the_api_gives(op
     c = card(page, "trial_points.csv")
     facts = c.locator(".figures").inner_text()
     assert "Kinovea Trajectory CSV" in facts and "2023.1+" in facts and str(TRAJECTORY_FRAMES) in facts
-    assert c.get_by_label("C7").locator("option").all_inner_texts()[1:] == ["Marker A", "Marker B", "Marker C", "Marker D"]
+    assert c.get_by_label("C7").locator("option").all_inner_texts()[1:] == ["Marker A", "Marker B", "Marker C",
+                                                                            "Marker D"]
     map_landmarks(page, "trial_points.csv")
     compute(page)
     screenshot(page, "laptop_results")
@@ -356,10 +359,9 @@ def test_keyboard_only_flow(open_page, screenshot) -> None:
     page.keyboard.press("Enter")
     card(page, "angles.csv").wait_for()
 
-    for i in (1, 2, 3):  # the i-th column for θi: ArrowDown i times from "Choose a column…"
+    for i in (1, 2, 3):  # one ArrowDown from "Choose a column…": the columns already taken are skipped
         tab_to(page, f"e.getAttribute('aria-label') === 'θ{i} {('trunk', 'neck', 'head')[i - 1]} column'")
-        for _ in range(i):
-            page.keyboard.press("ArrowDown")
+        page.keyboard.press("ArrowDown")
     page.keyboard.press("Tab")
     page.keyboard.press("ArrowDown")  # degrees
     c = card(page, "angles.csv")

@@ -1,4 +1,4 @@
-"""The Whittaker smoother in the sine basis (hns_core.whittaker), against independent solutions:
+"""The Whittaker smoother in the sine basis (hns_core.kinematics.whittaker), against independent solutions:
 exact rational arithmetic, LAPACK's banded Cholesky solve of I + λDᵀD, and the dense hat
 matrix; and the structural facts the method rests on."""
 
@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 from scipy import fft, linalg
 
-from hns_core import whittaker as wh
-from hns_core.whittaker import Whittaker, difference_stencil
+from hns_core.kinematics import whittaker as wh
+from hns_core.kinematics.whittaker import Whittaker, difference_stencil
 
 ORDERS = (2, 3, 4)
 

@@ -78,6 +78,8 @@ for _name, _data in [*VALID, *_EXTRA]:
 READER_NAMES = sorted(CORPUS)
 
 SIGNATURES = {  # bytes that make a file reach each reader, for the raw-bytes fuzz
+    "c3d": b"\x02\x50" + bytes(510) + b"\x01\x50\x02\x54", "trc": b"PathFileType\t4\t(X/Y/Z)\tf.trc\n",
+    "opensim_table": b"version=1\nnRows=3\nnColumns=2\ninDegrees=yes\nendheader\n",
     "kinovea_ods": b"PK\x03\x04", "kinovea_xlsx": b"PK\x03\x04", "zip_archive": b"PK\x03\x04",
     "kva": b'<?xml version="1.0"?><KinoveaVideoAnalysis>',
     "kinovea_msxml": b'<?xml version="1.0"?><?mso-application progid="Excel.Sheet"?><Workbook>',

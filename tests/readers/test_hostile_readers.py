@@ -25,11 +25,11 @@ def test_repeated_keys_are_refused_with_their_pointer() -> None:
     """They were silently last-wins: {"time": [...], "time": [...]} read whichever came last."""
     with pytest.raises(ReaderError, match="the key 'theta1' appears more than once") as e:
         read_file(b'{"time": [0, 1], "theta1": [1, 2], "theta1": [3, 4]}', "g.json")
-    assert e.value.fault.pointer == "/theta1"
+    assert e.value.fault.path == ("theta1",)
     doc = b'[{"t": 0, "a": 1}, {"t": 0.5, "a/b": 1, "a/b": 2}]'
     with pytest.raises(ReaderError, match="/1: the key 'a/b'") as e:
         read_file(doc, "g.json")
-    assert e.value.fault.pointer == "/1/a~1b"
+    assert e.value.fault.path == (1, "a/b")
 
 
 def test_kinovea_stopwatch_keys_may_repeat() -> None:
@@ -48,7 +48,7 @@ def test_many_distinct_repeated_keys_are_found_in_one_pass() -> None:
     """100,000 keys each written twice took 64 s (a list scanned for each key)."""
     body = ", ".join(f'"k{i}": 1, "k{i}": 2' for i in range(100_000))
     out = read_hostile(("{" + body + "}").encode(), "dup.json", budget=128 * MiB)
-    assert "the key 'k0' appears more than once" in out.message and out.error.fault.pointer == "/k0"
+    assert "the key 'k0' appears more than once" in out.message and out.error.fault.path == ("k0",)
 
 
 def test_sparse_json_rows_are_refused_before_the_table_is_built() -> None:
@@ -100,7 +100,7 @@ def test_kva_lines_are_the_lines_of_the_points() -> None:
 def test_kva_frame_rates_outside_any_camera_are_refused() -> None:
     body = "<Tracks><Track name='P'><TrackPointList><TrackPoint>1;1;0</TrackPoint></TrackPointList></Track></Tracks>"
     data = _kva(body).replace(b"<CaptureFramerate>50", b"<CaptureFramerate>1e-9")
-    with pytest.raises(ReaderError, match="CaptureFramerate.*1e-09 frames per second is outside 0.001 to 10,000,000"):
+    with pytest.raises(ReaderError, match=r"CaptureFramerate.*1e-09 frames per second is outside 0\.001 to 10,000,000"):
         read_file(data, "slow.kva")
 
 
@@ -138,9 +138,9 @@ def test_repeated_names_are_labelled_in_one_pass() -> None:
 @pytest.mark.parametrize("unit", ["frames@1e-22", "frames@0.0000000000000000000001", "frames@1e9",
                                   "frames@100000000000000000000000000", "frames@1e999"])
 def test_absurd_frame_rates_are_refused(unit: str) -> None:
-    with pytest.raises(InputError, match="frames per second is outside 0.001 to 10,000,000") as e:
+    with pytest.raises(InputError, match=r"frames per second is outside 0\.001 to 10,000,000") as e:
         read_file(b"frame,theta1\n0,1\n1,2\n", "f.csv", time_unit=unit)
-    assert e.value.fault.pointer == "/time_unit" and not isinstance(e.value, ReaderError)
+    assert e.value.fault.path == ("mapping", "time_unit") and not isinstance(e.value, ReaderError)
 
 
 @pytest.mark.parametrize("unit", ["frames@0.001", "frames@30", "frames@1e6", "frames@10000000"])
@@ -152,7 +152,7 @@ def test_plausible_frame_rates_are_accepted(unit: str) -> None:
 def test_a_json_frame_rate_outside_any_camera_is_refused() -> None:
     doc = {"metadata": {"captureFramerate": 1e-9}, "data": {"timeseries": [
         {"name": "P", "timeUnit": "F", "time": [0, 1], "data": {"0": [[1, 2], [3, 4]]}}]}}
-    with pytest.raises(ReaderError, match="the frame rate the file states.*outside"):
+    with pytest.raises(ReaderError, match=r"the frame rate the file states.*outside"):
         read_file(json.dumps(doc).encode(), "e.json")
 
 

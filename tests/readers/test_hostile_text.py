@@ -9,12 +9,16 @@ differential tests check that the rewrites answer as the old patterns did on sho
 
 from __future__ import annotations
 
+import importlib
+import itertools
+import pkgutil
 import re
 
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+import hns_core.readers as readers_pkg
 from hns_core.errors import ReaderError
 from hns_core.readers import generic, kinovea_csv, read_file
 from hns_core.readers.series import angle_unit_in, parse_timecode, strip_frame_suffix
@@ -131,12 +135,6 @@ def test_legacy_unit_row_on_megabyte_text() -> None:
 
 # --- the audit: every pattern the readers compile ------------------------------------------------
 
-import importlib
-import itertools
-import pkgutil
-
-import hns_core.readers as readers_pkg
-
 # pattern -> (the longest text it is applied to, None if unbounded; how it is applied; why it cannot blow up)
 AUDIT: dict[str, tuple[int | None, str, str]] = {
     r"frames?(?:[_\s]?(?:no|nr|number|index|idx))?": (None, "fullmatch", "literals and one optional character"),
@@ -161,6 +159,8 @@ AUDIT: dict[str, tuple[int | None, str, str]] = {
     r"\S": (None, "search", "one character"),
     r"[\r\n]": (None, "search", "one character"),
     r"\r\n|\r|\n": (None, "search", "literals"),
+    r"[A-Za-z_][A-Za-z0-9_]*": (None, "match", "one class repeated, nothing after it"),
+    r"_t[xyz](?:/value)?$": (None, "search", "literals at each start: constant work per position"),
 }
 
 

@@ -84,7 +84,7 @@ def test_twenty_failed_reads_keep_no_memory(name: str, data: bytes) -> None:
             kept = tracemalloc.get_traced_memory()[0] - start
         finally:
             tracemalloc.stop()
-    assert len(problems) == 20 and all(p.fault.line or p.fault.pointer or p.fault.column for p in problems)
+    assert len(problems) == 20 and all(p.fault.line or p.fault.path or p.fault.column for p in problems)
     assert peak_read > MiB // 2       # each read did build something sizeable...
     assert kept < MiB // 2, f"{name}: 20 failed reads kept {kept:,} bytes"  # ...and none of it stayed
 

@@ -12,6 +12,7 @@ from hypothesis import strategies as st
 
 from hns_core.errors import InputError
 from hns_core.readers import read_file
+from tests import mocap_fixtures as fx
 
 from .conftest import SAMPLES, SYNTHETIC, make_ods, make_xlsx
 
@@ -52,6 +53,8 @@ def _valid_files() -> list[tuple[str, bytes]]:
                   b"<TrackPoint>1;2;0</TrackPoint><TrackPoint>3;4;1</TrackPoint></TrackPointList></Track></Tracks>"
                   b"</KinoveaVideoAnalysis>"),
     ]
+    mov = fx.movement(duration=0.3)
+    own += [("m.c3d", fx.c3d_bytes(mov)), ("m.trc", fx.trc_bytes(mov)), ("m.mot", fx.mot_bytes(mov))]
     shared = [(p.name, p.read_bytes()) for folder in (SAMPLES, SYNTHETIC) if folder.is_dir()
               for p in sorted(folder.iterdir()) if not p.name.endswith((".source.txt", ".md"))]
     return own + [(n, d) for n, d in shared if len(d) < 200_000]

@@ -73,16 +73,16 @@ def test_a_new_reader_is_one_module_and_one_line(monkeypatch: pytest.MonkeyPatch
     """A module with FORMATS, sniff and read, inserted before the fallback, reads what it sniffs."""
     from hns_core import readers
 
-    mod = types.ModuleType("hns_core.readers.trc")
-    mod.FORMATS = (FormatInfo("trc", "OpenSim TRC", ("any",), "positions"),)
-    mod.sniff = lambda probe: probe.head.startswith(b"PathFileType") and probe.filename.endswith(".trc")
-    mod.read = lambda probe, *, time_unit: Recording(probe.filename, "trc", "OpenSim TRC", "4", np.zeros(1), "test")
+    mod = types.ModuleType("hns_core.readers.xyz")
+    mod.FORMATS = (FormatInfo("xyz", "XYZ points", ("any",), "positions"),)
+    mod.sniff = lambda probe: probe.head.startswith(b"XYZ1") and probe.filename.endswith(".xyz")
+    mod.read = lambda probe, *, time_unit: Recording(probe.filename, "xyz", "XYZ points", "1", np.zeros(1), "test")
     reader = registry.as_reader(mod)
-    assert (reader.name, reader.formats) == ("trc", mod.FORMATS)
+    assert (reader.name, reader.formats) == ("xyz", mod.FORMATS)
     monkeypatch.setattr(readers, "READERS", (*READERS[:-1], reader, READERS[-1]))
-    assert read_file(b"PathFileType\t4\t(X/Y/Z)\tm.trc\n", "m.trc").format == "trc"
+    assert read_file(b"XYZ1 0 1 2\n", "m.xyz").format == "xyz"
     assert read_file(b"time,theta1\n0,1\n", "m.csv").format == "generic-csv"
-    assert "trc" in {f.id for f in registry.catalogue(readers.READERS)}
+    assert "xyz" in {f.id for f in registry.catalogue(readers.READERS)}
 
 
 def test_probe_helpers() -> None:
