@@ -103,8 +103,9 @@ class Recording:
                   (TRC, OpenSim's convention) or ``"+z"`` (C3D, the lab convention of Vicon,
                   Qualisys and OptiTrack exports); None for 2-D formats.
     line_kind:    what the channels' ``lines`` count: "line" (1-based lines of a text file: CSV, TXT,
-                  KVA) or "row" (1-based sheet rows: XLSX, ODS, MS-XML). JSON files have no lines
-                  (``lines`` is None: their samples are located by JSON pointer).
+                  KVA, TRC, OpenSim .mot/.sto) or "row" (1-based sheet rows: XLSX, ODS, MS-XML).
+                  JSON and C3D files have no lines (``lines`` is None): a JSON sample is located by
+                  its JSON pointer, a C3D one by its frame.
     """
 
     filename: str

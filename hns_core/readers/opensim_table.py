@@ -136,7 +136,8 @@ def read(probe: Any, *, time_unit: str | None = None) -> Recording:
     rt = resolve_time(grid[:, 0], what="column 1 'time'", filename=filename, stated="s",
                       stated_by="the OpenSim table format (time in seconds)", user=time_unit)
     translations = [j for j in range(1, m) if _TRANSLATION.search(labels[j])]
-    tracks = [AngleTrack(labels[j], j + 1, rt.seconds, grid[:, j], None if j in translations else unit)
+    row_lines = np.array([ln for ln, _ in body], dtype=np.int64)  # where each row was read (Recording.locate)
+    tracks = [AngleTrack(labels[j], j + 1, rt.seconds, grid[:, j], None if j in translations else unit, row_lines)
               for j in range(1, m)]
     out = assemble(angles=tracks, filename=filename)
     notes.append(f"OpenSim table, {style}; columns separated by {'tabs' if tabs else 'spaces'}")

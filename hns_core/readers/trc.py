@@ -203,9 +203,11 @@ def read(probe: Any, *, time_unit: str | None = None) -> Recording:
                          "column was used")
     labels_out, label_notes = _unique(names)
     notes += label_notes
+    row_lines = np.array([ln for ln, _ in body], dtype=np.int64)  # where each row was read (Recording.locate)
+    row_lines.flags.writeable = False
     points = tuple(
         PointChannel(labels_out[k], names[k], "", 3 + 3 * k, _frozen(xyz[:, k, 0]), _frozen(xyz[:, k, 1]),
-                     units or None, y_up=True, z=_frozen(xyz[:, k, 2]))
+                     units or None, y_up=True, z=_frozen(xyz[:, k, 2]), lines=row_lines)
         for k in range(n)
     )
     extra: dict[str, Any] = {k: meta[k] for k in keys if k in _KNOWN_KEYS}

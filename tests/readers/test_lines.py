@@ -287,3 +287,35 @@ def test_kva_2025_lines_hold_the_timestamps(synthetic) -> None:
         d_px, d_w = np.diff(px, axis=0), np.diff(world, axis=0)
         scale = np.hypot(*d_w.T).sum() / np.hypot(*d_px.T).sum()
         np.testing.assert_allclose(np.hypot(*d_w.T), np.hypot(*d_px.T) * scale, rtol=1e-6, atol=1e-9)
+
+
+# --- motion capture: TRC and OpenSim tables (text, lines); C3D (binary, none) ----------------------
+
+
+def test_trc_and_mot_lines_hold_the_values() -> None:
+    from tests import mocap_fixtures as fx
+
+    mov = fx.movement(duration=0.5)
+    trc = fx.trc_bytes(mov)
+    rec = read_file(trc, "m.trc")
+    lines = trc.decode().replace("\r\n", "\n").split("\n")
+    for p in rec.points:
+        for row in range(rec.n_samples):
+            cells = lines[rec.locate(row, p) - 1].split("\t")
+            assert float(cells[1]) == pytest.approx(rec.time[row])
+            x, y, z = (_number(c) for c in cells[p.column - 1 : p.column + 2])
+            assert _same(x, p.x[row]) and _same(y, p.y[row]) and _same(z, p.z[row])
+    mot = fx.mot_bytes(mov)
+    rec = read_file(mot, "m.mot")
+    lines = mot.decode().replace("\r\n", "\n").split("\n")
+    for a in rec.angles:
+        for row in range(rec.n_samples):
+            cells = lines[rec.locate(row, a) - 1].split("\t")
+            assert _same(_number(cells[a.column - 1]), a.values[row]) and _number(cells[0]) == rec.time[row]
+
+
+def test_c3d_has_no_lines() -> None:
+    from tests import mocap_fixtures as fx
+
+    rec = read_file(fx.c3d_bytes(fx.movement(duration=0.2)), "m.c3d")
+    assert rec.points and all(p.lines is None for p in rec.points) and rec.locate(0, rec.points[0]) is None
