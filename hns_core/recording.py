@@ -8,6 +8,10 @@ differentiation).
 
 Arrays are float64 of shape ``(n_samples,)``; NaN marks a sample the file does not have
 (an empty cell, a track that starts later). Time is in seconds.
+
+Every sample can be traced back to the file: ``channel.lines[row]`` is the 1-based line (text
+formats) or sheet row (spreadsheets; :attr:`Recording.line_kind` says which) it was read from, and
+:meth:`Recording.locate` answers the same question for messages ("line 17, column 3 'C7/0/X'").
 """
 
 from __future__ import annotations
@@ -20,6 +24,7 @@ import numpy as np
 __all__ = ["AngleChannel", "PointChannel", "Recording"]
 
 AngleUnit = Literal["deg", "rad"]
+LineKind = Literal["line", "row"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -30,12 +35,16 @@ class AngleChannel:
     column: 1-based position of the column in the file (or in the file's own ordering of series).
     values: ``(n_samples,)`` angle values in ``unit``; NaN where the file has none.
     unit:   "deg" or "rad" when the file states it, None when it does not (most Kinovea CSVs).
+    lines:  ``(n_samples,)`` int64: the 1-based line or sheet row each sample was read from (an empty
+            cell counts: its line is given), 0 where this channel has no sample on that row (a time
+            only other tracks have, after merging); None for formats without lines (JSON).
     """
 
     name: str
     column: int
     values: np.ndarray
     unit: AngleUnit | None = None
+    lines: np.ndarray | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -56,6 +65,8 @@ class PointChannel:
             axes; None for 2-D formats. For 3-D points ``y_up`` is True only when the
             file's default vertical (:attr:`Recording.up_axis`) is +y; which way is up and
             forward is :mod:`hns_core.sagittal`'s business, not this flag's.
+    lines:  as :attr:`AngleChannel.lines`: where each sample's x, y (and z) were read (one line, or
+            one sheet row, holds them all).
     """
 
     label: str
@@ -68,6 +79,7 @@ class PointChannel:
     y_up: bool = True
     # -- 3-D files (C3D, TRC); additive, defaulted: 2-D readers leave it None --
     z: np.ndarray | None = None
+    lines: np.ndarray | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -75,13 +87,9 @@ class Recording:
     """The contents of one file.
 
     filename:     the file's name as the caller gave it (echoed, never used as a path).
-    format:       stable identifier of the format family, e.g. ``"kinovea-kinematics-csv"``,
-                  ``"kinovea-trajectory-csv"``, ``"kinovea-scatter-csv"``, ``"kinovea-trajectory-txt"``,
-                  ``"kinovea-json"``,
-                  ``"kinovea-xlsx"``, ``"kinovea-ods"``, ``"kinovea-kva"``, ``"kinovea-msxml"``,
-                  ``"generic-csv"``, ``"generic-json"``, ``"c3d"``, ``"opensim-trc"``,
-                  ``"opensim-storage"``.
-    format_name:  the same for people ("Kinovea kinematics-dialog CSV"); ``readers.SUPPORTED_FORMATS`` lists them all.
+    format:       stable identifier of the format family, e.g. ``"kinovea-kinematics-csv"``, ``"kinovea-kva"``,
+                  ``"c3d"``: the ``id`` of an entry of ``readers.SUPPORTED_FORMATS``.
+    format_name:  the same for people (the reader's catalogue entry); ``readers.SUPPORTED_FORMATS`` lists them.
     version:      the version family the layout belongs to ("Kinovea 2023.1+", "Kinovea 0.8.26-0.9.5").
     time:         ``(n_samples,)`` seconds, in file order (may be negative, non-uniform, repeated).
     time_source:  how the seconds were obtained ("column 1 'Time (ms)', milliseconds").
@@ -94,6 +102,10 @@ class Recording:
     up_axis:      for 3-D files, the format's default vertical in the file's axes: ``"+y"``
                   (TRC, OpenSim's convention) or ``"+z"`` (C3D, the lab convention of Vicon,
                   Qualisys and OptiTrack exports); None for 2-D formats.
+    line_kind:    what the channels' ``lines`` count: "line" (1-based lines of a text file: CSV, TXT,
+                  KVA, TRC, OpenSim .mot/.sto) or "row" (1-based sheet rows: XLSX, ODS, MS-XML).
+                  JSON and C3D files have no lines (``lines`` is None): a JSON sample is located by
+                  its JSON pointer, a C3D one by its frame.
     """
 
     filename: str
@@ -112,6 +124,7 @@ class Recording:
     extra: dict[str, Any] = field(default_factory=dict)
     # -- 3-D files (C3D, TRC); additive, defaulted: 2-D readers leave it None --
     up_axis: str | None = None
+    line_kind: LineKind = "line"
 
     @property
     def n_samples(self) -> int:
@@ -127,3 +140,45 @@ class Recording:
         if self.points:
             return "positions"
         return "empty"
+
+    def locate(self, row: int, channel: AngleChannel | PointChannel | int | str) -> int | None:
+        """The 1-based line (or sheet row, per :attr:`line_kind`) of sample ``row`` of ``channel``.
+
+        Parameters
+        ----------
+        row:
+            0-based index into :attr:`time` and the channels' arrays.
+        channel:
+            The channel itself, its 1-based ``column``, or its name: a point's ``label``, an angle
+            column's ``name`` (when no other channel has it).
+
+        Returns
+        -------
+        int or None
+            None when the format has no lines (JSON) or the channel has no sample on that row (a
+            time only other tracks have).
+
+        Raises
+        ------
+        IndexError
+            ``row`` is not a row of the recording.
+        KeyError
+            ``channel`` names no channel, or a name more than one channel has.
+        """
+        if not 0 <= row < self.n_samples:
+            raise IndexError(f"row {row} is not a row of {self.filename} (0 to {self.n_samples - 1})")
+        chan = channel if isinstance(channel, (AngleChannel, PointChannel)) else self._channel(channel)
+        if chan.lines is None:
+            return None
+        line = int(chan.lines[row])
+        return line if line > 0 else None
+
+    def _channel(self, key: int | str) -> AngleChannel | PointChannel:
+        chans: tuple[AngleChannel | PointChannel, ...] = (*self.points, *self.angles)
+        if isinstance(key, int):
+            found = [c for c in chans if c.column == key]
+        else:
+            found = [c for c in chans if (c.label if isinstance(c, PointChannel) else c.name) == key]
+        if len(found) != 1:
+            raise KeyError(f"{key!r} names {'no' if not found else 'more than one'} channel of {self.filename}")
+        return found[0]

@@ -15,31 +15,73 @@ from typing import Any
 
 import numpy as np
 
-from hns_core.readers.series import AngleTrack, angle_unit_in, assemble, parse_time_unit, resolve_time
-from hns_core.readers.text import Dialect, TextFile, data_line_number, fail, json_number, parse_numeric_rows
+from hns_core.readers import limits
+from hns_core.readers.registry import FormatInfo, Probe, Reader
+from hns_core.readers.series import (
+    AngleTrack,
+    angle_unit_in,
+    assemble,
+    parse_time_unit,
+    resolve_time,
+)
+from hns_core.readers.text import (
+    Dialect,
+    TextFile,
+    fail,
+    json_number,
+    json_pointer,
+    parse_numeric_rows,
+    read_header,
+    shown,
+)
 from hns_core.recording import Recording
 
-__all__ = ["is_time_name", "read_json", "read_table"]
+__all__ = ["CSV", "CSV_READER", "JSON", "JSON_READER", "is_time_name", "read_json", "read_table"]
 
-_TIME_NAME = re.compile(
-    r"\s*(?:time|times|t|timestamp|zeit|tiempo|temps|tempo|czas|tijd|tid|aika)"
-    r"(?:\s*[_\s(\[]\s*(?P<unit>[^()\[\]]*?)\s*[)\]]?)?\s*",
-    re.IGNORECASE,
-)
-_FRAME_NAME = re.compile(r"\s*frames?(?:[_\s]?(?:no|nr|number|index|idx))?\s*", re.IGNORECASE)
+CSV = FormatInfo("generic-csv", "CSV with a time column and angle columns", ("any",), "angles")
+JSON = FormatInfo("generic-json", "JSON with a time array and angle arrays", ("any",), "angles")
+
+_TIME_WORDS = ("timestamp", "tiempo", "times", "tempo", "temps", "time", "zeit", "czas", "tijd", "aika", "tid", "t")
+_FRAME_NAME = re.compile(r"frames?(?:[_\s]?(?:no|nr|number|index|idx))?", re.IGNORECASE)  # on the stripped name
 _TIME_HELP = "a column named 'time' (or 't', 'time_s', 'Time (s)', 'time (ms)', 'frame')"
+
+
+def _time_name_unit(name: str) -> tuple[bool, str | None]:
+    """Whether ``name`` is a time word with an optional unit: ``time``, ``time_s``, ``Time (s)``, ``t [ms]``.
+
+    The word, then a separator (spaces, or one of ``_ ( [`` with optional spaces around it), the unit
+    (no brackets inside) and an optional closing ``)`` or ``]``. Returns (matched, unit or None).
+    Linear in the name: the regex this replaces backtracked for minutes on 500 spaces.
+    """
+    s = name.strip()
+    for word in _TIME_WORDS:
+        if s[: len(word)].lower() != word:
+            continue
+        rest = s[len(word):]
+        if not rest:
+            return True, None
+        t = rest.lstrip()
+        if t[:1] in ("_", "(", "["):
+            t = t[1:].lstrip()
+        elif len(t) == len(rest):
+            continue  # no separator: "times" is not "time" + "s"
+        if t.endswith((")", "]")):
+            t = t[:-1]
+        t = t.rstrip()
+        if not any(c in t for c in "()[]"):
+            return True, t or None
+    return False, None
 
 
 def _time_column(name: str) -> tuple[bool, str | None]:
     """(is a time column, the unit its name states)."""
-    m = _TIME_NAME.fullmatch(name)
-    if m:
-        unit = m.group("unit")
+    matched, unit = _time_name_unit(name)
+    if matched:
         if not unit:
             return True, None
         if parse_time_unit(unit) is not None:
             return True, unit
-    if _FRAME_NAME.fullmatch(name):
+    if _FRAME_NAME.fullmatch(name.strip()):
         return True, "frames"
     return False, None
 
@@ -54,7 +96,7 @@ def _pick_time(names: list[str], filename: str, line: int | None) -> tuple[int, 
     found = [(j, *_time_column(n)) for j, n in enumerate(names)]
     times = [(j, unit) for j, is_time, unit in found if is_time]
     if not times:
-        raise fail(filename, f"no time column among {', '.join(repr(n) for n in names[:12])}", line=line,
+        raise fail(filename, f"no time column among {', '.join(shown(n) for n in names[:12])}", line=line,
                    expected=_TIME_HELP)
     times.sort(key=lambda ju: ju[1] == "frames")  # a real time column wins over a frame counter
     j, unit = times[0]
@@ -76,21 +118,21 @@ def read_table(tf: TextFile, hi: int, dialect: Dialect, header: list[str], *, ti
         No time column, a cell that is not a number, an empty time cell, or no data rows.
     """
     tj, stated, notes = _pick_time(header, tf.filename, hi + 1)
-    values, decimal = parse_numeric_rows(tf, hi, dialect, header)
+    values, decimal, lines = parse_numeric_rows(tf, hi, dialect, header)
     if values.shape[0] == 0:
         raise fail(tf.filename, "the file has a header but no data rows", line=hi + 1, expected="data rows")
     bad = np.flatnonzero(np.isnan(values[:, tj]))
     if bad.size:
-        raise fail(tf.filename, f"the time cell is empty (column '{header[tj]}')",
-                   line=data_line_number(tf, hi, int(bad[0])), column=tj + 1, expected="a time value on every row")
-    rt = resolve_time(values[:, tj], what=f"column {tj + 1} '{header[tj]}'", filename=tf.filename, stated=stated,
-                      stated_by=f"the header '{header[tj]}'", user=time_unit)
+        raise fail(tf.filename, f"the time cell is empty (column {shown(header[tj])})",
+                   line=int(lines[bad[0]]), column=tj + 1, expected="a time value on every row")
+    rt = resolve_time(values[:, tj], what=f"column {tj + 1} {shown(header[tj])}", filename=tf.filename,
+                      stated=stated, stated_by=f"the header {shown(header[tj])}", user=time_unit, lines=lines)
     skip = {tj} | {j for j, n in enumerate(header) if is_time_name(n)}
-    tracks = [AngleTrack(n, j + 1, rt.seconds, values[:, j], angle_unit_in(n))
+    tracks = [AngleTrack(n, j + 1, rt.seconds, values[:, j], angle_unit_in(n), lines)
               for j, n in enumerate(header) if j not in skip]
-    out = assemble(angles=tracks)
+    out = assemble(angles=tracks, filename=tf.filename)
     return Recording(
-        filename=tf.filename, format="generic-csv", format_name="CSV with a time column", version="generic",
+        filename=tf.filename, format=CSV.id, format_name=CSV.name, version="generic",
         time=out.time, time_source=rt.source, angles=out.angles, encoding=tf.encoding,
         separator=dialect.separator, decimal=decimal,
         notes=(*tf.notes, dialect.how, f"decimal mark '{decimal}'", *notes, *_angle_notes(tracks), *out.notes),
@@ -105,55 +147,111 @@ def read_json(obj: Any, tf: TextFile, json_notes: tuple[str, ...], *, time_unit:
     ------
     ReaderError
         For any other shape, arrays of unequal length, no time key, or a value that is not a number
-        (naming its JSON pointer).
+        (naming its JSON pointer); list rows whose keys barely overlap (the table they make is capped
+        like a merge, :data:`~limits.MERGE_MAX_AMPLIFICATION`).
     """
-    columns, notes = _json_columns(obj, tf.filename)
-    names = list(columns)
+    names, values, notes = _json_columns(obj, tf.filename)
     tj, stated, time_notes = _pick_time(names, tf.filename, None)
-    n = len(columns[names[tj]])
-    if n == 0:
-        raise fail(tf.filename, f"/{names[tj]}: the time array is empty", pointer=f"/{names[tj]}",
-                   expected="at least one sample")
-    values: dict[str, np.ndarray] = {}
-    for name, items in columns.items():
-        if len(items) != n:
-            raise fail(tf.filename, f"/{name} has {len(items)} values, /{names[tj]} has {n}", pointer=f"/{name}",
-                       expected=f"{n} values, one per time")
-        values[name] = np.array([json_number(v, p, tf.filename) for v, p in items], dtype=np.float64)
-    t = values[names[tj]]
+    t = values[tj]
+    if t.size == 0:
+        where = json_pointer(names[tj])
+        raise fail(tf.filename, f"{where}: the time array is empty", pointer=where, expected="at least one sample")
     if np.isnan(t).any():
         k = int(np.flatnonzero(np.isnan(t))[0])
-        raise fail(tf.filename, f"{columns[names[tj]][k][1]}: the time is missing", pointer=columns[names[tj]][k][1],
+        where = json_pointer(names[tj], k) if isinstance(obj, dict) else json_pointer(k, names[tj])
+        raise fail(tf.filename, f"{where}: the time is missing", pointer=where,
                    expected="a time value for every sample")
-    rt = resolve_time(t, what=f"key '{names[tj]}'", filename=tf.filename, stated=stated,
-                      stated_by=f"the key '{names[tj]}'", user=time_unit)
+    rt = resolve_time(t, what=f"key {shown(names[tj])}", filename=tf.filename, stated=stated,
+                      stated_by=f"the key {shown(names[tj])}", user=time_unit)
     skip = {tj} | {j for j, name in enumerate(names) if is_time_name(name)}
-    tracks = [AngleTrack(name, j + 1, rt.seconds, values[name], angle_unit_in(name))
+    tracks = [AngleTrack(name, j + 1, rt.seconds, values[j], angle_unit_in(name))
               for j, name in enumerate(names) if j not in skip]
-    out = assemble(angles=tracks)
+    out = assemble(angles=tracks, filename=tf.filename)
     return Recording(
-        filename=tf.filename, format="generic-json", format_name="JSON with a time array", version="generic",
+        filename=tf.filename, format=JSON.id, format_name=JSON.name, version="generic",
         time=out.time, time_source=rt.source, angles=out.angles, encoding=tf.encoding,
         notes=(*tf.notes, *json_notes, *notes, *time_notes, *_angle_notes(tracks), *out.notes),
         extra={"time_unit": rt.unit.name, "time_unit_from": rt.origin},
     )
 
 
-def _json_columns(obj: Any, filename: str) -> tuple[dict[str, list[tuple[Any, str]]], list[str]]:
-    """Column name -> [(value, JSON pointer)], from either supported shape."""
-    shape = 'an object of arrays ({"time": [...], "theta1": [...]}) or a list of row objects'
+_SHAPE = 'an object of arrays ({"time": [...], "theta1": [...]}) or a list of row objects'
+
+
+def _json_columns(obj: Any, filename: str) -> tuple[list[str], list[np.ndarray], list[str]]:
+    """Column names and their values (NaN where a row lacks the key), from either supported shape.
+
+    Linear in the document: each value is read once, and a list of rows is checked before its table
+    is built (rows that share few keys make a table of rows x keys cells).
+    """
     if isinstance(obj, dict):
-        cols = {k: [(v, f"/{k}/{i}") for i, v in enumerate(vs)] for k, vs in obj.items() if isinstance(vs, list)}
+        cols = {k: v for k, v in obj.items() if isinstance(v, list)}
         ignored = [k for k, v in obj.items() if not isinstance(v, list)]
-        notes = [f"keys that are not arrays were ignored: {', '.join(repr(k) for k in ignored[:8])}"] if ignored else []
+        notes = [f"keys that are not arrays were ignored: {', '.join(shown(k) for k in ignored[:8])}"] if ignored \
+            else []
         if not cols:
-            raise fail(filename, "the JSON object holds no arrays", pointer="", expected=shape)
-        return cols, notes
+            raise fail(filename, "the JSON object holds no arrays", pointer="", expected=_SHAPE)
+        _check_channels(len(cols), filename)
+        names = list(cols)
+        lengths = {len(v) for v in cols.values()}
+        if len(lengths) > 1:
+            time = next((k for k in names if is_time_name(k)), names[0])
+            n = len(cols[time])
+            k = next(k for k in names if len(cols[k]) != n)
+            raise fail(filename, f"{json_pointer(k)} has {len(cols[k])} values, {json_pointer(time)} has {n}",
+                       pointer=json_pointer(k), expected=f"{n} values, one per time")
+        values = [np.array([json_number(v, None, filename, (k, i)) for i, v in enumerate(cols[k])], dtype=np.float64)
+                  for k in names]
+        return names, values, notes
     if isinstance(obj, list) and obj:
         keys: dict[str, None] = {}
+        present = 0
         for i, row in enumerate(obj):
             if not isinstance(row, dict):
-                raise fail(filename, f"/{i}: expected an object (one row)", pointer=f"/{i}", expected=shape)
+                raise fail(filename, f"{json_pointer(i)}: expected an object (one row)", pointer=json_pointer(i),
+                           expected=_SHAPE)
             keys.update(dict.fromkeys(row))
-        return {k: [(row.get(k), f"/{i}/{k}") for i, row in enumerate(obj)] for k in keys}, []
-    raise fail(filename, "the JSON holds neither an object of arrays nor a list of rows", pointer="", expected=shape)
+            present += len(row)
+        _check_channels(len(keys), filename)
+        cells, allowed = len(obj) * len(keys), max(limits.MERGE_FLOOR_CELLS, limits.MERGE_MAX_AMPLIFICATION * present)
+        if cells > allowed:
+            raise limits.exceeded(filename, "MERGE_MAX_AMPLIFICATION", limits.MERGE_MAX_AMPLIFICATION,
+                                  f"{len(obj):,} rows with {len(keys):,} different keys make {cells:,} cells for "
+                                  f"{present:,} values ({cells / max(present, 1):,.0f} cells per value: the rows "
+                                  "share almost no key)", pointer="", unit=" cells per value read")
+        names = list(keys)
+        index = {k: j for j, k in enumerate(names)}
+        table = np.full((len(names), len(obj)), np.nan)
+        for i, row in enumerate(obj):
+            for k, v in row.items():
+                table[index[k], i] = json_number(v, None, filename, (i, k))
+        return names, list(table), []
+    raise fail(filename, "the JSON holds neither an object of arrays nor a list of rows", pointer="", expected=_SHAPE)
+
+
+def _check_channels(n: int, filename: str) -> None:
+    if n > limits.MAX_CHANNELS:
+        raise limits.exceeded(filename, "MAX_CHANNELS", limits.MAX_CHANNELS, f"the JSON has {n:,} keys", pointer="",
+                              unit=" channels")
+
+
+def _read_csv(probe: Probe, *, time_unit: str | None = None) -> Recording:
+    tf = probe.text()
+    h = read_header(tf)
+    return read_table(tf, h.index, h.dialect, h.cells, time_unit=time_unit)
+
+
+def _read_json(probe: Probe, *, time_unit: str | None = None) -> Recording:
+    obj, notes = probe.json()
+    return read_json(obj, probe.text(), notes, time_unit=time_unit)
+
+
+def _always(probe: Probe) -> bool:
+    return True
+
+
+JSON_READER = Reader("generic_json", (JSON,), Probe.looks_like_json, _read_json)
+"""Any JSON document (after the Kinovea JSON reader has declined it)."""
+
+CSV_READER = Reader("generic_csv", (CSV,), _always, _read_csv)
+"""The fallback: any other file is read as delimited text with a time column (or refused, saying why)."""

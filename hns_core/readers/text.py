@@ -25,20 +25,23 @@ from typing import Any
 import numpy as np
 
 from hns_core.errors import ReaderError, UnsupportedFormatError
+from hns_core.readers import limits
 
 __all__ = [
     "SNIFF_LINES",
     "Dialect",
+    "Header",
     "TextFile",
-    "data_line_number",
     "decode",
     "fail",
     "first_lines",
     "json_number",
+    "json_pointer",
     "load_json",
     "parse_number",
     "parse_numeric_rows",
     "parse_whitespace_block",
+    "read_header",
     "shown",
     "sniff_dialect",
     "split_cells",
@@ -64,6 +67,7 @@ _NUMBER = re.compile(
 )
 _COMMA_TO_POINT = bytes.maketrans(b",", b".")
 _NON_SPACE = re.compile(rb"\S")
+_LINE_END = re.compile(r"[\r\n]")
 _EMPTY_CELL_PROBE = 65536
 
 
@@ -156,7 +160,7 @@ def decode(data: bytes, filename: str) -> TextFile:
     ReaderError
         For an empty file or bytes that are not text in any of these encodings.
     """
-    if not data.strip():
+    if not data or data.isspace():  # (not data.strip(), which copies the whole file)
         raise fail(filename, "the file is empty", expected="a Kinovea export or a CSV/JSON file with data")
     for bom, codec, name, note in _BOMS:
         if data.startswith(bom):
@@ -219,12 +223,28 @@ def split_lines(text: str) -> list[str]:
 
 
 def first_lines(tf: TextFile, n: int) -> list[str]:
-    """The first ``n`` lines (CRLF, CR or LF), without splitting (or decoding) the rest of a large file."""
-    limit = 1 << 20
-    head = tf.head(limit)
+    """The first ``n`` lines (CRLF, CR or LF), without splitting (or decoding) the rest of a large file.
+
+    Only the first :data:`~hns_core.readers.limits.TEXT_MAX_HEADER_LINE_CHARS` characters are
+    split; a line cut there is left out.
+
+    Raises
+    ------
+    ReaderError
+        When no complete non-blank line fits in them (the header line is longer than the cap).
+    """
+    limit = limits.TEXT_MAX_HEADER_LINE_CHARS
+    head = tf.head(limit + 1)
     lines = split_lines(head)
-    if len(head) == limit:
+    if len(head) > limit:
         lines.pop()  # may be cut mid-line
+        if not any(ln.strip() for ln in lines):
+            number = len(lines) + 1
+            start = max(head.rfind("\n"), head.rfind("\r")) + 1  # the lines before it are blank
+            end = _LINE_END.search(tf.text, start)
+            length = (end.start() if end else len(tf.text)) - start
+            raise limits.exceeded(tf.filename, "TEXT_MAX_HEADER_LINE_CHARS", limit,
+                                  f"the line is {length:,} characters long", line=number, unit=" characters")
     return lines[:n]
 
 
@@ -286,8 +306,51 @@ def sniff_dialect(lines: Sequence[str], header_index: int, filename: str) -> Dia
     return Dialect(best[1], False, f"column separator {_name(best[1])} (the same number of cells on every line)")
 
 
+@dataclass(frozen=True)
+class Header:
+    """The header of a delimited text file.
+
+    index:   0-based line index of the header (the first non-blank line).
+    dialect: how the cells are separated.
+    cells:   the header's cells, unquoted and stripped.
+    lines:   the file's first lines (the header and up to ``2 * SNIFF_LINES`` more), for sniffing.
+    """
+
+    index: int
+    dialect: Dialect
+    cells: list[str]
+    lines: list[str]
+
+    def first_row(self, filename: str) -> list[str]:
+        """The cells of the first non-blank line after the header (``[]`` when there is none)."""
+        fi = next((i for i in range(self.index + 1, len(self.lines)) if self.lines[i].strip()), None)
+        return split_cells(self.lines[fi], self.dialect.separator, filename, fi + 1) if fi is not None else []
+
+
+def read_header(tf: TextFile) -> Header:
+    """Find the header line of a delimited text file, its separator and its cells.
+
+    Raises
+    ------
+    ReaderError
+        No non-blank line, a header line longer than the cap, a separator that cannot be told,
+        or more cells than :data:`~hns_core.readers.limits.TEXT_MAX_COLUMNS`.
+    """
+    lines = first_lines(tf, 2 * SNIFF_LINES)
+    hi = next((i for i, ln in enumerate(lines) if ln.strip()), None)
+    if hi is None:
+        raise fail(tf.filename, f"no header in the first {len(lines)} lines", expected="a header line")
+    dialect = sniff_dialect(lines, hi, tf.filename)
+    n = lines[hi].count(dialect.separator) + 1
+    if n > limits.TEXT_MAX_COLUMNS:
+        raise limits.exceeded(tf.filename, "TEXT_MAX_COLUMNS", limits.TEXT_MAX_COLUMNS,
+                              f"the header has {n:,} cells", line=hi + 1, unit=" columns")
+    cells = [c.strip() for c in split_cells(lines[hi], dialect.separator, tf.filename, hi + 1)]
+    return Header(hi, dialect, cells, lines)
+
+
 def _name(sep: str) -> str:
-    return _SEPARATOR_NAMES.get(sep, repr(sep))
+    return _SEPARATOR_NAMES.get(sep) or shown(sep)
 
 
 def split_cells(line: str, sep: str, filename: str, line_no: int) -> list[str]:
@@ -343,7 +406,7 @@ def parse_numeric_rows(
     header_index: int,
     dialect: Dialect,
     columns: Sequence[str],
-) -> tuple[np.ndarray, str]:
+) -> tuple[np.ndarray, str, np.ndarray]:
     """Parse every line after the header as numbers.
 
     Empty cells are NaN, blank lines are skipped. In a cell, ``.`` or ``,`` is the decimal mark
@@ -366,6 +429,8 @@ def parse_numeric_rows(
         ``(n_rows, len(columns))`` float64.
     decimal:
         The decimal mark seen: ``","`` when any number uses a comma, else ``"."``.
+    lines:
+        ``(n_rows,)`` int64: the 1-based line each row was read from.
 
     Raises
     ------
@@ -377,18 +442,48 @@ def parse_numeric_rows(
     return fast if fast is not None else _exact_numeric(tf, header_index, dialect, columns)
 
 
+_LINE_BREAK = re.compile(rb"\r\n|\r|\n")
+
+
 def _body_start(buf: bytes, start: int, lines: int) -> int | None:
-    """Offset in ``buf`` after ``lines`` LF-terminated lines from ``start``; None if line ends are CR only."""
+    """Offset in ``buf`` after ``lines`` lines from ``start`` (as :func:`split_lines` counts them).
+
+    None when one of those lines ends with a lone CR: the vectorised parser would count lines
+    differently, so the exact parser must decide.
+    """
     pos = start
     for _ in range(lines):
-        nl = buf.find(b"\n", pos)
-        if nl < 0:
-            return None if b"\r" in buf else len(buf)
-        pos = nl + 1
+        m = _LINE_BREAK.search(buf, pos)
+        if m is None:
+            return len(buf)
+        if m.group() == b"\r":
+            return None
+        pos = m.end()
     return pos
 
 
-def _fast_numeric(tf: TextFile, header_index: int, sep: str, ncols: int) -> tuple[np.ndarray, str] | None:
+def _row_lines(buf: bytes, start: int, first_line: int, n_rows: int) -> np.ndarray | None:
+    """The 1-based lines of the ``n_rows`` rows ``numpy.loadtxt`` read from ``buf[start:]``, or None if unsure.
+
+    ``loadtxt`` skips empty lines (nothing, or a lone CR before the LF) and fails on anything else
+    it cannot read, so the rows are the non-empty LF-separated lines. Without empty lines (the
+    usual case, found by counting line feeds) they are consecutive.
+    """
+    breaks = buf.count(b"\n", start)
+    segments = breaks + 1 - (buf.endswith(b"\n") or len(buf) == start)
+    if segments == n_rows:
+        return np.arange(first_line, first_line + n_rows, dtype=np.int64)
+    body = np.frombuffer(buf, dtype=np.uint8, offset=start)
+    nl = np.flatnonzero(body == 10)
+    begins = np.concatenate(([0], nl + 1))
+    ends = np.concatenate((nl, [body.size]))
+    length = ends - begins
+    lone_cr = (length == 1) & (body[np.minimum(begins, max(body.size - 1, 0))] == 13) if body.size else length < 0
+    rows = np.flatnonzero((length > 0) & ~lone_cr)
+    return rows.astype(np.int64) + first_line if rows.size == n_rows else None
+
+
+def _fast_numeric(tf: TextFile, header_index: int, sep: str, ncols: int) -> tuple[np.ndarray, str, np.ndarray] | None:
     """``numpy.loadtxt`` on the raw bytes after the header; None whenever the exact parser must decide.
 
     Empty cells are first written as ``nan``: with the replacements the first 64 KiB need (for a
@@ -402,24 +497,24 @@ def _fast_numeric(tf: TextFile, header_index: int, sep: str, ncols: int) -> tupl
     if start is None:
         return None
     if _NON_SPACE.search(raw, start) is None:
-        return np.empty((0, ncols)), "."
+        return np.empty((0, ncols)), ".", np.empty(0, dtype=np.int64)
     decimal = "."
     if sep != "," and raw.find(b",", start) >= 0:
         raw, decimal = raw.translate(_COMMA_TO_POINT), ","  # one byte for one: offsets are kept
     bsep = sep.encode("ascii")
     probe = raw[start : start + _EMPTY_CELL_PROBE]
     plan = _fill_plan(probe, bsep)
+    values = None
     if not plan:
         values = _loadtxt(raw, start, sep, ncols)
-        if values is not None:
-            return values, decimal
     for replacements in (plan, _all_empty_cells(bsep)):
-        if replacements:
+        if values is None and replacements:
             filled = _fill(raw, replacements, bsep)
             values = _loadtxt(filled, _body_start(filled, tf.raw_start, skip) or 0, sep, ncols)
-            if values is not None:
-                return values, decimal
-    return None
+    if values is None:
+        return None
+    lines = _row_lines(tf.raw, start, header_index + 2, values.shape[0])  # filling keeps the line structure
+    return (values, decimal, lines) if lines is not None else None
 
 
 def _loadtxt(data: bytes, start: int, sep: str, ncols: int) -> np.ndarray | None:
@@ -472,15 +567,17 @@ def _fill(buf: bytes, replacements: list[tuple[bytes, bytes]], sep: bytes) -> by
 
 def _exact_numeric(
     tf: TextFile, header_index: int, dialect: Dialect, columns: Sequence[str]
-) -> tuple[np.ndarray, str]:
+) -> tuple[np.ndarray, str, np.ndarray]:
     lines = split_lines(tf.text)
     ncols, sep = len(columns), dialect.separator
     rows: list[list[float]] = []
+    numbers: list[int] = []
     comma = False
     for i in range(header_index + 1, len(lines)):
         line = lines[i]
         if not line.strip():
             continue
+        numbers.append(i + 1)
         cells = split_cells(line, sep, tf.filename, i + 1)
         if len(cells) != ncols:
             raise fail(tf.filename, f"expected {ncols} cells as in the header, found {len(cells)}",
@@ -494,19 +591,7 @@ def _exact_numeric(
             row.append(v)
         comma = comma or any("," in c for c in cells)
         rows.append(row)
-    return np.array(rows, dtype=np.float64).reshape(-1, ncols), ("," if comma else ".")
-
-
-def data_line_number(tf: TextFile, header_index: int, row: int) -> int:
-    """The 1-based line of the ``row``-th (0-based) non-blank line after the header, for messages."""
-    lines = split_lines(tf.text)
-    seen = -1
-    for i in range(header_index + 1, len(lines)):
-        if lines[i].strip():
-            seen += 1
-            if seen == row:
-                return i + 1
-    return len(lines)
+    return np.array(rows, dtype=np.float64).reshape(-1, ncols), ("," if comma else "."), np.array(numbers, np.int64)
 
 
 def parse_whitespace_block(lines: Sequence[str]) -> np.ndarray | None:
@@ -528,22 +613,28 @@ def parse_whitespace_block(lines: Sequence[str]) -> np.ndarray | None:
 
 
 def load_json(tf: TextFile) -> tuple[Any, tuple[str, ...]]:
-    """Parse JSON text. Duplicate keys keep the last value (and are noted); ``NaN`` literals are accepted;
-    every number is read as a float (so an integer of any length is a number, not an error).
+    """Parse JSON text; ``NaN`` literals are accepted; every number is read as a float (so an integer of
+    any length is a number, not an error).
+
+    A key repeated within one object is refused (which value was meant cannot be told), except in
+    the objects of a Kinovea export's ``data.times``: Kinovea writes a multi-section stopwatch as
+    repeated keys there (FORMATS.md §7), and hns does not read them; those keep the last value and
+    are noted. Linear in the document (the objects with repeated keys are found in one walk).
 
     Raises
     ------
     ReaderError
-        With the line and column of a syntax error, or for nesting too deep to parse.
+        With the line and column of a syntax error, for nesting too deep to parse, or for a
+        repeated key, naming it and the JSON pointer of its object.
     """
-    duplicates: list[str] = []
+    repeated: dict[int, tuple[dict[str, Any], str]] = {}  # id(object) -> (object, its first repeated key)
 
     def pairs(items: list[tuple[str, Any]]) -> dict[str, Any]:
-        out: dict[str, Any] = {}
-        for k, v in items:
-            if k in out and k not in duplicates:
-                duplicates.append(k)
-            out[k] = v
+        out = dict(items)
+        if len(out) != len(items):
+            seen: set[str] = set()
+            key = next(k for k, _ in items if k in seen or seen.add(k))  # type: ignore[func-returns-value]
+            repeated[id(out)] = (out, key)
         return out
 
     try:
@@ -553,21 +644,67 @@ def load_json(tf: TextFile) -> tuple[Any, tuple[str, ...]]:
                    expected="valid JSON") from None
     except RecursionError:
         raise fail(tf.filename, "the JSON is nested too deeply to read", expected="a flat JSON structure") from None
-    notes: tuple[str, ...] = ()
-    if duplicates:
-        keys = ", ".join(repr(k) for k in duplicates[:5])
-        notes = (f"JSON objects repeat the key(s) {keys}: the last value of each was kept",)
-    return obj, notes
+    if not repeated:
+        return obj, ()
+    kinovea = isinstance(obj, dict) and isinstance(obj.get("metadata"), dict) and isinstance(obj.get("data"), dict)
+    tolerated: list[str] = []
+    for path, key in _paths_of(obj, repeated):
+        if kinovea and len(path) == 3 and path[:2] == ("data", "times"):
+            tolerated.append(key)
+            continue
+        where = json_pointer(*path)
+        raise fail(tf.filename, f"{where or 'the top-level object'}: the key {shown(key)} appears more than once",
+                   pointer=json_pointer(*path, key), expected="each key once per object")
+    keys = ", ".join(shown(k) for k in dict.fromkeys(tolerated[:5]))
+    return obj, (f"the stopwatch entries of data.times repeat the key(s) {keys} (as Kinovea writes multi-section "
+                 "stopwatches): not read",)
 
 
-def json_number(value: Any, pointer: str, filename: str) -> float:
+def _paths_of(obj: Any, wanted: dict[int, tuple[dict[str, Any], str]]) -> list[tuple[tuple[str | int, ...], str]]:
+    """The JSON paths of the ``wanted`` objects (by id), in document order, found in one iterative walk."""
+    found: list[tuple[tuple[str | int, ...], str]] = []
+    parents: list[tuple[int, str | int]] = []  # per visited node: (index of its parent, its key there)
+    stack: list[tuple[Any, int]] = [(obj, -1)]
+    while stack and len(found) < len(wanted):
+        node, me = stack.pop()
+        if isinstance(node, dict):
+            if id(node) in wanted and wanted[id(node)][0] is node:
+                path: list[str | int] = []
+                i = me
+                while i >= 0:
+                    i, k = parents[i]
+                    path.append(k)
+                found.append((tuple(reversed(path)), wanted[id(node)][1]))
+            children: Any = node.items()
+        elif isinstance(node, list):
+            children = enumerate(node)
+        else:
+            continue
+        for k, v in reversed(list(children)):
+            if isinstance(v, (dict, list)):
+                parents.append((me, k))
+                stack.append((v, len(parents) - 1))
+    return found
+
+
+def json_pointer(*parts: str | int) -> str:
+    """A JSON pointer to ``parts`` (RFC 6901, ``~`` and ``/`` escaped): ``json_pointer("a/b", 3)`` is ``/a~1b/3``."""
+    return "".join("/" + str(p).replace("~", "~0").replace("/", "~1") for p in parts)
+
+
+def json_number(value: Any, pointer: str | None, filename: str, parts: tuple[str | int, ...] = ()) -> float:
     """A JSON value as a number: numbers, ``null`` (NaN) and numeric strings such as ``"NaN"``.
+
+    ``pointer`` locates the value in messages; when None it is built from ``parts`` (only if the
+    value is refused, so that reading a million numbers builds no pointer).
 
     Raises
     ------
     ReaderError
         For anything else (booleans, objects, other strings), naming the JSON pointer.
     """
+    if type(value) is float:
+        return value
     if isinstance(value, (int, float)) and not isinstance(value, bool):
         return float(value)
     if value is None:
@@ -578,5 +715,6 @@ def json_number(value: Any, pointer: str, filename: str) -> float:
             return v
     found = shown(value) if isinstance(value, str) else {bool: "true/false", list: "a list", dict: "an object"}.get(
         type(value), type(value).__name__)
-    raise fail(filename, f"{pointer}: expected a number, found {found}", pointer=pointer,
+    where = pointer if pointer is not None else json_pointer(*parts)
+    raise fail(filename, f"{where}: expected a number, found {found}", pointer=where,
                expected='a number, null or "NaN"')
