@@ -1,5 +1,6 @@
-"""hns_core: the head–neck–spine model and its numerics (numpy, scipy, pinocchio, and file-format
-libraries: defusedxml, ezc3d). No web framework, no HTTP: the service (``service/``) and the
+"""hns_core: the head–neck–spine model and its numerics (numpy, scipy, pinocchio, and the file-format
+library ezc3d; XML is parsed by the standard library's expat with DTDs refused). No web framework,
+no HTTP: the service (``service/``) and the
 ``hns batch`` command are clients of these names, and so can a script be::
 
     from hns_core import AnalysisOptions, analyse_file
