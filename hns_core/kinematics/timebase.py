@@ -294,7 +294,8 @@ def _merge_repeats(t: np.ndarray, arrays: list[np.ndarray | None], notes: list[s
             r0 = int(first[group[i], j])
             raise TrajectoryError(
                 f"samples {r0} and {i} have the same time ({float(t[i]):.9g} s) but different values of "
-                f"{ARRAY_NAMES[ai]} {COLUMN_NAMES[ARRAY_NAMES[ai]][j]} ({a[r0, j]!r} and {a[i, j]!r})",
+                f"{ARRAY_NAMES[ai]} {COLUMN_NAMES[ARRAY_NAMES[ai]][j]} "
+                f"({float(a[r0, j]):.9g} and {float(a[i, j]):.9g})",
                 path=(ARRAY_NAMES[ai], i, j),
                 expected="one value per time (rows at the same time are merged where they agree)")
         merged_arrays.append(firstval)

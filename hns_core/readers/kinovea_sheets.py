@@ -709,8 +709,8 @@ def _recording(scanner: _Scanner, time_unit: str | None, *, fmt: FormatInfo, flo
             unit = angle_unit_in(f"({t.angle_unit})")
             angles.append(AngleTrack(t.title, len(angles) + 1, seconds, cols[-1], unit, rows))
     points, dropped = drop_backing_tracks(points)
-    out = assemble(points=points, angles=angles, filename=filename)
-    legacy = all(t.legacy for t in tables)
+    legacy = all(t.legacy for t in tables)  # 'x | y | t' tables, textual timecodes (Kinovea 0.9.5 and older)
+    out = assemble(points=points, angles=angles, filename=filename, spread_repeats=legacy)
     notes = [*notes, *dropped, _Y_NOTE if not legacy else "coordinates are Kinovea's calibrated values (Y up)"]
     if scanner.skipped:
         notes.append(f"key-image tables ({', '.join(shown(s) for s in sorted(scanner.skipped))}) hold single "

@@ -406,7 +406,8 @@ def drop_backing_tracks(
                   "each tracked point a second time under '<drawing>.<point>'; the drawing's own columns were kept",)
 
 
-def assemble(points: Sequence[PointTrack] = (), angles: Sequence[AngleTrack] = (), *, filename: str) -> Assembled:
+def assemble(points: Sequence[PointTrack] = (), angles: Sequence[AngleTrack] = (), *, filename: str,
+             spread_repeats: bool = False) -> Assembled:
     """Put tracks on one time axis and build the channels.
 
     When every track has the same times (a wide table, or the points of one drawing) those times
@@ -414,6 +415,8 @@ def assemble(points: Sequence[PointTrack] = (), angles: Sequence[AngleTrack] = (
     times closer than a quarter of the smallest step are one instant, and a time a track repeats
     (0:00:00:12 twice) gives as many rows (the k-th repeat of each track on the k-th row), so no
     sample is lost. Each track's ``lines`` go with its samples (0 on the rows it does not have).
+    ``spread_repeats`` (Kinovea 0.8's sheets): repeats with other values are spread in time first
+    (:func:`_spread_repeats`).
 
     Raises
     ------
@@ -443,6 +446,9 @@ def assemble(points: Sequence[PointTrack] = (), angles: Sequence[AngleTrack] = (
     if not axes:
         return Assembled(np.empty(0), (), (), ())
     notes: list[str] = []
+    if spread_repeats:
+        axes, spread_notes = _spread_repeats(axes, tracks, axis_of)
+        notes += spread_notes
     rows: list[np.ndarray | None]
     if len(axes) == 1:
         time, rows = axes[0], [None]
@@ -489,6 +495,63 @@ def assemble(points: Sequence[PointTrack] = (), angles: Sequence[AngleTrack] = (
     angle_channels = tuple(AngleChannel(a.name, a.column, place(k, a.values), a.unit, lines=place_lines(k, a.lines))
                            for a, k in zip(angles, axis_of[len(points):], strict=True))
     return Assembled(_frozen(time), point_channels, angle_channels, tuple(notes + label_notes))
+
+
+def _spread_repeats(axes: list[np.ndarray], tracks: Sequence[PointTrack | AngleTrack], axis_of: list[int]
+                    ) -> tuple[list[np.ndarray], list[str]]:
+    """Kinovea 0.8's sheets write some frames with the timecode of the frame before (FORMATS.md,
+    MS-XML: ``0:00:00:12`` twice, the second position between those of 0.12 s and 0.16 s, and one
+    sample more than the frame rate allows). Such a frame was taken after its stamp and before the
+    track's next stamp, and nothing in the file says when: a run of k repeats of one stamp, each with
+    other values than the sample before (both measured), is spread evenly between the stamp and the
+    track's next later stamp (the j-th at j/(k+1) of the way; after the last stamp, by the track's
+    median step), and the time base then resamples. A repeat with the same values, or with a value
+    missing on either side, is left to the time base (merged there or refused). Axes are copied,
+    never changed in place; vectorised."""
+    members: list[list[PointTrack | AngleTrack]] = [[] for _ in axes]
+    for tr, a in zip(tracks, axis_of, strict=True):
+        members[a].append(tr)
+    out, moved, example = list(axes), [], None
+    for k, t in enumerate(axes):
+        if t.size < 2 or not np.all(np.diff(t) >= 0):
+            continue
+        rep = np.flatnonzero(t[1:] == t[:-1]) + 1
+        if rep.size == 0:
+            continue
+        differs = np.zeros(rep.size, dtype=bool)
+        for tr in members[k]:
+            for v in ((tr.x, tr.y) if isinstance(tr, PointTrack) else (tr.values,)):
+                both = ~np.isnan(v[rep]) & ~np.isnan(v[rep - 1])
+                differs |= both & (v[rep] != v[rep - 1])
+        # Runs of repeats: all of a run moves or none (its samples stay in order).
+        idx = np.arange(t.size)
+        run_start = np.maximum.accumulate(np.where(np.r_[True, t[1:] != t[:-1]], idx, 0))
+        run_end = np.searchsorted(t, t[rep], side="right")  # the track's next sample with a later time
+        first = np.r_[True, run_start[rep][1:] != run_start[rep][:-1]]
+        run_id = np.cumsum(first) - 1
+        whole = np.minimum.reduceat(differs, np.flatnonzero(first))[run_id]
+        if not whole.any():
+            continue
+        positive = np.diff(t)[np.diff(t) > 0]
+        step = float(np.median(positive)) if positive.size else 0.0
+        later_t = np.where(run_end < t.size, t[np.minimum(run_end, t.size - 1)], t[rep] + step)
+        j = rep - run_start[rep]  # 1 for the first repeat of its run
+        count = run_end - run_start[rep] - 1  # repeats in the run
+        new = t.copy()
+        sel = rep[whole]
+        new[sel] = t[sel] + (later_t[whole] - t[sel]) * j[whole] / (count[whole] + 1)
+        out[k] = new
+        moved += [_owner(tr) for tr in members[k]]
+        if example is None:
+            i = int(sel[0])
+            example = (float(t[i]), float(new[i]), int(whole.sum()))
+    if not moved:
+        return axes, []
+    was, now, count_ = example
+    return out, [f"times repeat with other values in {_names(moved)} ({count_} sample(s) in the first, e.g. {was:g} s "
+                 f"twice), as Kinovea 0.8 writes some frames with the timecode of the frame before: each repeat was "
+                 f"spread evenly between its stamp and the track's next one (e.g. to {now:.6g} s), and the time "
+                 "base resamples"]
 
 
 def _check_merge(n_rows: int, points: Sequence[PointTrack], angles: Sequence[AngleTrack], filename: str) -> None:

@@ -10,6 +10,7 @@ import pytest
 
 from hns_core.errors import ReaderError, UnsupportedFormatError
 from hns_core.readers import limits, read_file
+from hns_core.readers.series import PointTrack
 
 from .conftest import MARGIN, make_ods, make_xlsx, ods_content
 
@@ -116,12 +117,24 @@ def test_msxml_sample_with_repeated_times(sample) -> None:
     assert all(p.length_unit == "cm" for p in r.points)
     hanche, genou = r.points[0], r.points[1]
     t = np.asarray(r.time)
-    # Hanche: 205.71 | 51.51 | 0:00:00:08, then 0:00:00:12 twice (208.35 then 210.00)
+    # Hanche: 205.71 | 51.51 | 0:00:00:08, then 0:00:00:12 twice (208.35 then 210.00), then 0:00:00:21.
+    # The second 0.12 s is a later frame (Kinovea 0.8 wrote the timecode before): it goes halfway to
+    # its track's next stamp. Genou has 0.12 twice too, then 0.16: one sample more than 24 fps allows.
     h = np.flatnonzero(np.isfinite(hanche.x))
     assert (t[h[0]], hanche.x[h[0]], hanche.y[h[0]]) == (0.08, 205.71, 51.51)
-    assert t[h[1]] == t[h[2]] == 0.12 and (hanche.x[h[1]], hanche.x[h[2]]) == (208.35, 210.0)
-    assert np.count_nonzero(np.isfinite(genou.x)) == 29  # every row kept, repeats included
-    assert any("times repeat" in n for n in r.notes)
+    assert (t[h[1]], hanche.x[h[1]]) == (0.12, 208.35)
+    # Halfway is 0.165 s, within a quarter of the smallest step (0.02 s) of the other tracks' 0.16 s:
+    # one instant when the tracks are merged onto one axis.
+    assert t[h[2]] == 0.16 and hanche.x[h[2]] == 210.0
+    g = np.flatnonzero(np.isfinite(genou.x))
+    assert g.size == 29  # every row kept
+    assert (t[g[3]], t[g[5]]) == (0.12, 0.16) and t[g[4]] == pytest.approx(0.14) and genou.x[g[4]] == 211.65
+    assert np.all(np.diff(t[g]) > 0)
+    coude = r.points[7]
+    c = np.flatnonzero(np.isfinite(coude.x))
+    assert (t[c[0]], coude.x[c[1]]) == (0.0, 207.19) and t[c[1]] == pytest.approx(0.02)  # 0:00:00:00 twice
+    assert any("spread evenly between its stamp and the track's next one" in n for n in r.notes), r.notes
+    assert not any("every sample was kept on its own row" in n for n in r.notes)  # no repeat is left
     coude = r.points[7]
     assert coude.x[np.flatnonzero(np.isfinite(coude.x))[-1]] == 233.77  # last row: 0:00:01:17
 
@@ -180,3 +193,31 @@ def test_entity_bomb_is_refused() -> None:
             b'<?mso-application progid="Excel.Sheet"?><Workbook>&lol2;</Workbook>')
     with pytest.raises(ReaderError, match="DTD"):
         read_file(bomb, "bomb.xml")
+
+
+def _track(name: str, t: list[float], x: list[float]) -> PointTrack:
+    t_, x_ = np.array(t), np.array(x)
+    return PointTrack(name, "0", hash(name), 1, t_, x_, x_ * 0.5, "cm", True, None)
+
+
+def test_repeated_timecodes_are_spread_only_when_they_hold_another_frame() -> None:
+    """assemble(spread_repeats=True), as the Kinovea 0.8 sheet readers call it: a run of repeats with
+    other values goes evenly towards the track's next stamp; a repeat with the same values, or with a
+    value missing, is left for the time base; the last stamp of a track uses the track's median step."""
+    from hns_core.readers.series import assemble
+
+    run = _track("run", [0.0, 0.1, 0.1, 0.1, 0.4, 0.5], [1, 2, 3, 4, 5, 6])  # two repeats of 0.1 s
+    same = _track("same", [0.0, 0.1, 0.1, 0.2], [1, 2, 2, 3])  # a true duplicate
+    gap = _track("gap", [0.0, 0.1, 0.1, 0.2], [1, 2, np.nan, 3])  # a value missing: not another frame
+    end = _track("end", [0.0, 0.1, 0.2, 0.2], [1, 2, 3, 4])  # a repeat of the last stamp
+    out = assemble(points=[run, same, gap, end], filename="x.xml", spread_repeats=True)
+    t = np.asarray(out.time)
+    by = {p.label: p for p in out.points}
+    at = {name: t[np.isfinite(by[name].x)] for name in by}
+    np.testing.assert_allclose(at["run"], [0.0, 0.1, 0.2, 0.3, 0.4, 0.5])  # 1/3 and 2/3 of 0.1 → 0.4
+    np.testing.assert_allclose(at["end"], [0.0, 0.1, 0.2, 0.25])  # half of the median step 0.1
+    assert list(at["same"]) == [0.0, 0.1, 0.1, 0.2] and list(at["gap"]) == [0.0, 0.1, 0.2]  # left for the time base
+    assert np.count_nonzero(t == 0.1) == 2  # 'same' keeps its repeated row (the time base merges or refuses it)
+    assert any("'run', 'end'" in n and "spread evenly" in n for n in out.notes), out.notes
+    plain = assemble(points=[run], filename="x.csv")  # any other reader: repeats kept as they are
+    assert list(plain.time) == [0.0, 0.1, 0.1, 0.1, 0.4, 0.5]

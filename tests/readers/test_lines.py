@@ -225,9 +225,14 @@ def test_msxml_rows_hold_the_values(sample) -> None:
         rows[r] = [(c.findtext(f"{SS_NS}Data") or "") for c in row.iter(f"{SS_NS}Cell")]
     n = 0
     for p in rec.points:
-        for row in np.flatnonzero(p.lines):
+        stamps = [parse_timecode(rows[int(p.lines[row])][2]) for row in np.flatnonzero(p.lines)]
+        for i, row in enumerate(np.flatnonzero(p.lines)):
             x, y, t = rows[int(p.lines[row])][:3]
-            assert (float(x), float(y)) == (p.x[row], p.y[row]) and parse_timecode(t) == rec.time[row]
+            assert (float(x), float(y)) == (p.x[row], p.y[row])
+            if i and stamps[i] == stamps[i - 1]:  # a repeated timecode, spread towards the next stamp
+                assert stamps[i] < rec.time[row] < next(s for s in stamps[i:] if s > stamps[i])
+            else:
+                assert parse_timecode(t) == rec.time[row]
             n += 1
         assert np.isnan(p.x[p.lines == 0]).all()
     assert n == sum(np.isfinite(p.x).sum() for p in rec.points) > 200

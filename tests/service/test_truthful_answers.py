@@ -121,15 +121,17 @@ def test_a_degenerate_mapping_is_refused_naming_the_landmarks(client) -> None:
 
 @pytest.mark.skipif(not SHARED.is_dir(), reason="shared/kinovea (third-party samples) is not beside the project")
 def test_kinovea_08_msxml_with_repeated_timecodes_is_processed(client) -> None:
-    """The real box-jump export repeats timecodes, each repeat holding other tracks: every mapping works."""
+    """The real box-jump export repeats timecodes (Kinovea 0.8 stamps some frames with the time of the
+    frame before): the repeats are spread towards the next stamp, the time base resamples, and the
+    reader's note reaches the answer."""
     path = SHARED / "samples" / "k08x_msxml_box_jump_with_missing_frames.xml"
     landmarks = {"base": "Hanche", "c7": "Epaule", "head_joint": "Tete", "vertex": "Main"}
     out = upload(client, [(path.name, path.read_bytes())], {"landmarks": landmarks, "facing": "right",
                                                             "processing": {"max_gap_s": 0.2}}).json()["files"][0]
     assert out["status"] == "ok", out
     notes = out["result"]["notes"]
-    assert any("merged into one sample per time" in n for n in notes)
-    assert any("times repeat" in n for n in notes)  # the reader's note reaches the answer
+    assert any("times repeat with other values" in n and "spread evenly" in n for n in notes), notes
+    assert out["result"]["processing"]["time"]["method"] == "resampled"
 
 
 @pytest.mark.skipif(not SHARED.is_dir(), reason="shared/kinovea (third-party samples) is not beside the project")
