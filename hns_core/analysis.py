@@ -355,7 +355,8 @@ def _in_file(err: InputError, rec: Recording | None, sel: AngleSelection | None,
                 line = _locate(rec, row, ch) if row is not None else None
                 col = getattr(ch, "column", None)
                 label = getattr(ch, "label", None) or getattr(ch, "name", None)
-                f = replace(f, line=f.line if f.line is not None else line,
+                kind = rec.line_kind if f.line is None and line is not None and rec.line_kind != "line" else None
+                f = replace(f, line=f.line if f.line is not None else line, line_kind=f.line_kind or kind,
                             column=f.column if f.column is not None else (None if path[0] == "time" else col),
                             column_name=f.column_name or ("time" if path[0] == "time" else label))
         faults.append(replace(f, file=f.file or name))

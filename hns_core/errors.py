@@ -86,6 +86,9 @@ class Fault:
         numbered columns, a name) and the column's header.
     expected:
         What would have been accepted ("a number", "strictly increasing time").
+    line_kind:
+        What ``line`` counts when it is not a text line: "row" (a spreadsheet's row) or "frame"
+        (a C3D file's frame number); None for a line of text.
     """
 
     detail: str
@@ -95,6 +98,7 @@ class Fault:
     column: int | str | None = None
     column_name: str | None = None
     expected: str | None = None
+    line_kind: str | None = None
 
     def as_dict(self) -> dict[str, Any]:
         """The non-empty fields, for serialisation (``path`` as a list)."""

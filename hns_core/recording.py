@@ -24,7 +24,7 @@ import numpy as np
 __all__ = ["AngleChannel", "PointChannel", "Recording"]
 
 AngleUnit = Literal["deg", "rad"]
-LineKind = Literal["line", "row"]
+LineKind = Literal["line", "row", "frame"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -103,9 +103,9 @@ class Recording:
                   (TRC, OpenSim's convention) or ``"+z"`` (C3D, the lab convention of Vicon,
                   Qualisys and OptiTrack exports); None for 2-D formats.
     line_kind:    what the channels' ``lines`` count: "line" (1-based lines of a text file: CSV, TXT,
-                  KVA, TRC, OpenSim .mot/.sto) or "row" (1-based sheet rows: XLSX, ODS, MS-XML).
-                  JSON and C3D files have no lines (``lines`` is None): a JSON sample is located by
-                  its JSON pointer, a C3D one by its frame.
+                  KVA, TRC, OpenSim .mot/.sto), "row" (1-based sheet rows: XLSX, ODS, MS-XML) or
+                  "frame" (C3D: the file's own frame numbers, from POINT first frame). JSON files have
+                  no lines (``lines`` is None): a JSON sample is located by its JSON pointer.
     """
 
     filename: str
@@ -142,7 +142,7 @@ class Recording:
         return "empty"
 
     def locate(self, row: int, channel: AngleChannel | PointChannel | int | str) -> int | None:
-        """The 1-based line (or sheet row, per :attr:`line_kind`) of sample ``row`` of ``channel``.
+        """The 1-based line (or sheet row, or C3D frame, per :attr:`line_kind`) of sample ``row`` of ``channel``.
 
         Parameters
         ----------

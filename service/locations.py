@@ -61,7 +61,7 @@ def option_field(path: Path) -> str | None:
 
 def _entry(f: Fault) -> dict[str, Any]:
     d: dict[str, Any] = {"detail": f.detail}
-    for key in ("file", "line", "column", "column_name", "expected"):
+    for key in ("file", "line", "line_kind", "column", "column_name", "expected"):
         value = getattr(f, key)
         if value is not None:
             d[key] = value
@@ -106,7 +106,7 @@ def summary(err: InputError, errors: list[dict[str, Any]]) -> str:
     if "file" in first:
         where.append(first["file"])
         if "line" in first:
-            where.append(f"line {first['line']}")
+            where.append(f"{first.get('line_kind', 'line')} {first['line']}")
         if "column" in first:
             where.append(f"column {first['column']}" + (f" ({first['column_name']!r})" if "column_name" in first
                                                         else ""))

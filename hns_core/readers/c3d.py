@@ -569,9 +569,11 @@ def read(probe: Any, *, time_unit: str | None = None) -> Recording:
     if zeros[keep].any():
         notes.append(f"{int(zeros[keep].sum())} marker sample(s) lie exactly at (0, 0, 0) with a valid residual; "
                      "they were kept, though some systems write gaps that way")
+    frames = np.arange(lay.first_frame + 1, lay.first_frame + 1 + lay.frames, dtype=np.int64)  # the file's numbers
+    frames.flags.writeable = False
     points = tuple(
         PointChannel(labels[k], labels[k], "", k + 1, _frozen(xyz[0, k]), _frozen(xyz[1, k]), lay.units,
-                     y_up=False, z=_frozen(xyz[2, k]))
+                     y_up=False, z=_frozen(xyz[2, k]), lines=frames)
         for k in keep
     )
     extra = {"processor": lay.processor, "point_storage": "float" if lay.point_float else "integer",
@@ -581,7 +583,7 @@ def read(probe: Any, *, time_unit: str | None = None) -> Recording:
     return Recording(
         filename=filename, format="c3d", format_name=FORMATS[0].name, version=f"C3D ({lay.processor})",
         time=_frozen(time), time_source=time_source, points=points, frame_rate_hz=lay.rate,
-        notes=tuple(notes), extra=extra, up_axis="+z",
+        notes=tuple(notes), extra=extra, up_axis="+z", line_kind="frame",
     )
 
 

@@ -204,7 +204,10 @@ class _Scanner:
             raise fail(self.filename, f"{_in(self.part)}row {r} comes after row {self.last_row}", line=r,
                        expected="rows in increasing order")
         t = self.current
-        if t is not None and r == self.last_row + 1 and isinstance(cells.get(1), float):
+        # A data row: a number first; in an x | y | t table also a row with only its timecode (a frame
+        # whose point was not tracked, or was deleted by hand): NaN there, not the end of the table.
+        untracked = t is not None and t.legacy and 1 not in cells and 2 not in cells and isinstance(cells.get(3), str)
+        if t is not None and r == self.last_row + 1 and (isinstance(cells.get(1), float) or untracked):
             self._data(t, r, cells)
             self.last_row = r
             return

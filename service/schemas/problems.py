@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Literal
+
 from pydantic import BaseModel, ConfigDict
 
 from .results import out_field
@@ -15,8 +17,12 @@ class ProblemError(BaseModel):
                              "/subject/trunk/mass", None)
     parameter: str | None = out_field("Query parameter, form field or header", "options", None)
     file: str | None = out_field("The uploaded file's name", "trial.csv", None)
-    line: int | None = out_field("1-based line (or row) in the file", 17, None)
+    line: int | None = out_field("1-based line in the file (or sheet row, or C3D frame: see line_kind)", 17, None)
+    line_kind: Literal["row", "frame"] | None = out_field(
+        "What line counts when it is not a line of text: a spreadsheet's row, or a C3D file's frame number "
+        "(absent for a line of text)", "row", None)
     column: int | str | None = out_field("1-based column number, or the column's name", 2, None)
+    column_name: str | None = out_field("The column's header, or the point's label", "Tragus", None)
     expected: str | None = out_field("What would have been accepted", "a positive number in kg", None)
 
 

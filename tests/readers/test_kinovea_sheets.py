@@ -221,3 +221,11 @@ def test_repeated_timecodes_are_spread_only_when_they_hold_another_frame() -> No
     assert any("'run', 'end'" in n and "spread evenly" in n for n in out.notes), out.notes
     plain = assemble(points=[run], filename="x.csv")  # any other reader: repeats kept as they are
     assert list(plain.time) == [0.0, 0.1, 0.1, 0.1, 0.4, 0.5]
+
+
+def test_a_legacy_row_with_only_its_timecode_is_an_untracked_frame_not_the_end_of_the_table() -> None:
+    rows = [["Track"], ["Label:", "Hip"], ["Coordinates (x,y: cm; t:time)"], ["x", "y", "t"],
+            [1.0, 2.0, "0:00:00:00"], [None, None, "0:00:00:04"], [5.0, 6.0, "0:00:00:08"]]
+    r = read_file(make_ods(rows), "old.ods")
+    np.testing.assert_allclose(r.time, [0, 0.04, 0.08])
+    np.testing.assert_array_equal(r.points[0].x, [1.0, np.nan, 5.0])  # the row after it is still read

@@ -319,8 +319,11 @@ def test_trc_and_mot_lines_hold_the_values() -> None:
             assert _same(_number(cells[a.column - 1]), a.values[row]) and _number(cells[0]) == rec.time[row]
 
 
-def test_c3d_has_no_lines() -> None:
+def test_c3d_samples_are_located_by_the_files_frame_numbers() -> None:
+    """A C3D is binary: a sample's place is its frame, numbered from the header's first frame."""
     from tests import mocap_fixtures as fx
 
-    rec = read_file(fx.c3d_bytes(fx.movement(duration=0.2)), "m.c3d")
-    assert rec.points and all(p.lines is None for p in rec.points) and rec.locate(0, rec.points[0]) is None
+    rec = read_file(fx.c3d_bytes(fx.movement(duration=0.2), first_frame=31), "m.c3d")
+    assert rec.line_kind == "frame" and rec.extra["first_frame"] == 31
+    assert all(list(p.lines) == list(range(31, 31 + rec.n_samples)) for p in rec.points)
+    assert rec.locate(4, rec.points[0]) == 35

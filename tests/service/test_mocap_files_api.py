@@ -165,3 +165,37 @@ def test_forward_for_a_2d_file_is_refused(client) -> None:
     data, _ = kinovea_trajectory_csv()
     p = _problem(client, "t.csv", data, {"facing": "left", "forward": "+x"})
     assert p["errors"][0]["pointer"] == "/forward"
+
+
+def test_a_fault_in_a_c3d_sample_is_located_by_the_files_own_frame_number(client) -> None:
+    """C3D has no lines: a sample is its frame, counted as the file counts them (here from 101)."""
+    data = fx.c3d_bytes(MOV, first_frame=101)  # LTRAG missing on stored frames 50-54 (0-based)
+    opts = {"landmarks": fx.LANDMARKS, "forward": fx.lab_axes("z")[0].tolist(), "processing": {"max_gap_s": 0.02}}
+    out = upload(client, [("walk.c3d", data)], opts).json()["files"][0]
+    assert out["status"] == "error", out
+    problem = out["problem"]
+    first = problem["errors"][0]
+    assert (first["line"], first["line_kind"]) == (101 + fx.GAP.start, "frame"), first
+    assert problem["detail"].startswith(f"walk.c3d, frame {101 + fx.GAP.start}"), problem["detail"]
+
+
+def test_a_fault_in_a_sheet_is_located_by_its_row(client) -> None:
+    """A spreadsheet has rows, not lines: the problem says "row"."""
+    from tests.readers.conftest import make_xlsx
+
+    t = np.arange(40) / 25.0
+    data = []
+    for k, name in enumerate(("Hip", "C7", "Ear", "Top")):
+        data += [["Track"], ["Label:", name], ["Coordinates (x,y: cm; t:time)"], ["x", "y", "t"]]
+        for i, ti in enumerate(t):
+            gone = name == "Ear" and 10 <= i < 20  # 0.4 s missing: longer than max_gap_s
+            cs = round(ti * 100)
+            data.append([None if gone else 10.0 + k, None if gone else 50.0 * k + i * 0.1,
+                         f"0:00:{cs // 100:02d}:{cs % 100:02d}"])
+        data.append([])
+    landmarks = {"base": "Hip", "c7": "C7", "head_joint": "Ear", "vertex": "Top"}
+    sheet = make_xlsx([(r + 1, cells) for r, cells in enumerate(data)])
+    out = upload(client, [("old.xlsx", sheet)], {"landmarks": landmarks, "facing": "right"}).json()["files"][0]
+    assert out["status"] == "error", out
+    first = out["problem"]["errors"][0]
+    assert first.get("line_kind") == "row" and " row " in out["problem"]["detail"], out["problem"]
