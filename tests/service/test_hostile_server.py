@@ -134,3 +134,53 @@ def test_a_2m_frame_csv_answer_arrives_whole_while_small_requests_are_served(ser
     last = np.genfromtxt(io.BytesIO(b"\n".join([lines[0], rows[-1]])), delimiter=",", names=True)
     assert last["time_s"] == pytest.approx((n - 1) / 500.0)
     assert latencies and max(latencies) < 2.0, latencies
+
+
+def _rss_mib(pid: int) -> float:
+    from pathlib import Path
+
+    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+        if line.startswith("VmRSS:"):
+            return int(line.split()[1]) / 1024
+    raise AssertionError(f"no VmRSS for {pid}")
+
+
+def _worker_pid(proc) -> int:
+    """The process that serves requests: uvicorn's one worker (a child when it supervises), else itself."""
+    import subprocess
+
+    children = subprocess.run(["pgrep", "-P", str(proc.pid)], capture_output=True, text=True).stdout.split()
+    return int(children[0]) if children else proc.pid
+
+
+def test_worker_memory_stays_flat_over_20_failing_ods_requests(tmp_path) -> None:
+    """Issue 12 (5): a 442-byte ODS with repeat attributes left ~563 MB per failed request in the
+    worker. Now: the refusals are 4xx problems and the worker's resident memory stays flat (measured
+    after a warm-up, over 20 requests: the ODS bomb and an ODS that fails late, after 2,000 rows)."""
+    from tests.readers.conftest import make_ods
+
+    bomb = make_ods(['<table:table-row table:number-rows-repeated="1"><table:table-cell '
+                     'table:number-columns-repeated="1000000" office:value-type="float" office:value="1"/>'
+                     '</table:table-row>'])
+    late = make_ods([["P"], [None, "0"], ["Time (s)", "X (px)", "Y (px)"],
+                     *([k / 30, float(k), 1.0] for k in range(2000)), [1e9, "oops", 1.0]])
+    assert len(bomb) < 1000
+    with running_server(tmp_path / "server.log", HNS_WORKERS="1") as (url, proc):
+        pid = _worker_pid(proc)
+
+        def send(data: bytes) -> httpx.Response:
+            return httpx.post(url + "/v1/inverse-dynamics/files", files=[("files", ("trial.ods", data))],
+                              data={"options": '{"columns": {"theta1": "a", "theta2": "b", "theta3": "c"}}'},
+                              timeout=60)
+
+        for _ in range(3):  # warm-up: imports, caches, the allocator's first arenas
+            send(bomb), send(late)
+        before = _rss_mib(pid)
+        for i in range(20):
+            r = send(bomb if i % 2 else late)
+            assert r.status_code in (200, 422), r.text[:300]
+            file = r.json()["files"][0] if r.status_code == 200 else r.json()
+            assert file.get("status", "error") == "error", file
+        after = _rss_mib(pid)
+    print(f"worker RSS {before:.0f} -> {after:.0f} MiB over 20 failing ODS requests")
+    assert after - before < 40, (before, after)  # was ~563 MB per bomb request
