@@ -1,4 +1,4 @@
-"""Fixtures shared by all tests: a real uvicorn server on loopback."""
+"""Fixtures shared by all tests: a real uvicorn server on loopback, and where the third-party samples are."""
 
 from __future__ import annotations
 
@@ -15,6 +15,9 @@ import httpx
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
+SHARED_DIR = Path(os.environ.get("HNS_SHARED_DIR") or ROOT.parent / "shared")
+"""The third-party samples (``../shared`` beside the project, or ``$HNS_SHARED_DIR``): read in place,
+never copied; the tests that need them skip when the folder is absent."""
 
 
 def free_port() -> int:

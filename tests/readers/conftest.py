@@ -7,7 +7,6 @@ git worktree in a subfolder does not have ``shared/`` beside it)."""
 from __future__ import annotations
 
 import io
-import os
 import zipfile
 from collections.abc import Sequence
 from pathlib import Path
@@ -15,7 +14,9 @@ from xml.sax.saxutils import escape
 
 import pytest
 
-SHARED = Path(os.environ.get("HNS_SHARED_DIR") or Path(__file__).resolve().parents[2].parent / "shared")
+from tests.conftest import SHARED_DIR
+
+SHARED = SHARED_DIR
 SAMPLES = SHARED / "kinovea" / "samples"
 SYNTHETIC = SHARED / "kinovea" / "synthetic"
 

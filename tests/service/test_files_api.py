@@ -7,16 +7,16 @@ import io
 import json
 import re
 import zipfile
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 from service.app import create_app
 from service.settings import Settings
+from tests.conftest import SHARED_DIR
 
 PROBLEM = "application/problem+json"
-SHARED = Path(__file__).resolve().parents[3] / "shared" / "kinovea"
+SHARED = SHARED_DIR / "kinovea"
 FPS = 30.0
 N = 150
 
