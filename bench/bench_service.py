@@ -1,15 +1,19 @@
 """Speed of the service over HTTP, against a floor measured in the same run.
 
-Starts two uvicorn servers on loopback, each with 2 worker processes:
-  * hns (``service.app:app``), and
+Starts three uvicorn servers on loopback, each with 2 worker processes:
+  * hns (``service.app:app``);
   * a floor: a minimal FastAPI app defined here whose endpoint only parses a body of the same
     size and shape (the same pydantic model fields) and returns a precomputed answer of the
-    same size as hns's.
+    same size as hns's;
+  * floor+encode: the floor, but serialising an answer of hns's shape (its arrays as numpy
+    float64, orjson with OPT_SERIALIZE_NUMPY, as service/encoders/json.py does) on every
+    request instead of sending precomputed bytes: what answering costs with no physics at all.
 For a 1000-frame ``POST /v1/inverse-dynamics`` with M included it prints the median and
 99th-percentile latency of sequential requests and the requests per second under 8
-concurrent clients, for both servers, and the ratio hns / floor. Then one 100 000-frame
-request (about 17 minutes at 100 Hz): its end-to-end time and the peak memory of the worker
-that served it.
+concurrent clients, and the ratios to the floor. The servers take turns in short rounds
+(sequential and concurrent), so that a change in the machine's load falls on all of them.
+Then one 100 000-frame request (about 17 minutes at 100 Hz): its end-to-end time and the peak
+memory of the worker that served it.
 
 Targets (issue 4): hns's median within 1.5x of the floor; the 100 000-frame request under
 1 s end to end and under 1 GiB.
@@ -52,11 +56,36 @@ FLOOR_APP = textwrap.dedent('''
         theta2: list[float] = Field(min_length=1)
         theta3: list[float] = Field(min_length=1)
 
+    if os.environ.get("FLOOR_ENCODE"):
+        import numpy as np
+        import orjson
+
+        def arrays(x):
+            """Lists of numbers (at any depth) as numpy float64 arrays, as hns holds its results."""
+            if isinstance(x, dict):
+                return {k: arrays(v) for k, v in x.items()}
+            if isinstance(x, list) and x and all(isinstance(v, (int, float, list)) for v in x):
+                try:
+                    a = np.asarray(x)
+                except ValueError:  # ragged
+                    return [arrays(v) for v in x]
+                return a if a.dtype.kind in "biuf" else [arrays(v) for v in x]
+            return x
+
+        TREE = arrays(orjson.loads(ANSWER))
+        OPTS = orjson.OPT_SERIALIZE_NUMPY | orjson.OPT_NON_STR_KEYS
+
+        def answer() -> bytes:
+            return orjson.dumps(TREE, option=OPTS)
+    else:
+        def answer() -> bytes:
+            return ANSWER
+
     app = FastAPI()
 
     @app.post("/v1/inverse-dynamics")
     def floor(body: Body) -> Response:
-        return Response(ANSWER, media_type="application/json")
+        return Response(answer(), media_type="application/json")
 ''')
 
 
@@ -169,6 +198,7 @@ def main() -> None:
     ap.add_argument("--requests", type=int, default=200, help="sequential requests per server")
     ap.add_argument("--concurrent-seconds", type=float, default=10.0)
     ap.add_argument("--clients", type=int, default=8)
+    ap.add_argument("--rounds", type=int, default=5, help="turns each server takes (sequential, then concurrent)")
     ap.add_argument("--frames", type=int, default=1000)
     ap.add_argument("--big-frames", type=int, default=100_000)
     ap.add_argument("--given-derivatives", action="store_true",
@@ -187,33 +217,45 @@ def main() -> None:
         with tempfile.TemporaryDirectory() as tmp:
             (Path(tmp) / "floor_app.py").write_text(FLOOR_APP)
             (Path(tmp) / "answer.json").write_bytes(answer.content)
-            floor = Server("floor_app:app", cwd=Path(tmp), env={"FLOOR_ANSWER": str(Path(tmp) / "answer.json")})
+            env = {"FLOOR_ANSWER": str(Path(tmp) / "answer.json")}
+            floor = Server("floor_app:app", cwd=Path(tmp), env=env)
+            encode = Server("floor_app:app", cwd=Path(tmp), env={**env, "FLOOR_ENCODE": "1"})
             try:
                 kind = ("θ, θ̇, θ̈ given" if args.given_derivatives else "angles only, default processing") + (
                     f", omitting {', '.join(omit)}" if omit else "")
                 print(f"{args.frames}-frame request ({kind}): body {len(payload) / 1024:.0f} KiB, answer "
                       f"{len(answer.content) / 1024:.0f} KiB (M included); 2 workers each; "
-                      f"{os.cpu_count()} CPU(s)")
-                print(f"{'server':8s} {'median ms':>10s} {'p99 ms':>8s} {'req/s x' + str(args.clients):>10s}")
-                res = {}
+                      f"{os.cpu_count()} CPU(s); {args.rounds} interleaved rounds")
+                servers = {"floor": floor, "floor+encode": encode, "hns": hns}
+                lat: dict[str, list[float]] = {k: [] for k in servers}
+                done: dict[str, list[float]] = {k: [] for k in servers}
                 stages: dict[str, list[float]] = {}
-                for name, srv in (("floor", floor), ("hns", hns)):
-                    lat = sequential(srv.url + "/v1/inverse-dynamics", payload, args.requests,
-                                     stages if name == "hns" else None)
-                    rps = concurrent(srv.url + "/v1/inverse-dynamics", payload, args.clients,
-                                     args.concurrent_seconds)
-                    res[name] = (statistics.median(lat), float(np.percentile(lat, 99)), rps)
-                    print(f"{name:8s} {res[name][0] * 1e3:10.2f} {res[name][1] * 1e3:8.2f} {rps:10.1f}")
+                for _ in range(args.rounds):
+                    for name, srv in servers.items():
+                        url = srv.url + "/v1/inverse-dynamics"
+                        lat[name] += sequential(url, payload, max(1, args.requests // args.rounds),
+                                                stages if name == "hns" else None)
+                        done[name].append(concurrent(url, payload, args.clients,
+                                                     args.concurrent_seconds / args.rounds))
+                print(f"{'server':13s} {'median ms':>10s} {'p99 ms':>8s} {'req/s x' + str(args.clients):>10s}")
+                res = {}
+                for name in servers:
+                    res[name] = (statistics.median(lat[name]), float(np.percentile(lat[name], 99)),
+                                 float(np.mean(done[name])))
+                    print(f"{name:13s} {res[name][0] * 1e3:10.2f} {res[name][1] * 1e3:8.2f} {res[name][2]:10.1f}")
                 medians = {k: statistics.median(v) for k, v in stages.items()}
                 print("hns stages from Server-Timing, median ms: "
                       + ", ".join(f"{k} {v:.2f}" for k, v in medians.items())
                       + f"; the rest of the median latency (HTTP, thread hand-off): "
                         f"{res['hns'][0] * 1e3 - sum(medians.values()):.2f}")
-                print(f"ratio hns/floor: median {res['hns'][0] / res['floor'][0]:.2f}, "
-                      f"p99 {res['hns'][1] / res['floor'][1]:.2f}, "
-                      f"throughput {res['hns'][2] / res['floor'][2]:.2f} (target: median within 1.5x)")
+                for name in ("floor+encode", "hns"):
+                    print(f"ratio {name}/floor: median {res[name][0] / res['floor'][0]:.2f}, "
+                          f"p99 {res[name][1] / res['floor'][1]:.2f}, "
+                          f"throughput {res[name][2] / res['floor'][2]:.2f}")
+                print("targets (issues 4 and 13): hns median within 1.5x of the floor, throughput at least 0.75x")
             finally:
                 floor.close()
+                encode.close()
 
         big = body(args.big_frames, derivatives=args.given_derivatives, omit=omit)
         before = peak_rss_mib(hns.workers())
