@@ -10,7 +10,9 @@ Starts three uvicorn servers on loopback, each with 2 worker processes:
     request instead of sending precomputed bytes: what answering costs with no physics at all.
 For a 1000-frame ``POST /v1/inverse-dynamics`` with M included it prints the median and
 99th-percentile latency of sequential requests and the requests per second under 8
-concurrent clients, and the ratios to the floor. The servers take turns in short rounds
+concurrent clients, and the ratios to the floor; for the concurrent phase also the CPU time
+per request of the server's workers and of this load generator (which shares the machine), so
+that a throughput ratio can be read as a CPU budget. The servers take turns in short rounds
 (sequential and concurrent), so that a change in the machine's load falls on all of them.
 Then one 100 000-frame request (about 17 minutes at 100 Hz): its end-to-end time and the peak
 memory of the worker that served it.
@@ -26,6 +28,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import resource
 import socket
 import statistics
 import subprocess
@@ -184,6 +187,22 @@ def concurrent(url: str, payload: bytes, clients: int, seconds: float) -> float:
     return sum(counts) / (time.monotonic() - t0)
 
 
+def cpu_seconds(pids: list[int]) -> float:
+    """User + system CPU time (s) the processes have used so far."""
+    tick = os.sysconf("SC_CLK_TCK")
+    total = 0.0
+    for pid in pids:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+        total += (int(fields[11]) + int(fields[12])) / tick
+    return total
+
+
+def own_cpu_seconds() -> float:
+    """CPU time of this process (the load generator): all its threads."""
+    r = resource.getrusage(resource.RUSAGE_SELF)
+    return r.ru_utime + r.ru_stime
+
+
 def peak_rss_mib(pids: list[int]) -> dict[int, float]:
     out = {}
     for pid in pids:
@@ -229,20 +248,31 @@ def main() -> None:
                 servers = {"floor": floor, "floor+encode": encode, "hns": hns}
                 lat: dict[str, list[float]] = {k: [] for k in servers}
                 done: dict[str, list[float]] = {k: [] for k in servers}
+                # CPU seconds of the server's workers and of this load generator, and requests served,
+                # over the concurrent phases: where a 2-CPU machine's time goes per request
+                cpu = {k: [0.0, 0.0, 0.0] for k in servers}
                 stages: dict[str, list[float]] = {}
                 for _ in range(args.rounds):
                     for name, srv in servers.items():
                         url = srv.url + "/v1/inverse-dynamics"
                         lat[name] += sequential(url, payload, max(1, args.requests // args.rounds),
                                                 stages if name == "hns" else None)
+                        pids = srv.workers()
+                        s0, c0, t0 = cpu_seconds(pids), own_cpu_seconds(), time.monotonic()
                         done[name].append(concurrent(url, payload, args.clients,
                                                      args.concurrent_seconds / args.rounds))
-                print(f"{'server':13s} {'median ms':>10s} {'p99 ms':>8s} {'req/s x' + str(args.clients):>10s}")
+                        cpu[name][0] += cpu_seconds(pids) - s0
+                        cpu[name][1] += own_cpu_seconds() - c0
+                        cpu[name][2] += done[name][-1] * (time.monotonic() - t0)
+                print(f"{'server':13s} {'median ms':>10s} {'p99 ms':>8s} {'req/s x' + str(args.clients):>10s} "
+                      f"{'server CPU ms/req':>18s} {'client CPU ms/req':>18s}")
                 res = {}
                 for name in servers:
                     res[name] = (statistics.median(lat[name]), float(np.percentile(lat[name], 99)),
                                  float(np.mean(done[name])))
-                    print(f"{name:13s} {res[name][0] * 1e3:10.2f} {res[name][1] * 1e3:8.2f} {res[name][2]:10.1f}")
+                    server_ms, client_ms = (1e3 * c / cpu[name][2] for c in cpu[name][:2])
+                    print(f"{name:13s} {res[name][0] * 1e3:10.2f} {res[name][1] * 1e3:8.2f} {res[name][2]:10.1f} "
+                          f"{server_ms:18.2f} {client_ms:18.2f}")
                 medians = {k: statistics.median(v) for k, v in stages.items()}
                 print("hns stages from Server-Timing, median ms: "
                       + ", ".join(f"{k} {v:.2f}" for k, v in medians.items())
@@ -253,6 +283,13 @@ def main() -> None:
                           f"p99 {res[name][1] / res['floor'][1]:.2f}, "
                           f"throughput {res[name][2] / res['floor'][2]:.2f}")
                 print("targets (issues 4 and 13): hns median within 1.5x of the floor, throughput at least 0.75x")
+                # With every CPU busy, rate × (server + client CPU per request) = CPUs: the server CPU per
+                # request that 0.75x the floor's rate leaves, with the load generator's cost as measured.
+                client_ms = 1e3 * cpu["hns"][1] / cpu["hns"][2]
+                budget = 1e3 * (os.cpu_count() or 1) / (0.75 * res["floor"][2]) - client_ms
+                print(f"CPU budget at 0.75x the floor's rate ({os.cpu_count()} CPUs, load generator "
+                      f"{client_ms:.2f} ms/req): {budget:.2f} ms of server CPU per request; hns used "
+                      f"{1e3 * cpu['hns'][0] / cpu['hns'][2]:.2f}")
             finally:
                 floor.close()
                 encode.close()
