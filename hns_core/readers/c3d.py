@@ -43,26 +43,17 @@ from typing import Any
 import numpy as np
 
 from hns_core.errors import InputError
-from hns_core.readers import FormatInfo
+from hns_core.readers import FormatInfo, limits
 from hns_core.readers.series import parse_time_unit
 from hns_core.readers.text import fail
 from hns_core.recording import PointChannel, Recording
 
-__all__ = ["FORMATS", "MAX_ANALOG_SAMPLES", "MAX_MARKER_SAMPLES", "MAX_ROTATION_SAMPLES", "read", "sniff"]
+__all__ = ["FORMATS", "read", "sniff"]
 
 FORMATS: tuple[FormatInfo, ...] = (
     FormatInfo("c3d", "C3D motion-capture file (Vicon, Qualisys, OptiTrack, Motion Analysis, Theia...)",
                ("Intel (PC) byte order", "DEC byte order"), "positions"),
 )
-
-MAX_MARKER_SAMPLES = 4_000_000
-"""Markers × frames. ezc3d holds about 200 bytes per marker sample while it reads (measured with
-ezc3d 1.7), so this keeps one file under about 800 MB: 60 markers for 11 minutes at 100 Hz."""
-MAX_ANALOG_SAMPLES = 16_000_000
-"""Analog channels × analog samples (about 35 bytes each in ezc3d): 16 channels for 17 minutes
-at 1 kHz. Analog data are not used, but ezc3d reads them with the points."""
-MAX_ROTATION_SAMPLES = 1_000_000
-"""Segments × rotation frames of a ROTATION section (one 4×4 matrix each)."""
 
 _BLOCK = 512
 _PARAMETER_BLOCKS_MAX = 255      # the block count is one byte
@@ -421,14 +412,15 @@ def _layout(data: bytes, filename: str) -> _Layout:
                    f"{available + 1} is incomplete or missing", line=available + 1, column="data",
                    expected=f"{frames} complete frames")
     iterations = available + 1 if reads_to_end else frames  # ezc3d reads to the end in that case
-    if points * iterations > MAX_MARKER_SAMPLES:
-        raise fail(filename, f"the file has {points} points × {iterations} frames = {points * iterations:,} marker "
-                   f"samples; hns reads at most {MAX_MARKER_SAMPLES:,}", column="data",
-                   expected="a shorter trial, or fewer points (remove unused markers and model outputs)")
-    if analog_bytes and per_frame * analog_used * iterations > MAX_ANALOG_SAMPLES:
-        raise fail(filename, f"the file has {per_frame * analog_used * iterations:,} analog samples; hns reads at most "
-                   f"{MAX_ANALOG_SAMPLES:,}", column="data",
-                   expected="an export without the analog channels (force plates, EMG), or a shorter trial")
+    if points * iterations > limits.C3D_MAX_MARKER_SAMPLES:
+        raise limits.exceeded(filename, "C3D_MAX_MARKER_SAMPLES", limits.C3D_MAX_MARKER_SAMPLES,
+                              f"the file has {points} points × {iterations} frames = {points * iterations:,} marker "
+                              "samples", column="data",
+                              advice="a shorter trial, or fewer points (remove unused markers and model outputs)")
+    if analog_bytes and per_frame * analog_used * iterations > limits.C3D_MAX_ANALOG_SAMPLES:
+        raise limits.exceeded(filename, "C3D_MAX_ANALOG_SAMPLES", limits.C3D_MAX_ANALOG_SAMPLES,
+                              f"the file has {per_frame * analog_used * iterations:,} analog samples", column="data",
+                              advice="an export without the analog channels (force plates, EMG), or a shorter trial")
     rotation_used = _check_rotations(ps, r, rate, frames, iterations, reads_to_end)
     labels = ps.concatenated("POINT", "LABELS", text=True)
     units = ps.concatenated("POINT", "UNITS", text=True)
@@ -483,9 +475,10 @@ def _check_rotations(ps: _Params, r: _Reader, rate: float, frames: int, iteratio
                    expected="the trial exported without segment rotations, or cropped below 32768 frames")
     if used and ratio:
         n = used * ratio * iterations
-        if n > MAX_ROTATION_SAMPLES:
-            raise fail(filename, f"the file has {n:,} segment rotations; hns reads at most {MAX_ROTATION_SAMPLES:,}",
-                       column="ROTATION", expected="an export without segment rotations")
+        if n > limits.C3D_MAX_ROTATION_SAMPLES:
+            raise limits.exceeded(filename, "C3D_MAX_ROTATION_SAMPLES", limits.C3D_MAX_ROTATION_SAMPLES,
+                                  f"the file has {n:,} segment rotations", column="ROTATION",
+                                  advice="an export without segment rotations")
         begin = (int(start) - 1) * _BLOCK
         if int(start) < 2 or begin + n * 17 * 4 > len(r.data):
             raise fail(filename, f"the rotations (ROTATION:DATA_START = block {int(start)}) do not fit in the file",

@@ -42,6 +42,19 @@ Text (CSV, TXT)
 ``TEXT_MAX_HEADER_LINE_CHARS``      1 MiB         a Trajectory CSV header with 1,000 points is 40 KB
 ``TEXT_MAX_LINE_CHARS``             1 MiB         one line of a trajectory text export (read line by line)
 ``TEXT_MAX_COLUMNS``                10,000        cells in a CSV header: 5,000 tracked points
+Motion capture (C3D, TRC, OpenSim tables)
+``C3D_MAX_MARKER_SAMPLES``          4,000,000     points × frames: ezc3d holds about 200 bytes per marker sample
+                                                  while it reads (ezc3d 1.7), so one file stays under ~800 MB;
+                                                  60 markers for 11 minutes at 100 Hz
+``C3D_MAX_ANALOG_SAMPLES``          16,000,000    analog channels × samples (~35 bytes each in ezc3d, which reads
+                                                  them with the points although hns ignores them): 16 channels
+                                                  for 17 minutes at 1 kHz
+``C3D_MAX_ROTATION_SAMPLES``        1,000,000     segments × frames of a ROTATION section (a 4×4 matrix each)
+``TRC_MAX_MARKERS``                 10,000        NumMarkers: more names than this is not a marker file
+``TRC_MAX_MARKER_SAMPLES``          4,000,000     markers × frames, as for C3D; counted from the lines before
+                                                  any number is parsed
+``TABLE_MAX_CELLS``                 20,000,000    rows × columns of an OpenSim ``.mot``/``.sto`` table
+``TABLE_MAX_HEADER_LINES``          1,000         lines before ``endheader``: OpenSim writes fewer than 20
 Recordings (every format)
 ``MAX_CHANNELS``                    10,000        angle columns plus tracked points in one file
 ``MERGE_MAX_AMPLIFICATION``         8             cells of a merged time axis per sample read: tracks of one
@@ -63,6 +76,9 @@ from __future__ import annotations
 from hns_core.errors import ReaderError
 
 __all__ = [
+    "C3D_MAX_ANALOG_SAMPLES",
+    "C3D_MAX_MARKER_SAMPLES",
+    "C3D_MAX_ROTATION_SAMPLES",
     "CAPS",
     "FRAME_RATE_MAX_HZ",
     "FRAME_RATE_MIN_HZ",
@@ -75,9 +91,13 @@ __all__ = [
     "SHEET_MAX_COLUMNS",
     "SHEET_MAX_ROWS",
     "SHEET_MAX_SHARED_STRINGS",
+    "TABLE_MAX_CELLS",
+    "TABLE_MAX_HEADER_LINES",
     "TEXT_MAX_COLUMNS",
     "TEXT_MAX_HEADER_LINE_CHARS",
     "TEXT_MAX_LINE_CHARS",
+    "TRC_MAX_MARKERS",
+    "TRC_MAX_MARKER_SAMPLES",
     "XML_MAX_ATTRIBUTES",
     "XML_MAX_ATTRIBUTE_CHARS",
     "XML_MAX_DEPTH",
@@ -131,6 +151,15 @@ TEXT_MAX_HEADER_LINE_CHARS = 1 * MiB
 TEXT_MAX_LINE_CHARS = 1 * MiB
 TEXT_MAX_COLUMNS = 10_000
 
+# motion capture
+C3D_MAX_MARKER_SAMPLES = 4_000_000
+C3D_MAX_ANALOG_SAMPLES = 16_000_000
+C3D_MAX_ROTATION_SAMPLES = 1_000_000
+TRC_MAX_MARKERS = 10_000
+TRC_MAX_MARKER_SAMPLES = 4_000_000
+TABLE_MAX_CELLS = 20_000_000
+TABLE_MAX_HEADER_LINES = 1_000
+
 # recordings
 MAX_CHANNELS = 10_000
 MERGE_MAX_AMPLIFICATION = 8
@@ -154,12 +183,15 @@ def exceeded(
     column: int | str | None = None,
     pointer: str | None = None,
     unit: str = "",
+    advice: str | None = None,
 ) -> Exception:
-    """The :class:`ReaderError` for a cap exceeded: ``found`` says what was met, ``cap`` is its name here.
+    """The :class:`ReaderError` for a cap exceeded: ``found`` says what was met, ``cap`` is its name here,
+    ``advice`` how a user gets a file within it.
 
     ``"a cell repeated 5,000 times, which exceeds the cap ODS_MAX_VALUE_REPEAT = 1,000"``
     """
     shown = f"{value:,}" if isinstance(value, int) else f"{value:g}"
+    within = f"within the cap {cap} = {shown}{unit} (hns_core.readers.limits)"
     return ReaderError(f"{found}, which exceeds the cap {cap} = {shown}{unit}", file=filename, line=line,
                        column=column, pointer=pointer,
-                       expected=f"a file within the cap {cap} = {shown}{unit} (hns_core.readers.limits)")
+                       expected=f"{advice}: {within}" if advice else f"a file {within}")

@@ -29,24 +29,19 @@ from typing import Any
 
 import numpy as np
 
-from hns_core.readers import FormatInfo
+from hns_core.readers import FormatInfo, limits
 from hns_core.readers.series import AngleTrack, assemble, resolve_time
 from hns_core.readers.text import decode, fail, shown, split_lines
 from hns_core.readers.trc import numeric_grid
 from hns_core.recording import AngleUnit, Recording
 
-__all__ = ["FORMATS", "MAX_CELLS", "MAX_HEADER_LINES", "read", "sniff"]
+__all__ = ["FORMATS", "read", "sniff"]
 
 FORMATS: tuple[FormatInfo, ...] = (
     FormatInfo("opensim-storage", "OpenSim table (.mot, .sto)",
                ("Storage version 1 / STOFileAdapter (inDegrees=...)", "SIMM / OpenSim 3 .mot header (datacolumns ...)"),
                "angles"),
 )
-
-MAX_CELLS = 20_000_000
-"""Rows × columns, checked from the line count before any number is parsed."""
-MAX_HEADER_LINES = 1000
-"""``endheader`` must come within this many lines."""
 
 _KEY = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
 _SNIFF_KEYS = (b"version=", b"nrows=", b"ncolumns=", b"indegrees=", b"datacolumns", b"datarows", b"endheader")
@@ -114,9 +109,9 @@ def read(probe: Any, *, time_unit: str | None = None) -> Recording:
     if not body:
         raise fail(filename, "the table has column names but no rows", line=k + 1, expected="data rows")
     m = len(labels)
-    if len(body) * m > MAX_CELLS:
-        raise fail(filename, f"{len(body)} rows × {m} columns is more than {MAX_CELLS:,} cells", line=k + 2,
-                   expected=f"at most {MAX_CELLS:,} cells")
+    if len(body) * m > limits.TABLE_MAX_CELLS:
+        raise limits.exceeded(filename, "TABLE_MAX_CELLS", limits.TABLE_MAX_CELLS,
+                              f"{len(body)} rows × {m} columns = {len(body) * m:,} cells", line=k + 2)
     rows = []
     blanks = 0
     for line_no, line in body:
@@ -173,7 +168,8 @@ def _split(line: str, tabs: bool) -> list[str]:
 def _header(lines: list[str], filename: str) -> tuple[int, list[tuple[int, str]]]:
     """Index of the ``endheader`` line, and the (1-based line, text) of the lines before it."""
     header: list[tuple[int, str]] = []
-    for i, line in enumerate(lines[:MAX_HEADER_LINES]):
+    cap = limits.TABLE_MAX_HEADER_LINES
+    for i, line in enumerate(lines[:cap]):
         s = line.strip()
         if s == "endheader":
             return i, header
@@ -182,9 +178,9 @@ def _header(lines: list[str], filename: str) -> tuple[int, list[tuple[int, str]]
                        line=i + 1, expected="a line 'endheader' that closes the header")
         header.append((i + 1, s))
     n = len(lines) - (1 if lines and not lines[-1] else 0)
-    if n > MAX_HEADER_LINES:
-        raise fail(filename, f"no 'endheader' line in the first {MAX_HEADER_LINES} lines", line=MAX_HEADER_LINES,
-                   expected="a line 'endheader' that closes the header")
+    if n > cap:
+        raise limits.exceeded(filename, "TABLE_MAX_HEADER_LINES", cap,
+                              f"no 'endheader' line in the first {cap:,} lines", line=cap)
     raise fail(filename, f"no 'endheader' line in the file's {n} line(s)", line=n,
                expected="a line 'endheader' that closes the header")
 

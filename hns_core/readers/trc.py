@@ -30,22 +30,17 @@ from typing import Any
 
 import numpy as np
 
-from hns_core.readers import FormatInfo
+from hns_core.readers import FormatInfo, limits
 from hns_core.readers.series import resolve_time
 from hns_core.readers.text import decode, fail, shown, split_lines
 from hns_core.recording import PointChannel, Recording
 
-__all__ = ["FORMATS", "MAX_MARKERS", "MAX_MARKER_SAMPLES", "numeric_grid", "read", "sniff"]
+__all__ = ["FORMATS", "numeric_grid", "read", "sniff"]
 
 FORMATS: tuple[FormatInfo, ...] = (
     FormatInfo("opensim-trc", "OpenSim marker file (.trc)",
                ("PathFileType 4 (X/Y/Z), tab-separated", "space-separated"), "positions"),
 )
-
-MAX_MARKERS = 10_000
-"""More marker names than this is not a marker file (checked before anything is split)."""
-MAX_MARKER_SAMPLES = 4_000_000
-"""Markers × frames, as for C3D files: checked from the line count before any number is parsed."""
 
 _KNOWN_KEYS = ("DataRate", "CameraRate", "NumFrames", "NumMarkers", "Units", "OrigDataRate",
                "OrigDataStartFrame", "OrigNumFrames")
@@ -134,9 +129,12 @@ def read(probe: Any, *, time_unit: str | None = None) -> Recording:
     if n_markers is None:
         raise fail(filename, "line 2 has no NumMarkers key", line=2, expected="the TRC keys, NumMarkers among them")
     n = int(n_markers)
-    if not 0 < n <= MAX_MARKERS:
-        raise fail(filename, f"NumMarkers is {n}", line=3, column=keys.index(lower["nummarkers"]) + 1,
-                   expected=f"1 to {MAX_MARKERS} markers")
+    column = keys.index(lower["nummarkers"]) + 1
+    if n <= 0:
+        raise fail(filename, f"NumMarkers is {n}", line=3, column=column, expected="at least one marker")
+    if n > limits.TRC_MAX_MARKERS:
+        raise limits.exceeded(filename, "TRC_MAX_MARKERS", limits.TRC_MAX_MARKERS, f"NumMarkers is {n:,}",
+                              line=3, column=column)
     rate = number("DataRate")
     n_frames = number("NumFrames", integer=True)
     units = meta.get(lower.get("units", ""), None)
@@ -162,9 +160,10 @@ def read(probe: Any, *, time_unit: str | None = None) -> Recording:
     body = [(i + 1, ln) for i, ln in enumerate(lines[5:], start=5) if ln.strip()]
     if not body:
         raise fail(filename, "the file has a header but no data rows", line=6, expected="data rows")
-    if len(body) * n > MAX_MARKER_SAMPLES:
-        raise fail(filename, f"{len(body)} frames × {n} markers = {len(body) * n:,} marker samples; hns reads at most "
-                   f"{MAX_MARKER_SAMPLES:,}", line=6, expected="a shorter trial, or fewer markers")
+    if len(body) * n > limits.TRC_MAX_MARKER_SAMPLES:
+        raise limits.exceeded(filename, "TRC_MAX_MARKER_SAMPLES", limits.TRC_MAX_MARKER_SAMPLES,
+                              f"{len(body)} frames × {n} markers = {len(body) * n:,} marker samples", line=6,
+                              advice="a shorter trial, or fewer markers")
     tabs = "\t" in body[0][1]
     width = 2 + 3 * n
     rows, short = _rows(body, tabs, width, n, filename)

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from hns_core.errors import InputError, ReaderError, UnsupportedFormatError
-from hns_core.readers import c3d
+from hns_core.readers import c3d, limits
 from tests import mocap_fixtures as fx
 
 from .c3d_builder import DEC, build_c3d
@@ -169,10 +169,10 @@ def test_big_endian_files_are_refused_by_name() -> None:
 
 
 def test_caps_are_checked_before_reading(monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setattr(c3d, "MAX_MARKER_SAMPLES", 10)
+    monkeypatch.setattr(limits, "C3D_MAX_MARKER_SAMPLES", 10)
     calls = []
     monkeypatch.setattr(c3d, "_decode", lambda *a: calls.append(a))
-    with pytest.raises(ReaderError, match="at most 10"):
+    with pytest.raises(ReaderError, match="12 marker samples, which exceeds the cap C3D_MAX_MARKER_SAMPLES = 10"):
         c3d.read(probe(build_c3d(np.zeros((3, 4, 3)))))
     assert calls == []  # refused before ezc3d was asked
 

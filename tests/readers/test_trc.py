@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from hns_core.errors import ReaderError
-from hns_core.readers import trc
+from hns_core.readers import limits, trc
 from tests import mocap_fixtures as fx
 
 
@@ -100,8 +100,8 @@ def test_time_unit() -> None:
 
 
 def test_caps_are_checked_before_parsing(monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setattr(trc, "MAX_MARKER_SAMPLES", 3)
-    with pytest.raises(ReaderError, match="at most 3"):
+    monkeypatch.setattr(limits, "TRC_MAX_MARKER_SAMPLES", 3)
+    with pytest.raises(ReaderError, match="4 marker samples, which exceeds the cap TRC_MAX_MARKER_SAMPLES = 3"):
         trc.read(probe(small(["1\t0\t1\t2\t3\t4\t5\t6", "2\t0.01\tx\ty\tz\t4\t5\t6"])))
 
 
