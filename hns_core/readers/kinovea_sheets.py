@@ -189,6 +189,7 @@ class _Scanner:
         self.cells = 0          # non-empty cells seen (SHEET_MAX_CELLS)
         self.allocated = 0      # table cells filled in, NaN included (MERGE_MAX_AMPLIFICATION)
         self.present = 0        # table cells that the file has
+        self.stray: list[int] = []  # rows that start with a number after a table ended: not read, but said
 
     def count(self, n: int, row: int) -> None:
         """Account for ``n`` more non-empty cells, refusing before the cap is passed."""
@@ -222,6 +223,8 @@ class _Scanner:
             self.current = self._legacy(r)
         if self.current is not None:
             self.tables.append(self.current)
+        elif self.tables and isinstance(cells.get(1), float):
+            self.stray.append(r)
         self.recent[r] = cells
         self.last_row = r
 
@@ -672,6 +675,21 @@ def _msxml_rows(xml: bytes, scanner: _Scanner) -> int:
 # from tables to a Recording
 
 
+def _rows_said(rows: list[int]) -> str:
+    """``"rows 52-60 and 75"``: sheet rows as runs, the first few only."""
+    runs: list[list[int]] = []
+    for r in rows:
+        if runs and r == runs[-1][1] + 1:
+            runs[-1][1] = r
+        else:
+            runs.append([r, r])
+    said = [f"{a}" if a == b else f"{a}-{b}" for a, b in runs[:5]]
+    more = f" and {len(runs) - 5} more run(s)" if len(runs) > 5 else ""
+    word = "row" if len(rows) == 1 else "rows"
+    listed = ", ".join(said[:-1]) + " and " + said[-1] if len(said) > 1 and not more else ", ".join(said)
+    return f"{word} {listed}{more}"
+
+
 def _undo_float32(a: np.ndarray) -> tuple[np.ndarray, bool]:
     """Round values written as single-precision widened to double (``0.0199999995529652``) back to ``0.02``."""
     f = a.astype(np.float32)
@@ -718,6 +736,12 @@ def _recording(scanner: _Scanner, time_unit: str | None, *, fmt: FormatInfo, flo
     if scanner.skipped:
         notes.append(f"key-image tables ({', '.join(shown(s) for s in sorted(scanner.skipped))}) hold single "
                      "values, not time series: not read")
+    if scanner.stray:
+        many = len(scanner.stray) > 1
+        notes.append(f"{_rows_said(scanner.stray)} {'start' if many else 'starts'} with a number but "
+                     f"{'are' if many else 'is'} in no track table (a table ends at its first blank or non-numeric "
+                     f"row, and {'these come' if many else 'this comes'} after one): not read; remove the blank "
+                     "rows to keep them")
     if rounded:
         notes.append("numbers written as single-precision values widened to double (0.0199999995529652) were rounded "
                      "back to their single-precision decimal form (0.02)")

@@ -229,3 +229,17 @@ def test_a_legacy_row_with_only_its_timecode_is_an_untracked_frame_not_the_end_o
     r = read_file(make_ods(rows), "old.ods")
     np.testing.assert_allclose(r.time, [0, 0.04, 0.08])
     np.testing.assert_array_equal(r.points[0].x, [1.0, np.nan, 5.0])  # the row after it is still read
+
+
+def test_numbers_after_a_blank_row_are_said_not_silently_dropped() -> None:
+    """A hand-edited sheet: a blank row ends the track table, and what follows it is not read as part
+    of it (whether it continues the track is a guess); the note names those rows."""
+    data = make_xlsx([(1, ["P"]), (2, [None, "0"]), (3, ["Time (s)", "X (px)", "Y (px)"]),
+                      (4, [0.0, 1.0, 2.0]), (5, [0.04, 1.0, 2.0]), (7, [0.08, 1.0, 2.0]), (8, [0.12, 1.0, 2.0]),
+                      (10, [0.2, 1.0, 2.0])])
+    r = read_file(data, "edited.xlsx")
+    np.testing.assert_allclose(r.time, [0.0, 0.04])
+    said = [n for n in r.notes if "in no track table" in n]
+    assert said and said[0].startswith("rows 7-8 and 10 start with a number"), r.notes
+    clean = make_xlsx([(1, ["P"]), (2, [None, "0"]), (3, ["Time (s)", "X (px)", "Y (px)"]), (4, [0.0, 1.0, 2.0])])
+    assert not any("in no track table" in n for n in read_file(clean, "clean.xlsx").notes)
