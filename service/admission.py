@@ -9,21 +9,38 @@ worker is otherwise idle, so no legal request is refused forever.
 
 The work runs on the thread pool, so the counter is guarded by a lock; a ticket is released
 when its request's answer has been built.
+
+Short requests (at most ``SERIAL_FRAMES`` frames of work) run one at a time per worker, in
+arrival order (:meth:`Admission.run`). A worker has one core: CPU-bound requests sharing it on
+the thread pool all finish late (a burst of k requests of s seconds each all end near k·s), while
+taken in turn they end at s, 2s, ... k·s, half the mean wait, with fewer interpreter-lock hand-offs
+between threads (8 clients on 2 workers, 1000-frame requests, `bench/bench_service.py`'s servers
+side by side: 0–11 % more requests per second and 0–17 % less worker CPU per request, within this
+machine's noise). Longer requests keep the thread pool, so a short request never queues behind
+a long one.
 """
 
 from __future__ import annotations
 
 import threading
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
+from typing import TypeVar
 
+import anyio
 import numpy as np
+from fastapi.concurrency import run_in_threadpool
 
 from hns_core.kinematics import ProcessingSpec
 
 from .problems import Problem
 
-__all__ = ["Admission", "frames_estimate"]
+__all__ = ["SERIAL_FRAMES", "Admission", "frames_estimate", "work_frames"]
+
+T = TypeVar("T")
+
+SERIAL_FRAMES = 20_000
+"""Requests of at most this many frames of work (about 0.1 s of CPU) run one at a time per worker."""
 
 
 def frames_estimate(time: np.ndarray, processing: ProcessingSpec, max_frames: int) -> int:
@@ -37,11 +54,44 @@ def frames_estimate(time: np.ndarray, processing: ProcessingSpec, max_frames: in
     return min(n, max_frames)
 
 
+def work_frames(time: Sequence[float], processing: ProcessingSpec) -> int:
+    """A cheap upper estimate of the frames a request's time base will compute on, for choosing its
+    lane: its samples, or its span at the output rate (given, or the median step's); any count above
+    SERIAL_FRAMES is not worked out further."""
+    n = len(time)
+    if n > SERIAL_FRAMES:
+        return n
+    t = np.asarray(time, dtype=float)
+    t = np.sort(t[np.isfinite(t)])
+    if t.size < 2:
+        return n
+    steps = np.diff(t)
+    steps = steps[steps > 0]
+    if processing.sample_rate_hz != "auto":
+        rate = float(processing.sample_rate_hz)
+    elif steps.size:
+        rate = 1.0 / float(np.median(steps))
+    else:
+        return n
+    span = float(t[-1] - t[0]) * rate + 1.0
+    return n if not np.isfinite(span) else max(n, int(min(span, SERIAL_FRAMES + 1.0)))
+
+
 class Admission:
     def __init__(self, max_frames_in_flight: int) -> None:
         self.budget = max_frames_in_flight
         self._lock = threading.Lock()
         self.in_flight = 0
+        self._serial: anyio.CapacityLimiter | None = None  # made in the event loop, on first use
+
+    async def run(self, frames: int, fn: Callable[..., T], *args: object) -> T:
+        """``fn(*args)`` on the thread pool: one at a time per worker when ``frames`` (see
+        :func:`work_frames`) is at most SERIAL_FRAMES, alongside the others otherwise."""
+        if frames > SERIAL_FRAMES:
+            return await run_in_threadpool(fn, *args)
+        if self._serial is None:
+            self._serial = anyio.CapacityLimiter(1)
+        return await anyio.to_thread.run_sync(fn, *args, limiter=self._serial)
 
     def acquire(self, frames: int) -> int:
         """Take ``frames`` of the budget, or raise the 503 problem; returns what was taken."""

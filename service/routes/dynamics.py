@@ -5,13 +5,12 @@ from __future__ import annotations
 from typing import Annotated
 
 from fastapi import APIRouter, Request
-from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import Response
 from starlette.background import BackgroundTask
 
 from hns_core.analysis import AnalysisOptions, analyse
 
-from ..admission import frames_estimate
+from ..admission import frames_estimate, work_frames
 from ..deps import json_body, json_body_doc, negotiate, require_media_type
 from ..encoders import JSON, TABLES, json_response, result_dict
 from ..problems import Problem
@@ -36,15 +35,18 @@ async def inverse_dynamics(
     body: Annotated[InverseDynamicsRequest, json_body(InverseDynamicsRequest)], request: Request
 ) -> Response:
     accept = negotiate(request, OFFERS)
-    return await run_in_threadpool(_inverse_dynamics, body, request, accept)
-
-
-def _inverse_dynamics(body: InverseDynamicsRequest, request: Request, accept: str) -> Response:
     settings = request.app.state.settings
     if len(body.time) > settings.max_frames:
         raise Problem("body-too-large", f"{len(body.time)} frames; the limit is {settings.max_frames}",
                       errors=[{"detail": "too many frames", "pointer": "/time"}])
     options = AnalysisOptions.create(**body.core_values())
+    return await request.app.state.admission.run(work_frames(body.time, options.processing),
+                                                 _inverse_dynamics, body, options, request, accept)
+
+
+def _inverse_dynamics(body: InverseDynamicsRequest, options: AnalysisOptions, request: Request,
+                      accept: str) -> Response:
+    settings = request.app.state.settings
     arrays = body.arrays()
     request.state.frames = len(body.time)  # counted by service/observability.py (metrics, access log)
     admission = request.app.state.admission

@@ -149,7 +149,7 @@ def test_the_admission_budget_answers_503_with_retry_after() -> None:
 
 def test_a_busy_worker_answers_503_and_is_not_blocked() -> None:
     """Two heavy requests at once on a worker whose budget holds one: the second is a 503 problem."""
-    app = create_app(Settings(max_frames_in_flight=30_000))
+    app = create_app(Settings(max_frames_in_flight=40_000))  # 25,000-frame requests: above SERIAL_FRAMES
     gate, entered = threading.Event(), threading.Event()
     admission_acquire = Admission.acquire
 
@@ -165,10 +165,10 @@ def test_a_busy_worker_answers_503_and_is_not_blocked() -> None:
         try:
             out = {}
             th = threading.Thread(target=lambda: out.setdefault("first", c.post("/v1/inverse-dynamics",
-                                                                                json=body(n=20_000, fs=100.0))))
+                                                                                json=body(n=25_000, fs=100.0))))
             th.start()
             assert entered.wait(10)
-            second = c.post("/v1/inverse-dynamics", json=body(n=20_000, fs=100.0))
+            second = c.post("/v1/inverse-dynamics", json=body(n=25_000, fs=100.0))
             gate.set()
             th.join(30)
         finally:
@@ -177,7 +177,66 @@ def test_a_busy_worker_answers_503_and_is_not_blocked() -> None:
         assert second.headers["retry-after"] == "1" and "budget" in p["detail"]
         assert out["first"].status_code == 200
         assert app.state.admission.in_flight == 0  # released once the answer was sent
-        assert c.post("/v1/inverse-dynamics", json=body(n=20_000, fs=100.0)).status_code == 200
+        assert c.post("/v1/inverse-dynamics", json=body(n=25_000, fs=100.0)).status_code == 200
+
+
+def test_short_requests_run_one_at_a_time_and_never_queue_behind_a_long_one(monkeypatch) -> None:
+    """Requests up to SERIAL_FRAMES frames take turns on a worker (no 503, each answered); a longer
+    one runs beside them, so a short request is not held up by it."""
+    import service.routes.dynamics as route
+    from service.admission import SERIAL_FRAMES, work_frames
+
+    app = create_app(Settings())
+    lock = threading.Lock()
+    running: list[int] = []
+    peak = {"short": 0, "all": 0}
+    long_entered, long_gate = threading.Event(), threading.Event()
+    analyse = route.analyse
+
+    def tracked(time, *a, **k):
+        n = len(time)
+        with lock:
+            running.append(n)
+            peak["short"] = max(peak["short"], sum(1 for m in running if m <= SERIAL_FRAMES))
+            peak["all"] = max(peak["all"], len(running))
+        try:
+            if n > SERIAL_FRAMES:
+                long_entered.set()
+                assert long_gate.wait(30)  # held until the short ones are done
+            else:
+                threading.Event().wait(0.05)
+            return analyse(time, *a, **k)
+        finally:
+            with lock:
+                running.remove(n)
+
+    monkeypatch.setattr(route, "analyse", tracked)
+    with TestClient(app) as c:
+        out: dict[str, object] = {}
+        long = threading.Thread(target=lambda: out.setdefault(
+            "long", c.post("/v1/inverse-dynamics", json=body(n=SERIAL_FRAMES + 5_000, fs=100.0))))
+        long.start()
+        assert long_entered.wait(30)
+        shorts = [threading.Thread(target=lambda i=i: out.setdefault(i, c.post("/v1/inverse-dynamics",
+                                                                               json=body(n=300, fs=100.0))))
+                  for i in range(4)]
+        for t in shorts:
+            t.start()
+        for t in shorts:
+            t.join(30)
+        done_before_long = all(i in out for i in range(4))
+        long_gate.set()
+        long.join(60)
+    assert done_before_long  # the short ones were answered while the long one was still computing
+    assert all(out[i].status_code == 200 for i in range(4)) and out["long"].status_code == 200
+    assert peak == {"short": 1, "all": 2}
+    # the lane is chosen from the work, not the samples: 300 samples resampled to 100 kHz are not short
+    from hns_core.kinematics import ProcessingSpec
+
+    t = (np.arange(300) / 100.0).tolist()
+    assert work_frames(t, ProcessingSpec()) == 300
+    assert work_frames(t, ProcessingSpec(sample_rate_hz=1e5)) > SERIAL_FRAMES
+    assert work_frames([0.0, 0.01, 0.02, 1e4], ProcessingSpec()) > SERIAL_FRAMES  # a long gap to fill
 
 
 def test_a_streamed_answer_is_the_same_bytes(client, monkeypatch) -> None:
