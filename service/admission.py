@@ -56,25 +56,21 @@ def frames_estimate(time: np.ndarray, processing: ProcessingSpec, max_frames: in
 
 def work_frames(time: Sequence[float], processing: ProcessingSpec) -> int:
     """A cheap upper estimate of the frames a request's time base will compute on, for choosing its
-    lane: its samples, or its span at the output rate (given, or the median step's); any count above
-    SERIAL_FRAMES is not worked out further."""
+    lane: :func:`frames_estimate`, and with the rate "auto" the span at the median step's rate (gaps
+    are filled); any count above SERIAL_FRAMES is not worked out further."""
     n = len(time)
     if n > SERIAL_FRAMES:
         return n
-    t = np.asarray(time, dtype=float)
-    t = np.sort(t[np.isfinite(t)])
-    if t.size < 2:
-        return n
-    steps = np.diff(t)
-    steps = steps[steps > 0]
     if processing.sample_rate_hz != "auto":
-        rate = float(processing.sample_rate_hz)
-    elif steps.size:
-        rate = 1.0 / float(np.median(steps))
-    else:
+        return frames_estimate(np.asarray(time, dtype=float), processing, SERIAL_FRAMES + 1)
+    t = np.asarray(time, dtype=float)
+    t = t[np.isfinite(t)]
+    steps = np.diff(np.sort(t))
+    steps = steps[steps > 0]
+    if not steps.size:
         return n
-    span = float(t[-1] - t[0]) * rate + 1.0
-    return n if not np.isfinite(span) else max(n, int(min(span, SERIAL_FRAMES + 1.0)))
+    span = float(t.max() - t.min()) / float(np.median(steps)) + 1.0
+    return max(n, int(min(span, SERIAL_FRAMES + 1.0)))
 
 
 class Admission:
