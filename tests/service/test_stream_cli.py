@@ -93,9 +93,9 @@ def _outlet(name: str, labels, units, fs: float):
     return pylsl.StreamOutlet(info)
 
 
-def _pump(outlet, samples, fs, stop):
-    """Push the samples at fs in real time (in chunks of 5, stamped on a regular clock)."""
-    t0 = pylsl.local_clock() + 0.5
+def _pump(outlet, samples, fs, stop, clock):
+    """Push the samples at fs in real time (in chunks of 5, stamped on a regular clock from ``clock["t0"]``)."""
+    t0 = clock["t0"] = pylsl.local_clock() + 0.5
     for k in range(0, samples.shape[0], 5):
         while pylsl.local_clock() < t0 + k / fs:
             time.sleep(0.001)
@@ -159,7 +159,8 @@ def test_lsl_in_through_the_server_and_lsl_out(server, kind):
     reader = threading.Thread(target=_collect, args=(f"hns-out-{tag}", finished, got))
     reader.start()
     stop = threading.Event()
-    pump = threading.Thread(target=_pump, args=(outlet, samples, fs, stop))
+    clock: dict = {}
+    pump = threading.Thread(target=_pump, args=(outlet, samples, fs, stop, clock))
     proc = subprocess.Popen([*HNS, "stream", "--lsl-in", f"hns-in-{tag}", "--server", server, "--lsl-out",
                              f"hns-out-{tag}", "--seconds", str(seconds), "--lsl-timeout", "5", "--options", options],
                             cwd=ROOT, env={**os.environ, "LSLAPICFG": str(LSL_CONFIG)}, stdout=subprocess.PIPE,
@@ -179,11 +180,12 @@ def test_lsl_in_through_the_server_and_lsl_out(server, kind):
     stamps = np.concatenate([s for _, s in chunks])
     col, ang = _check_forces(labels, rows)
     assert f'"frames_in": {n}, "frames_out": {n}, "refused": 0' in err  # every frame sent was answered
-    # ... and reached this inlet, in order, to the last (the first answers may precede its subscription)
-    k = np.rint((rows[:, col["time_s"]] - rows[0, col["time_s"]]) * fs).astype(int)
-    assert np.array_equal(k, np.arange(k.shape[0])) and k.shape[0] >= n - 250
     np.testing.assert_allclose(stamps, rows[:, col["time_s"]], atol=1e-6)  # stamped with the input's time
-    offset = n - 1 - k[-1]
-    truth = th[k + offset]
+    # ... and reached this inlet, in order, to the last (the first answers may precede its subscription):
+    # each answer is matched to the input sample it belongs to by its stamp (the pump's clock), not by
+    # counting back from the last one, so a lost or extra answer shows here as what it is
+    k = np.rint((rows[:, col["time_s"]] - clock["t0"]) * fs).astype(int)
+    assert np.array_equal(k, np.arange(k[0], n)) and k[0] <= 250, (k[:3], k[-3:], k.shape[0])
     interior = slice(250, -100)
-    assert np.abs(ang[interior] - truth[interior]).max() < np.radians(0.5), kind
+    err = np.abs(ang[interior] - th[k][interior])
+    assert err.max() < np.radians(0.5), (kind, err.max(axis=0), np.median(ang[interior] - th[k][interior], axis=0))
