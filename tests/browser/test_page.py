@@ -555,3 +555,43 @@ def test_the_figure_uses_the_measured_lengths_in_the_unit_given(open_page, serve
         n => [Number(n.dataset.x), Number(n.dataset.y)])""")
     lengths = [math.dist(drawn[j], drawn[j + 1]) for j in range(3)]
     assert lengths == pytest.approx([measured[s] / 100 for s in ("trunk", "neck", "head")], rel=1e-9)
+
+
+@pytest.mark.browser
+def test_moments_normalised_to_body_size_are_plotted_in_the_answers_unit(open_page, server) -> None:
+    """Issue 18, item 5 on the page: the Model panel's `normalise` is sent; the plots draw the answer's
+    normalised values and name their unit (BW·h for moments, BW for the base force), and the live view draws
+    the offline F back in N·m (× the divisor the answer echoes) beside the stream's, which does not normalise."""
+    page = open_page()
+    data = angles_csv()
+    add_files(page, upload("angles.csv", data))
+    map_angle_columns(page, "angles.csv")
+    page.get_by_label("Normalise to body size").select_option("mass_height")
+    compute(page)
+    options = {"columns": {"theta1": 2, "theta2": 3, "theta3": 4}, "angle_unit": "deg", "convention": "absolute"}
+    plain = api_result(server, "angles.csv", data, options)
+    scaled = api_result(server, "angles.csv", data, {**options, "normalise": "mass_height"})
+    divisor = scaled["normalisation"]["moment_divisor"]
+    subject = plain["subject"]
+    assert divisor == pytest.approx(subject["mass"] * subject["gravity"] * subject["height"], rel=1e-12)
+    plot_js = """id => { const d = document.querySelector(`[data-plot=${id}]`); return {
+        title: d.layout.yaxis.title.text, traces: d.data.map(t => ({name: t.name, y: Array.from(t.y)}))}; }"""
+    forces = page.evaluate(plot_js, "forces")
+    assert forces["title"] == "F (BW·h)"
+    f1 = next(t["y"] for t in forces["traces"] if t["name"].startswith("F1"))
+    assert f1 == pytest.approx(scaled["F1"], rel=1e-12, abs=1e-15)
+    assert f1 == pytest.approx([v / divisor for v in plain["F1"]], rel=1e-9, abs=1e-12)
+    moments = page.evaluate(plot_js, "moments")
+    assert moments["title"] == "moment (BW·h)"
+    assert page.evaluate(plot_js, "base-force")["title"] == "force (BW)"
+    assert page.evaluate(plot_js, "parts-F2")["title"] == "F2 (BW·h)"
+    # the live view's offline trace is in N·m again, as the stream's answers are
+    live = page.locator("section.live")
+    live.get_by_label("Speed").select_option("4")
+    live.get_by_role("button", name="Stream it live").click()
+    live.locator(".status").filter(has_text="Done: 120 of 120 frames answered").wait_for(timeout=60_000)
+    drawn = page.evaluate("""() => { const d = document.querySelector('.live-plot'); return {
+        title: d.layout.yaxis.title.text, y: d.data.map(t => Array.from(t.y))}; }""")
+    assert drawn["title"] == "N·m"
+    assert drawn["y"][3] == pytest.approx([v * divisor for v in scaled["F1"]], rel=1e-12, abs=1e-12)
+    assert drawn["y"][3] == pytest.approx(plain["F1"], rel=1e-9, abs=1e-9)

@@ -87,6 +87,9 @@ function run(result, options, lagS, speed, plot, status, onEnd) {
   let summary = null;
   const fs = result.processing.time.sample_rate_hz;
   const buffers = [[], [], []];
+  // a stream answers in N·m (it does not normalise): an offline answer normalised to body size is drawn
+  // back in N·m beside it, times the divisor it echoes
+  const toNm = result.normalisation && result.normalisation.by !== "none" ? result.normalisation.moment_divisor : 1;
   const times = [];
   const ws = new WebSocket(url());
   ws.binaryType = "arraybuffer";
@@ -94,8 +97,8 @@ function run(result, options, lagS, speed, plot, status, onEnd) {
   const traces = [
     ...NAMES.map((name, i) => ({ type: "scatter", mode: "lines", name: `${name}, live`, x: [], y: [],
       line: { color: COLOURS[i], width: 2 } })),
-    ...NAMES.map((name, i) => ({ type: "scatter", mode: "lines", name: `${name}, offline`, x: t, y: result[`F${i + 1}`],
-      line: { color: COLOURS[i], width: 1, dash: "dash" }, opacity: 0.6 })),
+    ...NAMES.map((name, i) => ({ type: "scatter", mode: "lines", name: `${name}, offline`, x: t,
+      y: result[`F${i + 1}`].map((v) => v * toNm), line: { color: COLOURS[i], width: 1, dash: "dash" }, opacity: 0.6 })),
   ];
   const layout = { margin: { t: 28, r: 10, b: 40, l: 60 }, height: 320, title: { text: "F1–F3 as they arrive", font: { size: 14 } },
     xaxis: { title: { text: "time (s)" }, range: [t[0], t[n - 1]] }, yaxis: { title: { text: "N·m" } },

@@ -112,6 +112,9 @@ export function cutoffTexts(filter) {
 function plotSpecs(r, bandParts = BAND_CHOICES[0][0].split(",")) {
   const t = r.time;
   const k = r.kinematics;
+  // the answer's own units: N·m and N, or what `normalise` made of them (N·m/kg, BW·h; N/kg, BW)
+  const momentUnit = r.units?.F1 ?? "N·m";
+  const forceUnit = r.units?.base_force_x ?? "N";
   const perSegment = (suffix, convert) => [1, 2, 3].map((i) => line(SEGMENTS[i - 1], t, convert(k[`theta${i}${suffix}`]), COLOURS[i - 1]));
   const angles = [1, 2, 3].flatMap((i) => [
     line(`${SEGMENTS[i - 1]} filtered`, t, degrees(k[`theta${i}`]), COLOURS[i - 1]),
@@ -142,7 +145,7 @@ function plotSpecs(r, bandParts = BAND_CHOICES[0][0].split(",")) {
   ];
   const baseForce = Array.isArray(r.base_force_x) ? [{
     id: "base-force", title: r.input?.base ? "Force at the base of the trunk" : "Force at the base of the trunk (support, fixed base)",
-    yTitle: "force (N)",
+    yTitle: `force (${forceUnit})`,
     traces: [line("horizontal, forward (x)", t, r.base_force_x, BASE_COLOURS[0]),
       line("vertical, up (y)", t, r.base_force_y, BASE_COLOURS[1])],
   }] : [];
@@ -171,11 +174,11 @@ function plotSpecs(r, bandParts = BAND_CHOICES[0][0].split(",")) {
         cutoffs.map((c, i) => `${SEGMENTS[i]} ${c}`).join(" · ")}.` : "No smoothing: the angles are used as measured." },
     { id: "velocity", title: "Angular velocities", yTitle: "angular velocity (deg/s)", traces: perSegment("_dot", degrees) },
     { id: "acceleration", title: "Angular accelerations", yTitle: "angular acceleration (deg/s²)", traces: perSegment("_ddot", degrees) },
-    { id: "forces", title: "Generalized forces F1–F3", yTitle: "F (N·m)", traces: forces },
-    { id: "moments", title: "Joint moments", yTitle: "moment (N·m)", traces: moments },
+    { id: "forces", title: "Generalized forces F1–F3", yTitle: `F (${momentUnit})`, traces: forces },
+    { id: "moments", title: "Joint moments", yTitle: `moment (${momentUnit})`, traces: moments },
     ...strength,
     ...["F1", "F2", "F3"].map((f, i) => ({ id: `parts-${f}`, title: `Parts of ${f} (${SEGMENTS[i].split(" ")[1]})`,
-      yTitle: `${f} (N·m)`, traces: parts(f) })),
+      yTitle: `${f} (${momentUnit})`, traces: parts(f) })),
     ...baseForce,
     ...baseMotion,
   ];

@@ -17,7 +17,7 @@ const LABELS = {
   cv_block_s: "Cross-validation block (± s)",
   spline_lambda: "Spline smoothing λ (s³)", edge_s: "Edge frames within (s)",
   auto_max_frames: "Frames used by automatic choices", model: "Equations", cg_margin_deg: "CG-force margin (deg)",
-  include_mass_matrix: "Mass matrix per frame (in the CSV)",
+  include_mass_matrix: "Mass matrix per frame (in the CSV)", normalise: "Normalise to body size",
 };
 
 const shown = (value) => (value === true ? "on" : value === false ? "off" : String(value));
@@ -67,7 +67,7 @@ export function createProcessing(form, schema) {
   const processing = Object.entries(schema.ProcessingIn.properties)
     .map(([name, prop]) => schemaControl(name, prop, `/processing/${name}`));
   const request = schema.InverseDynamicsRequest.properties;
-  const modelling = ["model", "cg_margin_deg", "include_mass_matrix"]
+  const modelling = ["model", "cg_margin_deg", "include_mass_matrix", "normalise"]
     .map((name) => schemaControl(name, request[name], `/${name}`));
   const byName = Object.fromEntries(processing.map((c) => [c.name, c]));
 
