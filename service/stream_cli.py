@@ -11,9 +11,10 @@
 * ``--lsl-in NAME``: subscribe to the LSL stream of that name: angles (channel labels trunk, neck,
   head or theta1..3, or ``columns`` in ``--options``; unit from the channels' ``unit`` metadata or
   ``angle_unit``) or 3-D markers (labels ``<marker>_X``/``_Y``/``_Z``, or with ``.``, ``-`` or a space;
-  ``landmarks``, ``forward`` and ``up`` in ``--options``, as for C3D and TRC). Its nominal rate is the
-  stream's rate; timestamps are dejittered. It ends after ``--seconds`` of frames, or when it has sent
-  nothing for ``--lsl-timeout`` s (or on Ctrl-C); its last frames are then answered as at a stop.
+  ``landmarks``, ``forward`` and ``up`` in ``--options``, as for C3D and TRC; a ``forward`` or ``up``
+  left to ``"auto"`` is estimated once, from the stream's first ``PIN_S`` seconds, and then kept). Its
+  nominal rate is the stream's rate; timestamps are dejittered. It ends after ``--seconds`` of frames,
+  or when it has sent nothing for ``--lsl-timeout`` s (or on Ctrl-C); its last frames are then answered as at a stop.
 * Without ``--server`` the processing runs here (hns_core.streaming); with ``--server URL`` the frames
   go to that service's ``/v1/stream`` (binary records) and its answers come back.
 * The answers go to ``--out`` (CSV: one row per frame, the record's columns with their units), to
@@ -29,6 +30,7 @@ a usage error (a bad option, a stream not found).
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import re
@@ -106,6 +108,14 @@ def _replay(path: Path, options: Any, speed: float) -> tuple[float, dict[str, An
 
 _AXIS = re.compile(r"^(.*?)[ _.:\-]?([xyz])$", re.IGNORECASE)
 
+PIN_S = 2.0
+"""An LSL marker stream whose ``forward`` or ``up`` is ``"auto"``: seconds of frames the directions are estimated
+from, once; they are then kept for the whole stream (estimated chunk by chunk they would jump between chunks)."""
+
+
+def _is_auto(value: Any) -> bool:
+    return value is None or (isinstance(value, str) and value.strip().lower() == "auto")
+
 
 def lsl_recording(labels: list[str], units: list[str | None], t: np.ndarray, data: np.ndarray, name: str) -> Any:
     """A Recording of one LSL chunk: 3-D points when every label ends in x, y or z (``<marker>_X``), else
@@ -164,6 +174,37 @@ def _lsl_in(name: str, options: Any, timeout: float, seconds: float | None
     used = {"source": f"LSL stream {name!r} ({info.type()}, {info.channel_count()} channels at {rate:g} Hz)",
             "labels": labels, "convention": opts.convention, "base": base, "notes": []}
 
+    mapping = opts.mapping
+    # up defaults to the recording's +z (not estimated); forward defaults to "auto"
+    pin = bool(probe.points) and (_is_auto(mapping.forward) or (isinstance(mapping.up, str) and _is_auto(mapping.up)))
+    held: list[tuple[np.ndarray, np.ndarray]] = []
+
+    def selected(t: np.ndarray, data: np.ndarray) -> Any:
+        try:
+            return select(lsl_recording(labels, units, t, data, name), mapping, opts.convention,
+                          angle_unit=opts.angle_unit)
+        except InputError as e:
+            raise UsageError(f"LSL stream {name!r}: {e}") from None
+
+    def pinned(t: np.ndarray, data: np.ndarray) -> Any:
+        """The first PIN_S s selected with forward/up estimated on them, which the rest of the stream keeps."""
+        nonlocal mapping, pin
+        sel = selected(t, data)
+        frame = sel.source["sagittal"]
+        mapping = dataclasses.replace(mapping, forward=list(frame["forward"]), up=list(frame["up"]))
+        pin = False
+        how = "; ".join(f"{k.replace('_from', '')} {frame[k]}" for k in ("forward_from", "up_from") if k in frame)
+        f, u = (np.round(frame[k], 4).tolist() for k in ("forward", "up"))
+        print(f"hns stream: forward {f} and up {u} estimated from the first {t[-1] - t[0] + 1 / rate:.2f} s of "
+              f"{name!r} ({how}); kept for the whole stream", file=sys.stderr)
+        return sel
+
+    def emit(t: np.ndarray, sel: Any) -> Iterator[tuple[Any, Any]]:
+        v = sel.theta if not base or sel.base is None else np.column_stack([sel.theta, sel.base])
+        ok = np.isfinite(v).all(axis=1)
+        if ok.any():
+            yield t[ok], v[ok]
+
     def frames() -> Iterator[tuple[Any, Any]]:
         first: float | None = None
         heard = time.monotonic()
@@ -182,17 +223,22 @@ def _lsl_in(name: str, options: Any, timeout: float, seconds: float | None
                 t, chunk = t[t - first < seconds], chunk[:int((t - first < seconds).sum())]
                 if not t.size:
                     break
-            rec = lsl_recording(labels, units, t, np.asarray(chunk, dtype=float), name)
-            try:
-                sel = select(rec, opts.mapping, opts.convention, angle_unit=opts.angle_unit)
-            except InputError as e:
-                raise UsageError(f"LSL stream {name!r}: {e}") from None
-            v = sel.theta if not base or sel.base is None else np.column_stack([sel.theta, sel.base])
-            ok = np.isfinite(v).all(axis=1)
-            if ok.any():
-                yield t[ok], v[ok]
-            if seconds is not None and t[-1] - first >= seconds - 1.5 / rate:
+            data = np.asarray(chunk, dtype=float)
+            last = seconds is not None and t[-1] - first >= seconds - 1.5 / rate
+            if pin:
+                held.append((t, data))
+                if t[-1] - held[0][0][0] < PIN_S - 0.5 / rate and not last:
+                    continue
+                t, data = np.concatenate([h[0] for h in held]), np.concatenate([h[1] for h in held])
+                held.clear()
+                yield from emit(t, pinned(t, data))
+            else:
+                yield from emit(t, selected(t, data))
+            if last:
                 break
+        if held:  # the input ended within its first PIN_S s
+            t, data = np.concatenate([h[0] for h in held]), np.concatenate([h[1] for h in held])
+            yield from emit(t, pinned(t, data))
         inlet.close_stream()
 
     return rate, used, frames()

@@ -128,7 +128,7 @@ def _collect(name: str, done: threading.Event, out: list):
             quiet += 0.25
 
 
-@pytest.mark.parametrize("kind", ["angles", "markers"])
+@pytest.mark.parametrize("kind", ["angles", "markers", "markers-auto"])
 def test_lsl_in_through_the_server_and_lsl_out(server, kind):
     """A real LSL outlet of angles (or of 3-D markers in mm) here; hns stream subscribes, sends the frames
     to the server, and publishes the answers on LSL; an inlet here reads them: labels and units in the
@@ -149,11 +149,23 @@ def test_lsl_in_through_the_server_and_lsl_out(server, kind):
         for j in range(3):
             d = np.column_stack([np.sin(th[:, j]), np.full(n, 0.01), np.cos(th[:, j])]) * L[j]
             pts.append(pts[-1] + d)
+        names = ["Hip", "C7", "Tragus", "Vertex"]
+        landmarks = '{"base": "Hip", "c7": "C7", "head_joint": "Tragus", "vertex": "Vertex"}'
+        options = f'{{"landmarks": {landmarks}, "forward": "+x", "up": "+z", "base_motion": "fixed"}}'
+        if kind == "markers-auto":
+            # a pelvis (both ASIS, a sacrum marker, swaying a little as one) and the whole scene turned 35° about the
+            # vertical: forward and up left to "auto" are estimated from the first seconds, once, and kept
+            sway = 0.004 * np.sin(2 * np.pi * 1.3 * t)[:, None]
+            pts += [np.array([0.08, -0.12, 0.0]) + sway, np.array([0.08, 0.12, 0.0]) + sway,
+                    np.array([-0.08, 0.0, 0.02]) + sway]
+            names += ["LASI", "RASI", "SACR"]
+            yaw = np.radians(35.0)
+            turn = np.array([[np.cos(yaw), -np.sin(yaw), 0.0], [np.sin(yaw), np.cos(yaw), 0.0], [0.0, 0.0, 1.0]])
+            pts = [q @ turn.T for q in pts]
+            options = f'{{"landmarks": {landmarks}, "up": "auto", "base_motion": "fixed"}}'
         samples = np.concatenate(pts, axis=1) * 1000.0
-        labels = [f"{m}_{a}" for m in ("Hip", "C7", "Tragus", "Vertex") for a in "XYZ"]
-        outlet = _outlet(f"hns-in-{tag}", labels, ["millimeters"] * 12, fs)
-        options = ('{"landmarks": {"base": "Hip", "c7": "C7", "head_joint": "Tragus", "vertex": "Vertex"}, '
-                   '"forward": "+x", "up": "+z", "base_motion": "fixed"}')
+        labels = [f"{m}_{a}" for m in names for a in "XYZ"]
+        outlet = _outlet(f"hns-in-{tag}", labels, ["millimeters"] * len(labels), fs)
     got: list = []
     finished = threading.Event()
     reader = threading.Thread(target=_collect, args=(f"hns-out-{tag}", finished, got))
@@ -187,5 +199,10 @@ def test_lsl_in_through_the_server_and_lsl_out(server, kind):
     k = np.rint((rows[:, col["time_s"]] - clock["t0"]) * fs).astype(int)
     assert np.array_equal(k, np.arange(k[0], n)) and k[0] <= 250, (k[:3], k[-3:], k.shape[0])
     interior = slice(250, -100)
-    err = np.abs(ang[interior] - th[k][interior])
-    assert err.max() < np.radians(0.5), (kind, err.max(axis=0), np.median(ang[interior] - th[k][interior], axis=0))
+    off = np.abs(ang[interior] - th[k][interior])
+    assert off.max() < np.radians(0.5), (kind, off.max(axis=0), np.median(ang[interior] - th[k][interior], axis=0))
+    if kind == "markers-auto":  # said once, with the directions found: 35° from +x about +z, and +z
+        said = [line for line in err.splitlines() if "estimated from the first" in line]
+        assert len(said) == 1 and "kept for the whole stream" in said[0], err
+        forward = [float(v) for v in said[0].split("forward [", 1)[1].split("]", 1)[0].split(",")]
+        assert forward == pytest.approx([np.cos(np.radians(35.0)), np.sin(np.radians(35.0)), 0.0], abs=1e-3)
