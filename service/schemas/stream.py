@@ -11,10 +11,10 @@ from __future__ import annotations
 
 from typing import Any, Literal
 
-from pydantic import Field, create_model
+from pydantic import ConfigDict, Field, create_model
 
 from hns_core.kinematics.spec import MAX_SAMPLE_RATE_HZ
-from hns_core.streaming import BASE_MOTIONS, DEFAULT_LAG_S, MAX_LAG_S, MAX_WARMUP_S, WARMUP_S
+from hns_core.streaming import BASE_MOTIONS, DEFAULT_LAG_S, HONOURED_PROCESSING, MAX_LAG_S, MAX_WARMUP_S, WARMUP_S
 
 from .common import SharedOptions
 
@@ -22,6 +22,10 @@ __all__ = ["StreamStart"]
 
 
 class _StartBase(SharedOptions):  # type: ignore[misc, valid-type]
+    # the processing fields a stream honours (the others are refused with the field named), for clients and the
+    # page's live view to read rather than copy
+    model_config = ConfigDict(json_schema_extra={"x-honoured-processing": list(HONOURED_PROCESSING)})
+
     def stream_values(self) -> dict[str, Any]:
         """The stream's own fields, by the names of :meth:`hns_core.streaming.StreamConfig.create`."""
         return {"sample_rate_hz": self.sample_rate_hz, "lag_s": self.lag_s, "warmup_s": self.warmup_s,

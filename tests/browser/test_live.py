@@ -64,3 +64,22 @@ def test_the_docs_browser_example_runs_on_the_page(open_page) -> None:
     assert "closed 1000 stopped" in logs
     rows = [text for text in logs if re.fullmatch(r"\d+\.\d\d( -?\d+\.\d\d){3}", text)]
     assert len(rows) == 1000
+
+
+@pytest.mark.browser
+def test_the_live_view_sends_only_the_processing_a_stream_honours(open_page) -> None:
+    """The list of processing fields a stream honours comes from the API's schema (StreamStart's
+    x-honoured-processing, the core's HONOURED_PROCESSING), not from a copy in the page."""
+    from hns_core.streaming import HONOURED_PROCESSING
+
+    page = open_page()
+    sent = page.evaluate("""async () => {
+        const { startMessage } = await import('/static/js/live.js');
+        const { schemas } = await import('/static/js/api.js');
+        const keys = (await schemas()).StreamStart['x-honoured-processing'];
+        const result = { processing: { time: { sample_rate_hz: 60 } }, model: 'nonlinear', kinematics: {} };
+        const options = { processing: { whittaker_order: 3, max_gap_s: 0.2, filter: 'butterworth', cutoff_hz: 6 } };
+        return { keys, message: startMessage(result, options, 0.1, keys) };
+    }""")
+    assert sent["keys"] == list(HONOURED_PROCESSING)
+    assert sent["message"]["processing"] == {"whittaker_order": 3, "max_gap_s": 0.2}

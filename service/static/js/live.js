@@ -3,19 +3,21 @@
 // newest frame by (the stream's lag_s, and what the round trip adds) and the offline answer beside
 // them. The same public WebSocket any client uses (docs/streaming.md).
 
+import { schemas } from "./api.js";
 import { field, fmt, h, select } from "./dom.js";
 import { say } from "./messages.js";
 
 const COLOURS = ["#1f5fa8", "#c0392b", "#1e8449"];
 const NAMES = ["F1 (trunk)", "F2 (neck)", "F3 (head)"];
-// the processing fields a stream honours (hns_core.streaming.HONOURED_PROCESSING)
-const HONOURED = ["snap_tolerance_s", "max_gap_s", "whittaker_order", "whittaker_lambda", "cv_block_s",
-  "central_accuracy", "edge_s", "auto_max_frames", "interpolation"];
+// the processing fields a stream honours, as the API's schema lists them (StreamStart's x-honoured-processing,
+// from hns_core.streaming.HONOURED_PROCESSING): fetched once, when the first live view is built
+let honouredList = null;
+const honoured = () => (honouredList ??= schemas().then((s) => s.StreamStart["x-honoured-processing"]));
 
-/** The start message for a result: its subject, model and the processing a stream can honour. */
-export function startMessage(result, options, lagS) {
+/** The start message for a result: its subject, model and the processing a stream can honour (`keys`). */
+export function startMessage(result, options, lagS, keys) {
   const processing = {};
-  for (const key of HONOURED) {
+  for (const key of keys) {
     if (options?.processing && key in options.processing) processing[key] = options.processing[key];
   }
   return {
@@ -147,7 +149,9 @@ function run(result, options, lagS, speed, plot, status, onEnd) {
       ws.send(JSON.stringify({ type: "stop" }));
     }
   };
-  ws.addEventListener("open", () => ws.send(JSON.stringify(startMessage(result, options, lagS))));
+  ws.addEventListener("open", () => honoured().then(
+    (keys) => ws.send(JSON.stringify(startMessage(result, options, lagS, keys))),
+    () => finish("The stream could not be started: the API's schema did not load.", "error")));
   ws.addEventListener("message", (event) => {
     if (typeof event.data !== "string") {
       const rec = new Float64Array(event.data);
