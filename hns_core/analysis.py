@@ -41,6 +41,7 @@ from .recording import Recording
 from .subject import Subject
 from .uncertainty import Uncertainty
 from .uncertainty import estimate as estimate_uncertainty
+from .uncertainty import operators as uncertainty_operators
 
 __all__ = ["AnalysisOptions", "Analysis", "InputEcho", "analyse", "analyse_recording", "analyse_file", "analyse_path",
            "warm_up", "OMITTABLE", "ANGLE_UNITS", "CONVENTIONS"]
@@ -617,3 +618,4 @@ def warm_up() -> None:
     analyse(t, th, AnalysisOptions(angle_unit="rad"))
     analyse(t, th, AnalysisOptions.create(angle_unit="rad", processing={"whittaker_lambda": "gcv"}))
     analyse(t, th, AnalysisOptions(angle_unit="rad"), base=np.column_stack([0.1 * t, 0.01 * np.sin(t)]))
+    uncertainty_operators.warm_up()

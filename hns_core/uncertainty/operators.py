@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 from scipy import fft, linalg, signal
 
+from .. import kernels
 from ..kinematics.butterworth import zero_lag
 from ..kinematics.derivatives import spline_cutoff, spline_derivatives
 from ..kinematics.whittaker import Whittaker, difference_stencil, equivalent_cutoff
@@ -47,6 +48,12 @@ __all__ = ["ChannelOperator", "IDENTITY", "theta_operator", "derivative_operator
 EDGE_TOLERANCE = 5e-3
 #: ... over the first input frames of the recording, as far as the kernels reach above this share.
 FAR_TOLERANCE = 1e-4
+#: A whole recording's Whittaker end block at least this long takes its white-noise Gram matrices from the
+#: banded factor (:func:`_selected_gram`, compiled); shorter ones, or with the kernels off, from its rows.
+SELECTED_MIN_FRAMES = 16
+#: ... for these orders: at order 2 the band's θ̈ entries lose about three digits more than the rows do
+#: (1e-6 relative against 1e-9, tests/core/test_uncertainty_selected.py), so order 2 keeps the rows.
+SELECTED_ORDERS = (1, 3, 4)
 
 Block = tuple[np.ndarray | None, np.ndarray | None, np.ndarray | None]
 
@@ -319,14 +326,25 @@ class EndBlock:
     input frames: ``rows`` (3, K, N), None for an output the error does not reach. Their Fourier
     transforms (zero-padded to nf ≥ 2N, so that a row's quadratic form under a stationary noise is exact
     for the autocovariance the spectrum's samples define) are made when a coloured spectrum needs them;
-    a white one needs only the rows' inner products."""
+    a white one needs only the rows' inner products (:meth:`gram`) and the smoother's diagonal
+    (:meth:`diagonal`), which a whole recording's Whittaker block takes from the banded factor
+    (:func:`_selected_gram`) without making the rows: they are then made (``make``) only when asked for."""
 
     K: int
     N: int
     nf: int
-    rows: list[np.ndarray | None]
+    given_rows: list[np.ndarray | None] | None
+    make: Callable[[], list[np.ndarray | None]] | None = None
     _transforms: dict = field(default_factory=dict)
     _gram: np.ndarray | None = None
+    _diagonal: np.ndarray | None = None
+
+    @property
+    def rows(self) -> list[np.ndarray | None]:
+        if self.given_rows is None:
+            assert self.make is not None
+            self.given_rows = self.make()
+        return self.given_rows
 
     def transforms(self, nf: int) -> list[np.ndarray | None]:
         """The rows' transforms on nf frames, (K, nf/2 + 1) each."""
@@ -347,6 +365,13 @@ class EndBlock:
             g.setflags(write=False)
             self._gram = g
         return self._gram
+
+    def diagonal(self) -> np.ndarray:
+        """(K,) x's rows at their own frame (the smoother's diagonal)."""
+        if self._diagonal is None:
+            x = self.rows[0]
+            self._diagonal = x[np.arange(self.K), np.arange(self.K)]
+        return self._diagonal
 
     def for_spectrum(self, S: NoiseSpectrum) -> tuple[list[np.ndarray | None], np.ndarray, int]:
         """The transforms on a grid long enough for S's autocovariance (the spectrum's samples define
@@ -411,21 +436,34 @@ def _end_block(op: ChannelOperator, n: int) -> EndBlock:
         # rows beyond K. A whole (short) recording by one banded solve; otherwise the half-line closed form
         c = min(N, K + op.stencil + 1)
         m, lam = op.describe["order"], op.describe["lambda"]
-        if whole:
-            E = np.zeros((N, c), order="F")  # LAPACK's order: solveh_banded then needs no copy of it
-            E[np.arange(c), np.arange(c)] = 1.0
-            B = linalg.solveh_banded(_whittaker_band(N, m, lam), E, check_finite=False).T
-        else:
-            B = half_line_rows(m, lam, c, N)
-        x, d1, d2 = _time_derivatives(op, B)
-        rows = [np.ascontiguousarray(x[:K]), np.ascontiguousarray(d1[:K]), np.ascontiguousarray(d2[:K])]
+
+        def whittaker_rows() -> list[np.ndarray | None]:
+            if whole:
+                E = np.zeros((N, c), order="F")  # LAPACK's order: solveh_banded then needs no copy of it
+                E[np.arange(c), np.arange(c)] = 1.0
+                B = linalg.solveh_banded(_whittaker_band(N, m, lam), E, check_finite=False).T
+            else:
+                B = half_line_rows(m, lam, c, N)
+            x, d1, d2 = _time_derivatives(op, B)
+            made = [np.ascontiguousarray(x[:K]), np.ascontiguousarray(d1[:K]), np.ascontiguousarray(d2[:K])]
+            for r in made:
+                r.setflags(write=False)
+            return made
+
+        if whole and _selected_kernel is not None and N >= SELECTED_MIN_FRAMES and m in SELECTED_ORDERS:
+            # white noise needs only the rows' Gram matrices and the diagonal: from the banded factor, in
+            # O(N m²) instead of a banded solve with K right-hand sides and the stencils on its (K, N) block
+            G, diag = _selected_gram(m, lam, N, K, 1.0 / op.fs, op.stencil >= 2)
+            return EndBlock(K, N, fft.next_fast_len(2 * N, real=True), None, make=whittaker_rows, _gram=G,
+                            _diagonal=diag)
+        rows = whittaker_rows()
     else:
         out = op.apply(np.eye(N))
         rows = [None if y is None else np.ascontiguousarray(y[:K, :]) for y in out]
     for r in rows:
         if r is not None:
             r.setflags(write=False)
-    return EndBlock(K, N, fft.next_fast_len(2 * N, real=True), rows)
+    return EndBlock(K, N, fft.next_fast_len(2 * N, real=True), rows)  # type: ignore[arg-type]
 
 
 def half_line_rows(m: int, lam: float, c: int, N: int) -> np.ndarray:
@@ -508,10 +546,10 @@ def end_residual_variance(op: ChannelOperator, n: int, S: NoiseSpectrum) -> np.n
     """(K,) the variance of the smoothing's residual y − x at the first K frames (rows e_t − x_t):
     R(0) − 2 (x_t R)_t + x_t R x_tᵀ, R the noise's autocovariance."""
     blk = end_block(op, n)
-    x = blk.rows[0]
     K = blk.K
     if _is_white(S):
-        return S.white * (1.0 - 2.0 * x[np.arange(K), np.arange(K)] + blk.gram()[:, 0, 0])
+        return S.white * (1.0 - 2.0 * blk.diagonal() + blk.gram()[:, 0, 0])
+    x = blk.rows[0]
     Fs, w, nf = blk.for_spectrum(S)
     F0 = Fs[0]
     xRx = (F0.real ** 2 + F0.imag ** 2) @ w
@@ -647,3 +685,121 @@ def _fourth_order(x: np.ndarray, o1: np.ndarray, o2: np.ndarray, dt: float) -> N
     o2 += tmp
     o2 -= m2
     o2 /= 12 * dt ** 2
+
+
+# --------------------------------------------------------------------------------------------
+# A whole recording's end block under white noise, from the banded factor (selected inversion)
+
+def _selected_gram(m: int, lam: float, N: int, K: int, dt: float, fourth: bool) -> tuple[np.ndarray, np.ndarray]:
+    """The white-noise Gram matrices (K, 3, 3) of the order-m Whittaker smoother's rows and of their
+    central differences (:func:`central_rows`' stencils, fourth order inside when ``fourth``) at the first K
+    frames of a recording of N frames, and the smoother's diagonal H[t, t] (K,), without the rows.
+
+    The rows' Gram matrix at frame t is s_aᵀ H² s_b (s_a the stencil of output a at t, H = A⁻¹,
+    A = I + λDᵀD), so it needs only H²'s entries within the stencils' reach (4 apart). They come from
+    H's: H² = H + λ dH/dλ (since dH/dλ = −H DᵀD H = (H² − H)/λ), and H's band and its derivative in λ
+    from the Cholesky factor of A by Takahashi's recurrence, differentiated alongside (forward mode).
+    The recurrence on A's own factor is as accurate as the banded solves it replaces: both carry the
+    factor's rounding, which for λ of 10⁹ is about 10⁻⁵ relative (tests/core/test_uncertainty.py measures
+    both against solves refined with extended-precision residuals); squaring A instead (a factor of A²)
+    would square its condition number. O(N m²), against a solve with K right-hand sides and the stencils
+    on its (K, N) block."""
+    ab = _whittaker_band(N, m, lam)
+    G, diag = _selected_kernel(ab, _dtd_band(N, m), lam, K, dt, fourth)
+    G.setflags(write=False)
+    diag.setflags(write=False)
+    return G, diag
+
+
+def _selected_loops(ab, q, lam, K, dt, fourth):  # pragma: no cover - compiled by numba
+    """:func:`_selected_gram`'s arithmetic: ab = I + λDᵀD and q = DᵀD in LAPACK's upper banded form."""
+    m = ab.shape[0] - 1
+    N = ab.shape[1]
+    w = max(m, 4)
+    # A = UᵀU and dU/dλ (dA/dλ = DᵀD); U[i, d] = U(i, i + d)
+    U = np.zeros((N, m + 1))
+    Ud = np.zeros((N, m + 1))
+    for i in range(N):
+        for d in range(m + 1):
+            j = i + d
+            if j >= N:
+                break
+            acc = ab[m - d, j]
+            accd = q[m - d, j]
+            for k in range(max(0, j - m), i):
+                acc -= U[k, i - k] * U[k, j - k]
+                accd -= Ud[k, i - k] * U[k, j - k] + U[k, i - k] * Ud[k, j - k]
+            if d == 0:
+                U[i, 0] = np.sqrt(acc)
+                Ud[i, 0] = accd / (2.0 * U[i, 0])
+            else:
+                U[i, d] = acc / U[i, 0]
+                Ud[i, d] = (accd - U[i, d] * Ud[i, 0]) / U[i, 0]
+    # H = A⁻¹ within w of the diagonal (U H = U⁻ᵀ, lower triangular with diagonal 1/U(i, i)), and dH/dλ
+    Hb = np.zeros((N, w + 1))
+    Hd = np.zeros((N, w + 1))
+    for i in range(N - 1, -1, -1):
+        u = U[i, 0]
+        ud = Ud[i, 0]
+        for d in range(w, -1, -1):
+            j = i + d
+            if j >= N:
+                continue
+            acc = 0.0
+            accd = 0.0
+            for k in range(i + 1, min(i + m, N - 1) + 1):
+                lo = k if k < j else j
+                hk = Hb[lo, abs(k - j)]
+                acc += U[i, k - i] * hk
+                accd += Ud[i, k - i] * hk + U[i, k - i] * Hd[lo, abs(k - j)]
+            if d == 0:
+                Hb[i, 0] = (1.0 / u - acc) / u
+                Hd[i, 0] = (-ud / (u * u) - accd) / u - Hb[i, 0] * ud / u
+            else:
+                Hb[i, d] = -acc / u
+                Hd[i, d] = -accd / u - Hb[i, d] * ud / u
+    # the stencils of central_rows at rows t < K (K ≤ N − 3), over frames base .. base + 4
+    G = np.zeros((K, 3, 3))
+    diag = np.empty(K)
+    S = np.zeros((3, 5))
+    h1, h2 = 1.0 / (2.0 * dt), 1.0 / (dt * dt)
+    f1, f2 = 1.0 / (12.0 * dt), 1.0 / (12.0 * dt * dt)
+    for t in range(K):
+        diag[t] = Hb[t, 0]
+        base = max(0, t - 2)
+        S[:, :] = 0.0
+        o = t - base
+        S[0, o] = 1.0
+        if t == 0:
+            S[1, 0], S[1, 1], S[1, 2] = -3.0 * h1, 4.0 * h1, -1.0 * h1
+            S[2, 0], S[2, 1], S[2, 2], S[2, 3] = 2.0 * h2, -5.0 * h2, 4.0 * h2, -1.0 * h2
+        elif t == 1 or not fourth:
+            S[1, o - 1], S[1, o + 1] = -h1, h1
+            S[2, o - 1], S[2, o], S[2, o + 1] = h2, -2.0 * h2, h2
+        else:
+            S[1, 0], S[1, 1], S[1, 3], S[1, 4] = f1, -8.0 * f1, 8.0 * f1, -f1
+            S[2, 0], S[2, 1], S[2, 2], S[2, 3], S[2, 4] = -f2, 16.0 * f2, -30.0 * f2, 16.0 * f2, -f2
+        for a in range(3):
+            for b in range(a, 3):
+                acc = 0.0
+                for r1 in range(5):
+                    if S[a, r1] == 0.0:
+                        continue
+                    for r2 in range(5):
+                        if S[b, r2] == 0.0:
+                            continue
+                        lo, gap = base + min(r1, r2), abs(r1 - r2)  # H²(k, l) = H²(l, k)
+                        acc += S[a, r1] * S[b, r2] * (Hb[lo, gap] + lam * Hd[lo, gap])
+                G[t, a, b] = acc
+                G[t, b, a] = acc
+    return G, diag
+
+
+_selected_kernel = kernels.jit(_selected_loops)
+
+
+def warm_up() -> None:
+    """Compile (or load) this module's kernel; the service's warm-up calls it before /readyz (a small
+    analysis does not reach it: only a recording its smoothing spans does)."""
+    if _selected_kernel is not None:
+        _selected_gram(4, 1e6, 32, 16, 0.01, True)
