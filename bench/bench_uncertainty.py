@@ -19,11 +19,17 @@ Section ``cost``: the analysis (``hns_core.analysis.analyse``) with and without 
 the whole 1000-frame request in process (parse, analysis, JSON answer) likewise; and the memory of
 the uncertainty at 10k to 1M frames (linear in frames).
 
+With ``--baseline COMMIT`` the section also times that commit's hns_core (a ``git archive`` run in a second
+process, as bench_analysis.py does) on the same 1000-frame inputs, the two processes taking turns,
+plus a noisy recording (bench_analysis.py's: slow sinusoids and 0.2° of tracking noise, whose heavy
+smoothing spans the recording): before and after in one run.
+
 Run from the project root::
 
     .venv/bin/python bench/bench_uncertainty.py              # every section (about 10 minutes)
     .venv/bin/python bench/bench_uncertainty.py --quick      # 12 realisations per case
     .venv/bin/python bench/bench_uncertainty.py --sections matrix extra
+    .venv/bin/python bench/bench_uncertainty.py --sections cost --baseline c48ef2b
 """
 
 from __future__ import annotations
@@ -176,6 +182,92 @@ def section_cost(rounds_small: int, rounds_large: int) -> None:
         print(f"| {n:,} | {peak:.0f} | {peak / (n / 1e5):.1f} |")
 
 
+COST_WORKER = """
+import json, sys, time
+import numpy as np
+import hns_core  # first: mocap_signals puts this checkout's root on sys.path
+sys.path.append(sys.argv[1])
+import mocap_signals as ms
+from hns_core.analysis import AnalysisOptions, analyse
+from hns_core.dynamics import Chain
+from hns_core.subject import Subject
+chain = Chain(Subject.default())
+with_u = AnalysisOptions(angle_unit="rad")
+without = AnalysisOptions(angle_unit="rad", omit=("uncertainty",))
+cases = {}
+for noise in ("white", "marker"):
+    t = np.arange(1000) / 100.0
+    cases[noise] = (t, ms.motion("brisk", 0)(t)[0] + ms.noise(noise, t, 0))
+t = np.arange(1000) / 100.0
+A, w = np.array([8.0, 25.0, 35.0]), 2 * np.pi * np.array([0.4, 0.9, 1.3])
+cases["noisy"] = (t, np.radians(A * np.sin(w * t[:, None]) + np.random.default_rng(1).normal(0, 0.2, (1000, 3))))
+for t, th in cases.values():
+    for o in (without, with_u):
+        for _ in range(5):
+            analyse(t, th, o, chain=chain)
+print(json.dumps({"ready": hns_core.__file__}), flush=True)
+for line in sys.stdin:
+    n = json.loads(line)["n"]
+    out = {}
+    for name, (t, th) in cases.items():
+        for key, o in (("without", without), ("with", with_u)):
+            ts = []
+            for _ in range(n if name != "noisy" else max(1, n // 10)):
+                c0 = time.thread_time()
+                analyse(t, th, o, chain=chain)
+                ts.append(time.thread_time() - c0)
+            out[name + " " + key] = ts
+    print(json.dumps(out), flush=True)
+"""
+
+
+def baseline_cost(commit: str, rounds: int, per_round: int) -> None:
+    """This checkout and ``commit``'s hns_core, each in its own process taking turns: the analysis with and
+    without the uncertainty on 1000 frames (CPU time of the analysing thread)."""
+    import json
+    import subprocess
+    import tempfile
+
+    from bench_analysis import unpack_baseline
+
+    root = Path(__file__).resolve().parents[1]
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = str(Path(tmp) / "baseline")
+        Path(tmp).mkdir()
+        full = unpack_baseline(commit, Path(tmp))
+        procs = {}
+        for label, path in (("this checkout", root), (f"baseline {full[:7]}", Path(tmp))):
+            env = {**os.environ, "PYTHONPATH": str(path), "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}
+            procs[label] = subprocess.Popen([sys.executable, "-c", COST_WORKER, str(root / "bench")],
+                                            stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, env=env,
+                                            cwd=tempfile.gettempdir())  # not tmp: "" on sys.path is the cwd
+            where = json.loads(procs[label].stdout.readline())["ready"]
+            assert Path(where).resolve().is_relative_to(path.resolve()), (label, where)
+        times: dict[str, dict[str, list[float]]] = {label: {} for label in procs}
+        for _ in range(rounds):
+            for label, p in procs.items():
+                p.stdin.write(json.dumps({"n": per_round}) + "\n")
+                p.stdin.flush()
+                for k, v in json.loads(p.stdout.readline()).items():
+                    times[label].setdefault(k, []).extend(v)
+        for p in procs.values():
+            p.stdin.close()
+            p.wait(timeout=30)
+    labels = list(procs)
+    print(f"\n## Before and after: {labels[1]} against this checkout, 1000 frames at 100 Hz, {rounds} turns each "
+          "(median CPU ms of the analysing thread)\n")
+    print("| input | before: without / with | before: ratio | after: without / with | after: ratio | "
+          "with: after / before |")
+    print("|---|---:|---:|---:|---:|---:|")
+    for name, label in (("white", "brisk motion, white noise"), ("marker", "brisk motion, marker noise"),
+                        ("noisy", "slow sinusoids, 0.2° noise (smoothing spans the recording)")):
+        med = {lab: {k: float(np.median(times[lab][f"{name} {k}"])) * 1e3 for k in ("without", "with")}
+               for lab in labels}
+        b, a = med[labels[1]], med[labels[0]]
+        print(f"| {label} | {b['without']:.3g} / {b['with']:.3g} | {b['with'] / b['without']:.2f} | "
+              f"{a['without']:.3g} / {a['with']:.3g} | {a['with'] / a['without']:.2f} | {a['with'] / b['with']:.2f} |")
+
+
 def _service_cost(rounds: int) -> None:
     """The whole request in process (Starlette's TestClient on the app): parse, analysis, JSON encoding
     of the answer, whose uncertainty adds 24 series (the totals and three parts of F and the moments)."""
@@ -212,6 +304,8 @@ def main() -> None:
                     choices=["matrix", "extra", "cost"])
     ap.add_argument("--realisations", type=int, default=None)
     ap.add_argument("--noises", nargs="+", default=None, help="only these noises of the matrix")
+    ap.add_argument("--baseline", default=None, help="cost: also time this commit's hns_core, turn by turn")
+    ap.add_argument("--baseline-only", action="store_true", help="cost: only the before/after table")
     args = ap.parse_args()
     R = args.realisations or (12 if args.quick else 40)
     if "matrix" in args.sections:
@@ -219,7 +313,10 @@ def main() -> None:
     if "extra" in args.sections:
         section_extra(R)
     if "cost" in args.sections:
-        section_cost(200 if args.quick else 1000, 2 if args.quick else 5)
+        if args.baseline:
+            baseline_cost(args.baseline, 10 if args.quick else 30, 20)
+        if not args.baseline_only:
+            section_cost(200 if args.quick else 1000, 2 if args.quick else 5)
 
 
 if __name__ == "__main__":
