@@ -300,10 +300,12 @@ def _state_bytes(proc: StreamProcessor) -> int:
 
 
 def section_cost() -> None:
-    print("\n## Cost in-process (one frame per push: the live path)\n")
-    print("| rate | lag (s) | channels | per frame: median / p99 (µs) | per frame with relearning, mean (µs) | "
-          "a relearning step (ms, median) | window (frames) | state per stream (kB) | growth 15 → 30 s (kB) |")
-    print("|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+    print("\n## Cost in-process (one frame per push: the live path), with the band (F_sd) and without it "
+          "(omit: [\"uncertainty\"]), interleaved frame by frame in the same run\n")
+    print("| rate | lag (s) | channels | per frame with F_sd: median / p99 (µs) | without: median / p99 (µs) | "
+          "difference of medians (µs) | per frame with relearning, mean (µs) | a relearning step with / without "
+          "(ms, median) | window (frames) | state per stream (kB) | growth 15 → 30 s (kB) |")
+    print("|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     for fs, lag, base in ((200.0, 0.1, False), (200.0, 0.05, False), (100.0, 0.1, False), (200.0, 0.1, True),
                           (1000.0, 0.1, False)):
         mv, _, _ = ms.recording("brisk", "white", 100.0, 0)
@@ -311,20 +313,26 @@ def section_cost() -> None:
         y = mv(t)[0] + np.random.default_rng(0).normal(0, 0.3 * DEG, (t.shape[0], 3))
         if base:
             y = np.column_stack([y, 0.02 * np.sin(2 * np.pi * 1.8 * t), 0.01 * np.sin(2 * np.pi * 1.8 * t)])
-        cfg = StreamConfig.create(sample_rate_hz=fs, lag_s=lag, options=AnalysisOptions(angle_unit="rad"),
-                                  base_motion="channels" if base else "fixed")
-        proc = StreamProcessor(cfg)
-        per, learn_ms = [], []
-        started = time.perf_counter()
+        cfgs = {key: StreamConfig.create(sample_rate_hz=fs, lag_s=lag, options=AnalysisOptions(
+            angle_unit="rad", omit=omit), base_motion="channels" if base else "fixed")
+            for key, omit in (("with", ()), ("without", ("uncertainty",)))}
+        procs = {key: StreamProcessor(cfg) for key, cfg in cfgs.items()}
+        per: dict[str, list[float]] = {"with": [], "without": []}
+        learn_ms: dict[str, list[float]] = {"with": [], "without": []}
+        total = 0.0
         for i in range(t.shape[0]):
-            due = proc.seg_frames + 1 >= proc.next_learn
-            t0 = time.perf_counter()
-            proc.push(t[i:i + 1], y[i:i + 1])
-            dt = time.perf_counter() - t0
-            (learn_ms.append(dt * 1e3) if due else per.append(dt * 1e6))
-        total = time.perf_counter() - started
+            for key in (("with", "without") if i % 2 else ("without", "with")):
+                proc = procs[key]
+                due = proc.seg_frames + 1 >= proc.next_learn
+                t0 = time.perf_counter()
+                proc.push(t[i:i + 1], y[i:i + 1])
+                dt = time.perf_counter() - t0
+                if key == "with":
+                    total += dt
+                (learn_ms[key].append(dt * 1e3) if due else per[key].append(dt * 1e6))
+        proc = procs["with"]
         # memory: the same stream again under tracemalloc, what it allocated between 15 s and 30 s
-        again = StreamProcessor(cfg)
+        again = StreamProcessor(cfgs["with"])
         half = t.shape[0] // 2
         again.push(t[:half], y[:half])
         tracemalloc.start()
@@ -333,9 +341,11 @@ def section_cost() -> None:
             again.push(t[i:i + 50], y[i:i + 50])
         growth = tracemalloc.get_traced_memory()[0] - before
         tracemalloc.stop()
-        p = np.array(per[int(10 * fs):])
+        p, q = (np.array(per[k][int(10 * fs):]) for k in ("with", "without"))
         print(f"| {fs:g} Hz | {lag:g} | {proc.C} | {np.median(p):.1f} / {np.percentile(p, 99):.1f} | "
-              f"{total / t.shape[0] * 1e6:.1f} | {np.median(learn_ms):.1f} | {proc.model.window} | "
+              f"{np.median(q):.1f} / {np.percentile(q, 99):.1f} | {np.median(p) - np.median(q):+.1f} | "
+              f"{total / t.shape[0] * 1e6:.1f} | {np.median(learn_ms['with']):.1f} / "
+              f"{np.median(learn_ms['without']):.1f} | {proc.model.window} | "
               f"{_state_bytes(proc) / 1024:.0f} | {growth / 1024:.1f} |")
     print("\nState per stream: its ring (the window and the learning window, at most 20 s) and its model's taps. "
           "Growth: what tracemalloc saw allocated and still held after the second 15 s of a 30 s stream (the "

@@ -63,6 +63,7 @@ from .analysis import AnalysisOptions
 from .chain import absolute_from_relative
 from .dynamics import MODELS
 from .equations import mass_matrix_upright, mass_moments
+from .equations import pair_trig as eq_pair_trig
 from .errors import ProcessingError
 from .kinematics import MAX_ABS_VALUES, ProcessingSpec
 from .kinematics.names import ANGLE_NAMES
@@ -71,7 +72,8 @@ from .kinematics.whittaker import REACH_PERIODS, Whittaker, equivalent_cutoff, w
 from .results import COLUMNS, ResultColumn
 
 __all__ = ["StreamConfig", "StreamProcessor", "StreamModel", "ChannelModel", "Frames", "Notice", "Refusal",
-           "LearnJob", "learn", "record_layout", "fixed_lag_gains", "burg", "smoother_impulse", "output_filters",
+           "LearnJob", "learn", "record_layout", "BandModel", "band_model", "BAND_PARTS",
+           "BAND_INCLUDES", "BAND_EXCLUDES", "fixed_lag_gains", "burg", "smoother_impulse", "output_filters",
            "forecast", "backcast", "FrameDynamics", "DYNAMICS_COLUMNS",
            "DEFAULT_LAG_S", "WARMUP_S", "FORECAST_SPAN_S", "LEARN_WINDOW_S", "MIN_LAG_FRAMES", "MAX_LAG_S",
            "HONOURED_PROCESSING", "BASE_MOTIONS"]
@@ -267,6 +269,7 @@ class StreamModel:
     lambda_source: str
     notes: tuple[str, ...]
     filter_info: dict[str, Any]
+    band: BandModel | None = None
 
     @property
     def window(self) -> int:
@@ -291,24 +294,31 @@ class StreamModel:
                 "lambda": [c.lam for c in self.channels], "order": [c.order for c in self.channels],
                 "equivalent_cutoff_hz": [c.cutoff_hz for c in self.channels],
                 "forecast_order": [int(c.ar.shape[0]) for c in self.channels],
-                "window_frames": self.window, "channels": [c.name for c in self.channels]}
+                "window_frames": self.window, "channels": [c.name for c in self.channels],
+                **({"uncertainty": self.band.echo} if self.band is not None else {})}
 
 
 def learn(y: np.ndarray, fs: float, spec: ProcessingSpec, lag: int, names: tuple[str, ...], frame: int,
-          span_s: float = FORECAST_SPAN_S) -> StreamModel:
+          span_s: float = FORECAST_SPAN_S, band: bool = True) -> StreamModel:
     """λ per channel of y (n, C) by the offline default's selection (or as given in ``spec``), the
-    forecast model of each channel's first differences, and the fixed-lag taps for ``lag`` frames."""
+    forecast model of each channel's first differences, and the fixed-lag taps for ``lag`` frames;
+    with ``band``, the covariance of the estimate's errors (:func:`band_model`)."""
     notes: list[str] = []
     quiet = replace(spec, edge_s="auto")
-    _, info, _ = whittaker_stage(y, fs, quiet, notes, "the stream", names)
+    smoothed, info, _ = whittaker_stage(y, fs, quiet, notes, "the stream", names)
     lam = [float(v) for v in info["lambda"]]
     order = [int(v) for v in info["order"]]
     channels = []
+    filters = []
+    innovations = []
     fit = y[-max(int(round(FORECAST_FIT_S * fs)), 2 * MAX_FORECAST_ORDER):]
     for j, name in enumerate(names):
         x = np.diff(fit[:, j])
         p = int(max(2, min(round(span_s * fs), x.shape[0] // _ORDER_SHARE, MAX_FORECAST_ORDER)))
-        ar = burg(x, p)[0] if float(x @ x) > 0 else np.zeros(p)
+        ar, var = burg(x, p) if float(x @ x) > 0 else (np.zeros(p), 0.0)
+        # Burg's innovation variance is the fit's own (in-sample) residual: Akaike's final prediction error
+        # makes it the expected out-of-sample one-step error
+        innovations.append(var * (x.shape[0] + p + 1) / max(x.shape[0] - p - 1, 1))
         h = smoother_impulse(lam[j], order[j])
         o = output_filters(h, fs, spec.central_accuracy)
         fc = equivalent_cutoff(lam[j], fs, order[j])
@@ -316,8 +326,12 @@ def learn(y: np.ndarray, fs: float, spec: ProcessingSpec, lag: int, names: tuple
         G = fixed_lag_gains(o, lag, ar)
         G.setflags(write=False)
         ar.setflags(write=False)
+        filters.append(o)
         channels.append(ChannelModel(name, lam[j], order[j], fc, ar, G, reach, (h.shape[0] - 1) // 2))
-    return StreamModel(tuple(channels), frame, int(y.shape[0]), str(info["lambda_source"]), tuple(notes), info)
+    model = StreamModel(tuple(channels), frame, int(y.shape[0]), str(info["lambda_source"]), tuple(notes), info)
+    if band:
+        model = replace(model, band=band_model(model, y, smoothed, fs, spec, lag, filters, innovations))
+    return model
 
 
 def _finite(y: np.ndarray, ch: ChannelModel, fs: float, accuracy: int, rows: np.ndarray, extend: bool) -> np.ndarray:
@@ -329,6 +343,194 @@ def _finite(y: np.ndarray, ch: ChannelModel, fs: float, accuracy: int, rows: np.
     z = Whittaker(ext[:, None], ch.order).smooth(ch.lam)
     d1, d2 = central(z, 1.0 / fs, accuracy)
     return np.stack([z[rows, 0], d1[rows, 0], d2[rows, 0]])
+
+
+# =============================================================================================
+# The band: the covariance of the estimate's errors, once per learnt model
+
+#: The state whose errors reach F, in the order of hns_core.uncertainty.noise.STATE: θ1..3, θ̇1..3, θ̈1..3, then
+#: the base's accelerations.
+_STATE_ANGLES = 9
+#: The band's parts, and what it holds and what it does not (the echo and the notes say them).
+BAND_PARTS = ("noise", "lag")
+BAND_INCLUDES = (
+    "the measurement noise of the angles (and of the base's positions): its level and correlation estimated at each "
+    "learning step from the learning window's smoothing residual by the offline band's own estimator (white noise "
+    "plus a first-order autoregressive or damped-oscillator part, Whittle's likelihood, BIC), with the coherence "
+    "between the angles, propagated exactly through the fixed-lag taps (the smoother, the stencils and the "
+    "forecast) and the dynamics linearised per frame",
+    "the lag's cost: the motion's forecast error through the taps on the samples not yet seen (the forecast "
+    "model's h-step errors, less the noise's share of them), zero once the lag covers the smoother's reach")
+BAND_EXCLUDES = (
+    "the smoothing choice where the cross-validation criteria disagree (the offline band's smoothing part)",
+    "the subject's values (the offline band's subject part)",
+    "the model's own error (a rigid trunk, a planar chain, joints fixed in the segments)",
+    "errors that are not noise (markers on the wrong landmarks, soft tissue moving with the motion) and noise "
+    "correlated over longer than the smoothing's cutoff period",
+    "a local level: the noise and the motion's unpredictability are taken as stationary over the learning window")
+
+
+@dataclass(frozen=True, eq=False)
+class BandModel:
+    """The covariance of the fixed-lag estimate's errors in the state of :data:`hns_core.uncertainty.noise.STATE`
+    (9 angle entries, then the base's two accelerations with base channels), stationary for one learnt model:
+    ``noise`` (the measurement noise through the taps) and ``lag`` (the motion's forecast error through the
+    taps' future part). ``factor`` (D, r): a square root of their sum (factor @ factor.T), what each frame
+    uses; ``noise_factor`` the noise part's alone; ``echo`` how each part was obtained."""
+
+    noise: np.ndarray
+    lag: np.ndarray
+    factor: np.ndarray
+    noise_factor: np.ndarray
+    echo: dict[str, Any]
+
+    @property
+    def frame_map(self) -> tuple[np.ndarray, np.ndarray]:
+        """(B, S) for one frame: with r F's three rows flattened (3D,), the six variances (F1–F3, then the
+        lumbosacral, cervicothoracic and craniocervical moments: τ = T⁻ᵀF) are S·(B r)²: B stacks
+        (row k of T⁻ᵀ) ⊗ factorᵀ, S sums each block. Two products per frame instead of a dozen numpy calls."""
+        cached = self.__dict__.get("_frame_map")
+        if cached is None:
+            T = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [1.0, 1.0, 1.0], [0.0, 1.0, 1.0],
+                          [0.0, 0.0, 1.0]])
+            r = self.factor.shape[1]
+            B = np.ascontiguousarray(np.concatenate([np.kron(T[k][None, :], self.factor.T) for k in range(6)]))
+            cached = (B, np.kron(np.eye(6), np.ones(r)))
+            self.__dict__["_frame_map"] = cached
+        return cached
+
+
+def _state_rows(channel: int) -> list[tuple[int, int]]:
+    """(output d, state index) of a channel's estimate that reach F: θ, θ̇, θ̈ of an angle; b̈ of the base."""
+    if channel < 3:
+        return [(0, channel), (1, 3 + channel), (2, 6 + channel)]
+    return [(2, _STATE_ANGLES + channel - 3)]
+
+
+def _root(S: np.ndarray) -> np.ndarray:
+    """A square root of a symmetric positive semi-definite S: R with R Rᵀ = S (its negative eigenvalues, of
+    rounding, dropped)."""
+    w, V = np.linalg.eigh(0.5 * (S + S.T))
+    keep = w > max(float(w.max(initial=0.0)), 0.0) * 1e-13
+    return np.ascontiguousarray(V[:, keep] * np.sqrt(w[keep]))
+
+
+def _psd(S: np.ndarray) -> np.ndarray:
+    w, V = np.linalg.eigh(0.5 * (S + S.T))
+    return (V * np.maximum(w, 0.0)) @ V.T
+
+
+def band_model(model: StreamModel, y: np.ndarray, smoothed: np.ndarray, fs: float, spec: ProcessingSpec, lag: int,
+               filters: list[np.ndarray], innovations: list[float]) -> BandModel:
+    """The covariance of the fixed-lag estimate's errors for ``model``, learnt from y (n, C) whose smoothing
+    at the model's λ is ``smoothed``; ``filters`` the channels' output filters (3, 2R+5) on y_{t+j},
+    ``innovations`` their forecast models' one-step error variances (of the first differences).
+
+    **The noise part.** Each channel's noise spectrum S_j is fitted to its residual y − smoothed by the offline
+    band's estimator (:mod:`hns_core.uncertainty.spectra` through :mod:`hns_core.uncertainty.noise`: white plus
+    an AR(1) or damped-oscillator part, Whittle's likelihood, BIC; the coherence ρ between the channels). The
+    estimate is ẑ = G·y over the window, so its noise error is G·e and Cov = (1/π)∫ Re(Ĝ_a Ĝ_b*) ρ_ab
+    √(S_a S_b) dω: a quadratic form of the taps, evaluated on a DFT grid of the taps (exact for white noise).
+
+    **The lag's cost.** The taps on the R − L samples after the newest multiply their forecast. The forecast
+    model (an AR(p) of the first differences, innovation variance σ²) gives the future samples' errors as
+    y_{k+h} − ŷ_{k+h} = Σ_{m ≤ h} Ψ_{h−m} η_{k+m} (Ψ the cumulative sum of the model's impulse response), so the
+    estimate's error from the forecast is Σ_m c_m η_{k+m}, c_{d,m} = Σ_{h ≥ m} o_{d,h} Ψ_{h−m}, of covariance
+    σ² c cᵀ. That is the forecast error of the samples, motion and noise together; the noise's own share
+    (its forecast through the taps less its future values through the future taps, a quadratic form like the
+    noise part's) is taken out, leaving the motion's: zero once the lag covers the filter's reach."""
+    from .uncertainty.noise import _estimate
+    from .uncertainty.operators import theta_operator
+
+    C = len(model.channels)
+    D = _STATE_ANGLES + (2 if C == 5 else 0)
+    names = tuple(c.name for c in model.channels)
+    finfo = {"type": "whittaker", "order": [c.order for c in model.channels],
+             "lambda": [c.lam for c in model.channels]}
+    applied = {"derivative": {"method": "central", "accuracy": int(spec.central_accuracy)}}
+    ops = [theta_operator(j, names[j], applied, fs, filter_info=finfo) for j in range(C)]
+    est, rho, coherence = _estimate(y, smoothed, ops, fs, int(spec.auto_max_frames), names)
+    G = model.stacked  # (C, 3, W), aligned on the newest sample
+    W = G.shape[2]
+    futures = [max(0, (o.shape[1] - 1) // 2 - lag) for o in filters]
+    n_fft = int(fft.next_fast_len(max(8 * (W + max(futures)), 4096), real=True))
+    n_fft += n_fft % 2
+    K = n_fft // 2 + 1
+    omega = 2.0 * np.pi * np.arange(K) / n_fft
+    weights = np.full(K, 2.0 / n_fft)
+    weights[0] = weights[-1] = 1.0 / n_fft
+    Gf = fft.rfft(G, n=n_fft, axis=2)  # (C, 3, K)
+    spectra = [e.spectrum for e in est]
+    S = np.stack([np.maximum(sp(omega), 0.0) for sp in spectra])  # (C, K)
+    noise = np.zeros((D, D))
+    for a in range(C):
+        for b in range(a, C):
+            if a != b and rho[a, b] == 0.0:
+                continue
+            Sab = S[a] if a == b else rho[a, b] * np.sqrt(S[a] * S[b])
+            X = np.einsum("dk,ek->de", Gf[a] * (Sab * weights), np.conj(Gf[b])).real  # (3, 3)
+            for d, ia in _state_rows(a):
+                for e_, ib in _state_rows(b):
+                    noise[ia, ib] = X[d, e_]
+                    noise[ib, ia] = X[d, e_]
+    lag_cov = np.zeros((D, D))
+    lag_echo = []
+    for j, (ch, o, Fn) in enumerate(zip(model.channels, filters, futures)):
+        if Fn == 0:
+            lag_echo.append({"channel": ch.name, "future_frames": 0, "basis": "none: the lag covers the "
+                             "smoother's reach, the estimate needs no forecast"})
+            continue
+        R = (o.shape[1] - 1) // 2
+        js = np.arange(-R, R + 1)
+        fut = js > lag
+        of = o[:, fut]  # (3, F) weights on y_{k+1..k+F}
+        ar = ch.ar
+        impulse = np.zeros(Fn)
+        impulse[0] = 1.0
+        psi = signal.lfilter([1.0], np.concatenate([[1.0], -ar]), impulse)
+        Psi = np.cumsum(psi)
+        c = np.stack([signal.correlate(of[d], Psi, mode="full", method="auto")[Fn - 1:2 * Fn - 1] for d in range(3)])
+        total = innovations[j] * (c @ c.T)
+        # the noise's share: its forecast through the taps (G less the taps' direct part) less its future values
+        direct = np.zeros((3, W))
+        direct[:, W - 1 - lag + js[~fut]] = o[:, ~fut]
+        v = np.concatenate([G[j] - direct, -of], axis=1)
+        Vf = fft.rfft(v, n=n_fft, axis=1)
+        share = np.einsum("dk,ek->de", Vf * (S[j] * weights), np.conj(Vf)).real
+        part = _psd(total - share)
+        for d, ia in _state_rows(j):
+            for e_, ib in _state_rows(j):
+                lag_cov[ia, ib] = part[d, e_]
+        lag_echo.append({"channel": ch.name, "future_frames": Fn, "forecast_innovation_sd": math.sqrt(innovations[j]),
+                         "theta_ddot_sd": [math.sqrt(max(total[2, 2], 0.0)), math.sqrt(max(share[2, 2], 0.0)),
+                                           math.sqrt(max(part[2, 2], 0.0))],
+                         "theta_ddot_sd_is": "[the samples' forecast error through the taps, the noise's share, the "
+                                             "motion's (the lag part)]"})
+    scale = [("rad", "rad/s", "rad/s²")] * 3 + [("m", "m/s", "m/s²")] * 2
+    sds = []
+    for j, ch in enumerate(model.channels):
+        rows = _state_rows(j)
+        sds.append({"channel": ch.name, **{f"{('theta', 'theta_dot', 'theta_ddot')[d]}_sd_{scale[j][d]}":
+                                           [math.sqrt(max(noise[i, i], 0.0)), math.sqrt(max(lag_cov[i, i], 0.0))]
+                                           for d, i in rows}})
+    noise_echo = []
+    for j, e in enumerate(est):
+        desc = e.spectrum.describe()
+        if j >= 3:
+            desc = {k.replace("_rad", "_m"): v for k, v in desc.items()}
+        noise_echo.append({"channel": names[j], **desc})
+    echo = {"parts": list(BAND_PARTS), "combined": "root-sum-square of the parts (independent: the noise and the "
+            "motion's forecast error are)", "includes": list(BAND_INCLUDES), "excludes": list(BAND_EXCLUDES),
+            "noise": {"channels": noise_echo, **({"coherence": coherence} if coherence else {}),
+                      "propagation": "a quadratic form of the fixed-lag taps with the noise's autocovariance, "
+                      "once per learnt model; per frame through dF = M(θ) dθ̈ + ∂F/∂θ dθ + ∂F/∂θ̇ dθ̇ (+ ∂F/∂a da)",
+                      "learnt_from_frames": int(y.shape[0])},
+            "lag": {"channels": lag_echo, "basis": "the forecast model's h-step errors of the samples (its impulse "
+                    "response and innovation variance, Burg's with Akaike's final-prediction-error factor) through "
+                    "the taps on the samples not yet seen, less the noise's share"},
+            "state_sd": sds, "state_sd_is": "[noise part, lag part] of each estimate, in its unit",
+            "units": "N·m"}
+    return BandModel(noise, lag_cov, _root(noise + lag_cov), _root(noise), echo)
 
 
 # =============================================================================================
@@ -362,6 +564,9 @@ class FrameDynamics:
         self.K_s = tuple(tuple(float(v) for v in row) for row in spring_stiffness(sub))
         self.K_g = tuple(float(gravity_stiffness(sub)[i, i]) for i in range(3))
         self.margin = math.sin(math.radians(options.cg_margin_deg))
+        self.subject = sub
+        ell = np.array([[self.a[0], 0.0, 0.0], [self.L[0], self.a[1], 0.0], [self.L[0], self.L[1], self.a[2]]])
+        self._spring_A = ell.T @ (np.array(self.k)[:, None] * ell)  # Lᵀ diag(k) L, L = Jx(0)
 
     def one(self, q: Any, w: Any, acc: Any, ax: float = 0.0, ay: float = 0.0) -> list[float]:
         """One frame: q, w, acc the three θ, θ̇, θ̈; ax, ay the base's acceleration."""
@@ -428,6 +633,87 @@ class FrameDynamics:
         M12, M13, M23 = m12 * c12, m13 * c13, m23 * c23
         return [F1, F2, F3, F1 + F2 + F3, F2 + F3, F3, i1, i2, i3, co1, co2, co3, gr1, gr2, gr3, sp1, sp2, sp3,
                 ba1, ba2, ba3, f1, f2, f3, m11, M12, M13, M12, m22, M23, M13, M23, m33, fx, fy]
+
+    def rows_one(self, q: Any, w: Any, acc: Any, ax: float = 0.0, ay: float = 0.0, base: bool = False) -> list[float]:
+        """F's linearisation at one frame in plain floats, row by row (F1, F2, F3), its columns the state of
+        :data:`hns_core.uncertainty.noise.STATE` (∂F/∂θ, ∂F/∂θ̇, M(θ), then ∂F/∂a with ``base``): the entries
+        of :func:`hns_core.equations.linearisation_from` and :func:`~hns_core.equations.mass_matrix_from`."""
+        q1, q2, q3 = q
+        m11, m22, m33, m12, m13, m23 = self.m
+        g1, g2, g3 = self.gamma
+        if self.linear:
+            (s11, s12, s13), (s21, s22, s23), (s31, s32, s33) = self.K_s
+            k1, k2, k3 = self.K_g
+            r1 = [k1 + s11 - g1 * ay, s12, s13, 0.0, 0.0, 0.0, m11, m12, m13]
+            r2 = [s21, k2 + s22 - g2 * ay, s23, 0.0, 0.0, 0.0, m12, m22, m23]
+            r3 = [s31, s32, k3 + s33 - g3 * ay, 0.0, 0.0, 0.0, m13, m23, m33]
+            if base:
+                r1 += [g1, -g1 * q1]
+                r2 += [g2, -g2 * q2]
+                r3 += [g3, -g3 * q3]
+            return r1 + r2 + r3
+        w1, w2, w3 = w
+        a1, a2, a3 = acc
+        s1, s2, s3 = math.sin(q1), math.sin(q2), math.sin(q3)
+        c1, c2, c3 = math.cos(q1), math.cos(q2), math.cos(q3)
+        c12, c13, c23 = c1 * c2 + s1 * s2, c1 * c3 + s1 * s3, c2 * c3 + s2 * s3
+        n12, n13, n23 = s1 * c2 - c1 * s2, s1 * c3 - c1 * s3, s2 * c3 - c2 * s3
+        # the pairs' terms: P_ij = μ(cos Δ θ̇_j² − sin Δ θ̈_j) (∂/∂θ_i of F_i's), P_ji = μ(cos Δ θ̇_i² + sin Δ θ̈_i)
+        p12, p21 = m12 * (c12 * w2 * w2 - n12 * a2), m12 * (c12 * w1 * w1 + n12 * a1)
+        p13, p31 = m13 * (c13 * w3 * w3 - n13 * a3), m13 * (c13 * w1 * w1 + n13 * a1)
+        p23, p32 = m23 * (c23 * w3 * w3 - n23 * a3), m23 * (c23 * w2 * w2 + n23 * a2)
+        gy = self.g + ay
+        t11 = p12 + p13 - g1 * (gy * c1 + ax * s1)
+        t22 = p21 + p23 - g2 * (gy * c2 + ax * s2)
+        t33 = p31 + p32 - g3 * (gy * c3 + ax * s3)
+        t12, t13, t21, t23, t31, t32 = -p12, -p13, -p21, -p23, -p31, -p32
+        if self.springs:
+            (A11, A12, A13), (_, A22, A23), (_, _, A33), (qq1, qq2, qq3) = self._spring_terms(s1, s2, s3)
+            t11 += 2 * (c1 * A11 * c1 - s1 * qq1)
+            t22 += 2 * (c2 * A22 * c2 - s2 * qq2)
+            t33 += 2 * (c3 * A33 * c3 - s3 * qq3)
+            t12 += 2 * c1 * A12 * c2
+            t21 += 2 * c2 * A12 * c1
+            t13 += 2 * c1 * A13 * c3
+            t31 += 2 * c3 * A13 * c1
+            t23 += 2 * c2 * A23 * c3
+            t32 += 2 * c3 * A23 * c2
+        M12, M13, M23 = m12 * c12, m13 * c13, m23 * c23
+        r1 = [t11, t12, t13, 0.0, 2 * m12 * n12 * w2, 2 * m13 * n13 * w3, m11, M12, M13]
+        r2 = [t21, t22, t23, -2 * m12 * n12 * w1, 0.0, 2 * m23 * n23 * w3, M12, m22, M23]
+        r3 = [t31, t32, t33, -2 * m13 * n13 * w1, -2 * m23 * n23 * w2, 0.0, M13, M23, m33]
+        if base:
+            r1 += [g1 * c1, -g1 * s1]
+            r2 += [g2 * c2, -g2 * s2]
+            r3 += [g3 * c3, -g3 * s3]
+        return r1 + r2 + r3
+
+    def _spring_terms(self, s1: float, s2: float, s3: float) -> tuple:
+        """A = Lᵀ diag(k) L (its rows) and q = Lᵀ diag(k) L s, L = Jx(0) (spring_jacobian_from's)."""
+        A = self._spring_A
+        q = A @ np.array([s1, s2, s3])
+        return tuple(A.tolist()) + (tuple(q.tolist()),)
+
+    @staticmethod
+    def sd_one(rows: list[float], band: BandModel) -> list[float]:
+        """The standard uncertainties of F1–F3 and of the three joint moments from F's rows (:meth:`rows_one`) and
+        the band's square root of the state's error covariance (:attr:`BandModel.frame_map`)."""
+        B, S = band.frame_map
+        Y = B.dot(rows)
+        return [math.sqrt(v) for v in S.dot(Y * Y).tolist()]
+
+    def sd_many(self, th: np.ndarray, thd: np.ndarray, thdd: np.ndarray, acc: np.ndarray | None,
+                factor: np.ndarray) -> np.ndarray:
+        """(n, 6): :meth:`sd_one` for every frame, in numpy (the rows by the offline band's own code)."""
+        from .uncertainty import _coefficients
+        from .uncertainty.noise import _norms_with_moments
+
+        n = th.shape[0]
+        s, c = np.sin(th), np.cos(th)
+        Cbuf = np.zeros((n, 3, _STATE_ANGLES + (0 if acc is None else 2)))
+        Cm = _coefficients(self.subject, th, thd, thdd, acc, self.linear, self.M0, s, c, Cbuf,
+                           None if self.linear else eq_pair_trig(s, c))
+        return np.sqrt(np.maximum(_norms_with_moments(Cm @ factor), 0.0))
 
     def many(self, th: np.ndarray, thd: np.ndarray, thdd: np.ndarray, acc: np.ndarray | None) -> np.ndarray:
         """(n, 35): :meth:`one` for every frame, in numpy."""
@@ -500,12 +786,18 @@ class FrameDynamics:
         return out
 
 
-def _record_columns(base: bool) -> tuple[ResultColumn, ...]:
-    """The result columns of a stream's full record, in the tables' order (results.COLUMNS); a stream
-    has no per-frame uncertainty (its fixed-lag smoothing is not the offline one), nor strength_pct (not
-    computed frame by frame)."""
-    cols = sorted((c for c in COLUMNS if c.group != "uncertainty" and c.key[0] != "strength_pct"),
-                  key=lambda c: c.order)
+def _record_columns(base: bool, band: bool = False) -> tuple[ResultColumn, ...]:
+    """The result columns of a stream's full record, in the tables' order (results.COLUMNS): with ``band``
+    the standard uncertainties of F and of the joint moments (their totals; the parts are in the echo, not
+    per frame), never strength_pct (not computed frame by frame)."""
+    def wanted(c: ResultColumn) -> bool:
+        if c.key[0] == "strength_pct":
+            return False
+        if c.group == "uncertainty":
+            return band and (c.key[0] in ("F1_sd", "F2_sd", "F3_sd") or c.key[0] == "joint_moments_sd")
+        return True
+
+    cols = sorted((c for c in COLUMNS if wanted(c)), key=lambda c: c.order)
     return tuple(c for c in cols if base or not c.key[-1].startswith("base_") or len(c.key) == 1)
 
 
@@ -666,9 +958,10 @@ class LearnJob:
     names: tuple[str, ...]
     frame: int
     segment: int
+    band: bool = True
 
     def run(self) -> StreamModel:
-        return learn(self.y, self.fs, self.spec, self.lag, self.names, self.frame)
+        return learn(self.y, self.fs, self.spec, self.lag, self.names, self.frame, band=self.band)
 
 
 class _Ring:
@@ -730,7 +1023,9 @@ class StreamProcessor:
         self.to_rad = math.pi / 180.0 if config.options.array_unit == "deg" else 1.0
         self.relative = config.options.convention == "relative"
         self.dynamics = FrameDynamics(config.options)
-        self.columns = _record_columns(config.base)
+        #: the band (F_sd, joint_moments_sd) unless omit holds "uncertainty"
+        self.band = "uncertainty" not in config.options.omit
+        self.columns = _record_columns(config.base, self.band)
         self.position = {c.key: i for i, c in enumerate(self.columns)}
         self.accuracy = int(spec.central_accuracy)
         self.model: StreamModel | None = None
@@ -972,7 +1267,7 @@ class StreamProcessor:
     def _after_input(self, events: list[Event]) -> None:
         if self.seg_frames >= self.next_learn and self.pending is None:
             y = self.ring.last(min(self.learn_cap, self.seg_frames))[:self.C].T.copy()
-            job = LearnJob(y, self.fs, self.spec, self.lag, self.names, self.frames_in - 1, self.segment)
+            job = LearnJob(y, self.fs, self.spec, self.lag, self.names, self.frames_in - 1, self.segment, self.band)
             elapsed = self.seg_frames / self.fs
             step = min(max(RELEARN_SHARE * elapsed, RELEARN_MIN_S), RELEARN_EVERY_S)
             self.next_learn = self.seg_frames + max(1, int(round(step * self.fs)))
@@ -1059,15 +1354,22 @@ class StreamProcessor:
         th, thd, thdd = est
         seg_index = self.emitted
         edge = 1.0 if seg_index < self._reach else 0.0
+        fd = self.dynamics
         if C == 5:
-            dyn = self.dynamics.one(th[:3], thd[:3], thdd[:3], thdd[3], thdd[4])
+            ax, ay = thdd[3], thdd[4]
+            dyn = fd.one(th[:3], thd[:3], thdd[:3], ax, ay)
             kin = th[:3] + thd[:3] + thdd[:3] + raw[:3] + [th[3], th[4], thd[3], thd[4], thdd[3], thdd[4], raw[3],
                                                           raw[4]]
         else:
-            dyn = self.dynamics.one(th, thd, thdd)
+            ax = ay = 0.0
+            dyn = fd.one(th, thd, thdd)
             kin = th + thd + thdd + raw
         time = self.t0 + (self.k_last - self.lag) * self.dt
-        rec = np.array([[time, *kin, *dyn, edge, interp]])
+        if self.band and model.band is not None:
+            sd = fd.sd_one(fd.rows_one(th[:3], thd[:3], thdd[:3], ax, ay, C == 5), model.band)
+            rec = np.array([[time, *kin, *dyn[:3], *sd[:3], *dyn[3:6], *sd[3:], *dyn[6:], edge, interp]])
+        else:
+            rec = np.array([[time, *kin, *dyn, edge, interp]])
         self.emitted += 1
         self.frames_out += 1
         events.append(Frames(rec, self.columns, self.position))
@@ -1129,7 +1431,14 @@ class StreamProcessor:
             b = est[:, :, 3:]
             acc = np.ascontiguousarray(b[2])
             parts += [b[0], b[1], acc, raw[:, 3:]]
-        parts += [self.dynamics.many(th, thd, thdd, acc), edge[:, None].astype(float), interp[:, None].astype(float)]
+        dyn = self.dynamics.many(th, thd, thdd, acc)
+        model = self.model
+        if self.band and model is not None and model.band is not None:
+            sd = self.dynamics.sd_many(th, thd, thdd, acc, model.band.factor)
+            parts += [dyn[:, :3], sd[:, :3], dyn[:, 3:6], sd[:, 3:], dyn[:, 6:]]
+        else:
+            parts.append(dyn)
+        parts += [edge[:, None].astype(float), interp[:, None].astype(float)]
         rec = np.concatenate(parts, axis=1)
         self.emitted = first + count
         self.frames_out += count
@@ -1152,7 +1461,7 @@ class StreamProcessor:
             return
         if self.model is None:  # a segment shorter than the warm-up: learnt from what it has
             job = LearnJob(self.ring.last(self.seg_frames)[:self.C].T.copy(), self.fs, self.spec, self.lag, self.names,
-                           self.frames_in - 1, self.segment)
+                           self.frames_in - 1, self.segment, self.band)
             self._adopt(job, job.run(), events)
         self._emit_finite(self.emitted, self.seg_frames, events, extend=False)
 
@@ -1189,9 +1498,23 @@ class StreamProcessor:
             "filter": None if model is None else model.filter_info,
             "edge": {"frames_at_start": self._start_reach(), "rule": "the offline rule (one period of the lowest "
                      "equivalent cutoff, at least the stencil) at the start of each segment and at its end"},
+            "uncertainty": self._band_echo(),
             "spec": self.spec.as_dict(), "changed": self.spec.changed(),
             "units": {"time": "s", "theta": "rad", "theta_dot": "rad/s", "theta_ddot": "rad/s²"},
         }
+
+    def _band_echo(self) -> dict[str, Any] | None:
+        """What the band (F_sd, joint_moments_sd) includes and how each part was obtained; None when omitted."""
+        if not self.band:
+            return None
+        model = self.model
+        return {"columns": ["F1_sd_Nm", "F2_sd_Nm", "F3_sd_Nm"] + [f"moment_{j}_sd_Nm" for j in
+                                                                  ("lumbosacral", "cervicothoracic", "craniocervical")],
+                "parts": list(BAND_PARTS), "combined": "root-sum-square of the parts, taken as independent",
+                "band": "F ± 1.96 sd holds the true F in about 95 % of frames if the parts are right and the model is",
+                "includes": list(BAND_INCLUDES), "excludes": list(BAND_EXCLUDES),
+                "learnt": "with the smoothing, at every learning step (the smoothing messages carry each one)",
+                "current": None if model is None or model.band is None else model.band.echo}
 
     def summary(self) -> dict[str, Any]:
         return {"frames_in": self.frames_in, "frames_out": self.frames_out, "refused": self.refused,

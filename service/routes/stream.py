@@ -316,9 +316,14 @@ class _Session:
         out: list[tuple[tuple[str, ...], Any]] = [(("t",), pos[("time",)]),
                                                   (("F",), [pos[(f"F{j}",)] for j in (1, 2, 3)]),
                                                   (("base_force",), [pos[("base_force_x",)], pos[("base_force_y",)]])]
+        if ("F1_sd",) in pos:  # the band, unless omit holds "uncertainty"
+            out.append((("F_sd",), [pos[(f"F{j}_sd",)] for j in (1, 2, 3)]))
         if "joint_moments" not in omit:
             for joint in ("lumbosacral", "cervicothoracic", "craniocervical"):
                 out.append((("joint_moments", joint), pos[("joint_moments", joint)]))
+            if ("joint_moments_sd", "lumbosacral") in pos:
+                for joint in ("lumbosacral", "cervicothoracic", "craniocervical"):
+                    out.append((("joint_moments_sd", joint), pos[("joint_moments_sd", joint)]))
         if "components" not in omit:
             for part in ("inertial", "coriolis", "gravity", "spring", "base"):
                 out.append((("components", part), [pos[("components", part, f"F{j}")] for j in (1, 2, 3)]))

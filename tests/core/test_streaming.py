@@ -126,14 +126,14 @@ def test_burg_recovers_an_ar2_and_backcast_mirrors_forecast():
     np.testing.assert_allclose(backcast(y, a, 7), forecast(y[::-1], a, 7)[::-1])
 
 
-def _signal(n, fs, seed=0):
+def _signal(n, fs, seed=0, noise=0.004):
     t = np.arange(n) / fs
     r = np.random.default_rng(seed)
     f = np.array([[0.4, 1.3], [0.7, 1.9], [0.9, 2.4]])
     ph = r.uniform(0, 2 * np.pi, (3, 2))
     amp = np.array([[0.15, 0.05], [0.3, 0.1], [0.4, 0.15]])
     th = (amp * np.sin(2 * np.pi * f * t[:, None, None] + ph)).sum(-1)
-    return t, th + r.normal(0, 0.004, th.shape)
+    return t, th + r.normal(0, noise, th.shape)
 
 
 def _run(proc, t, y, per=1):
@@ -276,3 +276,182 @@ def test_processing_a_stream_cannot_honour_is_refused(field, value):
     with pytest.raises(ProcessingError) as e:
         StreamConfig.create(sample_rate_hz=100.0, options=AnalysisOptions(processing=ProcessingSpec(**{field: value})))
     assert e.value.faults[0].path == ("processing", field)
+
+
+# --- the band: F_sd ---------------------------------------------------------------------------
+
+def _learnt(fs, lag, seed=0, n=1200, lam=None):
+    from hns_core.streaming import learn
+
+    t, y = _signal(n, fs, seed)
+    spec = ProcessingSpec() if lam is None else ProcessingSpec(whittaker_lambda=lam)
+    return learn(y, fs, spec, lag, ("θ1", "θ2", "θ3"), n - 1), y
+
+
+def _ar1(n, phi, sd, rng, size):
+    """(size, n) AR(1) series of marginal sd ``sd``, started stationary."""
+    e = rng.normal(0, sd * math.sqrt(1 - phi * phi), (size, n))
+    e[:, 0] = rng.normal(0, sd, size)
+    from scipy import signal as sg
+
+    zi = (phi * e[:, :1])
+    out, _ = sg.lfilter([1.0], [1.0, -phi], e[:, 1:], axis=1, zi=zi)
+    return np.concatenate([e[:, :1], out], axis=1)
+
+
+@pytest.mark.parametrize("colour", ["white", "ar1"])
+def test_band_noise_part_is_the_taps_quadratic_form(colour, monkeypatch):
+    """The noise part's covariance of θ, θ̇, θ̈ (a quadratic form of the fixed-lag taps, forecast folded in) is
+    the spread of the taps applied to noise drawn from the fitted spectrum: Monte Carlo, 4000 windows,
+    ratio of the sds 0.85–1.15 for every output of every channel."""
+    from hns_core.streaming import band_model
+    from hns_core.uncertainty.spectra import NoiseSpectrum
+
+    fs, lag = 100.0, 5
+    model, y = _learnt(fs, lag)
+    rng = np.random.default_rng(3)
+    if colour == "white":
+        spectra = [NoiseSpectrum(fs, 0.004 ** 2) for _ in range(3)]
+    else:  # an AR(1) of 15 Hz corner, above the smoothing's cutoff as the estimator's model asks
+        spectra = [NoiseSpectrum(fs, 0.001 ** 2, "ar1", 0.003 ** 2, 15.0) for _ in range(3)]
+    # the band for these spectra: the estimator's fit replaced by them
+    import hns_core.uncertainty.noise as noise_mod
+    from hns_core.kinematics.whittaker import whittaker_stage
+
+    real = noise_mod._estimate
+
+    def fixed(raw, smoothed, ops, fs_, amf, names):
+        est, _, _ = real(raw, smoothed, ops, fs_, amf, names)
+        for e, sp in zip(est, spectra):
+            e.spectrum = sp
+        return est, np.eye(len(ops)), {}
+
+    monkeypatch.setattr(noise_mod, "_estimate", fixed)
+    smoothed = whittaker_stage(y, fs, ProcessingSpec(), [], "test", ("θ1", "θ2", "θ3"))[0]
+    o = [output_filters(smoother_impulse(c.lam, c.order), fs) for c in model.channels]
+    band = band_model(model, y, smoothed, fs, ProcessingSpec(), lag, o, [1.0, 1.0, 1.0])
+    G = model.stacked
+    W = G.shape[2]
+    draws = 4000
+    for j in range(3):
+        e = (rng.normal(0, 0.004, (draws, W)) if colour == "white"
+             else rng.normal(0, 0.001, (draws, W)) + _ar1(W, math.exp(-2 * math.pi * 15.0 / fs), 0.003, rng, draws))
+        z = e @ G[j].T  # (draws, 3)
+        for d, i in ((0, j), (1, 3 + j), (2, 6 + j)):
+            ratio = math.sqrt(band.noise[i, i]) / z[:, d].std()
+            assert 0.85 <= ratio <= 1.15, (colour, j, d, ratio)
+    # and the cross covariance of θ and θ̈ of one channel (a quadratic form too)
+    z = rng.normal(0, 0.004, (draws, W)) @ G[0].T if colour == "white" else None
+    if z is not None:
+        want = np.cov(z.T)[0, 2]
+        assert abs(band.noise[0, 6] - want) <= 0.15 * math.sqrt(band.noise[0, 0] * band.noise[6, 6])
+
+
+def test_band_lag_part_is_zero_once_the_lag_covers_the_reach_and_grows_as_it_shrinks():
+    fs = 100.0
+    lam = float(lambda_for(5.0, fs, 4))
+    R = (smoother_impulse(lam, 4).shape[0] - 1) // 2
+    sds = []
+    for lag in (R + 3, 20, 10, 5):
+        model, _ = _learnt(fs, lag, lam=lam)
+        band = model.band
+        assert band is not None
+        sds.append([math.sqrt(band.lag[6 + j, 6 + j]) for j in range(3)])
+        if lag > R:
+            assert not band.lag.any()
+            assert all(c["future_frames"] == 0 for c in band.echo["lag"]["channels"])
+    sds = np.array(sds)
+    assert (sds[1:] > 0).all()
+    assert (np.diff(sds[1:], axis=0) > 0).all(), sds  # a shorter lag, a larger lag part (θ̈)
+
+
+@pytest.mark.parametrize("model", ["nonlinear", "linear"])
+@pytest.mark.parametrize("moving", [False, True])
+def test_band_rows_in_floats_are_the_offline_linearisation(model, moving):
+    """FrameDynamics.rows_one (plain floats, per frame) is the offline band's C(t) (hns_core.uncertainty:
+    equations.linearisation_from and the mass matrix), springs and a moving base included; sd_one = sd_many;
+    and the rows are F's derivatives (central differences of FrameDynamics.one)."""
+    from hns_core.uncertainty import _coefficients
+
+    subject = Subject.create(height=1.8, mass=80, stiffness=[300.0, 120.0, 40.0])
+    fd = FrameDynamics(AnalysisOptions(subject=subject, model=model))
+    n = 12
+    th, thd, thdd = RNG.normal(0, 0.6, (n, 3)), RNG.normal(0, 2, (n, 3)), RNG.normal(0, 20, (n, 3))
+    acc = RNG.normal(0, 3, (n, 2)) if moving else None
+    D = 11 if moving else 9
+    s, c = np.sin(th), np.cos(th)
+    from hns_core.equations import pair_trig
+
+    want = _coefficients(subject, th, thd, thdd, acc, model == "linear", fd.M0, s, c, np.zeros((n, 3, D)),
+                         pair_trig(s, c))
+    from hns_core.streaming import BandModel
+
+    factor = RNG.normal(size=(D, D - 2))
+    band = BandModel(factor @ factor.T, np.zeros((D, D)), factor, factor, {})
+    many = fd.sd_many(th, thd, thdd, acc, factor)
+    for i in range(n):
+        ax, ay = (0.0, 0.0) if acc is None else acc[i]
+        rows = np.array(fd.rows_one(th[i], thd[i], thdd[i], ax, ay, moving)).reshape(3, D)
+        np.testing.assert_allclose(rows, want[i], rtol=1e-12, atol=1e-9)
+        np.testing.assert_allclose(fd.sd_one(rows.ravel().tolist(), band), many[i], rtol=1e-12)
+        T = np.array([[1, 0, 0], [0, 1, 0], [0, 0, 1], [1, 1, 1], [0, 1, 1], [0, 0, 1.0]])
+        np.testing.assert_allclose(many[i] ** 2, np.diag(T @ rows @ band.noise @ rows.T @ T.T), rtol=1e-10)
+    # the rows against central differences of F itself
+    i, h = 3, 1e-6
+    x = np.concatenate([th[i], thd[i], thdd[i]] + ([] if acc is None else [acc[i]]))
+
+    def F(x):
+        return np.array(fd.one(x[0:3], x[3:6], x[6:9], *(x[9:11] if moving else (0.0, 0.0)))[:3])
+
+    num = np.stack([(F(x + h * e) - F(x - h * e)) / (2 * h) for e in np.eye(D)], axis=1)
+    np.testing.assert_allclose(np.array(fd.rows_one(th[i], thd[i], thdd[i], *(acc[i] if moving else (0.0, 0.0)),
+                                                    moving)).reshape(3, D), num, rtol=1e-6, atol=1e-5)
+
+
+def test_streamed_noise_part_against_a_monte_carlo_of_the_stream():
+    """The whole stream, 40 realisations of white noise on one motion (λ given, lag beyond the reach, so the
+    estimator is the same linear map each time): the spread of F across realisations against the streamed
+    F_sd (the noise part; no lag part there), median ratio over interior frames and forces 0.85–1.15."""
+    fs = 100.0
+    lam = float(lambda_for(5.0, fs, 4))
+    R = (smoother_impulse(lam, 4).shape[0] - 1) // 2
+    opts = AnalysisOptions(processing=ProcessingSpec(whittaker_lambda=lam), angle_unit="rad")
+    cfg = StreamConfig.create(sample_rate_hz=fs, lag_s=(R + 3) / fs, options=opts)
+    t, clean = _signal(1000, fs, noise=0.0)
+    Fs, sds = [], []
+    for r in range(40):
+        y = clean + np.random.default_rng(100 + r).normal(0, 0.004, clean.shape)
+        frames = _frames(_run(StreamProcessor(cfg), t, y, per=50))
+        Fs.append(_cat(frames, "F"))
+        sds.append(np.concatenate([f.block(("F1_sd",), ("F2_sd",), ("F3_sd",)) for f in frames]))
+    inner = slice(2 * R + 10, t.shape[0] - 2 * R - 10)
+    spread = np.array(Fs)[:, inner].std(axis=0, ddof=1)
+    band = np.sqrt((np.array(sds)[:, inner] ** 2).mean(axis=0))
+    ratio = float(np.median(band / spread))
+    assert 0.85 <= ratio <= 1.15, ratio
+
+
+def test_the_band_is_in_the_record_and_omit_leaves_it_out():
+    fs = 100.0
+    t, y = _signal(800, fs)
+    cfg = StreamConfig.create(sample_rate_hz=fs, lag_s=0.1, options=AnalysisOptions(angle_unit="rad"))
+    proc = StreamProcessor(cfg)
+    frames = _frames(_run(proc, t, y))
+    names = [c.name for c in frames[0].columns]
+    for name in ("F1_sd_Nm", "F2_sd_Nm", "F3_sd_Nm", "moment_lumbosacral_sd_Nm", "moment_cervicothoracic_sd_Nm",
+                 "moment_craniocervical_sd_Nm"):
+        assert name in names
+    assert names.index("F1_sd_Nm") == names.index("F3_Nm") + 1  # the tables' order, as the CSV's
+    sd = np.concatenate([f.block(("F1_sd",), ("F2_sd",), ("F3_sd",), ("joint_moments_sd", "lumbosacral"),
+                                 ("joint_moments_sd", "cervicothoracic"), ("joint_moments_sd", "craniocervical"))
+                         for f in frames])
+    assert np.isfinite(sd).all() and (sd > 0).all()
+    np.testing.assert_allclose(sd[:, 5], sd[:, 2])  # the craniocervical moment is F3
+    echo = proc.applied()["uncertainty"]
+    assert echo["parts"] == ["noise", "lag"] and echo["includes"] and echo["excludes"]
+    assert echo["current"]["noise"]["channels"][0]["model"] in ("white", "ar1", "ar2")
+    omitted = StreamProcessor(StreamConfig.create(sample_rate_hz=fs, lag_s=0.1, options=AnalysisOptions(
+        angle_unit="rad", omit=("uncertainty",))))
+    frames = _frames(_run(omitted, t, y))
+    assert not any("_sd_" in c.name for c in frames[0].columns)
+    assert omitted.model.band is None and omitted.applied()["uncertainty"] is None

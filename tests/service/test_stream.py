@@ -96,6 +96,21 @@ def test_binary_stream_answers_every_frame_once_with_forces_of_its_kinematics(ws
 
     offline = err(ms.forces(k.theta[m], k.theta_dot[m], k.theta_ddot[m]))
     assert err(F[m]) <= 3 * offline + 0.5  # the issue's target at 0.1 s
+    # the band: F_sd and the moments' sd as columns of the record, right after F and the moments (the CSV's order),
+    # covering the truth about as often as a 95 % band should on this white-noise case
+    assert names[names.index("F3_Nm") + 1:names.index("F3_Nm") + 4] == ["F1_sd_Nm", "F2_sd_Nm", "F3_sd_Nm"]
+    sd = rec[:, [col[f"F{j}_sd_Nm"] for j in (1, 2, 3)]]
+    assert 0.85 <= float((np.abs(F[m] - true) <= 1.96 * sd[m]).mean()) <= 0.995
+    np.testing.assert_allclose(rec[:, col["moment_craniocervical_sd_Nm"]], sd[:, 2])
+    for echo in (started["processing"]["uncertainty"], summary["processing"]["uncertainty"]):
+        assert echo["parts"] == ["noise", "lag"] and any("lag" in w for w in echo["includes"])
+        assert any("subject" in w for w in echo["excludes"])
+    assert started["processing"]["uncertainty"]["current"] is None  # nothing learnt yet
+    current = summary["processing"]["uncertainty"]["current"]
+    assert [c["channel"] for c in current["noise"]["channels"]] == ["θ1 (trunk)", "θ2 (neck)", "θ3 (head)"]
+    assert all(c["model"] == "white" for c in current["noise"]["channels"])
+    smoothing = [m for m in msgs if isinstance(m, dict) and m["type"] == "smoothing"]
+    assert "uncertainty" in smoothing[0]  # each learning step says how its band was obtained
     metrics = httpx.get(ws_server + "/metrics").text
     counted = {line.split()[0]: float(line.split()[1]) for line in metrics.splitlines()
                if line.startswith("hns_stream_frames_")}
@@ -128,6 +143,38 @@ def test_json_stream_with_omit_and_several_frames_per_message(ws_server):
     assert len(f0["F"][0]) == 3 and len(f0["base_force"][0]) == 2 and isinstance(f0["edge"][0], bool)
     th = np.concatenate([f["kinematics"]["theta"] for f in forces])
     np.testing.assert_allclose(th[:, 0], y[:, 0], atol=0.02)  # radians out, degrees in
+    F_sd = np.concatenate([f["F_sd"] for f in forces])
+    assert F_sd.shape == (t.shape[0], 3) and (F_sd > 0).all()
+    assert set(f0["joint_moments_sd"]) == set(f0["joint_moments"])
+    np.testing.assert_allclose(np.concatenate([f["joint_moments_sd"]["craniocervical"] for f in forces]), F_sd[:, 2])
+
+
+def test_omit_uncertainty_leaves_the_band_out_of_json_and_binary_answers(ws_server):
+    _, t, y = _recording(fs=100.0, seconds=3.0)
+
+    async def go(binary):
+        async with connect(_ws(ws_server)) as ws:
+            await ws.send(json.dumps({"type": "start", "sample_rate_hz": 100, "angle_unit": "rad",
+                                      "omit": ["uncertainty"]}))
+            started = json.loads(await ws.recv())
+            reader = asyncio.create_task(_collect(ws))
+            if binary:
+                await ws.send(np.column_stack([t, y]).astype("<f8").tobytes())
+            else:
+                await ws.send(json.dumps({"type": "frames", "t": t.tolist(), "theta": y.tolist()}))
+            await ws.send(json.dumps({"type": "stop"}))
+            return started, await reader
+
+    for binary in (False, True):
+        started, (msgs, code, _) = _run(go(binary))
+        assert code == 1000 and not any("_sd_" in n for n in started["record"])
+        assert started["processing"]["uncertainty"] is None
+        if binary:
+            rec = [m for m in msgs if isinstance(m, bytes)]
+            assert sum(len(m) for m in rec) == t.shape[0] * started["record_bytes"]
+        else:
+            forces = [m for m in msgs if m["type"] == "forces"]
+            assert forces and all("F_sd" not in f and "joint_moments_sd" not in f for f in forces)
 
 
 async def _expect_close(url: str, messages: list[Any]) -> tuple[list[Any], int, str]:

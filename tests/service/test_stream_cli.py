@@ -81,6 +81,9 @@ def test_replay_sends_a_recording_at_real_speed(tmp_path, server, where):
     interior = slice(200, 480)
     assert np.abs(th[interior] - _motion(t)[interior]).max() < np.radians(0.5)
     assert '"frames_out": 500' in r.stderr and "smoothing learnt" in r.stderr
+    # the band's columns, after F (the CSV's order), positive
+    assert names[names.index("F3_Nm") + 1:names.index("F3_Nm") + 4] == ["F1_sd_Nm", "F2_sd_Nm", "F3_sd_Nm"]
+    assert (rows[:, [col[f"F{j}_sd_Nm"] for j in (1, 2, 3)]] > 0).all()
 
 
 def _outlet(name: str, labels, units, fs: float):
@@ -188,6 +191,7 @@ def test_lsl_in_through_the_server_and_lsl_out(server, kind):
     assert got, f"the answers' LSL stream was not found: {err}"
     (labels, units), *chunks = got
     assert labels[0] == "time_s" and units[labels.index("F1_Nm")] == "N·m"
+    assert units[labels.index("F1_sd_Nm")] == "N·m" and units[labels.index("moment_lumbosacral_sd_Nm")] == "N·m"
     rows = np.concatenate([c for c, _ in chunks])
     stamps = np.concatenate([s for _, s in chunks])
     col, ang = _check_forces(labels, rows)
