@@ -14,15 +14,20 @@ Sections (``--sections a,b``; default all):
 * ``other``: signals outside the matrix: a broadband motion (40 random sines up to 3 Hz, falling
   spectrum), minimum-jerk movements between random postures with rests, and the video benchmark's
   Kinovea movements at 30 and 60 fps (0.3° noise, times rounded to 1 ms).
-* ``cost``: the processor's cost per frame in-process (one frame per push, the live path), a
-  relearning step, and the memory per stream.
+* ``calibration``: the band, F ± 1.96·F_sd, against the truth on the same matrix at lags 0.2, 0.1 and
+  0.05 s: coverage and sharpness (RMS F_sd over RMS error), frames [2 s, end − 1 s], all forces pooled,
+  beside the offline band's (noise and smoothing parts) on the same samples and frames. Targets, the
+  offline band's (issue 17): coverage 0.90–0.98 with white noise, 0.85–0.98 otherwise; sharpness ≤ 1.5.
+* ``cost``: the processor's cost per frame in-process (one frame per push, the live path), with the band
+  and without it (omit "uncertainty") interleaved, a relearning step, and the memory per stream.
 * ``latency``: a real server and N concurrent WebSocket streams at R Hz (default 64 × 200 Hz, one frame
   per message, binary, then JSON): p50/p99/max from a frame's arrival to its answer, the worker's CPU
   per frame, the load generator's CPU (bench/stream_load.py says how it runs). Not in the default set.
 
 Run from the project root::
 
-    .venv/bin/python bench/bench_stream.py                   # matrix, sweep, other, cost (4 seeds)
+    .venv/bin/python bench/bench_stream.py                   # matrix, sweep, other, calibration, cost (4 seeds)
+    .venv/bin/python bench/bench_stream.py --sections calibration
     .venv/bin/python bench/bench_stream.py --quick           # 2 seeds
     .venv/bin/python bench/bench_stream.py --sections latency --streams 64 --rate 200 --seconds 20
 """
@@ -353,7 +358,107 @@ def section_cost() -> None:
           "here, it is in the mean.")
 
 
-SECTIONS = ("matrix", "sweep", "other", "cost", "latency")
+# --- calibration of the band (F_sd) -----------------------------------------------------------------
+
+CAL_TARGETS = {"white": (0.90, 0.98)}
+CAL_TARGET_OTHER = (0.85, 0.98)
+CAL_SHARPNESS = 1.5
+
+
+def _band_scores(err: np.ndarray, sd: np.ndarray) -> tuple[float, float]:
+    """Coverage of the truth by ± 1.96 sd, and sharpness (RMS sd over RMS error), pooled."""
+    return (float((np.abs(err) <= 1.96 * sd).mean()),
+            float(np.sqrt((sd ** 2).mean()) / np.sqrt((err ** 2).mean())))
+
+
+def calibration_rows(seeds, lags=LAGS):
+    """Per matrix case at 100 and 200 Hz: the streamed band's coverage and sharpness at each lag and the offline
+    band's (noise and smoothing parts, as bench_uncertainty scores it) on the same samples and frames."""
+    from hns_core import uncertainty
+    from hns_core.dynamics import Chain
+    from hns_core.subject import Subject
+
+    chain = Chain(Subject.default())
+    rows = []
+    for motion, noise, fs in ms.MATRIX:
+        if fs not in (100.0, 200.0):
+            continue
+        pooled: dict = {}
+        for seed in seeds:
+            mv, t, y = ms.recording(motion, noise, fs, seed)
+            m = (t >= WARMUP_S - 1e-9) & (t <= t[-1] - ms.INTERIOR_MARGIN_S + 1e-9)
+            F_true = ms.forces(*mv(t))[m]
+            k = process(t, y)
+            u = uncertainty.estimate(k, chain.subject)
+            F_off = chain.inverse_dynamics(k.theta, k.theta_dot, k.theta_ddot, mass_matrix=False).F
+            band = np.sqrt(u.parts["noise"]["F"] ** 2 + u.parts["smoothing"]["F"] ** 2)
+            pooled.setdefault("off", []).append((F_off[m] - F_true, band[m]))
+            for L in lags:
+                proc = StreamProcessor(StreamConfig.create(sample_rate_hz=fs, lag_s=L,
+                                                           options=AnalysisOptions(angle_unit="rad")))
+                frames = []
+                for i in range(t.shape[0]):
+                    frames += [e for e in proc.push(t[i:i + 1], y[i:i + 1]) if isinstance(e, Frames)]
+                frames += [e for e in proc.stop() if isinstance(e, Frames)]
+                F = np.concatenate([f.F for f in frames])
+                sd = np.concatenate([f.block(("F1_sd",), ("F2_sd",), ("F3_sd",)) for f in frames])
+                assert F.shape[0] == t.shape[0]
+                pooled.setdefault(L, []).append((F[m] - F_true, sd[m]))
+        r = {}
+        for key, pairs in pooled.items():
+            err = np.concatenate([p[0] for p in pairs])
+            sd = np.concatenate([p[1] for p in pairs])
+            cov, sharp = _band_scores(err, sd)
+            r[key] = {"coverage": cov, "sharpness": sharp, "sd_rms": float(np.sqrt((sd ** 2).mean())),
+                      "err_rms": float(np.sqrt((err ** 2).mean()))}
+        rows.append((motion, noise, fs, r))
+    return rows
+
+
+def section_calibration(seeds) -> None:
+    print(f"\n## Calibration of the streamed band ({len(seeds)} seeds; coverage of the true F by F ± 1.96·F_sd and "
+          f"sharpness, RMS F_sd / RMS error; frames [{WARMUP_S:g} s, end − 1 s], all forces pooled; beside it the "
+          "offline band, noise and smoothing parts, on the same samples and frames)\n")
+    head = " | ".join(f"stream {L:g} s" for L in LAGS)
+    print(f"| motion | noise | Hz | target | offline | {head} | RMS error / RMS F_sd at {LAGS[-1]:g} s (N·m) | pass |")
+    print("|---|---|---:|---|---:|" + "---:|" * len(LAGS) + "---:|---|")
+    rows = calibration_rows(seeds)
+    passed = 0
+    for motion, noise, fs, r in rows:
+        lo, hi = CAL_TARGETS.get(noise, CAL_TARGET_OTHER)
+        cells, ok_all = [], True
+        for L in LAGS:
+            c, sh = r[L]["coverage"], r[L]["sharpness"]
+            ok = lo <= c <= hi and sh <= CAL_SHARPNESS
+            ok_all &= ok
+            cells.append(f"{c:.3f} / {sh:.2f}{'' if ok else ' ✗'}")
+        passed += ok_all
+        off = r["off"]
+        last = r[LAGS[-1]]
+        print(f"| {motion} | {noise} | {fs:g} | {lo:.2f}–{hi:.2f}, ≤ {CAL_SHARPNESS:g} | {off['coverage']:.3f} / "
+              f"{off['sharpness']:.2f} | " + " | ".join(cells) + f" | {last['err_rms']:.3g} / {last['sd_rms']:.3g} | "
+              f"{'pass' if ok_all else 'FAIL'} |")
+    for L in LAGS:
+        cs = [r[L]["coverage"] for *_, r in rows]
+        ss = [r[L]["sharpness"] for *_, r in rows]
+        print(f"\nlag {L:g} s: coverage {min(cs):.3f}–{max(cs):.3f}, sharpness {min(ss):.2f}–{max(ss):.2f}", end="")
+    cs = [r["off"]["coverage"] for *_, r in rows]
+    ss = [r["off"]["sharpness"] for *_, r in rows]
+    print(f"\noffline band on the same frames: coverage {min(cs):.3f}–{max(cs):.3f}, sharpness "
+          f"{min(ss):.2f}–{max(ss):.2f}")
+    print("\nThe band follows the lag's cost (mean over the cases of the RMS error and of the RMS F_sd, each over the "
+          "offline default's on the same frames):\n")
+    print("| lag (s) | RMS error / offline's | RMS F_sd / offline band's |")
+    print("|---:|---:|---:|")
+    for L in LAGS:
+        e = np.mean([r[L]["err_rms"] / r["off"]["err_rms"] for *_, r in rows])
+        b = np.mean([r[L]["sd_rms"] / r["off"]["sd_rms"] for *_, r in rows])
+        print(f"| {L:g} | {e:.2f} | {b:.2f} |")
+    print(f"\n{passed} of {len(rows)} cases within the offline band's targets at every lag (coverage 0.90–0.98 "
+          "white, 0.85–0.98 otherwise; sharpness ≤ 1.5). Cells: coverage / sharpness.")
+
+
+SECTIONS = ("matrix", "sweep", "other", "calibration", "cost", "latency")
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -368,7 +473,7 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--lag", type=float, default=0.1, help="latency: lag_s of each stream")
     args = ap.parse_args(argv)
     seeds = list(range(args.seeds or (2 if args.quick else 4)))
-    wanted = (args.sections or "matrix,sweep,other,cost").split(",")
+    wanted = (args.sections or "matrix,sweep,other,calibration,cost").split(",")
     print("# bench_stream")
     if "matrix" in wanted:
         section_matrix(seeds)
@@ -376,6 +481,8 @@ def main(argv: list[str] | None = None) -> None:
         section_sweep(seeds[:2], args.plot)
     if "other" in wanted:
         section_other(seeds)
+    if "calibration" in wanted:
+        section_calibration(seeds)
     if "cost" in wanted:
         section_cost()
     if "latency" in wanted:

@@ -316,9 +316,10 @@ def learn(y: np.ndarray, fs: float, spec: ProcessingSpec, lag: int, names: tuple
         x = np.diff(fit[:, j])
         p = int(max(2, min(round(span_s * fs), x.shape[0] // _ORDER_SHARE, MAX_FORECAST_ORDER)))
         ar, var = burg(x, p) if float(x @ x) > 0 else (np.zeros(p), 0.0)
-        # Burg's innovation variance is the fit's own (in-sample) residual: Akaike's final prediction error
-        # makes it the expected out-of-sample one-step error
-        innovations.append(var * (x.shape[0] + p + 1) / max(x.shape[0] - p - 1, 1))
+        # Burg's innovation variance is the fit's own (in-sample) residual, low by the p coefficients fitted: the
+        # unbiased N/(N − p) (measured: Akaike's final prediction error, (N + p + 1)/(N − p − 1), made the band
+        # too wide at 100 Hz, where a 2 s window has N = 200, p = 50: coverage 0.983 at 0.05 s on brisk/white)
+        innovations.append(var * x.shape[0] / max(x.shape[0] - p, 1))
         h = smoother_impulse(lam[j], order[j])
         o = output_filters(h, fs, spec.central_accuracy)
         fc = equivalent_cutoff(lam[j], fs, order[j])
@@ -526,8 +527,8 @@ def band_model(model: StreamModel, y: np.ndarray, smoothed: np.ndarray, fs: floa
                       "once per learnt model; per frame through dF = M(θ) dθ̈ + ∂F/∂θ dθ + ∂F/∂θ̇ dθ̇ (+ ∂F/∂a da)",
                       "learnt_from_frames": int(y.shape[0])},
             "lag": {"channels": lag_echo, "basis": "the forecast model's h-step errors of the samples (its impulse "
-                    "response and innovation variance, Burg's with Akaike's final-prediction-error factor) through "
-                    "the taps on the samples not yet seen, less the noise's share"},
+                    "response and innovation variance, Burg's scaled by N/(N − p) for the p coefficients fitted) "
+                    "through the taps on the samples not yet seen, less the noise's share"},
             "state_sd": sds, "state_sd_is": "[noise part, lag part] of each estimate, in its unit",
             "units": "N·m"}
     return BandModel(noise, lag_cov, _root(noise + lag_cov), _root(noise), echo)
