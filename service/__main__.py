@@ -46,8 +46,9 @@ def main(argv: list[str] | None = None) -> None:
                                 timeout_graceful_shutdown=env.graceful_shutdown_seconds, timeout_keep_alive=5,
                                 timeout_worker_healthcheck=env.worker_healthcheck_seconds,
                                 # /v1/stream: no per-message compression (answers are small and frequent: deflate
-                                # would cost more CPU than it saves bytes on loopback), a cap on one message's size
-                                ws="websockets-sansio", ws_per_message_deflate=False,
+                                # would cost more CPU than it saves bytes on loopback), a cap on one message's size;
+                                # uvicorn's sans-I/O protocol with a stream's data messages handed over directly
+                                ws="service.ws:StreamProtocol", ws_per_message_deflate=False,
                                 ws_max_size=env.stream_max_message_bytes,
                                 log_config=log_config(args.log_level), access_log=False)  # JSON lines: hns.access
         serve(config, metrics)

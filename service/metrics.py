@@ -54,6 +54,7 @@ from . import metric_files
 
 __all__ = ["MULTIPROCESS_DIR", "REGISTRY", "REQUESTS", "DURATION", "IN_FLIGHT", "FRAMES", "FILES", "REFUSALS",
            "STREAMS_OPEN", "STREAM_FRAMES_IN", "STREAM_FRAMES_OUT", "STREAM_LAG", "STREAM_ANSWER", "STREAM_CLOSES",
+           "STREAM_MESSAGES_DIRECT",
            "CONNECTIONS_CLOSED", "LOOP_LAG",
            "CONTENT_TYPE", "exposition", "sweep_dead_workers"]
 
@@ -106,6 +107,9 @@ STREAM_ANSWER = Histogram("hns_stream_answer_seconds", "From a /v1/stream messag
                           registry=REGISTRY)
 STREAM_CLOSES = Counter("hns_stream_closes", "/v1/stream WebSockets closed, by close code.", ["code"],
                         registry=REGISTRY)
+STREAM_MESSAGES_DIRECT = Counter("hns_stream_messages_direct", "/v1/stream data messages handed to their stream "
+                                 "straight from the WebSocket protocol (service/ws.py), not through ASGI.",
+                                 registry=REGISTRY)
 
 _LIVE_GAUGE = re.compile(r"gauge_live\w*?_(\d+)\.db\Z")
 

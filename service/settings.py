@@ -28,6 +28,7 @@
 | HNS_STREAM_IDLE_SECONDS  | 30           | a stream silent this long is answered to its end and closed |
 | HNS_STREAM_MAX_UNSENT_BYTES | 4194304   | answers a client has not read (4 MiB); more closes it (1013) |
 | HNS_STREAM_MAX_MESSAGE_BYTES | 1048576  | largest message a stream may send (uvicorn's ws_max_size) |
+| HNS_STREAM_PATH          | direct       | data messages: `direct` (protocol to stream, service/ws.py) or `asgi` |
 """
 
 from __future__ import annotations
@@ -77,6 +78,11 @@ class Settings:
     stream_idle_seconds: int = 30
     stream_max_unsent_bytes: int = 4 * 1024 * 1024
     stream_max_message_bytes: int = 1024 * 1024
+    stream_path: str = "direct"
+
+    def __post_init__(self) -> None:
+        if self.stream_path not in ("direct", "asgi"):
+            raise ValueError(f"HNS_STREAM_PATH must be direct or asgi, got {self.stream_path!r}")
 
     @classmethod
     def from_env(cls, env: Mapping[str, str] | None = None) -> Settings:

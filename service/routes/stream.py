@@ -41,6 +41,7 @@ from ..locations import body_pointer, json_pointer
 from ..origins import origin_refusal
 from ..problems import PROBLEM_JSON, PROBLEM_TYPES
 from ..schemas.stream import StreamStart
+from ..ws import DIRECT
 
 router = APIRouter(tags=["live streams"])
 log = logging.getLogger("hns.service")
@@ -110,8 +111,11 @@ class _Session:
         self.settings = settings
         self.m = _metrics()
         self.proc: StreamProcessor | None = None
-        self.outbox: deque[str | bytes] = deque()
+        self.outbox: deque[tuple[bytes, bool]] = deque()  # (payload, is text) not yet handed to ASGI's send
         self.unsent = 0
+        self.sending = False  # the sender task holds a message it has not yet handed to the transport
+        self.fast: Any = None  # service/ws.py's protocol once the stream takes its data messages directly
+        self.ended: tuple[int, str] | None = None  # how a stream ended by a directly handed message closes
         self.wake = asyncio.Event()
         self.closing: _Close | None = None
         self.learning: asyncio.Task[Any] | None = None
@@ -122,7 +126,7 @@ class _Session:
         self.started = 0.0
         self.answer_s: list[float] = []  # the last answers' server times, for the summary (bounded)
         self.task: asyncio.Task[Any] | None = None
-        self.pending_in = self.pending_out = self.messages = 0
+        self.pending_in = self.pending_out = self.messages = self.direct_n = 0
         self.last = perf_counter()
         self.idle_hit = False
         self.flushed = perf_counter()
@@ -144,32 +148,62 @@ class _Session:
                 self.m.STREAM_FRAMES_IN.inc(self.pending_in)
             if self.pending_out:
                 self.m.STREAM_FRAMES_OUT.inc(self.pending_out)
-            self.pending_in = self.pending_out = 0
+            if self.direct_n:
+                self.m.STREAM_MESSAGES_DIRECT.inc(self.direct_n)
+            self.pending_in = self.pending_out = self.direct_n = 0
             self.flushed = now
 
-    def put(self, message: str | bytes) -> None:
-        self.outbox.append(message)
-        self.unsent += len(message)
+    def put(self, payload: bytes, text: bool) -> None:
+        """One message out: on the direct path written to the transport at once when nothing is queued before
+        it, else queued for the sender task (ASGI's send). Over the bound on unsent bytes (the transport's
+        buffer on the direct path, the outbox otherwise): 1013."""
+        fast = self.fast
+        if fast is not None and not self.outbox and not self.sending:
+            if self.closing is None:
+                unsent = fast.send_direct(payload, text)
+                if unsent > self.settings.stream_max_unsent_bytes:
+                    self._overflow(unsent)
+            return
+        self.outbox.append((payload, text))
+        self.unsent += len(payload)
         self.wake.set()
         if self.unsent > self.settings.stream_max_unsent_bytes and self.closing is None:
-            self.closing = _Close(TRY_AGAIN, f"the client is not reading its answers: {self.unsent} bytes unsent, "
-                                             f"more than {self.settings.stream_max_unsent_bytes}")
-            if self.task is not None:  # at once, even if the client sends nothing more
-                asyncio.get_running_loop().call_soon(self.task.cancel)
+            self._overflow(self.unsent)
+
+    def _overflow(self, unsent: int) -> None:
+        self.closing = _Close(TRY_AGAIN, f"the client is not reading its answers: {unsent} bytes unsent, "
+                                         f"more than {self.settings.stream_max_unsent_bytes}")
+        self._detach()
+        asyncio.get_running_loop().call_soon(self._interrupt)  # at once, even if the client sends nothing more
+
+    def _interrupt(self) -> None:
+        """Cancel the stream's task, once (it then closes as ``closing``, ``ended`` or the idle timer say)."""
+        if self.task is not None and not self.task.done() and not self.task.cancelling():
+            self.task.cancel()
+
+    def _detach(self) -> None:
+        """No more data messages straight from the protocol: what comes next goes through ASGI's queue."""
+        if self.fast is not None:
+            self.fast.direct = None
+            self.fast = None
 
     def json(self, obj: dict[str, Any]) -> None:
-        self.put(orjson.dumps(obj, option=orjson.OPT_SERIALIZE_NUMPY).decode())
+        self.put(orjson.dumps(obj, option=orjson.OPT_SERIALIZE_NUMPY), True)
 
     async def _send_loop(self) -> None:
         send = self.ws._send  # the ASGI send itself: Starlette's wrapper adds only checks done here
         while True:
             while self.outbox:
-                msg = self.outbox.popleft()
-                self.unsent -= len(msg)
-                if isinstance(msg, bytes):
-                    await send({"type": "websocket.send", "bytes": msg})
-                else:
-                    await send({"type": "websocket.send", "text": msg})
+                payload, text = self.outbox.popleft()
+                self.unsent -= len(payload)
+                self.sending = True
+                try:
+                    if text:
+                        await send({"type": "websocket.send", "text": payload.decode()})
+                    else:
+                        await send({"type": "websocket.send", "bytes": payload})
+                finally:
+                    self.sending = False
             self.wake.clear()
             await self.wake.wait()
 
@@ -179,7 +213,7 @@ class _Session:
             await asyncio.sleep(min(idle, 1.0))
             if perf_counter() - self.last > idle and self.task is not None:
                 self.idle_hit = True
-                self.task.cancel()
+                self._interrupt()
                 return
 
     async def _drain(self, timeout: float = 5.0) -> None:
@@ -200,12 +234,15 @@ class _Session:
         except _Close as c:
             code, reason = c.code, c.reason
         except asyncio.CancelledError:
-            if self.closing is None and not self.idle_hit:  # the server is shutting down
+            self._detach()
+            if self.closing is None and self.ended is None and not self.idle_hit:  # the server is shutting down
                 raise
             assert self.task is not None
             self.task.uncancel()
             if self.closing is not None:
                 code, reason = self.closing.code, self.closing.reason
+            elif self.ended is not None:
+                code, reason = self.ended
             else:
                 idle = float(self.settings.stream_idle_seconds)
                 if self.proc is not None:
@@ -217,6 +254,7 @@ class _Session:
             log.exception("stream failed")
             code, reason = 1011, "internal error"
             self.json({"type": "error", "detail": "internal error: the server logged it"})
+        self._detach()
         if code in (NORMAL, GOING_AWAY, INVALID_DATA, POLICY) or code == 1011:
             await self._drain()
         if self.learning is not None:
@@ -237,34 +275,57 @@ class _Session:
                 raise self.closing
             msg = await receive()
             arrived = self.last = perf_counter()
-            kind = msg["type"]
-            if kind == "websocket.disconnect":
+            if msg["type"] == "websocket.disconnect":
                 if self.proc is not None:  # the client closed: what is computed is not sent (nobody reads)
                     self.proc.stop()
                 return int(msg.get("code") or NORMAL), ""
-            data = msg.get("bytes")
-            if data is not None:
-                self._binary(data, arrived)
-                continue
-            text = msg.get("text")
-            try:
-                obj = orjson.loads(text)
-            except orjson.JSONDecodeError as e:
-                raise self._violation(INVALID_DATA, f"a text message that is not JSON: {e}") from None
-            if not isinstance(obj, dict) or not isinstance(obj.get("type"), str):
-                raise self._violation(POLICY, "every text message is a JSON object with a \"type\"")
-            t = obj["type"]
-            if t == "frames":
-                self._json_frames(obj, arrived)
-            elif t == "start":
-                self._start(text)
-            elif t == "stop":
-                if self.proc is None:
-                    raise self._violation(POLICY, "stop before start")
-                self._stop("stop")
-                return NORMAL, "stopped"
-            else:
-                raise self._violation(POLICY, f"unknown message type {t!r}: start, frames or stop")
+            end = self._message(msg.get("text"), msg.get("bytes"), arrived)
+            if end is not None:
+                return end
+
+    def _direct(self, text: str | None, data: bytes | None) -> None:
+        """A data message handed over by the protocol (service/ws.py), handled as the receive loop would; a
+        message that ends the stream (stop, a violation, a bug) ends its task as the receive loop would."""
+        arrived = self.last = perf_counter()
+        self.direct_n += 1
+        try:
+            end = self._message(text, data, arrived)
+        except _Close as c:
+            end = (c.code, c.reason)
+        except Exception:  # a bug: the client is told, the worker goes on
+            log.exception("stream failed")
+            self.json({"type": "error", "detail": "internal error: the server logged it"})
+            end = (1011, "internal error")
+        if end is not None:
+            self._detach()
+            self.ended = end
+            self._interrupt()
+
+    def _message(self, text: str | None, data: bytes | None, arrived: float) -> tuple[int, str] | None:
+        """One data message (text or binary), from either path; returns (code, reason) if it ends the stream,
+        raises _Close for a protocol violation."""
+        if data is not None:
+            self._binary(data, arrived)
+            return None
+        try:
+            obj = orjson.loads(text)
+        except orjson.JSONDecodeError as e:
+            raise self._violation(INVALID_DATA, f"a text message that is not JSON: {e}") from None
+        if not isinstance(obj, dict) or not isinstance(obj.get("type"), str):
+            raise self._violation(POLICY, "every text message is a JSON object with a \"type\"")
+        t = obj["type"]
+        if t == "frames":
+            self._json_frames(obj, arrived)
+        elif t == "start":
+            self._start(text)
+        elif t == "stop":
+            if self.proc is None:
+                raise self._violation(POLICY, "stop before start")
+            self._stop("stop")
+            return NORMAL, "stopped"
+        else:
+            raise self._violation(POLICY, f"unknown message type {t!r}: start, frames or stop")
+        return None
 
     def _violation(self, code: int, detail: str) -> _Close:
         self.json({"type": "error", "detail": detail, "close": code})
@@ -307,6 +368,10 @@ class _Session:
                    "model": options.model, "subject": options.subject.as_dict(),
                    "processing": self.proc.applied(), "units": UNITS, "hns_version": __version__})
         self.started = perf_counter()
+        fast = self.ws.scope.get("extensions", {}).get(DIRECT)
+        if fast is not None and self.settings.stream_path == "direct":
+            fast.direct = self._direct  # from the next message on (service/ws.py)
+            self.fast = fast
 
     @staticmethod
     def _json_groups(cols: Any, options: AnalysisOptions) -> list[tuple[tuple[str, ...], Any]]:
@@ -451,10 +516,7 @@ class _Session:
         for e in events:
             if isinstance(e, Frames):
                 out += e.n
-                if self.binary:
-                    self.put(np.ascontiguousarray(e.record[:, self.keep], dtype="<f8").tobytes())
-                else:
-                    self.put(self._forces(e))
+                self.put(self._answer(e), not self.binary)
             elif isinstance(e, Notice):
                 msg = {"type": "smoothing" if e.kind == "smoothing" else "notice", "kind": e.kind, "detail": e.message,
                        "frame": e.frame, **({"t": e.time} if e.time is not None else {}), **e.data}
@@ -466,7 +528,14 @@ class _Session:
                            "field": json_pointer(e.path)})
         self.out_now += out
 
-    def _forces(self, e: Frames) -> str:
+    def _answer(self, e: Frames) -> bytes:
+        """THE serialisation of answered frames, whichever path the stream's messages take: binary records (the
+        layout "started" gives) for binary frames, else a JSON forces message (UTF-8)."""
+        if self.binary:
+            return np.ascontiguousarray(e.record[:, self.keep], dtype="<f8").tobytes()
+        return self._forces(e)
+
+    def _forces(self, e: Frames) -> bytes:
         rec = e.record
         msg: dict[str, Any] = {"type": "forces"}
         for path, how in self.groups:
@@ -481,7 +550,7 @@ class _Session:
                 msg[path[0]] = value
             else:
                 msg.setdefault(path[0], {})[path[1]] = value
-        return orjson.dumps(msg).decode()
+        return orjson.dumps(msg)
 
     def _stop(self, why: str) -> None:
         proc = self.proc

@@ -1,0 +1,147 @@
+"""/v1/stream's WebSocket protocol: uvicorn's sans-I/O protocol with a direct path for a stream's data messages.
+
+Through ASGI one data message costs the worker about 45 µs of the 57 µs a frame costs it in all
+(docs/streaming.md, "Latency and cost"): the websockets parser's generators, the message queued for
+the application and read reading paused and resumed around it, a task switch to the stream's
+receive loop and another to its sender, and the answer framed by websockets and sent through ASGI.
+:class:`StreamProtocol` keeps everything uvicorn does (it is uvicorn's own protocol class, chosen
+with uvicorn's ``ws`` setting) and adds one short cut, taken only once the application has accepted
+a ``/v1/stream`` connection through its route and validated the start message there:
+
+* the frames after the handshake request are split here; a data message that is one frame (FIN,
+  masked, no reserved bit, not larger than ``ws_max_size``), valid UTF-8 if it is text, arriving while
+  no message waits in uvicorn's queue for the application and no fragmented message is open, is
+  unmasked here and handed straight to the stream (:attr:`direct`, set by ``service/routes/stream.py``);
+* every other frame (control frames, fragments, anything while a message is queued, anything before
+  the stream attached or after it detached) is given as it came to uvicorn's own parser and handlers,
+  which do what they always do; a frame the parser would refuse (reserved bits, unmasked, too big, a
+  bad control frame or opcode) hands everything from there on to it, so it answers exactly as before;
+* :meth:`send_direct` writes an answer as the unmasked, unfragmented frame websockets would build,
+  straight to the transport, and says how many bytes the transport still holds, so the stream
+  enforces its bound on unsent answers on the transport's own buffer (1013, as before).
+
+The first data_received of this protocol is the whole handshake request (uvicorn's HTTP protocol
+rebuilds it and hands it over in one call); splitting starts only if the parser holds nothing after
+it, that is, when it waits at a frame boundary. With per-message compression negotiated the short
+cut is never taken (its frames need the extension).
+"""
+
+from __future__ import annotations
+
+import struct
+from collections.abc import Callable
+from typing import Any
+
+from uvicorn.protocols.websockets.websockets_sansio_impl import WebSocketsSansIOProtocol
+from websockets.frames import apply_mask
+from websockets.protocol import State
+
+__all__ = ["DIRECT", "StreamProtocol"]
+
+#: The key of ``scope["extensions"]`` under which the application finds the connection's protocol.
+DIRECT = "hns.stream.direct"
+
+_OPEN = State.OPEN
+_OPCODES = frozenset({0x0, 0x1, 0x2, 0x8, 0x9, 0xA})
+_H16 = struct.Struct("!BBH")
+_H64 = struct.Struct("!BBQ")
+
+#: What the stream is handed: (text, None) for a text message, (None, data) for a binary one.
+DirectHandler = Callable[[str | None, bytes | None], None]
+
+
+class StreamProtocol(WebSocketsSansIOProtocol):
+    """uvicorn's websockets-sansio protocol with the direct path described in the module's docstring."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self.direct: DirectHandler | None = None
+        self._split: bool | None = None  # None: the handshake request not yet seen; False: uvicorn's parser only
+        self._rest = b""  # an incomplete frame's first bytes
+        self._fragmented = False  # a fragmented message is open: its frames go to uvicorn's parser
+        self._max = self.config.ws_max_size
+
+    def handle_connect(self, event: Any) -> None:
+        super().handle_connect(event)
+        if self.response.status_code == 101 and not self.conn.extensions:
+            self.scope["extensions"][DIRECT] = self
+
+    def data_received(self, data: bytes) -> None:
+        if self._split:
+            if self._rest:
+                data, self._rest = self._rest + data, b""
+            self._frames(data)
+            return
+        super().data_received(data)
+        if self._split is None:
+            self._split = (self.handshake_initiated and self.response.status_code == 101 and not self.conn.extensions
+                           and not self.conn.reader.buffer and self.conn.parser_exc is None
+                           and not self.transport.is_closing())
+
+    def _frames(self, data: bytes) -> None:
+        """Split ``data`` into frames: each to the stream directly when it may be, else to uvicorn's parser."""
+        off, size = 0, len(data)
+        while size - off >= 2:
+            b0, b1 = data[off], data[off + 1]
+            length, at = b1 & 0x7F, off + 2
+            if length == 126:
+                if size - off < 4:
+                    break
+                length, at = int.from_bytes(data[off + 2:off + 4], "big"), off + 4
+            elif length == 127:
+                if size - off < 10:
+                    break
+                length, at = int.from_bytes(data[off + 2:off + 10], "big"), off + 10
+            op = b0 & 0x0F
+            if (b0 & 0x70 or not b1 & 0x80 or length > self._max or op not in _OPCODES
+                    or (op >= 0x8 and (length > 125 or not b0 & 0x80))):
+                # what uvicorn's parser refuses: it sees everything from here on and answers as it always has
+                self._split = False
+                super().data_received(data[off:])
+                return
+            end = at + 4 + length
+            if end > size:
+                break
+            direct = self.direct
+            if (direct is not None and 0x1 <= op <= 0x2 and b0 & 0x80 and not self._fragmented
+                    and self.queue.empty() and not self.close_sent and self.conn.state is _OPEN):
+                payload = apply_mask(data[at + 4:end], data[at:at + 4])
+                if op == 0x2:
+                    off = end
+                    direct(None, payload)
+                    continue
+                try:
+                    text = payload.decode()
+                except UnicodeDecodeError:  # uvicorn's handler closes with 1007, as ever
+                    pass
+                else:
+                    off = end
+                    direct(text, None)
+                    continue
+            if op == 0x1 or op == 0x2:
+                self._fragmented = not b0 & 0x80
+            elif op == 0x0 and b0 & 0x80:
+                self._fragmented = False
+            frame, off = data[off:end], end
+            super().data_received(frame)
+            if self.transport.is_closing():
+                return
+        if off < size:
+            self._rest = data[off:]
+
+    def send_direct(self, payload: bytes, text: bool) -> int:
+        """Write one data message as websockets would frame it (FIN, unmasked); returns the bytes the
+        transport holds unsent after it, or -1 if the connection is closing (nothing is written: ASGI's
+        send would refuse it too)."""
+        if self.close_sent or self.conn.state is not _OPEN or self.transport.is_closing():
+            return -1
+        n = len(payload)
+        op = 0x81 if text else 0x82
+        if n < 126:
+            head = bytes((op, n))
+        elif n < 65536:
+            head = _H16.pack(op, 126, n)
+        else:
+            head = _H64.pack(op, 127, n)
+        self.transport.write(head + payload)
+        return self.transport.get_write_buffer_size()

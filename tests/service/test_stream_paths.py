@@ -1,0 +1,152 @@
+"""/v1/stream's two paths give the same bytes: data messages handed straight from uvicorn's protocol to
+the stream (service/ws.py, the default) and through ASGI's queue (HNS_STREAM_PATH=asgi).
+
+Two real servers, one per path, and the same scripted streams sent to both by a real WebSocket client:
+every message they answer must be identical, byte for byte (the summary's server timing aside), and so
+must the close. The streams are made deterministic: their warm-up (10 s) is longer than any segment,
+so no smoothing is learnt on a thread while frames arrive; each segment's model is learnt when the
+segment ends (a restart, or stop), and the second segment is answered frame by frame with the first
+one's model. They have a filled gap, a refused frame (NaN), a dropped repeat, a restart, refused JSON
+messages (an unknown field, a value that is not a number), several frames per message, and a protocol
+violation's close."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+from typing import Any
+
+import httpx
+import numpy as np
+import pytest
+from websockets.asyncio.client import connect
+from websockets.exceptions import ConnectionClosed
+
+from tests.conftest import running_server
+
+pytestmark = pytest.mark.server
+
+FS = 100.0
+START = {"type": "start", "sample_rate_hz": FS, "lag_s": 0.1, "warmup_s": 10.0, "angle_unit": "rad"}
+
+
+@pytest.fixture(scope="module")
+def servers(tmp_path_factory: pytest.TempPathFactory):
+    base = tmp_path_factory.mktemp("paths")
+    with running_server(base / "direct.log", HNS_WORKERS="1", HNS_STREAM_PATH="direct") as (direct, _), \
+            running_server(base / "asgi.log", HNS_WORKERS="1", HNS_STREAM_PATH="asgi") as (asgi, _):
+        yield {"direct": direct, "asgi": asgi}
+
+
+def _frames() -> tuple[np.ndarray, np.ndarray]:
+    """Segment 1: 3 s with a 4-frame gap (filled), a NaN frame (refused, then filled) and a repeated frame
+    (dropped);
+    then time jumps 7 s (a restart); segment 2: 5 s, answered frame by frame once its window is full."""
+    k1 = np.r_[np.arange(0, 100), np.arange(104, 300)]
+    k2 = np.arange(1000, 1500)
+    k = np.r_[k1, k2]
+    t = k / FS
+    y = np.column_stack([0.2 * np.sin(2 * np.pi * 0.5 * t), 0.3 * np.sin(2 * np.pi * 0.8 * t + 0.3),
+                         0.25 * np.sin(2 * np.pi * 1.1 * t + 1.0)])
+    y += np.random.default_rng(7).normal(0, 0.003, y.shape)
+    y[150, 1] = np.nan
+    t = np.insert(t, 201, t[200])  # an exact repeat of frame 200
+    y = np.insert(y, 201, y[200], axis=0)
+    return t, y
+
+
+def _binary_script() -> list[str | bytes]:
+    t, y = _frames()
+    out: list[str | bytes] = [json.dumps(START)]
+    out += [np.array([[t[i], *y[i]]], dtype="<f8").tobytes() for i in range(t.shape[0])]
+    return out + [json.dumps({"type": "stop"})]
+
+
+def _json_script() -> list[str | bytes]:
+    t, y = _frames()
+    out: list[str | bytes] = [json.dumps({**START, "angle_unit": "deg"})]
+    d = np.degrees(y)
+    i = 0
+    while i < t.shape[0]:
+        n = 1 if i > 250 else 5  # several frames per message in segment 1, one at a time after
+        theta = [[None if np.isnan(v) else float(v) for v in row] for row in d[i:i + n]]
+        out.append(json.dumps({"type": "frames", "t": t[i:i + n].tolist(), "theta": theta}))
+        i += n
+        if i == 50:
+            out.append(json.dumps({"type": "frames", "t": [9.0], "theta": [[1, 2, 3]], "colour": "red"}))
+        if i == 60:
+            out.append(json.dumps({"type": "frames", "t": [9.0], "theta": [[1, "two", 3]]}))
+    return out + [json.dumps({"type": "stop"})]
+
+
+def _violation_script() -> list[str | bytes]:
+    return [json.dumps(START)] + [np.array([[k / FS, 0.1, 0.2, 0.3]], dtype="<f8").tobytes() for k in range(30)] + [
+        b"\x00" * 12]  # not a whole record: 1007
+
+
+async def _stream(url: str, script: list[str | bytes]) -> tuple[list[str | bytes], int | None, str | None]:
+    async with connect(url.replace("http://", "ws://") + "/v1/stream", max_size=None) as ws:
+        async def read() -> list[str | bytes]:
+            got: list[str | bytes] = []
+            try:
+                async for m in ws:
+                    got.append(m)
+            except ConnectionClosed:
+                pass
+            return got
+
+        reader = asyncio.create_task(read())
+        for m in script:
+            try:
+                await ws.send(m)
+            except ConnectionClosed:
+                break
+        got = await reader
+        return got, ws.close_code, ws.close_reason
+
+
+def _comparable(messages: list[str | bytes]) -> list[Any]:
+    """The messages as sent, except the summary's own timing of the server (not an answer)."""
+    out: list[Any] = []
+    for m in messages:
+        if isinstance(m, str) and json.loads(m)["type"] == "summary":
+            s = json.loads(m)
+            assert s.pop("server_time_per_message_ms")["messages"] > 0
+            out.append(("summary", s))
+        else:
+            out.append(m)
+    return out
+
+
+@pytest.mark.parametrize("script", [_binary_script, _json_script, _violation_script],
+                         ids=["binary", "json", "violation"])
+def test_the_direct_path_answers_byte_for_byte_as_the_asgi_path(servers, script):
+    msgs = script()
+    got = {path: asyncio.run(asyncio.wait_for(_stream(url, msgs), 120)) for path, url in servers.items()}
+    (a, code_a, reason_a), (b, code_b, reason_b) = got["direct"], got["asgi"]
+    assert (code_a, reason_a) == (code_b, reason_b)
+    assert _comparable(a) == _comparable(b)
+    kinds = [json.loads(m)["type"] if isinstance(m, str) else "binary" for m in a]
+    if script is _violation_script:
+        assert code_a == 1007 and kinds[-1] == "error"
+        return
+    assert code_a == 1000 and kinds[-1] == "summary"
+    summary = json.loads(a[-1])
+    assert summary["restarts"] == 1 and summary["duplicates_dropped"] == 1 and summary["refused"] == 1
+    assert summary["gaps"] == 2 and summary["interpolated_frames"] == 5  # the gap's 4 and the refused frame
+    assert summary["frames_out"] == summary["frames_in"] - 1 - 1 + 5
+    assert sum(k == "error" for k in kinds) == (1 if script is _binary_script else 3)
+    forces = [m for m, k in zip(a, kinds) if k in ("binary", "forces")]
+    assert len(forces) > 100  # segment 2 answered one frame per message
+
+
+def test_each_server_took_the_path_it_was_set_to(servers):
+    asyncio.run(asyncio.wait_for(_stream(servers["direct"], _violation_script()), 60))
+    asyncio.run(asyncio.wait_for(_stream(servers["asgi"], _violation_script()), 60))
+
+    def direct(url: str) -> float:
+        lines = [ln for ln in httpx.get(url + "/metrics").text.splitlines()
+                 if ln.startswith("hns_stream_messages_direct_total")]
+        return float(lines[0].split()[1]) if lines else 0.0
+
+    assert direct(servers["direct"]) >= 30 and direct(servers["asgi"]) == 0
