@@ -50,6 +50,8 @@ from typing import Any
 import numpy as np
 from scipy.signal import windows as _sig_windows
 
+from .. import kernels
+
 __all__ = ["NoiseSpectrum", "fit_residual", "fit_residuals", "white", "MIN_BAND_ORDINATES", "periodograms",
            "TAPER_ALPHA", "unit_shape"]
 
@@ -266,28 +268,7 @@ def fit_residuals(P: np.ndarray, omega: np.ndarray, dof: float, transfer2: np.nd
     # white plus each candidate shape (k, C), all at once
     A, names = _candidate_shapes(np.array([f_lo_hz[j] / fs for j in live]), wb)  # (k, B, C)
     X1 = A * Tb[:, :, None]
-    a = np.repeat(s0[:, None], A.shape[2], axis=1)  # white part
-    b = np.zeros_like(a)  # coloured part
-    mu = a[:, None, :] * Tb[:, :, None]
-    for _ in range(_IRLS):
-        wt = nu[:, :, None] / (mu * mu)
-        g00 = (wt * Tb[:, :, None] ** 2).sum(1)
-        g01 = (wt * Tb[:, :, None] * X1).sum(1)
-        g11 = (wt * X1 * X1).sum(1)
-        h0 = (wt * Tb[:, :, None] * Pb[:, :, None]).sum(1)
-        h1 = (wt * X1 * Pb[:, :, None]).sum(1)
-        det = g00 * g11 - g01 * g01
-        with np.errstate(divide="ignore", invalid="ignore"):
-            a = np.where(det > 0, (g11 * h0 - g01 * h1) / det, h0 / g00)
-            b = np.where(det > 0, (g00 * h1 - g01 * h0) / det, 0.0)
-        # a negative part is refitted as the other part alone
-        neg_b = ~(b > 0)
-        a = np.where(neg_b, h0 / g00, a)
-        b = np.where(neg_b, 0.0, b)
-        neg_a = a < 0
-        a = np.where(neg_a, 0.0, a)
-        b = np.where(neg_a, np.maximum(h1 / np.maximum(g11, np.finfo(float).tiny), 0.0), b)
-        mu = np.maximum(a[:, None, :] * Tb[:, :, None] + b[:, None, :] * X1, np.finfo(float).tiny)
+    a, b, mu = (_irls_kernel(Pb, Tb, nu, X1, s0, _IRLS) if _irls_kernel is not None else _irls(Pb, Tb, nu, X1, s0))
     dev = _deviance(Pb[:, :, None], mu, nu[:, :, None])
     for i, j in enumerate(live):
         basis = cols[j][0]
@@ -345,3 +326,81 @@ def _deviance(P: np.ndarray, mu: np.ndarray, nu: np.ndarray) -> np.ndarray:
     Σ ν (P/μ − log(P/μ) − 1) + const."""
     x = P / mu
     return (nu * (x - np.log(x) - 1.0)).sum(axis=1)
+
+
+def _irls(Pb: np.ndarray, Tb: np.ndarray, nu: np.ndarray, X1: np.ndarray, s0: np.ndarray
+          ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """White plus each candidate shape, all at once: the white (a) and coloured (b) parts (k, C) of the
+    gamma GLM with identity link by _IRLS steps from the white fit s0, and the fitted means (k, B, C)."""
+    a = np.repeat(s0[:, None], X1.shape[2], axis=1)  # white part
+    b = np.zeros_like(a)  # coloured part
+    mu = a[:, None, :] * Tb[:, :, None]
+    for _ in range(_IRLS):
+        wt = nu[:, :, None] / (mu * mu)
+        g00 = (wt * Tb[:, :, None] ** 2).sum(1)
+        g01 = (wt * Tb[:, :, None] * X1).sum(1)
+        g11 = (wt * X1 * X1).sum(1)
+        h0 = (wt * Tb[:, :, None] * Pb[:, :, None]).sum(1)
+        h1 = (wt * X1 * Pb[:, :, None]).sum(1)
+        det = g00 * g11 - g01 * g01
+        with np.errstate(divide="ignore", invalid="ignore"):
+            a = np.where(det > 0, (g11 * h0 - g01 * h1) / det, h0 / g00)
+            b = np.where(det > 0, (g00 * h1 - g01 * h0) / det, 0.0)
+        # a negative part is refitted as the other part alone
+        neg_b = ~(b > 0)
+        a = np.where(neg_b, h0 / g00, a)
+        b = np.where(neg_b, 0.0, b)
+        neg_a = a < 0
+        a = np.where(neg_a, 0.0, a)
+        b = np.where(neg_a, np.maximum(h1 / np.maximum(g11, np.finfo(float).tiny), 0.0), b)
+        mu = np.maximum(a[:, None, :] * Tb[:, :, None] + b[:, None, :] * X1, np.finfo(float).tiny)
+    return a, b, mu
+
+
+def _irls_loops(Pb, Tb, nu, X1, s0, steps):  # pragma: no cover - compiled by numba
+    """:func:`_irls`'s arithmetic, candidate by candidate: the same expressions in numpy's order (each sum
+    over the bins in their order, as numpy reduces a middle axis), so the same numbers bit for bit
+    (tests/core/test_kernels.py). The deviance stays numpy's: its vectorised log may round a last bit
+    otherwise."""
+    k, B, C = X1.shape
+    tiny = np.finfo(np.float64).tiny
+    a = np.empty((k, C))
+    b = np.empty((k, C))
+    mu = np.empty((k, B, C))
+    for i in range(k):
+        for c in range(C):
+            ai = s0[i]
+            bi = 0.0
+            for j in range(B):
+                mu[i, j, c] = ai * Tb[i, j]
+            for _ in range(steps):
+                g00 = g01 = g11 = h0 = h1 = 0.0
+                for j in range(B):
+                    wt = nu[i, j] / (mu[i, j, c] * mu[i, j, c])
+                    t = Tb[i, j]
+                    x = X1[i, j, c]
+                    g00 += wt * (t * t)
+                    g01 += wt * t * x
+                    g11 += wt * x * x
+                    h0 += wt * t * Pb[i, j]
+                    h1 += wt * x * Pb[i, j]
+                det = g00 * g11 - g01 * g01
+                if det > 0:
+                    ai = (g11 * h0 - g01 * h1) / det
+                    bi = (g00 * h1 - g01 * h0) / det
+                else:
+                    ai = h0 / g00
+                    bi = 0.0
+                if not (bi > 0):
+                    ai = h0 / g00
+                    bi = 0.0
+                if ai < 0:
+                    ai = 0.0
+                    bi = max(h1 / max(g11, tiny), 0.0)
+                for j in range(B):
+                    mu[i, j, c] = max(ai * Tb[i, j] + bi * X1[i, j, c], tiny)
+            a[i, c], b[i, c] = ai, bi
+    return a, b, mu
+
+
+_irls_kernel = kernels.jit(_irls_loops)

@@ -16,6 +16,7 @@ from hns_core import chain, dynamics, kernels
 from hns_core.analysis import AnalysisOptions, analyse
 from hns_core.kinematics import ProcessingSpec, bandwidth, derivatives, process, whittaker
 from hns_core.subject import Subject
+from hns_core.uncertainty import spectra
 
 pytestmark = pytest.mark.skipif(os.environ.get("HNS_NUMBA", "1") == "0",
                                 reason="HNS_NUMBA=0: the compiled kernels are switched off")
@@ -27,7 +28,7 @@ PARTS = ("F", "joint_moments", "inertial", "coriolis", "gravity", "spring", "bas
 
 #: Every compiled kernel, by the module attribute its numpy twin checks.
 KERNELS = [(dynamics, "_frames_kernel"), (whittaker, "_residual_kernel"), (bandwidth, "_cosine_rows"),
-           (chain, "_rows_kernel"), (derivatives, "_central_kernel")]
+           (chain, "_rows_kernel"), (derivatives, "_central_kernel"), (spectra, "_irls_kernel")]
 
 
 def test_numba_is_installed_and_used() -> None:
@@ -152,3 +153,40 @@ def test_central_differences_compiled_bit_for_bit(monkeypatch, n, accuracy) -> N
         a, b = _numpy_only(monkeypatch, derivatives.central, x, dt, accuracy)
         for u, v in zip(a, b):
             _identical(u, v)
+
+
+@pytest.mark.parametrize("noise", ["white", "wobble", "marker"])
+@pytest.mark.parametrize("fs", [30.0, 100.0, 500.0])
+def test_noise_spectrum_fits_compiled_bit_for_bit(monkeypatch, noise, fs) -> None:
+    """The Whittle fits' IRLS over every candidate spectrum (hns_core/uncertainty/spectra.py), compiled and
+    numpy, on the matrix's recordings: the same parts, means and chosen spectra, and so the same noise part."""
+    import sys
+    from pathlib import Path
+
+    from hns_core import uncertainty
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "bench"))
+    import mocap_signals as ms
+
+    seen = []
+    numpy_irls = spectra._irls
+
+    def recording(*args):
+        seen.append(args)
+        return numpy_irls(*args)
+
+    _, t, y = ms.recording("brisk", noise, fs, 0)
+    k = process(t, y)
+    with monkeypatch.context() as m:
+        m.setattr(spectra, "_irls_kernel", None)
+        m.setattr(spectra, "_irls", recording)
+        reference = uncertainty.estimate(k, Subject.default())
+    assert seen
+    for args in seen:
+        for u, v in zip(spectra._irls_kernel(*args, spectra._IRLS), numpy_irls(*args)):
+            _identical(u, v)
+    compiled = uncertainty.estimate(k, Subject.default())
+    assert compiled.applied == reference.applied
+    for part in ("noise", "smoothing", "subject"):
+        for key in ("F", "joint_moments"):
+            _identical(compiled.parts[part][key], reference.parts[part][key])
