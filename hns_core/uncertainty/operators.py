@@ -640,6 +640,9 @@ def central_rows(x: np.ndarray, dt: float, accuracy: int) -> tuple[np.ndarray, n
     d1 = np.empty_like(x)
     d2 = np.empty_like(x)
     fourth = accuracy == 4 and n >= 5
+    if _central_rows_kernel is not None and x.dtype == np.float64 and x.ndim == 2 and n >= 4:
+        _central_rows_kernel(x, d1, d2, fourth, 2 * dt, dt ** 2, 12 * dt, 12 * dt ** 2)
+        return d1, d2
     for lo, hi in ((1, 2), (n - 2, n - 1)) if fourth else ((1, n - 1),):
         _second_order(x, d1[lo:hi], d2[lo:hi], lo, hi, dt)
     if fourth:
@@ -649,6 +652,32 @@ def central_rows(x: np.ndarray, dt: float, accuracy: int) -> tuple[np.ndarray, n
     d2[0] = (2 * x[0] - 5 * x[1] + 4 * x[2] - x[3]) / dt ** 2
     d2[-1] = (2 * x[-1] - 5 * x[-2] + 4 * x[-3] - x[-4]) / dt ** 2
     return d1, d2
+
+
+def _central_rows_loops(x, d1, d2, fourth, h1, h2, f1, f2):  # pragma: no cover - compiled by numba
+    """:func:`central_rows` on a real (n, k) block, element by element with the numpy code's operations in
+    its order (h1 = 2 dt, h2 = dt², f1 = 12 dt, f2 = 12 dt²): the same numbers bit for bit
+    (tests/core/test_kernels.py), in one pass instead of a dozen over the block."""
+    n, k = x.shape
+    for t in range(1, n - 1):
+        inner = fourth and 2 <= t <= n - 3
+        for j in range(k):
+            if inner:
+                p2, p1, m0, m1, m2 = x[t + 2, j], x[t + 1, j], x[t, j], x[t - 1, j], x[t - 2, j]
+                d1[t, j] = (((-p2) + p1 * 8) - m1 * 8 + m2) / f1
+                d2[t, j] = (((((-p2) + p1 * 16) - m0 * 30) + m1 * 16) - m2) / f2
+            else:
+                a, b, c = x[t + 1, j], x[t, j], x[t - 1, j]
+                d1[t, j] = (a - c) / h1
+                d2[t, j] = ((a - b * 2) + c) / h2
+    for j in range(k):
+        d1[0, j] = (-3 * x[0, j] + 4 * x[1, j] - x[2, j]) / h1
+        d1[n - 1, j] = (3 * x[n - 1, j] - 4 * x[n - 2, j] + x[n - 3, j]) / h1
+        d2[0, j] = (2 * x[0, j] - 5 * x[1, j] + 4 * x[2, j] - x[3, j]) / h2
+        d2[n - 1, j] = (2 * x[n - 1, j] - 5 * x[n - 2, j] + 4 * x[n - 3, j] - x[n - 4, j]) / h2
+
+
+_central_rows_kernel = kernels.jit(_central_rows_loops)
 
 
 def _second_order(x: np.ndarray, o1: np.ndarray, o2: np.ndarray, lo: int, hi: int, dt: float) -> None:

@@ -16,7 +16,7 @@ from hns_core import chain, dynamics, kernels
 from hns_core.analysis import AnalysisOptions, analyse
 from hns_core.kinematics import ProcessingSpec, bandwidth, derivatives, process, whittaker
 from hns_core.subject import Subject
-from hns_core.uncertainty import spectra
+from hns_core.uncertainty import operators, spectra
 
 pytestmark = pytest.mark.skipif(os.environ.get("HNS_NUMBA", "1") == "0",
                                 reason="HNS_NUMBA=0: the compiled kernels are switched off")
@@ -28,7 +28,8 @@ PARTS = ("F", "joint_moments", "inertial", "coriolis", "gravity", "spring", "bas
 
 #: Every compiled kernel, by the module attribute its numpy twin checks.
 KERNELS = [(dynamics, "_frames_kernel"), (whittaker, "_residual_kernel"), (bandwidth, "_cosine_rows"),
-           (chain, "_rows_kernel"), (derivatives, "_central_kernel"), (spectra, "_irls_kernel")]
+           (chain, "_rows_kernel"), (derivatives, "_central_kernel"), (spectra, "_irls_kernel"),
+           (operators, "_central_rows_kernel")]
 
 
 def test_numba_is_installed_and_used() -> None:
@@ -190,3 +191,21 @@ def test_noise_spectrum_fits_compiled_bit_for_bit(monkeypatch, noise, fs) -> Non
     for part in ("noise", "smoothing", "subject"):
         for key in ("F", "joint_moments"):
             _identical(compiled.parts[part][key], reference.parts[part][key])
+
+
+@pytest.mark.parametrize("n", [4, 5, 6, 97, 600])
+@pytest.mark.parametrize("accuracy", [2, 4])
+def test_central_rows_compiled_bit_for_bit(monkeypatch, n, accuracy) -> None:
+    """The uncertainty's stencils on blocks of rows (time along axis 0): compiled and numpy, signed zeros too;
+    wide blocks, a transposed (strided) one, and the complex blocks that keep the numpy code."""
+    x = np.cumsum(RNG.normal(size=(n, 240)), axis=0) * 10.0 ** RNG.integers(-6, 6, (1, 240))
+    x[: n // 3, :7] = -0.0
+    for block in (x, np.asfortranarray(x), x[:, ::3]):
+        for dt in (0.01, 1 / 30, 1 / 240):
+            a, b = _both(monkeypatch, operators, "_central_rows_kernel", operators.central_rows, block, dt, accuracy)
+            for u, v in zip(a, b):
+                _identical(u, v)
+    z = x[:, :5] + 1j * x[:, 5:10]
+    a, b = _both(monkeypatch, operators, "_central_rows_kernel", operators.central_rows, z, 0.01, accuracy)
+    for u, v in zip(a, b):
+        _identical(u, v)
