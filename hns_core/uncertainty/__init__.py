@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 
 from .. import equations as eq
+from .. import kernels
 from ..subject import Subject
 from .noise import STATE, NoisePart, _norms_with_moments, noise_sources
 from .smoothing import UNIFORM_FACTOR, smoothing_alternatives, smoothing_differences
@@ -88,6 +89,47 @@ def _coefficients(subject: Subject, th: np.ndarray, thd: np.ndarray, thdd: np.nd
         eq.linearisation_from(subject, s, c, thd, thdd, a, trig=trig,
                               out=(C[:, :, 0:3], C[:, :, 3:6], None if a is None else C[:, :, 9:11]))
     return C
+
+
+def _parts_loops(v_noise, dF, v_subj, o_noise, o_smooth, o_subj, total, smoothing, subject, factor):  # pragma: no cover
+    """:func:`estimate`'s last steps per chunk, element by element in the numpy code's order: the noise and
+    subject sds (square roots of their variances), the smoothing part (|dF| times the uniform factor) and
+    the total sqrt((noise² + smoothing²) + subject²), an absent part neither written nor added. The same
+    numbers bit for bit (tests/core/test_kernels.py) in one pass, where numpy made about ten over the
+    chunk's (m, 6) arrays. Flat contiguous arrays and a loop per combination of parts, so that the
+    compiler vectorises the square roots."""
+    n = v_noise.size
+    if smoothing and subject:
+        for i in range(n):
+            a = np.sqrt(v_noise[i])
+            b = np.abs(dF[i]) * factor
+            c = np.sqrt(v_subj[i])
+            o_noise[i] = a
+            o_smooth[i] = b
+            o_subj[i] = c
+            total[i] = np.sqrt((a * a + b * b) + c * c)
+    elif smoothing:
+        for i in range(n):
+            a = np.sqrt(v_noise[i])
+            b = np.abs(dF[i]) * factor
+            o_noise[i] = a
+            o_smooth[i] = b
+            total[i] = np.sqrt(a * a + b * b)
+    elif subject:
+        for i in range(n):
+            a = np.sqrt(v_noise[i])
+            c = np.sqrt(v_subj[i])
+            o_noise[i] = a
+            o_subj[i] = c
+            total[i] = np.sqrt(a * a + c * c)
+    else:
+        for i in range(n):
+            a = np.sqrt(v_noise[i])
+            o_noise[i] = a
+            total[i] = np.sqrt(a * a)
+
+
+_parts_kernel = kernels.jit(_parts_loops)
 
 
 def _with_moments(dF: np.ndarray) -> np.ndarray:
@@ -165,10 +207,10 @@ def estimate(kin: Any, subject: Subject, *, model: str = "nonlinear", theta_sd: 
         s, c = np.sin(th, out=sbuf[:m]), np.cos(th, out=cbuf[:m])
         trig = None if linear else eq.pair_trig(s, c)
         C = _coefficients(subject, th, thd, thdd, a, linear, M0, s, c, Cbuf[:m], trig)
-        np.sqrt(noise.variances_with_moments(C, start), out=out["noise"][sl])
+        v_noise = noise.variances_with_moments(C, start)
+        dF = v_subject = None
         if delta is not None:
             dF = _with_moments(np.einsum("mpi,mi->mp", C, delta[sl, :C.shape[2]]))
-            np.multiply(np.abs(dF), UNIFORM_FACTOR, out=out["smoothing"][sl])
         if LJG is not None:
             Y = (eq.linear_regressor_from(th, thdd, subject.gravity, a, out=Ybuf[:m]) if linear else
                  eq.regressor_from(s, c, thd, thdd, subject.gravity, a, trig=trig, out=Ybuf[:m]))
@@ -177,10 +219,21 @@ def estimate(kin: Any, subject: Subject, *, model: str = "nonlinear", theta_sd: 
             if springs or gravity:
                 Dm += resolved_gradients(subject, s, c, np.zeros_like(Y), linear, th, springs=springs,
                                          gravity=gravity) @ G
-            np.sqrt(_norms_with_moments(Dm, out=vbuf[:m]), out=out["subject"][sl])
+            v_subject = _norms_with_moments(Dm, out=vbuf[:m])
+        if _parts_kernel is not None:  # the parts' sds and the total in one pass (the same numbers)
+            flat = [x.reshape(-1) for x in (v_noise, sq[:m] if dF is None else dF,
+                                            sq[:m] if v_subject is None else v_subject, out["noise"][sl],
+                                            out["smoothing"][sl], out["subject"][sl], total[sl])]
+            _parts_kernel(*flat, dF is not None, v_subject is not None, UNIFORM_FACTOR)
+            continue
+        np.sqrt(v_noise, out=out["noise"][sl])
+        if dF is not None:
+            np.multiply(np.abs(dF), UNIFORM_FACTOR, out=out["smoothing"][sl])
+        if v_subject is not None:
+            np.sqrt(v_subject, out=out["subject"][sl])
         tot = total[sl]
         np.multiply(out["noise"][sl], out["noise"][sl], out=tot)
-        for part, present in (("smoothing", delta is not None), ("subject", LJG is not None)):
+        for part, present in (("smoothing", dF is not None), ("subject", v_subject is not None)):
             if present:  # an absent part is zero: its pages are not even touched
                 tot += np.multiply(out[part][sl], out[part][sl], out=sq[:m])
         np.sqrt(tot, out=tot)

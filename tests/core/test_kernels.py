@@ -12,7 +12,7 @@ import os
 import numpy as np
 import pytest
 
-from hns_core import chain, dynamics, kernels
+from hns_core import chain, dynamics, kernels, uncertainty
 from hns_core.analysis import AnalysisOptions, analyse
 from hns_core.kinematics import ProcessingSpec, bandwidth, derivatives, process, whittaker
 from hns_core.subject import Subject
@@ -29,7 +29,7 @@ PARTS = ("F", "joint_moments", "inertial", "coriolis", "gravity", "spring", "bas
 #: Every compiled kernel, by the module attribute its numpy twin checks.
 KERNELS = [(dynamics, "_frames_kernel"), (whittaker, "_residual_kernel"), (bandwidth, "_cosine_rows"),
            (chain, "_rows_kernel"), (derivatives, "_central_kernel"), (spectra, "_irls_kernel"),
-           (operators, "_central_rows_kernel")]
+           (operators, "_central_rows_kernel"), (uncertainty, "_parts_kernel")]
 
 
 def test_numba_is_installed_and_used() -> None:
@@ -164,8 +164,6 @@ def test_noise_spectrum_fits_compiled_bit_for_bit(monkeypatch, noise, fs) -> Non
     import sys
     from pathlib import Path
 
-    from hns_core import uncertainty
-
     sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "bench"))
     import mocap_signals as ms
 
@@ -209,3 +207,30 @@ def test_central_rows_compiled_bit_for_bit(monkeypatch, n, accuracy) -> None:
     a, b = _both(monkeypatch, operators, "_central_rows_kernel", operators.central_rows, z, 0.01, accuracy)
     for u, v in zip(a, b):
         _identical(u, v)
+
+
+@pytest.mark.parametrize("case", ["default", "no parts", "springs and sd", "moving base, 20k frames"])
+def test_uncertainty_parts_and_total_compiled_bit_for_bit(monkeypatch, case) -> None:
+    """The estimate's last pass (the parts' sds and their root-sum-square), compiled and numpy, over
+    several chunks and with absent parts: every array equal."""
+    n = 20_000 if "20k" in case else 1500
+    t = np.arange(n) / 100.0
+    th = np.radians(np.array([8.0, 25.0, 35.0]) * np.sin(2 * np.pi * np.array([0.4, 0.9, 1.3]) * t[:, None]))
+    th += RNG.normal(0, 0.003, th.shape)
+    subject = Subject.default()
+    kw = {}
+    if case == "no parts":
+        subject = Subject.create(height=1.75, mass=70)  # measured values: sd 0 unless stated
+        kw = {"subject_sd": {}}
+    elif case == "springs and sd":
+        subject = Subject.create(stiffness=[800, 500, 300])
+        kw = {"subject_sd": {"mass": 2.0, "stiffness": [50, 50, 50]}}
+    base = np.column_stack([0.3 * t, 0.02 * np.sin(5 * t)]) if "base" in case else None
+    k = process(t, th) if base is None else process(t, th, base=base)
+    a, b = _both(monkeypatch, uncertainty, "_parts_kernel", uncertainty.estimate, k, subject, chunk=4096, **kw)
+    _identical(a.F, b.F)
+    _identical(a.joint_moments, b.joint_moments)
+    for part in uncertainty.PARTS:
+        for key in ("F", "joint_moments"):
+            _identical(a.parts[part][key], b.parts[part][key])
+    assert a.applied == b.applied
