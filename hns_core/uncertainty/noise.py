@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 from scipy import signal
 
+from .. import kernels
 from ..kinematics.auto import windows as auto_windows
 from ..kinematics.timebase import ANGLE_NAMES
 from .operators import (
@@ -470,6 +471,9 @@ def _norms_with_moments(Z: np.ndarray, out: np.ndarray | None = None) -> np.ndar
     into ``out`` when given."""
     m = Z.shape[0]
     var = np.empty((m, 6)) if out is None else out
+    if _norms_kernel is not None and Z.flags.c_contiguous and var.flags.c_contiguous:
+        _norms_kernel(Z, var)
+        return var
     np.einsum("mpr,mpr->mp", Z, Z, out=var[:, :3])
     z0, z1, z2 = Z[:, 0], Z[:, 1], Z[:, 2]
     d12 = np.einsum("mr,mr->m", z1, z2)
@@ -477,6 +481,33 @@ def _norms_with_moments(Z: np.ndarray, out: np.ndarray | None = None) -> np.ndar
     var[:, 4] = var[:, 1] + var[:, 2] + 2.0 * d12
     var[:, 3] = var[:, 4] + var[:, 0] + 2.0 * (np.einsum("mr,mr->m", z0, z1) + np.einsum("mr,mr->m", z0, z2))
     return var
+
+
+def _norms_loops(Z, var):  # pragma: no cover - compiled by numba
+    """:func:`_norms_with_moments` frame by frame, the six inner products in one read of Z (numpy's
+    einsums read it four times) and the moments' sums in its order; the inner products' own summation
+    order is a plain loop's, which numpy's vectorised einsum may round otherwise (≤ 1e-15 relative,
+    tests/core/test_kernels.py)."""
+    m, _, r = Z.shape
+    for i in range(m):
+        v0 = v1 = v2 = d01 = d02 = d12 = 0.0
+        for q in range(r):
+            a, b, c = Z[i, 0, q], Z[i, 1, q], Z[i, 2, q]
+            v0 += a * a
+            v1 += b * b
+            v2 += c * c
+            d01 += a * b
+            d02 += a * c
+            d12 += b * c
+        var[i, 0] = v0
+        var[i, 1] = v1
+        var[i, 2] = v2
+        var[i, 5] = v2
+        var[i, 4] = v1 + v2 + 2.0 * d12
+        var[i, 3] = var[i, 4] + v0 + 2.0 * (d01 + d02)
+
+
+_norms_kernel = kernels.jit(_norms_loops)
 
 
 def _quadratic(Z: np.ndarray, S: np.ndarray) -> np.ndarray:

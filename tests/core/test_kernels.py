@@ -16,7 +16,7 @@ from hns_core import chain, dynamics, kernels, uncertainty
 from hns_core.analysis import AnalysisOptions, analyse
 from hns_core.kinematics import ProcessingSpec, bandwidth, derivatives, process, whittaker
 from hns_core.subject import Subject
-from hns_core.uncertainty import operators, spectra
+from hns_core.uncertainty import noise, operators, spectra
 
 pytestmark = pytest.mark.skipif(os.environ.get("HNS_NUMBA", "1") == "0",
                                 reason="HNS_NUMBA=0: the compiled kernels are switched off")
@@ -29,7 +29,8 @@ PARTS = ("F", "joint_moments", "inertial", "coriolis", "gravity", "spring", "bas
 #: Every compiled kernel, by the module attribute its numpy twin checks.
 KERNELS = [(dynamics, "_frames_kernel"), (whittaker, "_residual_kernel"), (bandwidth, "_cosine_rows"),
            (chain, "_rows_kernel"), (derivatives, "_central_kernel"), (spectra, "_irls_kernel"),
-           (operators, "_central_rows_kernel"), (uncertainty, "_parts_kernel")]
+           (operators, "_central_rows_kernel"), (uncertainty, "_parts_kernel"),
+           (noise, "_norms_kernel")]
 
 
 def test_numba_is_installed_and_used() -> None:
@@ -234,3 +235,18 @@ def test_uncertainty_parts_and_total_compiled_bit_for_bit(monkeypatch, case) -> 
         for key in ("F", "joint_moments"):
             _identical(a.parts[part][key], b.parts[part][key])
     assert a.applied == b.applied
+
+
+@pytest.mark.parametrize("r", [1, 6, 9, 17])
+def test_moment_norms_compiled_within_rounding(monkeypatch, r) -> None:
+    """The squared norms of F's rows and of the moments' rows (their sums): the compiled loop sums each inner
+    product in order where numpy's einsum vectorises, so the two agree to rounding: 1e-15 of the terms
+    summed (|z_a|² and |z_b|², whatever the cancellation between them), F's own exactly as sums of squares."""
+    Z = RNG.normal(size=(5000, 3, r)) * 10.0 ** RNG.integers(-5, 5, (5000, 1, 1))
+    Z[::7, 2] = -Z[::7, 1]  # the neck's and head's rows cancel: τ's variance is zero there
+    Z[::11] = 0.0
+    a, b = _both(monkeypatch, noise, "_norms_kernel", noise._norms_with_moments, Z)
+    scale = b[:, :3].sum(axis=1, keepdims=True) + 1e-300
+    assert np.all(np.abs(a - b) <= 1e-15 * 4 * scale)
+    assert np.all(a[::11] == 0.0)
+    np.testing.assert_allclose(a[:, :3], b[:, :3], rtol=1e-15 * r, atol=0)
