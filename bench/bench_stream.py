@@ -379,6 +379,11 @@ def calibration_rows(seeds, lags=LAGS):
     from hns_core.subject import Subject
 
     chain = Chain(Subject.default())
+    # the truth is computed for the default subject: the streams are given it whole (every value measured, sd 0),
+    # so that their band is the noise and the lag's parts, as the offline band is scored by its noise and
+    # smoothing parts (bench_uncertainty.py)
+    measured = Subject.create(**{key: chain.subject.as_dict()[key] for key in ("height", "mass", "trunk", "neck",
+                                                                             "head")})
     rows = []
     for motion, noise, fs in ms.MATRIX:
         if fs not in (100.0, 200.0):
@@ -394,8 +399,8 @@ def calibration_rows(seeds, lags=LAGS):
             band = np.sqrt(u.parts["noise"]["F"] ** 2 + u.parts["smoothing"]["F"] ** 2)
             pooled.setdefault("off", []).append((F_off[m] - F_true, band[m]))
             for L in lags:
-                proc = StreamProcessor(StreamConfig.create(sample_rate_hz=fs, lag_s=L,
-                                                           options=AnalysisOptions(angle_unit="rad")))
+                proc = StreamProcessor(StreamConfig.create(sample_rate_hz=fs, lag_s=L, options=AnalysisOptions(
+                    angle_unit="rad", subject=measured)))
                 frames = []
                 for i in range(t.shape[0]):
                     frames += [e for e in proc.push(t[i:i + 1], y[i:i + 1]) if isinstance(e, Frames)]

@@ -73,7 +73,8 @@ from .results import COLUMNS, ResultColumn
 
 __all__ = ["StreamConfig", "StreamProcessor", "StreamModel", "ChannelModel", "Frames", "Notice", "Refusal",
            "LearnJob", "learn", "record_layout", "BandModel", "band_model", "BAND_PARTS",
-           "BAND_INCLUDES", "BAND_EXCLUDES", "fixed_lag_gains", "burg", "smoother_impulse", "output_filters",
+           "BAND_INCLUDES", "BAND_EXCLUDES", "BAND_SUBJECT", "fixed_lag_gains", "burg", "smoother_impulse",
+           "output_filters",
            "forecast", "backcast", "FrameDynamics", "DYNAMICS_COLUMNS",
            "DEFAULT_LAG_S", "WARMUP_S", "FORECAST_SPAN_S", "LEARN_WINDOW_S", "MIN_LAG_FRAMES", "MAX_LAG_S",
            "HONOURED_PROCESSING", "BASE_MOTIONS"]
@@ -362,9 +363,11 @@ BAND_INCLUDES = (
     "forecast) and the dynamics linearised per frame",
     "the lag's cost: the motion's forecast error through the taps on the samples not yet seen (the forecast "
     "model's h-step errors, less the noise's share of them), zero once the lag covers the smoother's reach")
+#: The subject part, as the offline band's (included when the subject has a spread).
+BAND_SUBJECT = ("the subject's values: the spread of measured values (subject.sd) and the between-person spread of "
+                "the defaults, through the joint-torque regressor per frame, as the offline band's subject part")
 BAND_EXCLUDES = (
     "the smoothing choice where the cross-validation criteria disagree (the offline band's smoothing part)",
-    "the subject's values (the offline band's subject part)",
     "the model's own error (a rigid trunk, a planar chain, joints fixed in the segments)",
     "errors that are not noise (markers on the wrong landmarks, soft tissue moving with the motion) and noise "
     "correlated over longer than the smoothing's cutoff period",
@@ -384,21 +387,6 @@ class BandModel:
     factor: np.ndarray
     noise_factor: np.ndarray
     echo: dict[str, Any]
-
-    @property
-    def frame_map(self) -> tuple[np.ndarray, np.ndarray]:
-        """(B, S) for one frame: with r F's three rows flattened (3D,), the six variances (F1–F3, then the
-        lumbosacral, cervicothoracic and craniocervical moments: τ = T⁻ᵀF) are S·(B r)²: B stacks
-        (row k of T⁻ᵀ) ⊗ factorᵀ, S sums each block. Two products per frame instead of a dozen numpy calls."""
-        cached = self.__dict__.get("_frame_map")
-        if cached is None:
-            T = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [1.0, 1.0, 1.0], [0.0, 1.0, 1.0],
-                          [0.0, 0.0, 1.0]])
-            r = self.factor.shape[1]
-            B = np.ascontiguousarray(np.concatenate([np.kron(T[k][None, :], self.factor.T) for k in range(6)]))
-            cached = (B, np.kron(np.eye(6), np.ones(r)))
-            self.__dict__["_frame_map"] = cached
-        return cached
 
 
 def _state_rows(channel: int) -> list[tuple[int, int]]:
@@ -566,6 +554,7 @@ class FrameDynamics:
         self.K_g = tuple(float(gravity_stiffness(sub)[i, i]) for i in range(3))
         self.margin = math.sin(math.radians(options.cg_margin_deg))
         self.subject = sub
+        self._subject_part(options.subject.sd)
         ell = np.array([[self.a[0], 0.0, 0.0], [self.L[0], self.a[1], 0.0], [self.L[0], self.L[1], self.a[2]]])
         self._spring_A = ell.T @ (np.array(self.k)[:, None] * ell)  # Lᵀ diag(k) L, L = Jx(0)
 
@@ -695,13 +684,113 @@ class FrameDynamics:
         q = A @ np.array([s1, s2, s3])
         return tuple(A.tolist()) + (tuple(q.tolist()),)
 
+    # --- the band's subject part and the per-frame variances ------------------------------------------
+
+    def _subject_part(self, sd: Any) -> None:
+        """The subject part of the band, as the offline band has it (:mod:`hns_core.uncertainty.subject_part`): F is
+        linear in the lumped inertial parameters, F = Y(θ, θ̇, θ̈) π, so dF = Y · (∂π/∂p) dp over the subject's
+        primaries p (their spread: a measured value's sd, a default's between-person spread). ``subject_factor``
+        (9, r): ∂π/∂p times the primaries' covariance factor; ``subject_slow``: the springs or gravity are
+        spread too (or there are springs, whose term depends on the lengths), whose columns the offline code
+        adds per frame in numpy, so frames are then taken by the vectorised path."""
+        from .equations import lumped_jacobian
+        from .uncertainty.subject_part import subject_spread
+
+        sub = self.subject
+        spread = subject_spread(sub, sd)
+        self.spread = spread
+        self.subject_slow = False
+        self.subject_factor: np.ndarray | None = None
+        self._spread_G: np.ndarray | None = None
+        if spread.empty:
+            return
+        G = spread.gradient_factor()
+        self._spread_springs = bool(any(sub.stiffness) or np.any(G[12:15]))
+        self._spread_gravity = bool(np.any(G[15]))
+        LJG = lumped_jacobian(sub) @ G[:12]
+        if self._spread_springs or self._spread_gravity:
+            self.subject_slow = True
+            self._spread_G = G
+        else:
+            w, V = np.linalg.eigh(LJG @ LJG.T)
+            keep = w > max(float(w.max()), 0.0) * 1e-14
+            LJG = np.ascontiguousarray(V[:, keep] * np.sqrt(w[keep]))
+        self.subject_factor = LJG
+
+    def regressor_one(self, q: Any, w: Any, acc: Any, ax: float = 0.0, ay: float = 0.0,
+                      base: bool = False) -> list[float]:
+        """The joint-torque regressor Y (3 × 9, row by row) of one frame in plain floats: F = Y π, π the lumped
+        parameters (M11, M22, M33, μ12, μ13, μ23, γ1, γ2, γ3): :func:`hns_core.equations.regressor_from`'s
+        entries (:func:`~hns_core.equations.linear_regressor_from`'s for the linear model)."""
+        q1, q2, q3 = q
+        a1, a2, a3 = acc
+        g = self.g
+        gy = g + ay
+        if self.linear:
+            y1, y2, y3 = (ax - gy * q1, ax - gy * q2, ax - gy * q3) if base else (-g * q1, -g * q2, -g * q3)
+            return [a1, 0.0, 0.0, a2, a3, 0.0, y1, 0.0, 0.0,
+                    0.0, a2, 0.0, a1, 0.0, a3, 0.0, y2, 0.0,
+                    0.0, 0.0, a3, 0.0, a1, a2, 0.0, 0.0, y3]
+        w1, w2, w3 = w
+        s1, s2, s3 = math.sin(q1), math.sin(q2), math.sin(q3)
+        c1, c2, c3 = math.cos(q1), math.cos(q2), math.cos(q3)
+        c12, c13, c23 = c1 * c2 + s1 * s2, c1 * c3 + s1 * s3, c2 * c3 + s2 * s3
+        n12, n13, n23 = s1 * c2 - c1 * s2, s1 * c3 - c1 * s3, s2 * c3 - c2 * s3
+        v1, v2, v3 = w1 * w1, w2 * w2, w3 * w3
+        if base:
+            y1, y2, y3 = ax * c1 - gy * s1, ax * c2 - gy * s2, ax * c3 - gy * s3
+        else:
+            y1, y2, y3 = -g * s1, -g * s2, -g * s3
+        return [a1, 0.0, 0.0, c12 * a2 + n12 * v2, c13 * a3 + n13 * v3, 0.0, y1, 0.0, 0.0,
+                0.0, a2, 0.0, c12 * a1 - n12 * v1, 0.0, c23 * a3 + n23 * v3, 0.0, y2, 0.0,
+                0.0, 0.0, a3, 0.0, c13 * a1 - n13 * v1, c23 * a2 - n23 * v2, 0.0, 0.0, y3]
+
+    def frame_map(self, factor: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(B, S) for one frame: with x F's three rows (:meth:`rows_one`) then, with a subject part on the fast
+        path, the regressor's (:meth:`regressor_one`), flattened, the six variances (F1–F3, then the lumbosacral,
+        cervicothoracic and craniocervical moments, τ = T⁻ᵀF) are S·(B x)²: B stacks (row k of T⁻ᵀ) ⊗ factorᵀ
+        (and ⊗ the subject factor's transpose), S sums each block. Two products per frame instead of a dozen
+        numpy calls; made once per learnt model."""
+        T = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [1.0, 1.0, 1.0], [0.0, 1.0, 1.0],
+                      [0.0, 0.0, 1.0]])
+        sub = None if self.subject_slow else self.subject_factor
+        D = factor.shape[0]
+        r = factor.shape[1] + (0 if sub is None else sub.shape[1])
+        B = np.zeros((6 * r, 3 * D + (0 if sub is None else 27)))
+        for k in range(6):
+            B[k * r:k * r + factor.shape[1], :3 * D] = np.kron(T[k][None, :], factor.T)
+            if sub is not None:
+                B[k * r + factor.shape[1]:(k + 1) * r, 3 * D:] = np.kron(T[k][None, :], sub.T)
+        return np.ascontiguousarray(B), np.kron(np.eye(6), np.ones(r))
+
     @staticmethod
-    def sd_one(rows: list[float], band: BandModel) -> list[float]:
-        """The standard uncertainties of F1–F3 and of the three joint moments from F's rows (:meth:`rows_one`) and
-        the band's square root of the state's error covariance (:attr:`BandModel.frame_map`)."""
-        B, S = band.frame_map
-        Y = B.dot(rows)
+    def sd_one(x: list[float], fmap: tuple[np.ndarray, np.ndarray]) -> list[float]:
+        """The standard uncertainties of F1–F3 and of the three joint moments of one frame from its rows (and
+        regressor) ``x`` and :meth:`frame_map`."""
+        B, S = fmap
+        Y = B.dot(x)
         return [math.sqrt(v) for v in S.dot(Y * Y).tolist()]
+
+    def subject_variances(self, th: np.ndarray, thd: np.ndarray, thdd: np.ndarray,
+                          acc: np.ndarray | None) -> np.ndarray | None:
+        """(n, 6): the subject part's variances of F and of the joint moments, by the offline band's own code
+        (:func:`hns_core.uncertainty.estimate`'s); None when the subject has no spread."""
+        from . import equations as eq
+        from .uncertainty.noise import _norms_with_moments
+        from .uncertainty.subject_part import resolved_gradients
+
+        LJG = self.subject_factor
+        if LJG is None:
+            return None
+        n = th.shape[0]
+        s, c = np.sin(th), np.cos(th)
+        Y = (eq.linear_regressor_from(th, thdd, self.g, acc) if self.linear else
+             eq.regressor_from(s, c, thd, thdd, self.g, acc))
+        Dm = (Y.reshape(n * 3, -1) @ LJG).reshape(n, 3, -1)
+        if self.subject_slow:
+            Dm += resolved_gradients(self.subject, s, c, np.zeros_like(Y), self.linear, th,
+                                     springs=self._spread_springs, gravity=self._spread_gravity) @ self._spread_G
+        return _norms_with_moments(Dm)
 
     def sd_many(self, th: np.ndarray, thd: np.ndarray, thdd: np.ndarray, acc: np.ndarray | None,
                 factor: np.ndarray) -> np.ndarray:
@@ -714,7 +803,11 @@ class FrameDynamics:
         Cbuf = np.zeros((n, 3, _STATE_ANGLES + (0 if acc is None else 2)))
         Cm = _coefficients(self.subject, th, thd, thdd, acc, self.linear, self.M0, s, c, Cbuf,
                            None if self.linear else eq_pair_trig(s, c))
-        return np.sqrt(np.maximum(_norms_with_moments(Cm @ factor), 0.0))
+        var = _norms_with_moments(Cm @ factor)
+        sub = self.subject_variances(th, thd, thdd, acc)
+        if sub is not None:
+            var += sub
+        return np.sqrt(np.maximum(var, 0.0))
 
     def many(self, th: np.ndarray, thd: np.ndarray, thdd: np.ndarray, acc: np.ndarray | None) -> np.ndarray:
         """(n, 35): :meth:`one` for every frame, in numpy."""
@@ -1027,6 +1120,9 @@ class StreamProcessor:
         #: the band (F_sd, joint_moments_sd) unless omit holds "uncertainty"
         self.band = "uncertainty" not in config.options.omit
         self.columns = _record_columns(config.base, self.band)
+        #: frames one at a time in plain floats, unless the band's subject part needs the vectorised path
+        self.one_path = not (self.band and self.dynamics.subject_slow)
+        self._fmap: tuple[np.ndarray, np.ndarray] | None = None
         self.position = {c.key: i for i, c in enumerate(self.columns)}
         self.accuracy = int(spec.central_accuracy)
         self.model: StreamModel | None = None
@@ -1110,7 +1206,7 @@ class StreamProcessor:
                         ring.n += 1
                 self.seg_frames += 1
                 self.k_last = k
-                if (self.model is not None and self.seg_frames < self.next_learn
+                if (self.model is not None and self.seg_frames < self.next_learn and self.one_path
                         and self.seg_frames - self.lag - self.emitted == 1
                         and self.emitted + self.lag - self.model.window + 1 >= self.seg_frames - ring.n):
                     self._emit_one(events)
@@ -1291,6 +1387,8 @@ class StreamProcessor:
     def _adopt(self, job: LearnJob, model: StreamModel, events: list[Event]) -> None:
         old = self.model
         self.model = model
+        if model.band is not None:
+            self._fmap = self.dynamics.frame_map(model.band.factor)
         self._reach = self._start_reach()
         need = self._window_need()
         ring = self.ring
@@ -1367,7 +1465,10 @@ class StreamProcessor:
             kin = th + thd + thdd + raw
         time = self.t0 + (self.k_last - self.lag) * self.dt
         if self.band and model.band is not None:
-            sd = fd.sd_one(fd.rows_one(th[:3], thd[:3], thdd[:3], ax, ay, C == 5), model.band)
+            x = fd.rows_one(th[:3], thd[:3], thdd[:3], ax, ay, C == 5)
+            if fd.subject_factor is not None:  # the fast path (subject_slow frames go the vectorised way)
+                x += fd.regressor_one(th[:3], thd[:3], thdd[:3], ax, ay, C == 5)
+            sd = fd.sd_one(x, self._fmap)
             rec = np.array([[time, *kin, *dyn[:3], *sd[:3], *dyn[3:6], *sd[3:], *dyn[6:], edge, interp]])
         else:
             rec = np.array([[time, *kin, *dyn, edge, interp]])
@@ -1509,11 +1610,19 @@ class StreamProcessor:
         if not self.band:
             return None
         model = self.model
+        fd = self.dynamics
+        spread = fd.subject_factor is not None
+        from .uncertainty import _copied
+
         return {"columns": ["F1_sd_Nm", "F2_sd_Nm", "F3_sd_Nm"] + [f"moment_{j}_sd_Nm" for j in
                                                                   ("lumbosacral", "cervicothoracic", "craniocervical")],
-                "parts": list(BAND_PARTS), "combined": "root-sum-square of the parts, taken as independent",
+                "parts": list(BAND_PARTS) + (["subject"] if spread else []),
+                "combined": "root-sum-square of the parts, taken as independent",
                 "band": "F ± 1.96 sd holds the true F in about 95 % of frames if the parts are right and the model is",
-                "includes": list(BAND_INCLUDES), "excludes": list(BAND_EXCLUDES),
+                "includes": list(BAND_INCLUDES) + ([BAND_SUBJECT] if spread else []),
+                "excludes": list(BAND_EXCLUDES) + ([] if spread else [
+                    "the subject's values: none have a spread here (every value was given, with sd 0)"]),
+                "subject": _copied(fd.spread.echo) if spread else None,
                 "learnt": "with the smoothing, at every learning step (the smoothing messages carry each one)",
                 "current": None if model is None or model.band is None else model.band.echo}
 

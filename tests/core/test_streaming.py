@@ -378,35 +378,44 @@ def test_band_lag_part_is_zero_once_the_lag_covers_the_reach_and_grows_as_it_shr
 
 @pytest.mark.parametrize("model", ["nonlinear", "linear"])
 @pytest.mark.parametrize("moving", [False, True])
-def test_band_rows_in_floats_are_the_offline_linearisation(model, moving):
-    """FrameDynamics.rows_one (plain floats, per frame) is the offline band's C(t) (hns_core.uncertainty:
-    equations.linearisation_from and the mass matrix), springs and a moving base included; sd_one = sd_many;
-    and the rows are F's derivatives (central differences of FrameDynamics.one)."""
+@pytest.mark.parametrize("springs", [False, True])
+def test_band_rows_in_floats_are_the_offline_linearisation(model, moving, springs):
+    """FrameDynamics.rows_one and regressor_one (plain floats, per frame) are the offline band's C(t)
+    (equations.linearisation_from and the mass matrix) and joint-torque regressor, springs and a moving base
+    included; the rows are F's derivatives (central differences of FrameDynamics.one); the per-frame variances
+    (sd_one, two products) are sd_many's and the quadratic forms written out."""
+    from hns_core import equations as eq
     from hns_core.uncertainty import _coefficients
 
-    subject = Subject.create(height=1.8, mass=80, stiffness=[300.0, 120.0, 40.0])
+    subject = Subject.create(height=1.8, mass=80, **({"stiffness": [300.0, 120.0, 40.0]} if springs else {}))
     fd = FrameDynamics(AnalysisOptions(subject=subject, model=model))
+    assert fd.subject_slow == springs  # springs: their term's columns are added in numpy (the vectorised path)
     n = 12
     th, thd, thdd = RNG.normal(0, 0.6, (n, 3)), RNG.normal(0, 2, (n, 3)), RNG.normal(0, 20, (n, 3))
     acc = RNG.normal(0, 3, (n, 2)) if moving else None
     D = 11 if moving else 9
     s, c = np.sin(th), np.cos(th)
-    from hns_core.equations import pair_trig
-
     want = _coefficients(subject, th, thd, thdd, acc, model == "linear", fd.M0, s, c, np.zeros((n, 3, D)),
-                         pair_trig(s, c))
-    from hns_core.streaming import BandModel
-
+                         eq.pair_trig(s, c))
+    Y = (eq.linear_regressor_from(th, thdd, subject.gravity, acc) if model == "linear" else
+         eq.regressor_from(s, c, thd, thdd, subject.gravity, acc))
     factor = RNG.normal(size=(D, D - 2))
-    band = BandModel(factor @ factor.T, np.zeros((D, D)), factor, factor, {})
     many = fd.sd_many(th, thd, thdd, acc, factor)
+    fmap = fd.frame_map(factor)
+    T = np.array([[1, 0, 0], [0, 1, 0], [0, 0, 1], [1, 1, 1], [0, 1, 1], [0, 0, 1.0]])
+    sub = fd.subject_variances(th, thd, thdd, acc)
     for i in range(n):
         ax, ay = (0.0, 0.0) if acc is None else acc[i]
         rows = np.array(fd.rows_one(th[i], thd[i], thdd[i], ax, ay, moving)).reshape(3, D)
         np.testing.assert_allclose(rows, want[i], rtol=1e-12, atol=1e-9)
-        np.testing.assert_allclose(fd.sd_one(rows.ravel().tolist(), band), many[i], rtol=1e-12)
-        T = np.array([[1, 0, 0], [0, 1, 0], [0, 0, 1], [1, 1, 1], [0, 1, 1], [0, 0, 1.0]])
-        np.testing.assert_allclose(many[i] ** 2, np.diag(T @ rows @ band.noise @ rows.T @ T.T), rtol=1e-10)
+        reg = fd.regressor_one(th[i], thd[i], thdd[i], ax, ay, moving)
+        np.testing.assert_allclose(np.array(reg).reshape(3, 9), Y[i], rtol=1e-12, atol=1e-12)
+        noise = np.diag(T @ rows @ factor @ factor.T @ rows.T @ T.T)
+        np.testing.assert_allclose(many[i] ** 2, noise + sub[i], rtol=1e-10)
+        if not springs:
+            Ds = Y[i] @ fd.subject_factor
+            np.testing.assert_allclose(sub[i], np.diag(T @ Ds @ Ds.T @ T.T), rtol=1e-10)
+            np.testing.assert_allclose(fd.sd_one(rows.ravel().tolist() + reg, fmap), many[i], rtol=1e-12)
     # the rows against central differences of F itself
     i, h = 3, 1e-6
     x = np.concatenate([th[i], thd[i], thdd[i]] + ([] if acc is None else [acc[i]]))
@@ -419,6 +428,26 @@ def test_band_rows_in_floats_are_the_offline_linearisation(model, moving):
                                                     moving)).reshape(3, D), num, rtol=1e-6, atol=1e-5)
 
 
+@pytest.mark.parametrize("springs", [False, True])
+def test_streamed_subject_part_is_the_offline_one(springs):
+    """The stream's subject part per frame is the offline band's (hns_core.uncertainty.estimate's subject part)
+    on the same kinematics, for F and the joint moments; a subject given whole (sd 0) has none."""
+    from hns_core import uncertainty
+
+    subject = Subject.create(height=1.8, mass=80, **({"stiffness": [300.0, 120.0, 40.0]} if springs else {}))
+    t, y = _signal(600, 100.0)
+    k = process(t, y)
+    u = uncertainty.estimate(k, subject)
+    fd = FrameDynamics(AnalysisOptions(subject=subject))
+    got = np.sqrt(fd.subject_variances(np.asarray(k.theta), np.asarray(k.theta_dot), np.asarray(k.theta_ddot), None))
+    np.testing.assert_allclose(got[:, :3], u.parts["subject"]["F"], rtol=1e-9)
+    np.testing.assert_allclose(got[:, 3:], u.parts["subject"]["joint_moments"], rtol=1e-9)
+    assert (got > 0).all()
+    whole = Subject.create(**{key: subject.as_dict()[key] for key in ("height", "mass", "trunk", "neck", "head")})
+    assert FrameDynamics(AnalysisOptions(subject=whole)).subject_variances(k.theta, k.theta_dot, k.theta_ddot,
+                                                                          None) is None
+
+
 def test_streamed_noise_part_against_a_monte_carlo_of_the_stream():
     """The whole stream, 40 realisations of white noise on one motion (λ given, lag beyond the reach, so the
     estimator is the same linear map each time): the spread of F across realisations against the streamed
@@ -426,7 +455,9 @@ def test_streamed_noise_part_against_a_monte_carlo_of_the_stream():
     fs = 100.0
     lam = float(lambda_for(5.0, fs, 4))
     R = (smoother_impulse(lam, 4).shape[0] - 1) // 2
-    opts = AnalysisOptions(processing=ProcessingSpec(whittaker_lambda=lam), angle_unit="rad")
+    measured = Subject.create(**{key: Subject.default().as_dict()[key] for key in ("height", "mass", "trunk", "neck",
+                                                                                 "head")})  # no subject part
+    opts = AnalysisOptions(processing=ProcessingSpec(whittaker_lambda=lam), angle_unit="rad", subject=measured)
     cfg = StreamConfig.create(sample_rate_hz=fs, lag_s=(R + 3) / fs, options=opts)
     t, clean = _signal(1000, fs, noise=0.0)
     Fs, sds = [], []
@@ -459,10 +490,31 @@ def test_the_band_is_in_the_record_and_omit_leaves_it_out():
     assert np.isfinite(sd).all() and (sd > 0).all()
     np.testing.assert_allclose(sd[:, 5], sd[:, 2])  # the craniocervical moment is F3
     echo = proc.applied()["uncertainty"]
-    assert echo["parts"] == ["noise", "lag"] and echo["includes"] and echo["excludes"]
+    assert echo["parts"] == ["noise", "lag", "subject"] and echo["includes"] and echo["excludes"]
+    assert echo["subject"]["parameters"]  # the spreads used, with their sources (the offline echo's)
     assert echo["current"]["noise"]["channels"][0]["model"] in ("white", "ar1", "ar2")
     omitted = StreamProcessor(StreamConfig.create(sample_rate_hz=fs, lag_s=0.1, options=AnalysisOptions(
         angle_unit="rad", omit=("uncertainty",))))
     frames = _frames(_run(omitted, t, y))
     assert not any("_sd_" in c.name for c in frames[0].columns)
     assert omitted.model.band is None and omitted.applied()["uncertainty"] is None
+
+
+def test_a_subject_with_springs_streams_its_band_by_the_vectorised_path():
+    """Springs make the subject part's extra columns the offline code's (numpy): frames then go the vectorised
+    way, and F_sd² is the subject part's variance (on the answered kinematics) plus the noise and lag parts'."""
+    subject = Subject.create(height=1.8, mass=80, stiffness=[300.0, 120.0, 40.0])
+    fs = 100.0
+    t, y = _signal(700, fs)
+    proc = StreamProcessor(StreamConfig.create(sample_rate_hz=fs, lag_s=0.1, options=AnalysisOptions(
+        angle_unit="rad", subject=subject)))
+    assert not proc.one_path
+    frames = _frames(_run(proc, t, y))
+    f = frames[-2]  # frames of the last model (answered before the stop's end-of-record frames)
+    th, thd, thdd = (f.kinematics(k) for k in ("theta", "theta_dot", "theta_ddot"))
+    sd = f.block(("F1_sd",), ("F2_sd",), ("F3_sd",))
+    sub = proc.dynamics.subject_variances(th, thd, thdd, None)[:, :3]
+    noise = proc.dynamics.sd_many(th, thd, thdd, None, proc.model.band.factor) ** 2 - \
+        proc.dynamics.subject_variances(th, thd, thdd, None)
+    np.testing.assert_allclose(sd ** 2, sub + noise[:, :3], rtol=1e-9)
+    assert (sub > 0).all() and (noise > 0).all()

@@ -54,6 +54,9 @@ def _run(coro):
     return asyncio.run(asyncio.wait_for(coro, 120))
 
 
+MEASURED = {key: Subject.default().as_dict()[key] for key in ("height", "mass", "trunk", "neck", "head")}
+
+
 def _recording(fs=200.0, seconds=6.0):
     mv, t, y = ms.recording("brisk", "white", fs, 1)
     n = int(seconds * fs) + 1
@@ -67,7 +70,10 @@ def test_binary_stream_answers_every_frame_once_with_forces_of_its_kinematics(ws
 
     async def go():
         async with connect(_ws(ws_server)) as ws:
-            await ws.send(json.dumps({"type": "start", "sample_rate_hz": 200, "lag_s": 0.1, "angle_unit": "rad"}))
+            # the subject given whole (every value measured, sd 0): the band is the noise and the lag's parts, which
+            # the truth below (the same subject) can check
+            await ws.send(json.dumps({"type": "start", "sample_rate_hz": 200, "lag_s": 0.1, "angle_unit": "rad",
+                                      "subject": MEASURED}))
             started = json.loads(await ws.recv())
             reader = asyncio.create_task(_collect(ws))
             for i in range(t.shape[0]):
@@ -105,7 +111,7 @@ def test_binary_stream_answers_every_frame_once_with_forces_of_its_kinematics(ws
     np.testing.assert_allclose(rec[:, col["moment_craniocervical_sd_Nm"]], sd[:, 2])
     for echo in (started["processing"]["uncertainty"], summary["processing"]["uncertainty"]):
         assert echo["parts"] == ["noise", "lag"] and any("lag" in w for w in echo["includes"])
-        assert any("subject" in w for w in echo["excludes"])
+        assert any("subject" in w for w in echo["excludes"]) and echo["subject"] is None
     assert started["processing"]["uncertainty"]["current"] is None  # nothing learnt yet
     current = summary["processing"]["uncertainty"]["current"]
     assert [c["channel"] for c in current["noise"]["channels"]] == ["θ1 (trunk)", "θ2 (neck)", "θ3 (head)"]
@@ -146,6 +152,9 @@ def test_json_stream_with_omit_and_several_frames_per_message(ws_server):
     np.testing.assert_allclose(th[:, 0], y[:, 0], atol=0.02)  # radians out, degrees in
     F_sd = np.concatenate([f["F_sd"] for f in forces])
     assert F_sd.shape == (t.shape[0], 3) and (F_sd > 0).all()
+    # the default subject: its values' between-person spread is a part of the band, said in the echo
+    echo = started["processing"]["uncertainty"]
+    assert echo["parts"] == ["noise", "lag", "subject"] and echo["subject"]["parameters"]
     assert set(f0["joint_moments_sd"]) == set(f0["joint_moments"])
     np.testing.assert_allclose(np.concatenate([f["joint_moments_sd"]["craniocervical"] for f in forces]), F_sd[:, 2])
 
