@@ -57,7 +57,8 @@ class StreamProtocol(WebSocketsSansIOProtocol):
         super().__init__(*args, **kwargs)
         self.direct: DirectHandler | None = None
         self._split: bool | None = None  # None: the handshake request not yet seen; False: uvicorn's parser only
-        self._rest = b""  # an incomplete frame's first bytes
+        self._rest = bytearray()  # an incomplete frame's first bytes
+        self._need = 0  # how many bytes _rest must hold before the frame it starts can be split
         self._fragmented = False  # a fragmented message is open: its frames go to uvicorn's parser
         self._max = self.config.ws_max_size
 
@@ -69,7 +70,12 @@ class StreamProtocol(WebSocketsSansIOProtocol):
     def data_received(self, data: bytes) -> None:
         if self._split:
             if self._rest:
-                data, self._rest = self._rest + data, b""
+                # appended, and split only once the frame is whole: a large frame dripped in small pieces costs
+                # its length in copies, not its length squared
+                self._rest += data
+                if len(self._rest) < self._need:
+                    return
+                data, self._rest = bytes(self._rest), bytearray()
             self._frames(data)
             return
         super().data_received(data)
@@ -81,15 +87,18 @@ class StreamProtocol(WebSocketsSansIOProtocol):
     def _frames(self, data: bytes) -> None:
         """Split ``data`` into frames: each to the stream directly when it may be, else to uvicorn's parser."""
         off, size = 0, len(data)
+        need = 2  # the bytes from off that the next step needs
         while size - off >= 2:
             b0, b1 = data[off], data[off + 1]
             length, at = b1 & 0x7F, off + 2
             if length == 126:
                 if size - off < 4:
+                    need = 4
                     break
                 length, at = int.from_bytes(data[off + 2:off + 4], "big"), off + 4
             elif length == 127:
                 if size - off < 10:
+                    need = 10
                     break
                 length, at = int.from_bytes(data[off + 2:off + 10], "big"), off + 10
             op = b0 & 0x0F
@@ -101,6 +110,7 @@ class StreamProtocol(WebSocketsSansIOProtocol):
                 return
             end = at + 4 + length
             if end > size:
+                need = end - off
                 break
             direct = self.direct
             if (direct is not None and 0x1 <= op <= 0x2 and b0 & 0x80 and not self._fragmented
@@ -127,7 +137,8 @@ class StreamProtocol(WebSocketsSansIOProtocol):
             if self.transport.is_closing():
                 return
         if off < size:
-            self._rest = data[off:]
+            self._rest = bytearray(data[off:])
+            self._need = need
 
     def send_direct(self, payload: bytes, text: bool) -> int:
         """Write one data message as websockets would frame it (FIN, unmasked); returns the bytes the

@@ -150,3 +150,62 @@ def test_each_server_took_the_path_it_was_set_to(servers):
         return float(lines[0].split()[1]) if lines else 0.0
 
     assert direct(servers["direct"]) >= 30 and direct(servers["asgi"]) == 0
+
+
+async def _dripped(url: str, script: list[str | bytes], piece: int) -> list[str | bytes]:
+    """The script over a raw socket, each message's frame written ``piece`` bytes at a time (TCP_NODELAY, a pause
+    between pieces, so that they arrive as separate reads); the server's messages until it closes."""
+    import base64
+    import os
+    import socket
+    import struct
+
+    host, port = url.removeprefix("http://").split(":")
+    reader, writer = await asyncio.open_connection(host, int(port))
+    writer.get_extra_info("socket").setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+    key = base64.b64encode(os.urandom(16)).decode()
+    writer.write((f"GET /v1/stream HTTP/1.1\r\nHost: {host}:{port}\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n"
+                  f"Sec-WebSocket-Key: {key}\r\nSec-WebSocket-Version: 13\r\n\r\n").encode())
+    assert (await reader.readuntil(b"\r\n\r\n")).startswith(b"HTTP/1.1 101")
+
+    def frame(m: str | bytes) -> bytes:
+        payload, op = (m.encode(), 0x81) if isinstance(m, str) else (m, 0x82)
+        n = len(payload)
+        head = bytes([op, 0x80 | n]) if n < 126 else (struct.pack("!BBH", op, 0x80 | 126, n) if n < 65536
+                                                     else struct.pack("!BBQ", op, 0x80 | 127, n))
+        mask = os.urandom(4)
+        return head + mask + bytes(b ^ mask[i % 4] for i, b in enumerate(payload))
+
+    for m in script:
+        data = frame(m)
+        for at in range(0, len(data), piece):
+            writer.write(data[at:at + piece])
+            await writer.drain()
+            await asyncio.sleep(0.0005)
+    got: list[str | bytes] = []
+    while True:
+        b0, b1 = await reader.readexactly(2)
+        n = b1 & 0x7F
+        if n == 126:
+            n = struct.unpack("!H", await reader.readexactly(2))[0]
+        elif n == 127:
+            n = struct.unpack("!Q", await reader.readexactly(8))[0]
+        payload = await reader.readexactly(n)
+        if b0 & 0x0F == 0x8:
+            writer.close()
+            return got
+        got.append(payload.decode() if b0 & 0x0F == 0x1 else payload)
+
+
+@pytest.mark.parametrize("piece", [1, 7, 1000])
+def test_a_message_dripped_in_small_pieces_is_answered_as_one_sent_whole(servers, piece):
+    """The direct path's frame splitter holds an incomplete frame until it is whole (appending, not re-copying it
+    per piece) and answers exactly as for the message sent in one write."""
+    t, y = _frames()
+    records = np.column_stack([t, y])[:300].astype("<f8")
+    script: list[str | bytes] = [json.dumps(START), records[:40].tobytes(), records[40:].tobytes(),
+                                 json.dumps({"type": "stop"})]
+    whole, code, _ = asyncio.run(asyncio.wait_for(_stream(servers["direct"], script), 120))
+    assert code == 1000
+    dripped = asyncio.run(asyncio.wait_for(_dripped(servers["direct"], script, piece), 120))
+    assert _comparable(dripped) == _comparable(whole)
