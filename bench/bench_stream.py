@@ -371,19 +371,60 @@ def _band_scores(err: np.ndarray, sd: np.ndarray) -> tuple[float, float]:
             float(np.sqrt((sd ** 2).mean()) / np.sqrt((err ** 2).mean())))
 
 
+def _measured_subject():
+    """The default subject given whole (every value measured, sd 0): the truth is computed for it, so the band
+    scored is the noise and lag parts, as the offline band is scored by its noise and smoothing parts
+    (bench_uncertainty.py)."""
+    from hns_core.subject import Subject
+
+    d = Subject.default().as_dict()
+    return Subject.create(**{key: d[key] for key in ("height", "mass", "trunk", "neck", "head")})
+
+
+def _calibrate(truth, t, y, fs, lags, pooled, measured, chain) -> None:
+    """One recording: the offline band's (noise and smoothing parts) and each lag's streamed band's errors and
+    sds over [warm-up, end − 1 s], appended to ``pooled``."""
+    from hns_core import uncertainty
+
+    m = (t >= WARMUP_S - 1e-9) & (t <= t[-1] - ms.INTERIOR_MARGIN_S + 1e-9)
+    F_true = ms.forces(*truth(t))[m]
+    k = process(t, y)
+    u = uncertainty.estimate(k, chain.subject)
+    F_off = chain.inverse_dynamics(k.theta, k.theta_dot, k.theta_ddot, mass_matrix=False).F
+    band = np.sqrt(u.parts["noise"]["F"] ** 2 + u.parts["smoothing"]["F"] ** 2)
+    pooled.setdefault("off", []).append((F_off[m] - F_true, band[m]))
+    for L in lags:
+        proc = StreamProcessor(StreamConfig.create(sample_rate_hz=fs, lag_s=L, options=AnalysisOptions(
+            angle_unit="rad", subject=measured)))
+        frames = []
+        for i in range(t.shape[0]):
+            frames += [e for e in proc.push(t[i:i + 1], y[i:i + 1]) if isinstance(e, Frames)]
+        frames += [e for e in proc.stop() if isinstance(e, Frames)]
+        F = np.concatenate([f.F for f in frames])
+        sd = np.concatenate([f.block(("F1_sd",), ("F2_sd",), ("F3_sd",)) for f in frames])
+        assert F.shape[0] == t.shape[0]
+        pooled.setdefault(L, []).append((F[m] - F_true, sd[m]))
+
+
+def _pooled_scores(pooled: dict) -> dict:
+    r = {}
+    for key, pairs in pooled.items():
+        err = np.concatenate([p[0] for p in pairs])
+        sd = np.concatenate([p[1] for p in pairs])
+        cov, sharp = _band_scores(err, sd)
+        r[key] = {"coverage": cov, "sharpness": sharp, "sd_rms": float(np.sqrt((sd ** 2).mean())),
+                  "err_rms": float(np.sqrt((err ** 2).mean()))}
+    return r
+
+
 def calibration_rows(seeds, lags=LAGS):
     """Per matrix case at 100 and 200 Hz: the streamed band's coverage and sharpness at each lag and the offline
     band's (noise and smoothing parts, as bench_uncertainty scores it) on the same samples and frames."""
-    from hns_core import uncertainty
     from hns_core.dynamics import Chain
     from hns_core.subject import Subject
 
     chain = Chain(Subject.default())
-    # the truth is computed for the default subject: the streams are given it whole (every value measured, sd 0),
-    # so that their band is the noise and the lag's parts, as the offline band is scored by its noise and
-    # smoothing parts (bench_uncertainty.py)
-    measured = Subject.create(**{key: chain.subject.as_dict()[key] for key in ("height", "mass", "trunk", "neck",
-                                                                             "head")})
+    measured = _measured_subject()
     rows = []
     for motion, noise, fs in ms.MATRIX:
         if fs not in (100.0, 200.0):
@@ -391,32 +432,28 @@ def calibration_rows(seeds, lags=LAGS):
         pooled: dict = {}
         for seed in seeds:
             mv, t, y = ms.recording(motion, noise, fs, seed)
-            m = (t >= WARMUP_S - 1e-9) & (t <= t[-1] - ms.INTERIOR_MARGIN_S + 1e-9)
-            F_true = ms.forces(*mv(t))[m]
-            k = process(t, y)
-            u = uncertainty.estimate(k, chain.subject)
-            F_off = chain.inverse_dynamics(k.theta, k.theta_dot, k.theta_ddot, mass_matrix=False).F
-            band = np.sqrt(u.parts["noise"]["F"] ** 2 + u.parts["smoothing"]["F"] ** 2)
-            pooled.setdefault("off", []).append((F_off[m] - F_true, band[m]))
-            for L in lags:
-                proc = StreamProcessor(StreamConfig.create(sample_rate_hz=fs, lag_s=L, options=AnalysisOptions(
-                    angle_unit="rad", subject=measured)))
-                frames = []
-                for i in range(t.shape[0]):
-                    frames += [e for e in proc.push(t[i:i + 1], y[i:i + 1]) if isinstance(e, Frames)]
-                frames += [e for e in proc.stop() if isinstance(e, Frames)]
-                F = np.concatenate([f.F for f in frames])
-                sd = np.concatenate([f.block(("F1_sd",), ("F2_sd",), ("F3_sd",)) for f in frames])
-                assert F.shape[0] == t.shape[0]
-                pooled.setdefault(L, []).append((F[m] - F_true, sd[m]))
-        r = {}
-        for key, pairs in pooled.items():
-            err = np.concatenate([p[0] for p in pairs])
-            sd = np.concatenate([p[1] for p in pairs])
-            cov, sharp = _band_scores(err, sd)
-            r[key] = {"coverage": cov, "sharpness": sharp, "sd_rms": float(np.sqrt((sd ** 2).mean())),
-                      "err_rms": float(np.sqrt((err ** 2).mean()))}
-        rows.append((motion, noise, fs, r))
+            _calibrate(mv, t, y, fs, lags, pooled, measured, chain)
+        rows.append((motion, noise, fs, _pooled_scores(pooled)))
+    return rows
+
+
+def calibration_other_rows(seeds, lags=LAGS):
+    """The same outside the matrix: the broadband and minimum-jerk motions of ``other`` with 0.3° white noise."""
+    from hns_core.dynamics import Chain
+    from hns_core.subject import Subject
+
+    chain = Chain(Subject.default())
+    measured = _measured_subject()
+    rows = []
+    for name in ("broadband", "minimum jerk"):
+        for fs in (100.0, 200.0):
+            pooled: dict = {}
+            for seed in seeds:
+                truth = multisine(seed) if name == "broadband" else minimum_jerk(seed)
+                t = np.arange(int(12 * fs) + 1) / fs
+                y = truth(t)[0] + np.random.default_rng(50 + seed).normal(0, 0.3 * DEG, (t.shape[0], 3))
+                _calibrate(truth, t, y, fs, lags, pooled, measured, chain)
+            rows.append((name, "white", fs, _pooled_scores(pooled)))
     return rows
 
 
@@ -461,6 +498,13 @@ def section_calibration(seeds) -> None:
         print(f"| {L:g} | {e:.2f} | {b:.2f} |")
     print(f"\n{passed} of {len(rows)} cases within the offline band's targets at every lag (coverage 0.90–0.98 "
           "white, 0.85–0.98 otherwise; sharpness ≤ 1.5). Cells: coverage / sharpness.")
+    print(f"\n### Outside the matrix ({len(seeds)} seeds; 0.3° white noise; the same scores)\n")
+    print(f"| signal | Hz | offline | {head} |")
+    print("|---|---:|---:|" + "---:|" * len(LAGS))
+    for name, _, fs, r in calibration_other_rows(seeds):
+        off = r["off"]
+        print(f"| {name} | {fs:g} | {off['coverage']:.3f} / {off['sharpness']:.2f} | " +
+              " | ".join(f"{r[L]['coverage']:.3f} / {r[L]['sharpness']:.2f}" for L in LAGS) + " |")
 
 
 SECTIONS = ("matrix", "sweep", "other", "calibration", "cost", "latency")
