@@ -426,9 +426,44 @@ class NoisePart:
                 var += 2.0 * q
         return var
 
+    def _end_packed(self) -> tuple[np.ndarray, ...]:
+        """The blocks and cross blocks as padded arrays for :func:`_end_terms_loops` (made once)."""
+        if "_packed" not in self.__dict__:
+            nb = len(self.blocks)
+            kmax = max((b.ends.shape[0] for b in self.blocks), default=1)
+            idx = np.zeros((nb, 3), dtype=np.int64)
+            dims = np.zeros(nb, dtype=np.int64)
+            interior = np.zeros((nb, 3, 3))
+            ends = np.zeros((nb, max(kmax, 1), 3, 3))
+            K = np.zeros(nb, dtype=np.int64)
+            flip = np.ones((nb, 3))
+            where = {id(b): i for i, b in enumerate(self.blocks)}
+            for i, b in enumerate(self.blocks):
+                d = len(b.idx)
+                dims[i], K[i] = d, b.ends.shape[0]
+                idx[i, :d] = b.idx
+                interior[i, :d, :d] = b.interior
+                ends[i, :K[i], :d, :d] = b.ends
+                flip[i, :d] = b.flip
+            pairs = np.array([(where[id(bj)], where[id(bk)]) for bj, bk, _ in self.cross],
+                             dtype=np.int64).reshape(-1, 2)
+            X = np.zeros((len(self.cross), 3, 3))
+            for c, (bj, bk, Xc) in enumerate(self.cross):
+                X[c, :len(bj.idx), :len(bk.idx)] = Xc
+            self._packed = (idx, dims, interior, ends, K, flip, pairs, X)
+        return self._packed
+
     def _end_terms(self, Cn: np.ndarray, t: np.ndarray, at_end: np.ndarray, frames: np.ndarray) -> np.ndarray:
         """What the end rows' own covariance adds to the interior's at frames ``frames`` (C's rows Cn there,
         t their distance to the nearest end)."""
+        if _end_terms_kernel is not None and self.blocks:
+            levels = np.ones((len(self.blocks), t.size))
+            for i, b in enumerate(self.blocks):
+                if b.level is not None:
+                    levels[i] = b.level[frames]
+            var = np.zeros(Cn.shape[:2])
+            _end_terms_kernel(np.ascontiguousarray(Cn), t.astype(np.int64), at_end, levels, *self._end_packed(), var)
+            return var
         var = np.zeros(Cn.shape[:2])
         ratios: dict[int, np.ndarray] = {}
         for b in self.blocks:
@@ -451,6 +486,64 @@ class NoisePart:
                 q *= np.sqrt((1.0 if lj is None else lj[frames]) * (1.0 if lk is None else lk[frames]))[:, None]
             var += 2.0 * q
         return var
+
+
+def _end_terms_loops(Cn, t, at_end, levels, idx, dims, interior, ends, K, flip, pairs, X, var):
+    # pragma: no cover - compiled by numba
+    """:meth:`NoisePart._end_terms` frame by frame: per block z Σ(t) z − z Σ₀ z (Σ(t) the end rows' own
+    covariance, mirrored with θ̇'s sign at the last end; Σ₀ the interior's) times its level, and per pair
+    of correlated blocks the interior correlation at the rows' own sds. The quadratic forms are summed in
+    loops where numpy's einsums and products sum otherwise: ≤ 1e-13 of the terms (tests/core/test_kernels.py)."""
+    nn, P, _ = Cn.shape
+    nb = idx.shape[0]
+    S = np.empty((nb, 3, 3))
+    r = np.ones((nb, 3))
+    for i in range(nn):
+        ti = t[i]
+        for b in range(nb):
+            d = dims[b]
+            for a in range(d):
+                for c in range(d):
+                    if ti < K[b]:
+                        v = ends[b, ti, a, c]
+                        if at_end[i]:
+                            v = v * (flip[b, a] * flip[b, c])
+                    else:
+                        v = interior[b, a, c]
+                    S[b, a, c] = v
+            for a in range(d):
+                r[b, a] = np.sqrt(max(S[b, a, a], 0.0)) / np.sqrt(max(interior[b, a, a], 1e-300))
+        for p in range(P):
+            acc = 0.0
+            for b in range(nb):
+                d = dims[b]
+                q1 = 0.0
+                q0 = 0.0
+                for a in range(d):
+                    za = Cn[i, p, idx[b, a]]
+                    s1 = 0.0
+                    s0 = 0.0
+                    for c in range(d):
+                        zc = Cn[i, p, idx[b, c]]
+                        s1 += S[b, a, c] * zc
+                        s0 += interior[b, a, c] * zc
+                    q1 += za * s1
+                    q0 += za * s0
+                acc += (q1 - q0) * levels[b, i]
+            for e in range(pairs.shape[0]):
+                bj, bk = pairs[e, 0], pairs[e, 1]
+                q = 0.0
+                for a in range(dims[bj]):
+                    za = Cn[i, p, idx[bj, a]]
+                    sa = 0.0
+                    for c in range(dims[bk]):
+                        sa += X[e, a, c] * (r[bj, a] * r[bk, c] - 1.0) * Cn[i, p, idx[bk, c]]
+                    q += za * sa
+                acc += 2.0 * q * np.sqrt(levels[bj, i] * levels[bk, i])
+            var[i, p] += acc
+
+
+_end_terms_kernel = kernels.jit(_end_terms_loops)
 
 
 def with_moment_rows(C: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:

@@ -30,7 +30,7 @@ PARTS = ("F", "joint_moments", "inertial", "coriolis", "gravity", "spring", "bas
 KERNELS = [(dynamics, "_frames_kernel"), (whittaker, "_residual_kernel"), (bandwidth, "_cosine_rows"),
            (chain, "_rows_kernel"), (derivatives, "_central_kernel"), (spectra, "_irls_kernel"),
            (operators, "_central_rows_kernel"), (uncertainty, "_parts_kernel"),
-           (noise, "_norms_kernel")]
+           (noise, "_norms_kernel"), (noise, "_end_terms_kernel")]
 
 
 def test_numba_is_installed_and_used() -> None:
@@ -250,3 +250,32 @@ def test_moment_norms_compiled_within_rounding(monkeypatch, r) -> None:
     assert np.all(np.abs(a - b) <= 1e-15 * 4 * scale)
     assert np.all(a[::11] == 0.0)
     np.testing.assert_allclose(a[:, :3], b[:, :3], rtol=1e-15 * r, atol=0)
+
+
+@pytest.mark.parametrize("motion, kind, fs", [("brisk", "wobble", 100.0), ("brisk", "marker", 500.0),
+                                              ("brisk", "white", 100.0), ("fast", "wobble", 30.0)])
+def test_end_frames_covariance_compiled_within_rounding(monkeypatch, motion, kind, fs) -> None:
+    """The end frames' own covariances (each block's end rows, mirrored at the last end, with its local
+    level; the correlated angles' cross blocks at the rows' own sds), compiled and numpy: the noise part
+    the same to rounding (the quadratic forms are summed in another order), the other parts bit for bit."""
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "bench"))
+    import mocap_signals as ms
+
+    _, t, y = ms.recording(motion, kind, fs, 0)
+    k = process(t, y)
+    sources, rho, _, _ = noise.noise_sources(k)
+    part = noise.NoisePart(sources, k.n_frames, rho)
+    if (motion, kind, fs) == ("brisk", "wobble", 100.0):  # the case that has both
+        assert part.cross and any(b.level is not None for b in part.blocks)
+    a, b = _both(monkeypatch, noise, "_end_terms_kernel", uncertainty.estimate, k, Subject.default())
+    for key in ("F", "joint_moments"):
+        np.testing.assert_allclose(a.parts["noise"][key], b.parts["noise"][key], rtol=1e-13, atol=0)
+        _identical(a.parts["subject"][key], b.parts["subject"][key])
+        _identical(a.parts["smoothing"][key], b.parts["smoothing"][key])
+    reach = part.reach
+    assert 0 < reach < k.n_frames // 2
+    inner = slice(reach, k.n_frames - reach)  # away from the ends the kernel is not used: bit for bit
+    _identical(a.parts["noise"]["F"][inner], b.parts["noise"]["F"][inner])
