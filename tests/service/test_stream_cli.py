@@ -201,8 +201,10 @@ def test_lsl_in_through_the_server_and_lsl_out(server, kind):
     # each answer is matched to the input sample it belongs to by its stamp (the pump's clock), not by
     # counting back from the last one, so a lost or extra answer shows here as what it is
     k = np.rint((rows[:, col["time_s"]] - clock["t0"]) * fs).astype(int)
-    assert np.array_equal(k, np.arange(k[0], n)) and k[0] <= 250, (k[:3], k[-3:], k.shape[0])
-    interior = slice(250, -100)
+    # (how many answers precede the inlet's subscription depends on the machine's load: the answers' outlet exists
+    # only once the first frames are in, and this inlet must then find it)
+    assert np.array_equal(k, np.arange(k[0], n)) and k[0] <= 450, (k[:3], k[-3:], k.shape[0])
+    interior = (k >= 250) & (k < n - 100)  # after the 2 s warm-up and its settling, before the end's flush
     off = np.abs(ang[interior] - th[k][interior])
     assert off.max() < np.radians(0.5), (kind, off.max(axis=0), np.median(ang[interior] - th[k][interior], axis=0))
     if kind == "markers-auto":  # said once, with the directions found: 35° from +x about +z, and +z
