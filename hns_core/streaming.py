@@ -1206,7 +1206,11 @@ class StreamProcessor:
                         ring.n += 1
                 self.seg_frames += 1
                 self.k_last = k
-                if (self.model is not None and self.seg_frames < self.next_learn and self.one_path
+                # the one frame due, in plain floats, unless a learning step is due now (one already pending
+                # counts as started: else, once a step outlasts the next one's due time, every frame took the
+                # numpy path, several times dearer, until it ended)
+                if (self.model is not None and (self.seg_frames < self.next_learn or self.pending is not None)
+                        and self.one_path
                         and self.seg_frames - self.lag - self.emitted == 1
                         and self.emitted + self.lag - self.model.window + 1 >= self.seg_frames - ring.n):
                     self._emit_one(events)

@@ -188,6 +188,33 @@ def test_one_frame_and_many_frames_give_the_same_answers():
                                rtol=1e-10, atol=1e-10)
 
 
+def test_frames_take_the_one_frame_path_while_a_learning_step_outlasts_the_next_ones_due_time(monkeypatch):
+    """A service runs learning steps on threads (learn_inline=False); when one is still pending at the next
+    step's due time (a loaded worker), the frames after it are still answered one at a time in plain floats
+    (the vectorised path costs several times more per frame, which made a loaded worker fall further
+    behind), with the same answers as the vectorised path."""
+    fs = 200.0
+    t, y = _signal(2400, fs)
+    cfg = StreamConfig.create(sample_rate_hz=fs, lag_s=0.1, options=AnalysisOptions(angle_unit="rad"))
+    a = StreamProcessor(cfg, learn_inline=False)
+    for i in range(1200):  # the first model, and the step due at 3 s left pending
+        a.push(t[i:i + 1], y[i:i + 1])
+        if a.pending is not None and a.model is None:
+            job = a.pending
+            a.adopt(job, job.run())
+    assert a.model is not None and a.pending is not None
+    b = copy.deepcopy(a)
+    calls = []
+    real = StreamProcessor._emit_fir
+    monkeypatch.setattr(StreamProcessor, "_emit_fir", lambda self, n, ev: (calls.append(n), real(self, n, ev)))
+    one = _frames([e for i in range(1200, 2000) for e in a.push(t[i:i + 1], y[i:i + 1])])  # past 4.5 s and 6.75 s
+    assert a.pending is not None and a.seg_frames > a.next_learn and calls == []
+    many = _frames(b.push(t[1200:2000], y[1200:2000]))
+    assert len(one) == 800 and sum(f.n for f in many) == 800 and calls
+    np.testing.assert_allclose(np.concatenate([f.record for f in one]), np.concatenate([f.record for f in many]),
+                               rtol=1e-10, atol=1e-10)
+
+
 def test_every_frame_is_answered_once_in_order_with_units_and_conventions():
     fs = 120.0
     t, y = _signal(1500, fs)
