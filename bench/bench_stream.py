@@ -21,8 +21,9 @@ Sections (``--sections a,b``; default all):
 * ``cost``: the processor's cost per frame in-process (one frame per push, the live path), with the band
   and without it (omit "uncertainty") interleaved, a relearning step, and the memory per stream.
 * ``latency``: a real server and N concurrent WebSocket streams at R Hz (default 64 × 200 Hz, one frame
-  per message, binary, then JSON): p50/p99/max from a frame's arrival to its answer, the worker's CPU
-  per frame, the load generator's CPU (bench/stream_load.py says how it runs). Not in the default set.
+  per message, binary, then JSON, each on the server's ASGI path and then its direct path): p50/p99/max
+  from a frame's arrival to its answer (the steady state, and between relearnings), the worker's CPU per
+  frame, the load generator's CPU (bench/stream_load.py says how it runs). Not in the default set.
 
 Run from the project root::
 

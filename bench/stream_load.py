@@ -270,9 +270,12 @@ def measure(n: int, fs: float, seconds: float, lag_s: float, binary: bool, path:
     total = n * frames
     quiet = quiet_cost(cpu["samples"], n * fs, *QUIET_S) if seconds >= QUIET_S[1] + 1 else (np.nan, np.nan)
     window = np.concatenate([x[int(QUIET_S[0] * fs):int(QUIET_S[1] * fs)] for x in lats])
-    if not window.size or np.nanmedian(window) > 0.05:  # the worker was behind: its CPU then is not this window's
+    window = window[~np.isnan(window)]
+    quiet_ms = np.percentile(window, [50, 99, 100]) * 1e3 if window.size else [np.nan] * 3
+    if not window.size or np.median(window) > 0.05:  # the worker was behind: its CPU then is not this window's
         quiet = (np.nan, quiet[1])
-    return {"quiet_server_us": quiet[0], "quiet_client_us": quiet[1], "streams": n, "rate": fs, "seconds": seconds,
+    return {"quiet_ms": quiet_ms, "quiet_server_us": quiet[0], "quiet_client_us": quiet[1], "streams": n,
+            "rate": fs, "seconds": seconds,
             "lag_s": lag_s, "form": "binary" if binary else "JSON",
             "path": path, "steady_ms": np.percentile(steady, [50, 99, 100]) * 1e3 if steady.size else [np.nan] * 3,
             "warm_ms": np.percentile(warm, [50, 99, 100]) * 1e3 if warm.size else [np.nan] * 3,
@@ -290,18 +293,20 @@ def section_latency(n: int, fs: float, seconds: float, lag_s: float, paths: tupl
           f"{seconds:g} s each, one frame per message\n")
     load0 = os.getloadavg()[0]
     print("| form | server path | steady state after the first relearning steps: p50 / p99 / max (ms) | while they "
-          "run (2.2 s to the steady state): p50 / p99 / max (ms) | steady answers over 5 ms | answers missing | "
+          "run (2.2 s to the steady state): p50 / p99 / max (ms) | between relearnings (11-15 s): p50 / p99 / max "
+          "(ms) | steady answers over 5 ms | answers missing | "
           "worker CPU per frame, all (µs) | worker CPU per frame between relearnings (µs) | worker CPU (share of a "
           "core) | load generator CPU per frame (µs) | load generator CPU (share of a core) |")
-    print("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+    print("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     rows = []
     for binary in forms:
         for path in paths:  # the two paths one after the other, for each form
             r = measure(n, fs, seconds, lag_s, binary, path)
             rows.append(r)
-            s, w = r["steady_ms"], r["warm_ms"]
+            s, w, q = r["steady_ms"], r["warm_ms"], r["quiet_ms"]
             print(f"| {r['form']} | {path} | {s[0]:.2f} / {s[1]:.2f} / {s[2]:.1f} | {w[0]:.2f} / {w[1]:.2f} / "
-                  f"{w[2]:.1f} | {r['over_5ms']:.2f} % | {r['missing']} of {r['frames']:,} | "
+                  f"{w[2]:.1f} | {q[0]:.2f} / {q[1]:.2f} / {q[2]:.1f} | {r['over_5ms']:.2f} % | "
+                  f"{r['missing']} of {r['frames']:,} | "
                   f"{r['server_us_per_frame']:.1f} | {r['quiet_server_us']:.1f} | {r['server_core']:.2f} | "
                   f"{r['client_us_per_frame']:.1f} | {r['client_core']:.2f} |", flush=True)
     for binary in forms:
