@@ -1169,11 +1169,34 @@ class StreamProcessor:
             raise ValueError(f"values of shape {v.shape} for {t.shape[0]} times and {self.C} channels")
         events: list[Event] = []
         if t.shape[0] == 1:
+            if self.model is None and self.pending is not None:
+                self._room(1, events)
             self._push_one(float(t[0]), v[0], events)
             return events
-        for start in range(0, t.shape[0], _CHUNK):
-            self._push(t[start:start + _CHUNK], v[start:start + _CHUNK], events)
+        start, n = 0, t.shape[0]
+        while start < n:  # in pieces the ring can hold until they are answered
+            size = self._room(min(_CHUNK, n - start), events)
+            self._push(t[start:start + size], v[start:start + size], events)
+            start += size
         return events
+
+    def _room(self, want: int, events: list[Event]) -> int:
+        """How many of ``want`` frames to take next so that the ring never drops a frame not yet answered (a
+        message longer than the ring, or frames arriving faster than a learning step on a thread): before the
+        first model, up to the warm-up's learning step first; then no more than the ring holds beside the
+        unanswered frames and the model's window. With no room and the first model still being learnt on a
+        thread, that step is run here (the thread's result is then not adopted again: :meth:`adopt`)."""
+        if self.model is None and self.seg_frames < self.next_learn:
+            want = min(want, self.next_learn - self.seg_frames)
+        room = self.ring.cap - (self.seg_frames - self.emitted)
+        if self.model is not None:
+            room -= self.model.window
+        elif room < 1 and self.pending is not None and self.pending.segment == self.segment:
+            job, self.pending = self.pending, None
+            self._adopt(job, job.run(), events)
+            self._answer(events)
+            room = self.ring.cap - (self.seg_frames - self.emitted) - (self.model.window if self.model else 0)
+        return max(1, min(want, room))
 
     def _push_one(self, t: float, v: np.ndarray, events: list[Event]) -> None:
         """One frame: the path of a live stream, in plain floats where numpy would cost more."""
@@ -1260,15 +1283,15 @@ class StreamProcessor:
         for i in np.flatnonzero(~ok):
             frame = first + int(i)
             if not math.isfinite(t[i]):
-                events.append(self._refuse(frame, ("t", int(i)), f"t is {t[i]!r} at frame {frame}: a finite time "
-                                           "in s is required"))
+                events.append(self._refuse(frame, ("t", int(i)), f"t is {float(t[i])!r} at frame {frame}: a finite "
+                                           "time in s is required"))
                 continue
             bad = np.flatnonzero(~np.isfinite(x[i]))
             j = int(bad[0]) if bad.size else int(np.flatnonzero(np.abs(x[i]) > limits)[0])
             what, col = ("theta", j) if j < 3 else ("base", j - 3)
             if bad.size:
-                why = (f"{self.names[j]} is {x[i, j]!r} at frame {frame}: every value of a frame is required (send "
-                       "no frame for a missing sample: a short gap is interpolated)")
+                why = (f"{self.names[j]} is {float(x[i, j])!r} at frame {frame}: every value of a frame is required "
+                       "(send no frame for a missing sample: a short gap is interpolated)")
             else:
                 why = f"{self.names[j]} = {x[i, j]:.6g} at frame {frame} is not of a human movement; is the unit right?"
             events.append(self._refuse(frame, (what, int(i), col), why))
@@ -1381,8 +1404,9 @@ class StreamProcessor:
     def adopt(self, job: LearnJob, model: StreamModel) -> list[Event]:
         """Install what ``job`` learnt (from :attr:`pending`); returns the events that became due."""
         events: list[Event] = []
-        if self.pending is job:
-            self.pending = None
+        if self.pending is not job:  # already run here (at a stop, or for frames that could not wait)
+            return events
+        self.pending = None
         if job.segment == self.segment:
             self._adopt(job, model, events)
         self._answer(events)
@@ -1508,7 +1532,14 @@ class StreamProcessor:
         n_seg = self.seg_frames
         real = min(self.ring.n, n_seg)  # the segment's own frames kept (not the backcast before it)
         offset = n_seg - real  # segment index of the first of them
-        first = max(first, offset)
+        if first < offset:  # no longer kept (push() takes frames in pieces the ring holds: not expected)
+            lost = offset - first
+            self.unanswered += lost
+            events.append(Notice("unanswered", f"{lost} frame(s) of segment {self.segment} (its frames {first} to "
+                                 f"{offset - 1}) were no longer kept when they could be answered, and were not "
+                                 "answered", self.frames_in, None, {"frames": lost}))
+            first = offset
+            self.emitted = max(self.emitted, offset)
         if last <= first:
             self.emitted = max(self.emitted, last)
             return

@@ -479,7 +479,8 @@ class _Session:
             for j, v in enumerate(cells):
                 if v is not None and (isinstance(v, bool) or not isinstance(v, (int, float))):
                     where = f"{field}/{i}" + (f"/{j}" if width else "")
-                    self._message_error(f"{where[1:].replace('/', '[', 1)}: {v!r} is not a number", where, first + i)
+                    place = f"{field[1:]}[{i}]" + (f"[{j}]" if width else "")
+                    self._message_error(f"{place}: {v!r} is not a number", where, first + i)
                     return None
         a = np.array([[math.nan if v is None else v for v in (r if width else [r])] for r in rows], dtype=float)
         return a if width else a[:, 0]

@@ -215,6 +215,65 @@ def test_frames_take_the_one_frame_path_while_a_learning_step_outlasts_the_next_
                                rtol=1e-10, atol=1e-10)
 
 
+@pytest.mark.parametrize("pieces", [[6000], [300, 4096, 4096], [1] * 250 + [5750]],
+                         ids=["one message of 60 s", "messages of 41 s", "one frame at a time, then 57 s"])
+def test_a_message_longer_than_the_ring_is_answered_to_its_last_frame(pieces):
+    """A stream keeps a ring of 20 s (at 100 Hz 2000 frames; its learning window); frames sent in one message
+    longer than that, before or after the first model, are taken in pieces the ring holds until they are
+    answered: every frame answered once, on its grid time, none said unanswered. (They were dropped without a
+    word: 6000 frames in one message gave 3904 answers.)"""
+    fs = 100.0
+    n = sum(pieces)
+    t, y = _signal(n, fs)
+    proc = StreamProcessor(StreamConfig.create(sample_rate_hz=fs, options=AnalysisOptions(angle_unit="rad")))
+    assert proc.ring.cap < max(pieces)
+    events, at = [], 0
+    for k in pieces:
+        events += proc.push(t[at:at + k], y[at:at + k])
+        at += k
+    events += proc.stop()
+    frames = _frames(events)
+    np.testing.assert_allclose(_cat(frames, "time"), t, rtol=0, atol=1e-12)
+    assert not [e for e in events if isinstance(e, Notice) and e.kind == "unanswered"]
+    s = proc.summary()
+    assert s["frames_out"] == n and s["unanswered"] == 0
+
+
+def test_frames_faster_than_a_learning_step_on_a_thread_are_not_lost():
+    """In a service the first learning step runs on a thread (learn_inline=False) while frames go on arriving;
+    a client sending much faster than real time fills the ring before it is done. Then the step is run where
+    the frames arrive, so nothing is overwritten unanswered, and the thread's late result is not adopted a
+    second time (one smoothing notice)."""
+    fs = 100.0
+    t, y = _signal(6000, fs)
+    proc = StreamProcessor(StreamConfig.create(sample_rate_hz=fs, options=AnalysisOptions(angle_unit="rad")),
+                           learn_inline=False)
+    events, first = [], None
+    for i in range(0, 6000, 50):
+        events += proc.push(t[i:i + 50], y[i:i + 50])
+        if first is None and proc.pending is not None:
+            first = proc.pending  # the thread: still running while 60 s of frames arrive
+    assert first is not None and proc.model is not None
+    assert sum(isinstance(e, Notice) and e.kind == "smoothing" for e in events) == 1
+    assert proc.adopt(first, first.run()) == []
+    events += proc.stop()
+    np.testing.assert_allclose(_cat(_frames(events), "time"), t, rtol=0, atol=1e-12)
+    assert proc.summary()["unanswered"] == 0
+
+
+def test_a_refused_value_is_named_in_plain_words():
+    """A NaN value or time is refused with 'nan' in its text, not numpy's repr ('np.float64(nan)')."""
+    fs = 100.0
+    t, y = _signal(400, fs)
+    y[50, 2] = np.nan
+    t[60] = np.inf
+    proc = StreamProcessor(StreamConfig.create(sample_rate_hz=fs, options=AnalysisOptions(angle_unit="rad")))
+    refusals = [e for e in proc.push(t, y) if isinstance(e, Refusal)]
+    assert [r.frame for r in refusals] == [50, 60]
+    assert "θ3 (head) is nan at frame 50" in refusals[0].detail and "t is inf at frame 60" in refusals[1].detail
+    assert "np." not in refusals[0].detail + refusals[1].detail
+
+
 def test_every_frame_is_answered_once_in_order_with_units_and_conventions():
     fs = 120.0
     t, y = _signal(1500, fs)

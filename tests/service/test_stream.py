@@ -248,6 +248,8 @@ def test_bad_frames_are_refused_with_field_and_frame_and_the_stream_goes_on(ws_s
     assert code == 1000 and len(errors) == 3
     assert errors[0]["frame"] == 304 and errors[0]["field"] == "/theta/4/1"
     assert errors[1]["field"] == "/theta" and errors[2]["field"] == "/theta/0/1"
+    assert "θ2 (neck) is nan at frame 304" in errors[0]["detail"] and "np." not in errors[0]["detail"]
+    assert errors[2]["detail"].startswith("theta[0][1]: 'x' is not a number")
     gap = [m for m in msgs if m["type"] == "notice" and m["kind"] == "gap"]
     assert len(gap) == 1 and gap[0]["frames"] == 1
     summary = msgs[-1]
