@@ -108,6 +108,9 @@ def _replay(path: Path, options: Any, speed: float) -> tuple[float, dict[str, An
 
 _AXIS = re.compile(r"^(.*?)[ _.:\-]?([xyz])$", re.IGNORECASE)
 
+LSL_LINGER_S = 1.0
+"""``--lsl-out``: seconds the answers' outlet stays open after its last sample, while it has consumers."""
+
 PIN_S = 2.0
 """An LSL marker stream whose ``forward`` or ``up`` is ``"auto"``: seconds of frames the directions are estimated
 from, once; they are then kept for the whole stream (estimated chunk by chunk they would jump between chunks)."""
@@ -295,6 +298,13 @@ class _Out:
     def close(self) -> None:
         if self.csv is not None:
             self.csv.close()
+        if self.outlet is not None:
+            # liblsl sends an outlet's samples from its own threads and drops what is still queued when the outlet
+            # is destroyed (a consumer then sees "transmission broke off" and lacks the last answers): give the
+            # consumers LSL_LINGER_S to receive them before the outlet goes
+            if self.outlet.have_consumers():
+                time.sleep(LSL_LINGER_S)
+            self.outlet = None
 
 
 def _units(columns: list[Any]) -> list[str]:
