@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import asyncio
 import gc
+import sys
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 from typing import Any
@@ -71,6 +72,10 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         # not rescan it: 0.37 -> 0.12 ms of collection per 1000-frame request, measured in-process.
         gc.collect()
         gc.freeze()
+        # A thread holding the interpreter lock (a stream's learning step, an analysis's Python parts) hands it
+        # back to the event loop after this long instead of CPython's 5 ms, so that live answers do not wait
+        # behind it: with 64 streams at 200 Hz on one worker p99 11 -> 6.8 ms (docs/streaming.md).
+        sys.setswitchinterval(stream.GIL_SWITCH_INTERVAL_S)
         die_with_supervisor()  # a worker whose supervisor is gone drains and exits
         watch = asyncio.create_task(watch_event_loop())  # hns_event_loop_lag_seconds
         try:

@@ -50,11 +50,39 @@ log = logging.getLogger("hns.service")
 NORMAL, GOING_AWAY, INVALID_DATA, POLICY, TRY_AGAIN = 1000, 1001, 1007, 1008, 1013
 
 
+#: The share of a worker's time its streams' relearning steps may take: after each step the next one waits
+#: (1 / RELEARN_DUTY − 1) times as long as that step took. First models are not paced (until a stream has one
+#: it is not answered); a later step is, and the stream's model answers meanwhile.
+RELEARN_DUTY = 0.25
+#: The worker's interpreter-lock switch interval (``sys.setswitchinterval``, set when a worker starts; CPython's
+#: default is 5 ms): how long a learning step's thread may hold the lock while a live frame waits.
+GIL_SWITCH_INTERVAL_S = 0.0005
+
+
 class Streams:
-    """The worker's count of open streams (one event loop per worker: no lock needed)."""
+    """The worker's count of open streams (one event loop per worker: no lock needed), and its relearning
+    steps, paced (:meth:`relearn`)."""
 
     def __init__(self) -> None:
         self.open = 0
+        self._turn: asyncio.Lock | None = None
+        self._free_at = 0.0
+
+    async def relearn(self, job: Any) -> Any:
+        """Run a stream's relearning step on a thread, one at a time per worker and at most RELEARN_DUTY of the
+        time: streams started together relearn together (at 3, 4.5, 6.75, 10.1 s... of their segments), and 64
+        steps of 15–25 ms at once held the event loop's interpreter lock for over a second (docs/streaming.md)."""
+        if self._turn is None:
+            self._turn = asyncio.Lock()
+        async with self._turn:
+            wait = self._free_at - perf_counter()
+            if wait > 0:
+                await asyncio.sleep(wait)
+            started = perf_counter()
+            model = await asyncio.to_thread(job.run)
+            done = perf_counter()
+            self._free_at = done + (done - started) * (1.0 / RELEARN_DUTY - 1.0)
+        return model
 
 
 def _metrics() -> Any:
@@ -502,7 +530,8 @@ class _Session:
             self.answer_s.append(took)
 
     async def _learn(self, job: Any) -> None:
-        model = await asyncio.to_thread(job.run)
+        first = self.proc is None or self.proc.model is None  # a first model is not paced: nothing answers yet
+        model = await (asyncio.to_thread(job.run) if first else self.ws.app.state.streams.relearn(job))
         proc = self.proc
         self.learning = None
         if proc is not None and self.closing is None:
