@@ -82,6 +82,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             yield
         finally:
             watch.cancel()
+            app.state.streams.close()  # the streams' learning process
 
     app = FastAPI(title="hns — head–neck–spine inverse dynamics", version=__version__,
                   description=DESCRIPTION, lifespan=lifespan, generate_unique_id_function=_operation_id,

@@ -19,8 +19,10 @@ the smoothing runs on a thread, so one stream's relearning never holds the other
 from __future__ import annotations
 
 import asyncio
+import concurrent.futures
 import logging
 import math
+import multiprocessing
 from collections import deque
 from time import perf_counter
 from typing import Any
@@ -61,17 +63,20 @@ GIL_SWITCH_INTERVAL_S = 0.0005
 
 class Streams:
     """The worker's count of open streams (one event loop per worker: no lock needed), and its relearning
-    steps, paced (:meth:`relearn`)."""
+    steps, paced and run in a process of the worker's own (:meth:`relearn`)."""
 
     def __init__(self) -> None:
         self.open = 0
         self._turn: asyncio.Lock | None = None
         self._free_at = 0.0
+        self._pool: concurrent.futures.ProcessPoolExecutor | None = None
+        self._pool_failed = False
 
     async def relearn(self, job: Any) -> Any:
-        """Run a stream's relearning step on a thread, one at a time per worker and at most RELEARN_DUTY of the
-        time: streams started together relearn together (at 3, 4.5, 6.75, 10.1 s... of their segments), and 64
-        steps of 15–25 ms at once held the event loop's interpreter lock for over a second (docs/streaming.md)."""
+        """Run a stream's relearning step, one at a time per worker and at most RELEARN_DUTY of the time, in the
+        worker's learning process: streams started together relearn together (at 3, 4.5, 6.75, 10.1 s... of their
+        segments), and 64 steps of 15–25 ms on threads held the event loop's interpreter lock for over a second
+        (docs/streaming.md). Should that process fail (it could not start, or died), steps run on a thread."""
         if self._turn is None:
             self._turn = asyncio.Lock()
         async with self._turn:
@@ -79,10 +84,29 @@ class Streams:
             if wait > 0:
                 await asyncio.sleep(wait)
             started = perf_counter()
-            model = await asyncio.to_thread(job.run)
+            model = await self._run(job)
             done = perf_counter()
             self._free_at = done + (done - started) * (1.0 / RELEARN_DUTY - 1.0)
         return model
+
+    async def _run(self, job: Any) -> Any:
+        if not self._pool_failed:
+            try:
+                if self._pool is None:  # forkserver: a fresh interpreter, not a copy of the worker's threads
+                    self._pool = concurrent.futures.ProcessPoolExecutor(
+                        1, mp_context=multiprocessing.get_context("forkserver"))
+                return await asyncio.get_running_loop().run_in_executor(self._pool, job.run)
+            except (OSError, concurrent.futures.process.BrokenProcessPool) as e:
+                log.warning("stream learning process unavailable (%s): relearning steps run on a thread", e)
+                self._pool_failed = True
+                self.close()
+        return await asyncio.to_thread(job.run)
+
+    def close(self) -> None:
+        """End the learning process (the worker is stopping); a step still running in it is not waited for."""
+        if self._pool is not None:
+            self._pool.shutdown(wait=False, cancel_futures=True)
+            self._pool = None
 
 
 def _metrics() -> Any:
