@@ -23,6 +23,7 @@ import concurrent.futures
 import logging
 import math
 import multiprocessing
+import pickle
 from collections import deque
 from time import perf_counter
 from typing import Any
@@ -90,17 +91,23 @@ class Streams:
         return model
 
     async def _run(self, job: Any) -> Any:
-        if not self._pool_failed:
+        if not self._pool_failed and self._pool is None:
+            try:  # forkserver: a fresh interpreter, not a copy of the worker's threads and sockets
+                self._pool = concurrent.futures.ProcessPoolExecutor(
+                    1, mp_context=multiprocessing.get_context("forkserver"))
+            except Exception as e:  # no process can be had here (a sandbox, a daemonic parent)
+                self._fail(e)
+        if self._pool is not None:
             try:
-                if self._pool is None:  # forkserver: a fresh interpreter, not a copy of the worker's threads
-                    self._pool = concurrent.futures.ProcessPoolExecutor(
-                        1, mp_context=multiprocessing.get_context("forkserver"))
                 return await asyncio.get_running_loop().run_in_executor(self._pool, job.run)
-            except (OSError, concurrent.futures.process.BrokenProcessPool) as e:
-                log.warning("stream learning process unavailable (%s): relearning steps run on a thread", e)
-                self._pool_failed = True
-                self.close()
+            except (OSError, pickle.PicklingError, concurrent.futures.process.BrokenProcessPool) as e:
+                self._fail(e)  # the process could not start or died: this step and the next ones on a thread
         return await asyncio.to_thread(job.run)
+
+    def _fail(self, e: BaseException) -> None:
+        log.warning("stream learning process unavailable (%s): relearning steps run on a thread", e)
+        self._pool_failed = True
+        self.close()
 
     def close(self) -> None:
         """End the learning process (the worker is stopping); a step still running in it is not waited for."""
