@@ -30,9 +30,9 @@ import numpy as np
 
 from hns_core.readers import limits
 from hns_core.readers.registry import FormatInfo, Probe
-from hns_core.readers.series import AngleTrack, assemble, resolve_time
+from hns_core.readers.series import AngleTrack, assemble
 from hns_core.readers.text import decode, fail, shown, split_lines
-from hns_core.readers.trc import numeric_grid
+from hns_core.readers.trc import grid_time, numeric_grid
 from hns_core.recording import AngleUnit, Recording
 
 __all__ = ["FORMATS", "read", "sniff"]
@@ -124,12 +124,7 @@ def read(probe: Probe, *, time_unit: str | None = None) -> Recording:
         blanks += sum(1 for c in cells[1:] if not c)
         rows.append(cells)
     grid, empty = numeric_grid(rows, [ln for ln, _ in body], labels, filename)
-    bad = np.flatnonzero(empty[:, 0])
-    if bad.size:
-        raise fail(filename, "the time cell is empty", line=body[int(bad[0])][0], column=1,
-                   expected="a time on every row")
-    rt = resolve_time(grid[:, 0], what="column 1 'time'", filename=filename, stated="s",
-                      stated_by="the OpenSim table format (time in seconds)", user=time_unit)
+    rt = grid_time(grid, empty, body, 0, "time", filename, "the OpenSim table format (time in seconds)", time_unit)
     translations = [j for j in range(1, m) if _TRANSLATION.search(labels[j])]
     row_lines = np.array([ln for ln, _ in body], dtype=np.int64)  # where each row was read (Recording.locate)
     tracks = [AngleTrack(labels[j], j + 1, rt.seconds, grid[:, j], None if j in translations else unit, row_lines)

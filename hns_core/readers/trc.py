@@ -33,7 +33,7 @@ import numpy as np
 
 from hns_core.readers import limits
 from hns_core.readers.registry import FormatInfo, Probe
-from hns_core.readers.series import resolve_time
+from hns_core.readers.series import ResolvedTime, resolve_time
 from hns_core.readers.text import decode, fail, shown, split_lines
 from hns_core.recording import PointChannel, Recording
 
@@ -100,12 +100,8 @@ def read(probe: Probe, *, time_unit: str | None = None) -> Recording:
     n = h.n
     body, tabs, rows = _data_rows(lines, n, filename, notes)
     grid, empty = numeric_grid(rows, [ln for ln, _ in body], ["Frame#", "Time", *_component_names(h.names)], filename)
-    bad_time = np.flatnonzero(empty[:, 1])
-    if bad_time.size:
-        raise fail(filename, "the Time cell is empty", line=body[int(bad_time[0])][0], column=2,
-                   expected="a time on every row")
-    rt = resolve_time(grid[:, 1], what="column 2 'Time'", filename=filename, stated="s",
-                      stated_by="the TRC format (its Time column is in seconds)", user=time_unit)
+    rt = grid_time(grid, empty, body, 1, "Time", filename, "the TRC format (its Time column is in seconds)",
+                   time_unit)
     xyz = grid[:, 2:].reshape(len(rows), n, 3)
     gone = empty[:, 2:].reshape(len(rows), n, 3).any(axis=2) | ~np.isfinite(xyz).all(axis=2)
     partial = int((empty[:, 2:].reshape(len(rows), n, 3).any(axis=2)
@@ -289,6 +285,18 @@ def _rows(body: list[tuple[int, str]], tabs: bool, width: int, n: int, filename:
             short += 1
         rows.append(cells)
     return rows, short
+
+
+def grid_time(grid: np.ndarray, empty: np.ndarray, body: Sequence[tuple[int, Any]], col: int, name: str,
+              filename: str, stated_by: str, user: str | None) -> ResolvedTime:
+    """The time column ``col`` (0-based) of a :func:`numeric_grid`, named ``name``, in seconds as the format
+    states (:func:`~hns_core.readers.series.resolve_time`); an empty time cell is refused at its line."""
+    bad = np.flatnonzero(empty[:, col])
+    if bad.size:
+        raise fail(filename, f"the {name} cell is empty", line=body[int(bad[0])][0], column=col + 1,
+                   expected="a time on every row")
+    return resolve_time(grid[:, col], what=f"column {col + 1} {name!r}", filename=filename, stated="s",
+                        stated_by=stated_by, user=user)
 
 
 def numeric_grid(rows: list[list[str]], line_numbers: Sequence[int], columns: Sequence[str],
