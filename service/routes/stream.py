@@ -44,7 +44,6 @@ from ..locations import body_pointer, json_pointer
 from ..origins import origin_refusal
 from ..problems import PROBLEM_JSON, PROBLEM_TYPES
 from ..schemas.stream import StreamStart
-from ..ws import DIRECT
 
 router = APIRouter(tags=["live streams"])
 log = logging.getLogger("hns.service")
@@ -427,6 +426,8 @@ class _Session:
                    "model": options.model, "subject": options.subject.as_dict(),
                    "processing": self.proc.applied(), "units": UNITS, "hns_version": __version__})
         self.started = perf_counter()
+        from ..ws import DIRECT  # here, not at import: service.ws needs websockets, the app's import does not
+
         fast = self.ws.scope.get("extensions", {}).get(DIRECT)
         if fast is not None and self.settings.stream_path == "direct":
             fast.direct = self._direct  # from the next message on (service/ws.py)
