@@ -1188,15 +1188,16 @@ class StreamProcessor:
         thread, that step is run here (the thread's result is then not adopted again: :meth:`adopt`)."""
         if self.model is None and self.seg_frames < self.next_learn:
             want = min(want, self.next_learn - self.seg_frames)
-        room = self.ring.cap - (self.seg_frames - self.emitted)
-        if self.model is not None:
-            room -= self.model.window
-        elif room < 1 and self.pending is not None and self.pending.segment == self.segment:
+
+        def room() -> int:
+            return self.ring.cap - (self.seg_frames - self.emitted) - (self.model.window if self.model else 0)
+
+        if (self.model is None and room() < 1 and self.pending is not None
+                and self.pending.segment == self.segment):
             job, self.pending = self.pending, None
             self._adopt(job, job.run(), events)
             self._answer(events)
-            room = self.ring.cap - (self.seg_frames - self.emitted) - (self.model.window if self.model else 0)
-        return max(1, min(want, room))
+        return max(1, min(want, room()))
 
     def _push_one(self, t: float, v: np.ndarray, events: list[Event]) -> None:
         """One frame: the path of a live stream, in plain floats where numpy would cost more."""
