@@ -23,6 +23,7 @@ import concurrent.futures
 import logging
 import math
 import multiprocessing
+import os
 import pickle
 from collections import deque
 from time import perf_counter
@@ -39,7 +40,7 @@ from hns_core.errors import InputError
 from hns_core.results import UNITS
 from hns_core.streaming import Frames, Notice, Refusal, StreamConfig, StreamProcessor, record_layout
 
-from .. import __version__
+from .. import __version__, learning_process
 from ..locations import body_pointer, json_pointer
 from ..origins import origin_refusal
 from ..problems import PROBLEM_JSON, PROBLEM_TYPES
@@ -93,7 +94,8 @@ class Streams:
         if not self._pool_failed and self._pool is None:
             try:  # forkserver: a fresh interpreter, not a copy of the worker's threads and sockets
                 self._pool = concurrent.futures.ProcessPoolExecutor(
-                    1, mp_context=multiprocessing.get_context("forkserver"))
+                    1, mp_context=multiprocessing.get_context("forkserver"), initializer=learning_process.init,
+                    initargs=(os.getpid(),))
             except Exception as e:  # no process can be had here (a sandbox, a daemonic parent)
                 self._fail(e)
         if self._pool is not None:

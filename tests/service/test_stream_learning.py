@@ -91,3 +91,74 @@ def test_without_a_learning_process_steps_run_on_a_thread(monkeypatch):
     model = asyncio.run(streams.relearn(job))
     assert streams._pool_failed and streams._pool is None
     _same(model, job.run())
+
+
+def test_the_learning_process_runs_at_the_lowest_priority():
+    """Relearning is background work: the live frames' worker must not wait for it (service/learning_process.py)."""
+    streams = stream.Streams()
+
+    async def go():
+        await streams.relearn(_job())
+        loop = asyncio.get_running_loop()
+        return (await loop.run_in_executor(streams._pool, os.sched_getscheduler, 0),
+                await loop.run_in_executor(streams._pool, os.nice, 0))
+
+    try:
+        policy, nice = asyncio.run(go())
+    finally:
+        streams.close()
+    assert policy == os.SCHED_IDLE or nice == 19
+
+
+_WORKER = """
+import asyncio, json, os, signal, sys, time
+from service.routes import stream
+from tests.service.test_stream_learning import _job
+streams = stream.Streams()
+asyncio.run(streams.relearn(_job()))
+(learner,) = streams._pool._processes
+server = int(open(f"/proc/{learner}/stat").read().rsplit(")", 1)[1].split()[1])
+print(json.dumps([learner, server]), flush=True)
+if sys.argv[1] == "exit":
+    os._exit(0)  # no shutdown of the pool: a worker that crashed, or exited past its lifespan
+time.sleep(600)  # until the test kills it
+"""
+
+
+def _alive(pid: int) -> bool:
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().rsplit(")", 1)[1].split()[0] != "Z"  # a zombie has ended
+    except FileNotFoundError:
+        return False
+
+
+@pytest.mark.skipif(not os.path.isdir("/proc/self"), reason="reads processes from /proc")
+@pytest.mark.parametrize("how", ["kill -9", "exit"])
+def test_the_learning_process_and_its_fork_server_end_with_the_worker(how):
+    """A pool's worker waits on its queue for ever and the fork server lives while it does: a worker killed, or
+    ending without shutting its pool down, left both (~300 MB) running until the pod ended."""
+    import json
+    import signal
+    import subprocess
+    import sys
+    import time
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[2]
+    p = subprocess.Popen([sys.executable, "-c", _WORKER, "exit" if how == "exit" else "wait"], cwd=root,
+                         stdout=subprocess.PIPE, text=True)
+    try:
+        learner, server = json.loads(p.stdout.readline())
+        assert _alive(learner) and _alive(server)
+        if how == "kill -9":
+            p.send_signal(signal.SIGKILL)
+        p.wait(30)
+        deadline = time.monotonic() + 20
+        while (_alive(learner) or _alive(server)) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert not _alive(learner) and not _alive(server), f"left running after the worker's {how}"
+    finally:
+        p.kill()
+        p.wait()
+        p.stdout.close()
