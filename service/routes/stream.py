@@ -64,7 +64,8 @@ GIL_SWITCH_INTERVAL_S = 0.0005
 
 class Streams:
     """The worker's count of open streams (one event loop per worker: no lock needed), and its relearning
-    steps, paced and run in a process of the worker's own (:meth:`relearn`)."""
+    steps, paced and run in a process of the worker's own (:meth:`relearn`; that process runs at the lowest
+    priority and ends with the worker: service/learning_process.py)."""
 
     def __init__(self) -> None:
         self.open = 0
