@@ -208,6 +208,12 @@ def _lsl_in(name: str, options: Any, timeout: float, seconds: float | None
         if ok.any():
             yield t[ok], v[ok]
 
+    def released() -> Iterator[tuple[Any, Any]]:
+        """The chunks held for the first PIN_S s, as one, selected with forward/up estimated on them."""
+        t, data = np.concatenate([h[0] for h in held]), np.concatenate([h[1] for h in held])
+        held.clear()
+        yield from emit(t, pinned(t, data))
+
     def frames() -> Iterator[tuple[Any, Any]]:
         first: float | None = None
         heard = time.monotonic()
@@ -232,16 +238,13 @@ def _lsl_in(name: str, options: Any, timeout: float, seconds: float | None
                 held.append((t, data))
                 if t[-1] - held[0][0][0] < PIN_S - 0.5 / rate and not last:
                     continue
-                t, data = np.concatenate([h[0] for h in held]), np.concatenate([h[1] for h in held])
-                held.clear()
-                yield from emit(t, pinned(t, data))
+                yield from released()
             else:
                 yield from emit(t, selected(t, data))
             if last:
                 break
         if held:  # the input ended within its first PIN_S s
-            t, data = np.concatenate([h[0] for h in held]), np.concatenate([h[1] for h in held])
-            yield from emit(t, pinned(t, data))
+            yield from released()
         inlet.close_stream()
 
     return rate, used, frames()

@@ -131,6 +131,31 @@ def _collect(name: str, done: threading.Event, out: list):
             quiet += 0.25
 
 
+def _marker_samples(t: np.ndarray, th: np.ndarray, auto: bool) -> tuple[np.ndarray, list[str], str]:
+    """3-D markers (mm) of the chain at angles ``th``, their LSL labels, and the options that map them; with
+    ``auto`` a pelvis too (both ASIS and a sacrum marker, swaying a little as one), the whole scene turned 35° about
+    the vertical, and forward and up left to "auto" (estimated from the first seconds, once, and kept)."""
+    n = t.shape[0]
+    L = np.array([0.5, 0.09, 0.22])  # trunk, neck, head lengths (m); x forward, z up, y lateral (in mm)
+    pts = [np.zeros((n, 3))]
+    for j in range(3):
+        d = np.column_stack([np.sin(th[:, j]), np.full(n, 0.01), np.cos(th[:, j])]) * L[j]
+        pts.append(pts[-1] + d)
+    names = ["Hip", "C7", "Tragus", "Vertex"]
+    landmarks = '{"base": "Hip", "c7": "C7", "head_joint": "Tragus", "vertex": "Vertex"}'
+    options = f'{{"landmarks": {landmarks}, "forward": "+x", "up": "+z", "base_motion": "fixed"}}'
+    if auto:
+        sway = 0.004 * np.sin(2 * np.pi * 1.3 * t)[:, None]
+        pts += [np.array([0.08, -0.12, 0.0]) + sway, np.array([0.08, 0.12, 0.0]) + sway,
+                np.array([-0.08, 0.0, 0.02]) + sway]
+        names += ["LASI", "RASI", "SACR"]
+        yaw = np.radians(35.0)
+        turn = np.array([[np.cos(yaw), -np.sin(yaw), 0.0], [np.sin(yaw), np.cos(yaw), 0.0], [0.0, 0.0, 1.0]])
+        pts = [q @ turn.T for q in pts]
+        options = f'{{"landmarks": {landmarks}, "up": "auto", "base_motion": "fixed"}}'
+    return np.concatenate(pts, axis=1) * 1000.0, [f"{m}_{a}" for m in names for a in "XYZ"], options
+
+
 @pytest.mark.parametrize("kind", ["angles", "markers", "markers-auto"])
 def test_lsl_in_through_the_server_and_lsl_out(server, kind):
     """A real LSL outlet of angles (or of 3-D markers in mm) here; hns stream subscribes, sends the frames
@@ -146,28 +171,7 @@ def test_lsl_in_through_the_server_and_lsl_out(server, kind):
         samples = np.degrees(th)
         options = "{}"
     else:
-        L = np.array([0.5, 0.09, 0.22])  # trunk, neck, head lengths (m); x forward, z up, y lateral (in mm)
-        base = np.zeros((n, 3))
-        pts = [base]
-        for j in range(3):
-            d = np.column_stack([np.sin(th[:, j]), np.full(n, 0.01), np.cos(th[:, j])]) * L[j]
-            pts.append(pts[-1] + d)
-        names = ["Hip", "C7", "Tragus", "Vertex"]
-        landmarks = '{"base": "Hip", "c7": "C7", "head_joint": "Tragus", "vertex": "Vertex"}'
-        options = f'{{"landmarks": {landmarks}, "forward": "+x", "up": "+z", "base_motion": "fixed"}}'
-        if kind == "markers-auto":
-            # a pelvis (both ASIS, a sacrum marker, swaying a little as one) and the whole scene turned 35° about the
-            # vertical: forward and up left to "auto" are estimated from the first seconds, once, and kept
-            sway = 0.004 * np.sin(2 * np.pi * 1.3 * t)[:, None]
-            pts += [np.array([0.08, -0.12, 0.0]) + sway, np.array([0.08, 0.12, 0.0]) + sway,
-                    np.array([-0.08, 0.0, 0.02]) + sway]
-            names += ["LASI", "RASI", "SACR"]
-            yaw = np.radians(35.0)
-            turn = np.array([[np.cos(yaw), -np.sin(yaw), 0.0], [np.sin(yaw), np.cos(yaw), 0.0], [0.0, 0.0, 1.0]])
-            pts = [q @ turn.T for q in pts]
-            options = f'{{"landmarks": {landmarks}, "up": "auto", "base_motion": "fixed"}}'
-        samples = np.concatenate(pts, axis=1) * 1000.0
-        labels = [f"{m}_{a}" for m in names for a in "XYZ"]
+        samples, labels, options = _marker_samples(t, th, auto=kind == "markers-auto")
         outlet = _outlet(f"hns-in-{tag}", labels, ["millimeters"] * len(labels), fs)
     got: list = []
     finished = threading.Event()
@@ -212,3 +216,28 @@ def test_lsl_in_through_the_server_and_lsl_out(server, kind):
         assert len(said) == 1 and "kept for the whole stream" in said[0], err
         forward = [float(v) for v in said[0].split("forward [", 1)[1].split("]", 1)[0].split(",")]
         assert forward == pytest.approx([np.cos(np.radians(35.0)), np.sin(np.radians(35.0)), 0.0], abs=1e-3)
+
+
+def test_lsl_markers_that_end_within_the_first_seconds_are_all_answered(server, tmp_path):
+    """forward/up "auto" hold the input's first PIN_S s to estimate them on; an input that goes quiet before then
+    (1.2 s here, no --seconds) is still estimated on, sent and answered, every frame."""
+    fs, seconds = 100.0, 1.2
+    n = int(seconds * fs)
+    t = np.arange(n) / fs
+    th = _motion(t)
+    tag = f"short-{os.getpid()}-{time.monotonic_ns()}"
+    samples, labels, options = _marker_samples(t, th, auto=True)
+    outlet = _outlet(f"hns-in-{tag}", labels, ["millimeters"] * len(labels), fs)
+    proc = subprocess.Popen([*HNS, "stream", "--lsl-in", f"hns-in-{tag}", "--server", server,
+                             "--out", str(tmp_path / "a.csv"), "--lsl-timeout", "1", "--options", options],
+                            cwd=ROOT, env={**os.environ, "LSLAPICFG": str(LSL_CONFIG)}, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    assert outlet.wait_for_consumers(60)
+    _pump(outlet, samples, fs, threading.Event(), {})
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 0, err
+    out = (tmp_path / "a.csv").read_text(encoding="utf-8")
+    assert f'"frames_in": {n}, "frames_out": {n}, "refused": 0' in err, err
+    assert sum(1 for line in err.splitlines() if "estimated from the first" in line) == 1, err
+    rows = [line for line in out.splitlines() if line and not line.startswith("#")]
+    assert len(rows) == n + 1, (len(rows), rows[:2])  # the header and every frame
