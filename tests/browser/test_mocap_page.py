@@ -436,3 +436,35 @@ def test_no_menu_of_a_file_card_is_cut_off(open_page, width) -> None:
                             s.clientWidth]; })
         .filter(([, , need, have]) => need > have)""")
     assert not cut, cut
+
+
+@pytest.mark.browser
+def test_a_mapping_left_incomplete_or_repeated_is_stopped_in_the_page_with_what_to_choose(open_page) -> None:
+    """Each mapping's read(): an empty role is flagged and named (angle columns, markers); one marker set chosen
+    for two landmarks is said with both."""
+    page = open_page()
+    add_files(page, upload("angles.csv", angles_csv()), upload("walk.c3d", mocap.c3d_bytes()))
+    a = card(page, "angles.csv")
+    a.get_by_label("θ1 trunk").select_option("2")
+    a.get_by_label("θ3 head").select_option("4")
+    a.get_by_label("Angle unit").select_option("deg")
+    w = card(page, "walk.c3d")
+    c7 = w.get_by_label("C7 (seventh cervical vertebra): one marker, or several for their mean")
+    head = w.get_by_label("Head–neck joint (tragus or C1): one marker, or several for their mean")
+    c7.select_option([])
+    page.get_by_role("button", name="Compute forces").click()
+    alert = page.locator("#run-status").get_by_role("alert")
+    text = alert.inner_text()
+    assert "angles.csv: choose the column for θ2 neck" in text, text
+    assert "walk.c3d: choose one or more markers for C7" in text, text
+    assert a.get_by_label("θ2 neck").get_attribute("aria-invalid") == "true"
+    assert a.get_by_label("θ1 trunk").get_attribute("aria-invalid") != "true"
+    assert c7.get_attribute("aria-invalid") == "true"
+
+    a.get_by_label("θ2 neck").select_option("3")
+    c7.select_option(head.evaluate("s => [...s.selectedOptions].map((o) => o.value)"))
+    page.get_by_role("button", name="Compute forces").click()
+    text = page.locator("#run-status").get_by_role("alert").inner_text()
+    assert "walk.c3d: Head–neck joint uses the same markers as C7" in text, text
+    assert "angles.csv" not in text, text
+    assert head.get_attribute("aria-invalid") == "true"

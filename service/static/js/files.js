@@ -127,6 +127,33 @@ function duplicates(pickers, value, errors) {
 }
 
 /**
+ * The pickers' choices by role, for a mapping's read(): a picker left empty is flagged and said in `errors`
+ * ("choose the column for θ1 …"), and one choice made for two roles among `among` (all, unless given) too.
+ * `value(p)` is a picker's choice, null when none is made; `same(p)` what makes two choices the same.
+ */
+function chosen(pickers, errors, { what, value = (p) => p.control.value || null, among = pickers,
+  same = (p) => p.control.value }) {
+  const out = {};
+  for (const p of pickers) {
+    const v = value(p);
+    flag(p.control, v === null);
+    if (v !== null) out[p.key] = v;
+    else errors.push({ control: p.control, message: `choose ${what} for ${p.label}` });
+  }
+  duplicates(among, same, errors);
+  return out;
+}
+
+/** Forward and up into `options` (forward's "auto" and the format's up, the defaults, left out); returns both. */
+function directionsInto(options, forward, up, errors) {
+  const f = forward.read(errors);
+  const u = up.read(errors);
+  if (f && f !== "auto") options.forward = f;
+  if (u) options.up = u;
+  return { f, u };
+}
+
+/**
  * A mapping: `node` holds the choices of θ1–θ3 or of the landmarks, `extras` the fields that go
  * with them (unit and convention, or facing), `read(errors)` the options they make.
  */
@@ -162,13 +189,8 @@ function anglesMapping(info) {
   ];
 
   function read(errors) {
-    const columns = {};
-    for (const p of pickers) {
-      flag(p.control, !p.control.value);
-      if (p.control.value) columns[p.key] = Number(p.control.value);
-      else errors.push({ control: p.control, message: `choose the column for ${p.label}` });
-    }
-    duplicates(pickers, (p) => p.control.value, errors);
+    const columns = chosen(pickers, errors, { what: "the column",
+      value: (p) => (p.control.value ? Number(p.control.value) : null) });
     flag(unit, unstated && !unit.value);
     if (unstated && !unit.value) errors.push({ control: unit, message: "choose the angle unit" });
     return { columns, ...(unit.value ? { angle_unit: unit.value } : {}), convention: convention.value };
@@ -222,17 +244,11 @@ function landmarksMapping(info, id) {
     radios.map((r) => h("label", {}, r, ` ${r.value}`))), ...base.nodes];
 
   function read(errors) {
-    const landmarks = {};
-    for (const p of pickers) {
-      flag(p.control, !p.control.value);
-      if (p.control.value) landmarks[p.key] = p.control.value;
-      else errors.push({ control: p.control, message: `choose the point for ${p.label}` });
-    }
-    duplicates(pickers, (p) => p.control.value, errors);
-    const chosen = radios.find((r) => r.checked);
-    radios.forEach((r) => flag(r, !chosen));
-    if (!chosen) errors.push({ control: radios[0], message: "choose the direction the subject faces" });
-    return base.read({ landmarks, facing: chosen?.value });
+    const landmarks = chosen(pickers, errors, { what: "the point" });
+    const facing = radios.find((r) => r.checked);
+    radios.forEach((r) => flag(r, !facing));
+    if (!facing) errors.push({ control: radios[0], message: "choose the direction the subject faces" });
+    return base.read({ landmarks, facing: facing?.value });
   }
   return { node, extras, read };
 }
@@ -318,19 +334,11 @@ function markersMapping(info) {
   const extras = [...forward.nodes, ...up.nodes, ...base.nodes];
 
   function read(errors) {
-    const landmarks = {};
-    for (const p of pickers) {
-      const v = p.values();
-      flag(p.control, !v.length);
-      if (v.length) landmarks[p.key] = v.length === 1 ? v[0] : v;
-      else errors.push({ control: p.control, message: `choose one or more markers for ${p.label}` });
-    }
-    duplicates(pickers, (p) => p.values().join("\u0000"), errors);
+    const landmarks = chosen(pickers, errors, { what: "one or more markers",
+      value: (p) => { const v = p.values(); return v.length > 1 ? v : v[0] ?? null; },
+      same: (p) => p.values().join("\u0000") });
     const options = { landmarks };
-    const f = forward.read(errors);
-    const u = up.read(errors);
-    if (f && f !== "auto") options.forward = f;
-    if (u) options.up = u;
+    const { f, u } = directionsInto(options, forward, up, errors);
     if (f && f !== "auto") {
       const a = direction(f);
       const b = direction(u ?? info.up_axis ?? "+z");
@@ -378,18 +386,8 @@ function segmentsMapping(info) {
     "segment's origin, when the poses are in a length unit, and its acceleration enters the forces.")];
 
   function read(errors) {
-    const segments = {};
-    for (const p of pickers) {
-      flag(p.control, !p.control.value);
-      if (p.control.value) segments[p.key] = p.control.value;
-      else errors.push({ control: p.control, message: `choose the segment for ${p.label}` });
-    }
-    duplicates(pickers.slice(0, 3), (p) => p.control.value, errors);
-    const options = { segments };
-    const f = forward.read(errors);
-    const u = up.read(errors);
-    if (f && f !== "auto") options.forward = f;
-    if (u) options.up = u;
+    const options = { segments: chosen(pickers, errors, { what: "the segment", among: pickers.slice(0, 3) }) };
+    directionsInto(options, forward, up, errors);
     if (motion.value !== "landmarks") options.base_motion = motion.value;
     return options;
   }
