@@ -48,9 +48,12 @@ __all__ = ["ChannelOperator", "IDENTITY", "theta_operator", "derivative_operator
 EDGE_TOLERANCE = 5e-3
 #: ... over the first input frames of the recording, as far as the kernels reach above this share.
 FAR_TOLERANCE = 1e-4
-#: A whole recording's Whittaker end block at least this long takes its white-noise Gram matrices from the
-#: banded factor (:func:`_selected_gram`, compiled); shorter ones, or with the kernels off, from its rows.
+#: A Whittaker end block at least this long takes its white-noise Gram matrices from the banded factor
+#: (:func:`_selected_gram`, compiled); shorter ones, or with the kernels off, from its rows.
 SELECTED_MIN_FRAMES = 16
+#: An end block away from a whole recording takes them from the factor of a problem this many times its
+#: length (the far end's reflection in the first K rows is then below e^(−2·decay·N), under 1e-8).
+SELECTED_REACH = 2
 #: ... for these orders: at order 2 the band's θ̈ entries lose about three digits more than the rows do
 #: (1e-6 relative against 1e-9, tests/core/test_uncertainty_selected.py), so order 2 keeps the rows.
 SELECTED_ORDERS = (1, 3, 4)
@@ -450,10 +453,14 @@ def _end_block(op: ChannelOperator, n: int) -> EndBlock:
                 r.setflags(write=False)
             return made
 
-        if whole and _selected_kernel is not None and N >= SELECTED_MIN_FRAMES and m in SELECTED_ORDERS:
+        if _selected_kernel is not None and N >= SELECTED_MIN_FRAMES and m in SELECTED_ORDERS:
             # white noise needs only the rows' Gram matrices and the diagonal: from the banded factor, in
-            # O(N m²) instead of a banded solve with K right-hand sides and the stencils on its (K, N) block
-            G, diag = _selected_gram(m, lam, N, K, 1.0 / op.fs, op.stencil >= 2)
+            # O(N m²) instead of the rows (a banded solve with K right-hand sides, or the half-line's closed
+            # form) and the stencils on their (K, N) block. Away from a whole recording the factor is that of
+            # a problem SELECTED_REACH times the block's length (or the whole recording, if shorter), whose
+            # far end is then as far below the rows as the half-line's infinitely distant one
+            Ns = N if whole else min(n, SELECTED_REACH * N)
+            G, diag = _selected_gram(m, lam, Ns, K, 1.0 / op.fs, op.stencil >= 2)
             return EndBlock(K, N, fft.next_fast_len(2 * N, real=True), None, make=whittaker_rows, _gram=G,
                             _diagonal=diag)
         rows = whittaker_rows()

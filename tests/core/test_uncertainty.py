@@ -21,6 +21,7 @@ from hns_core.uncertainty import population as pop
 from hns_core.uncertainty.operators import (
     FAR_TOLERANCE,
     central_rows,
+    end_block,
     end_covariance,
     end_rows,
     half_line_rows,
@@ -67,6 +68,7 @@ def test_end_rows_are_the_whole_operators(spec: ProcessingSpec) -> None:
     n = t.size
     k = process(t, y, spec)
     op = theta_operator(2, "θ3", k.applied, k.sample_rate_hz)
+    factored = end_block(op, n).given_rows is None  # white noise's Gram matrices from the banded factor
     W, K = end_rows(op, n)
     full = _dense_rows(op, n)
     scale = np.abs(full).max()
@@ -78,7 +80,14 @@ def test_end_rows_are_the_whole_operators(spec: ProcessingSpec) -> None:
     for S in SPECTRA:
         R = toeplitz(_autocov(S, n))
         C = end_covariance(op, n, S)
-        assert np.allclose(C, row_covariance(W, S), rtol=1e-9, atol=1e-12 * np.abs(C).max())
+        rc = row_covariance(W, S)
+        if factored and S.kind == "white":
+            # the rows end N frames in (their tail below FAR_TOLERANCE): the factor's Gram matrices, of a
+            # longer problem, differ from theirs by that truncation's square, a few 1e-9 of the sds' scale
+            d = np.sqrt(np.einsum("kaa->ka", rc))
+            assert (np.abs(C - rc) / (d[:, :, None] * d[:, None, :])).max() <= 3e-8
+        else:
+            assert np.allclose(C, rc, rtol=1e-9, atol=1e-12 * np.abs(C).max())
         for i in (0, 1, 2, K // 3, K - 1):
             dense = np.array([[full[a, i] @ R @ full[b, i] for b in range(3)] for a in range(3)])
             assert np.abs(C[i] - dense).max() <= 3 * FAR_TOLERANCE * np.abs(dense).max()

@@ -121,3 +121,68 @@ def test_estimate_with_the_banded_factor_keeps_the_sds(monkeypatch, n) -> None:
         assert ea.keys() == eb.keys()
         words = [{k: v for k, v in e.items() if isinstance(v, str)} for e in (ea, eb)]
         assert words[0] == words[1]
+
+
+# --- every white-noise end block (not only whole recordings) from the banded factor ---------------------
+
+def _refined_half_line(m: int, lam: float, c: int, N: int) -> np.ndarray:
+    """half_line_rows' (c, N) block from refined solves of a problem four times as long (its far end as
+    far below the rows as the half-line's)."""
+    L = 4 * N
+    E = np.zeros((L, c), order="F")
+    E[np.arange(c), np.arange(c)] = 1.0
+    return np.ascontiguousarray(_refined_solve(operators._whittaker_band(L, m, lam), E).T[:, :N])
+
+
+def _bench_recording(motion: str, noise: str, fs: float):
+    import sys
+    from pathlib import Path
+    sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "bench"))
+    import mocap_signals as ms
+    _, t, y = ms.recording(motion, noise, fs, 0)
+    return t, y
+
+
+@pytest.mark.parametrize("motion, noise, fs", [("brisk", "wobble", 500.0), ("fast", "marker", 500.0),
+                                               ("brisk", "white", 200.0), ("fast", "white", 100.0)])
+def test_end_blocks_from_the_banded_factor_are_as_close_to_refined_solves_as_the_rows(monkeypatch, motion, noise,
+                                                                                       fs) -> None:
+    """Since unc4 every white-noise Whittaker end block of order 1, 3 or 4 takes its Gram matrices and diagonal
+    from the factor of a problem twice its length, not from the half-line's rows. Against solves refined in
+    long double, its Gram matrices and the estimate's noise sds are as close as the rows' were (at λ ≈ 5·10⁹
+    both are about 1e-4 off in the Gram matrices, the factor's rounding; within 2e-7 the two differ only in
+    digits no sd shows)."""
+    t, th = _bench_recording(motion, noise, fs)
+    subject = Subject.default()
+    k = process(t, th)
+    n = t.size
+    ops = [operators.theta_operator(j, "θ", k.applied, fs) for j in range(3)]
+    blocks = [operators.end_block(op, n) for op in ops]
+    assert any(b.given_rows is None and 2 * b.N < n for b in blocks)  # the path under test is taken
+    for op, blk in zip(ops, blocks):
+        if blk.given_rows is not None or 2 * blk.N >= n:
+            continue
+        m, lam = op.describe["order"], op.describe["lambda"]
+        with monkeypatch.context() as mp:
+            mp.setattr(operators, "_selected_kernel", None)
+            old = operators._end_block(op, n)
+        assert old.given_rows is not None
+        ref, ref_diag = _dense_gram(m, lam, min(n, 4 * blk.N), blk.K, 1.0 / fs, op.stencil >= 2,
+                                    solve=_refined_solve)
+        e_sel, e_old = _distance(blk.gram(), ref), _distance(old.gram(), ref)
+        assert e_sel <= max(1e-6, 1.5 * e_old), (lam, e_sel, e_old)
+        d_sel, d_old = (np.abs(b.diagonal() / ref_diag - 1).max() for b in (blk, old))
+        assert d_sel <= max(1e-6, 1.5 * d_old), (lam, d_sel, d_old)
+    new = uncertainty.estimate(k, subject)
+    with monkeypatch.context() as mp:
+        mp.setattr(operators, "_selected_kernel", None)
+        rows = uncertainty.estimate(process(t, th), subject)
+        mp.setattr(operators, "half_line_rows", _refined_half_line)
+        mp.setattr(operators.linalg, "solveh_banded", _refined_solve)
+        ref = uncertainty.estimate(process(t, th), subject)
+    for key in ("F", "joint_moments"):
+        a, b, r = (u.parts["noise"][key] for u in (new, rows, ref))
+        e_sel, e_old = np.abs(a / r - 1).max(), np.abs(b / r - 1).max()
+        assert e_sel <= max(2e-7, 1.25 * e_old), (key, e_sel, e_old)
+        assert e_sel <= 1e-4
+        np.testing.assert_array_equal(new.parts["subject"][key], rows.parts["subject"][key])
