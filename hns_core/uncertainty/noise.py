@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from scipy import signal
+from scipy import fft, signal
 
 from .. import kernels
 from ..kinematics.auto import windows as auto_windows
@@ -159,7 +159,8 @@ def _estimate(raw: np.ndarray, smoothed: np.ndarray, ops: list[ChannelOperator],
 
 
 def local_level(residual: np.ndarray, kernel: np.ndarray, expected_white: np.ndarray,
-                expected_coloured: np.ndarray | None, autocov: np.ndarray, visible: np.ndarray | None = None
+                expected_coloured: np.ndarray | None, autocov: np.ndarray, visible: np.ndarray | None = None,
+                power: np.ndarray | None = None, autocorrelation: np.ndarray | None = None
                 ) -> tuple[np.ndarray | None, dict[str, Any]]:
     """The local level of the noise per frame, from the residual's local power.
 
@@ -182,6 +183,9 @@ def local_level(residual: np.ndarray, kernel: np.ndarray, expected_white: np.nda
     noise alone, u); where the residual cannot show the level (``visible`` false: the first and last
     frames, where the smoother follows the data) the nearest visible level is used; v is a modulation
     of mean 1 (the spectrum keeps its level).
+    ``power`` (kernel ∗ r², n frames, centred) and ``autocorrelation`` (the kernel's, at lags 0 ..
+    len(kernel) − 1), when given, are those convolutions already made (:func:`_levels` makes them for
+    every source of a recording in one FFT); by default they are computed here.
     Returns v for the coloured part (the white part's, for white noise alone), None when constant."""
     n = residual.shape[0]
     L = kernel.shape[0] // 2
@@ -192,7 +196,8 @@ def local_level(residual: np.ndarray, kernel: np.ndarray, expected_white: np.nda
     e_c = np.zeros(n) if expected_coloured is None else _smooth_profile(expected_coloured, kernel, mass)
     e_all = np.maximum(e_w + e_c, np.finfo(float).tiny)
     lags = min(autocov.size, kernel.size)
-    aq = np.correlate(kernel, kernel, mode="full")[kernel.size - 1:kernel.size - 1 + lags]
+    aq = (np.correlate(kernel, kernel, mode="full")[kernel.size - 1:kernel.size - 1 + lags]
+          if autocorrelation is None else autocorrelation[:lags])
     c = np.full(lags, 2.0)
     c[0] = 1.0
     inner = slice(min(L, n // 4), max(n - L, n - n // 4))
@@ -203,7 +208,10 @@ def local_level(residual: np.ndarray, kernel: np.ndarray, expected_white: np.nda
     # the whole recording, or for a long one over LEVEL_TEST_FRAMES of it in evenly spaced windows
     V0 = 2.0 * float((c * aq * autocov[:lags] ** 2).sum()) / (e_in * e_in)
     p_hat = None
-    if n <= LEVEL_TEST_FRAMES:
+    if power is not None:
+        p_hat = power / mass
+        V_obs = float(((np.maximum(p_hat[inner] / e_all[inner], 1e-6) - 1.0) ** 2).mean())
+    elif n <= LEVEL_TEST_FRAMES:
         p_hat = signal.oaconvolve(residual * residual, kernel, mode="same") / mass
         V_obs = float(((np.maximum(p_hat[inner] / e_all[inner], 1e-6) - 1.0) ** 2).mean())
     else:
@@ -640,6 +648,7 @@ def noise_sources(kin: Any, *, theta_sd: np.ndarray | None = None, theta_dot_sd:
     ops = [theta_operator(j, names[j], applied, fs, through_derivatives=through) for j in range(3)]
     est, rho, coh = _estimate(np.asarray(kin.theta_raw), np.asarray(kin.theta), ops, fs, amf, names)
     angle_echo = []
+    spectra, scales = [], []
     for j in range(3):
         e = est[j]
         spectrum = e.spectrum
@@ -653,9 +662,13 @@ def noise_sources(kin: Any, *, theta_sd: np.ndarray | None = None, theta_dot_sd:
                                                         "estimated_sd_rad": math.sqrt(max(v, 0.0)),
                                                         **{k: val for k, val in e.spectrum.basis.items()
                                                            if k != "source"}})
-        sources += _parts(f"measurement noise of {names[j]}", j, ops[j], spectrum, e, fs, n,
-                          scale=1.0 if theta_sd is None or e.spectrum.variance <= 0 else
-                          spectrum.variance / e.spectrum.variance)
+        spectra.append(spectrum)
+        scales.append(1.0 if theta_sd is None or e.spectrum.variance <= 0 else spectrum.variance / e.spectrum.variance)
+    levels = _levels([(ops[j], *_estimated_parts(spectra[j], scales[j]), est[j].residual) for j in range(3)], n)
+    for j in range(3):
+        e, spectrum = est[j], spectra[j]
+        sources += _parts(f"measurement noise of {names[j]}", j, ops[j], spectrum, e, fs, n, scale=scales[j],
+                          level=levels[j])
         level_info = sources[-1].echo.get("level_info", {})
         angle_echo.append({"angle": names[j], **spectrum.describe(), **level_info})
         if spectrum.basis.get("why", "").startswith("too short"):
@@ -742,15 +755,22 @@ def _split(spectrum: NoiseSpectrum) -> tuple[NoiseSpectrum, NoiseSpectrum | None
                                      spectrum.damping, spectrum.basis)
 
 
+def _estimated_parts(spectrum: NoiseSpectrum, scale: float) -> tuple[NoiseSpectrum, NoiseSpectrum | None]:
+    """The white and coloured parts of the noise as estimated (``scale``: the stated spectrum's variance over
+    the estimate's), from which its level is found."""
+    return _split(spectrum.scaled(1.0 / scale)) if scale != 1.0 else _split(spectrum)
+
+
 def _parts(name: str, channel: int, op: ChannelOperator, spectrum: NoiseSpectrum, e: _Estimate, fs: float, n: int,
-           scale: float = 1.0) -> list[Source]:
+           scale: float = 1.0, level: tuple[np.ndarray | None, dict[str, Any]] | None = None) -> list[Source]:
     """A noise as its sources: the white part (constant level) and the coloured part (its level from
     the residual's local power), or the white noise alone (its level likewise). The level comes from
     the estimate (``scale``: the stated spectrum's variance over the estimate's), as a modulation of
     mean 1."""
     white_part, coloured = _split(spectrum)
-    est_white, est_coloured = _split(spectrum.scaled(1.0 / scale)) if scale != 1.0 else (white_part, coloured)
-    level, info = _level(op, est_white, est_coloured, e.residual, n)
+    if level is None:
+        level = _levels([(op, *_estimated_parts(spectrum, scale), e.residual)], n)[0]
+    level, info = level
     if coloured is None:
         return [Source(name, channel, op, white_part, level, echo={"estimated": True, "part": "white",
                                                                     "level_info": info})]
@@ -762,30 +782,81 @@ def _parts(name: str, channel: int, op: ChannelOperator, spectrum: NoiseSpectrum
 def _level(op: ChannelOperator, white_part: NoiseSpectrum, coloured: NoiseSpectrum | None, residual: np.ndarray,
            n: int) -> tuple[np.ndarray | None, dict[str, Any]]:
     """The local level of an estimated noise (see :func:`local_level`)."""
-    if white_part.variance + (0.0 if coloured is None else coloured.variance) <= 0 or n < 16:
-        return None, {"level": "constant"}
-    grid, weights, n_grid = integration_grid([op])
-    T = op.transfers(grid, n_grid)
-    res = np.abs(1.0 - T[0]) ** 2
-    Rw = res * white_part(grid)
-    Rc = None if coloured is None else res * coloured(grid)
-    autocov = np.fft.irfft(Rw if Rc is None else Rw + Rc, n=n_grid)
-    k2 = np.fft.irfft(T[2], n=n_grid)
-    Lk = min(op.kernel_frames(), n_grid // 2 - 1, (n - 1) // 2)
-    kern = np.concatenate([k2[n_grid - Lk:], k2[:Lk + 1]]) ** 2
-    if kern.sum() <= 0:
-        return None, {"level": "constant"}
-    kern /= kern.sum()
-    # the residual's variance per part and frame (the rows' own near the ends)
+    return _levels([(op, white_part, coloured, residual)], n)[0]
+
+
+def _levels(items: list[tuple[ChannelOperator, NoiseSpectrum, NoiseSpectrum | None, np.ndarray]], n: int
+            ) -> list[tuple[np.ndarray | None, dict[str, Any]]]:
+    """The local levels of a recording's estimated noises, each (operator, white part, coloured part or None,
+    residual) (see :func:`local_level`). The transforms that make each one's kernel and autocovariance, and
+    for recordings up to LEVEL_TEST_FRAMES frames the convolutions of the squared residuals with the kernels
+    (and the kernels' autocorrelations), are made for all of them at once: one FFT each, where each noise
+    made a handful of calls of its own (at 1000 frames those calls, not their arithmetic, were the cost)."""
+    out: list[tuple[np.ndarray | None, dict[str, Any]] | None] = [None] * len(items)
+    prepared = []
+    by_grid: dict[int, list[int]] = {}
+    for i, (op, white_part, coloured, _) in enumerate(items):
+        if white_part.variance + (0.0 if coloured is None else coloured.variance) <= 0 or n < 16:
+            out[i] = (None, {"level": "constant"})
+            continue
+        by_grid.setdefault(integration_grid([op])[2], []).append(i)
+    kernels_of: dict[int, tuple] = {}
+    for n_grid, members in by_grid.items():
+        grid, weights, _ = integration_grid([items[members[0]][0]])
+        R, T2 = [], []
+        for i in members:
+            op, white_part, coloured, _ = items[i]
+            T = op.transfers(grid, n_grid)
+            res = np.abs(1.0 - T[0]) ** 2
+            Rw = res * white_part(grid)
+            Rc = None if coloured is None else res * coloured(grid)
+            R.append((Rw, Rc))
+            T2.append(T[2])
+        autocov = np.fft.irfft(np.stack([Rw if Rc is None else Rw + Rc for Rw, Rc in R]), n=n_grid, axis=1)
+        k2 = np.fft.irfft(np.stack(T2), n=n_grid, axis=1)
+        for row, i in enumerate(members):
+            op = items[i][0]
+            Lk = min(op.kernel_frames(), n_grid // 2 - 1, (n - 1) // 2)
+            kern = np.concatenate([k2[row, n_grid - Lk:], k2[row, :Lk + 1]]) ** 2
+            if kern.sum() <= 0:
+                out[i] = (None, {"level": "constant"})
+                continue
+            kern /= kern.sum()
+            kernels_of[i] = (kern, autocov[row, :Lk + 1], R[row], weights)
+            prepared.append(i)
+    power = corr = None
+    if prepared and n <= LEVEL_TEST_FRAMES:
+        # kernel ∗ r² ("same") and the kernels' autocorrelations, every noise in one transform: the kernels
+        # centred in a common length 2Lmax + 1, the transform long enough for both without wrapping
+        Lmax = max(kernels_of[i][0].size // 2 for i in prepared)
+        nf = fft.next_fast_len(n + 2 * Lmax, real=True)
+        kp = np.zeros((len(prepared), 2 * Lmax + 1))
+        r2 = np.empty((len(prepared), n))
+        for row, i in enumerate(prepared):
+            kern = kernels_of[i][0]
+            L = kern.size // 2
+            kp[row, Lmax - L:Lmax + L + 1] = kern
+            np.multiply(items[i][3], items[i][3], out=r2[row])
+        kf = fft.rfft(kp, nf, axis=1)
+        power = fft.irfft(fft.rfft(r2, nf, axis=1) * kf, nf, axis=1)[:, Lmax:Lmax + n]
+        corr = fft.irfft(kf.real ** 2 + kf.imag ** 2, nf, axis=1)[:, :2 * Lmax + 1]
+    for row, i in enumerate(prepared):
+        op, white_part, coloured, residual = items[i]
+        kern, ac, (Rw, Rc), weights = kernels_of[i]
+        e_w = _expected(op, n, white_part, Rw, weights)
+        e_c = None if coloured is None else _expected(op, n, coloured, Rc, weights)
+        out[i] = local_level(residual, kern, e_w, e_c, ac, residual_profile(op, n) >= LEVEL_VISIBLE,
+                             power=None if power is None else power[row],
+                             autocorrelation=None if corr is None else corr[row])
+    return out  # type: ignore[return-value]
+
+
+def _expected(op: ChannelOperator, n: int, S: NoiseSpectrum, R: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    """(n,) the smoother's residual's variance per frame under the noise S (R its residual spectrum on the
+    integration grid): the interior's, and the rows' own near the ends."""
     K = end_block(op, n).K
-
-    def expected(S: NoiseSpectrum, R: np.ndarray) -> np.ndarray:
-        out = np.full(n, float((R * weights).sum()))
-        ends = end_residual_variance(op, n, S)
-        out[:K] = ends
-        out[n - K:] = ends[::-1]
-        return out
-
-    e_w = expected(white_part, Rw)
-    e_c = None if coloured is None else expected(coloured, Rc)
-    return local_level(residual, kern, e_w, e_c, autocov[:Lk + 1], residual_profile(op, n) >= LEVEL_VISIBLE)
+    e = np.full(n, float((R * weights).sum()))
+    ends = end_residual_variance(op, n, S)
+    e[:K] = ends
+    e[n - K:] = ends[::-1]
+    return e

@@ -385,3 +385,32 @@ def test_the_rows_stencils_are_the_derivatives_own_numbers(n: int, accuracy: int
                 np.testing.assert_array_equal(g, w)
         for g, w in zip(central_rows(z, dt, accuracy), derivatives.central(z, dt, accuracy)):  # complex: numpy code
             np.testing.assert_array_equal(g, w)
+
+
+@pytest.mark.parametrize("noise", ["white", "wobble", "marker"])
+def test_levels_in_one_batch_are_each_noises_own(monkeypatch, noise) -> None:
+    """_levels makes every noise's kernel convolution (and the kernels' autocorrelations) in one FFT; each
+    level and its test's numbers are those local_level computes alone (oaconvolve, correlate), to rounding."""
+    from hns_core.uncertainty import noise as nz
+
+    _, t, y = ms.recording("fast", noise, 100.0, 0)
+    k = process(t, y)
+    n = t.size
+    ops = [theta_operator(j, "θ", k.applied, 100.0) for j in range(3)]
+    est, _, _ = nz._estimate(np.asarray(k.theta_raw), np.asarray(k.theta), ops, 100.0, 20000, ("a", "b", "c"))
+    items = [(ops[j], *nz._split(est[j].spectrum), est[j].residual) for j in range(3)]
+    batch = nz._levels(items, n)
+    alone = []
+    real = nz.local_level
+    with monkeypatch.context() as mp:  # each noise's level with local_level's own convolutions
+        mp.setattr(nz, "local_level", lambda *a, power=None, autocorrelation=None: real(*a))
+        for item in items:
+            alone.append(nz._levels([item], n)[0])
+    assert any(v is not None for v, _ in batch) or noise != "wobble"  # wobble comes and goes: a level
+    for (v, info), (v0, info0) in zip(batch, alone):
+        assert (v is None) == (v0 is None)
+        if v is not None:
+            np.testing.assert_allclose(v, v0, rtol=1e-12, atol=1e-13)  # a modulation of mean 1
+        for key in ("local_power_variance", "expected_if_stationary", "dispersion", "level_weight"):
+            if key in info0:
+                assert info[key] == pytest.approx(info0[key], rel=1e-11, abs=1e-14)
