@@ -517,8 +517,7 @@ def _strength_notes(subject: Subject, omitted: bool) -> list[str]:
     if omitted:
         return []
     notes = []
-    defaulted = [st for st in subject.strength.values() if st.known and set(st.source.values()) != {"given"}]
-    if defaulted and subject.sex is None:
+    if any(st.men_for_unsexed for st in subject.strength.values()):
         notes.append("strength_pct uses the men's published strengths: subject.sex is not given (give \"female\" "
                      "or \"male\", or subject.strength)")
     for joint, st in subject.strength.items():

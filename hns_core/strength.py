@@ -23,11 +23,16 @@ Where the defaults come from (:data:`DEFAULTS`, each value with its sd, sample a
   alike. So flexion 20.4 ± 4.1, extension 40.8 ± 8.8 N·m. Consistent with the women/men ratios of
   Cagnie et al. (2007), Arch Phys Med Rehabil 88:1441-1445 (doi:10.1016/j.apmr.2007.06.776): 16.6/24.0 =
   0.69 in flexion, 26.5/36.4 = 0.73 in extension.
-* **lower back**: no default. The published trunk strengths found here report the moment about
-  a dynamometer's axis in one posture, without the sd in a form that can be quoted, so no number is
-  built in: ``subject.strength.lumbosacral`` = ``{"flexion": N·m, "extension": N·m}`` gives the subject's
-  own (measured, or from a source the user trusts), and until then the answer's
-  ``strength_pct.lumbosacral`` is absent and a note says why.
+* **lower back**: Moreno Catalá, Schroll, Laube & Arampatzis (2018), *Muscle strength and neuromuscular
+  control in low-back pain: elite athletes versus general population*, Front Neurosci 12:436
+  (doi:10.3389/fnins.2018.00436), Table 2: maximal isometric trunk moments of healthy non-athletes of the
+  general population (n = 14) normalised to body mass, at 5° of trunk flexion (the posture nearest upright
+  of the three measured): flexion 2.06 ± 0.37 N·m/kg, extension 3.86 ± 1.08 N·m/kg. A subject's default is
+  these × its body mass (sds alike), the same for both sexes: the table does not give the group's sex mix,
+  and per unit of body size men's and women's trunk strengths differ far less than absolute ones (Keller &
+  Roy 2002: the sex differences were "markedly reduced" when the moments were normalised by height × body
+  weight). The moment is about the study's dynamometer axis, taken here as the lumbosacral joint's; across
+  its three postures (−15°, 5°, 30°) the means vary by 4 % in flexion and 14 % in extension.
 
 These are population means of young healthy adults measured isometrically in neutral posture: a value
 above 100 % means the moment exceeds what an average subject of that group produces at maximal effort,
@@ -42,7 +47,8 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["JOINTS", "DIRECTIONS", "SEXES", "Strength", "DEFAULTS", "REFERENCES", "resolve", "percent"]
+__all__ = ["JOINTS", "DIRECTIONS", "SEXES", "Strength", "DEFAULTS", "PER_KG", "REFERENCES", "resolve",
+           "percent"]
 
 JOINTS = ("cervicothoracic", "lumbosacral")
 DIRECTIONS = ("flexion", "extension")
@@ -56,6 +62,11 @@ REFERENCES = {
     "cagnie2007": "Cagnie B, Cools A, De Loose V, Cambier D, Danneels L (2007) Differences in isometric neck muscle "
                   "strength between healthy controls and women with chronic neck pain: the use of a reliable "
                   "measurement. Arch Phys Med Rehabil 88:1441-1445. doi:10.1016/j.apmr.2007.06.776",
+    "morenocatala2018": "Moreno Catalá M, Schroll A, Laube G, Arampatzis A (2018) Muscle strength and neuromuscular "
+                        "control in low-back pain: elite athletes versus general population. Front Neurosci 12:436. "
+                        "doi:10.3389/fnins.2018.00436",
+    "kellerroy2002": "Keller TS, Roy AL (2002) Posture-dependent isometric trunk extension and flexion strength in "
+                     "normal male and female subjects (its abstract: 10 men, 10 women)",
 }
 
 _MEN = {"flexion": (30.0, 6.0), "extension": (51.0, 11.0)}
@@ -72,6 +83,16 @@ DEFAULTS: dict[tuple[str, str, str], tuple[float, float, str, tuple[str, ...]]] 
        for d, (m, s) in _MEN.items()},
 }
 
+#: (joint, direction) -> (mean N·m/kg, sd N·m/kg, how it was obtained, references): defaults for both sexes,
+#: × the subject's body mass.
+PER_KG: dict[tuple[str, str], tuple[float, float, str, tuple[str, ...]]] = {
+    ("lumbosacral", d): (m, s, "measured: 14 healthy non-athletes, maximal isometric trunk moment at 5° of trunk "
+                               "flexion, per kg of body mass (the same for both sexes: per unit of body size the "
+                               "sexes differ far less than in absolute strength)",
+                         ("morenocatala2018", "kellerroy2002"))
+    for d, (m, s) in {"flexion": (2.06, 0.37), "extension": (3.86, 1.08)}.items()
+}
+
 
 @dataclass(frozen=True)
 class Strength:
@@ -80,6 +101,7 @@ class Strength:
     flexion, extension: the moments, or None when unknown (no default, not given).
     sd:     the sd of each default (None for a given value).
     source: for each direction, "given" or how the default was obtained, with its references.
+    men_for_unsexed: a default of the men's is used because the subject's sex is not given.
     """
 
     joint: str
@@ -87,6 +109,7 @@ class Strength:
     extension: float | None
     sd: Mapping[str, float | None]
     source: Mapping[str, str]
+    men_for_unsexed: bool = False
 
     @property
     def known(self) -> bool:
@@ -97,10 +120,10 @@ class Strength:
                 "source": dict(self.source)}
 
 
-def resolve(given: Mapping[str, Any] | None, sex: str | None) -> dict[str, Strength]:
-    """Each joint's strength: the given moments where given, else the default for ``sex`` (the men's when
-    sex is not given, said in the source), else unknown. ``given`` is ``{joint: {direction: N·m}}``
-    (values already checked)."""
+def resolve(given: Mapping[str, Any] | None, sex: str | None, mass_kg: float) -> dict[str, Strength]:
+    """Each joint's strength: the given moments where given, else the default: for ``sex`` (the men's when sex is
+    not given, said in the source) or, per kg, × ``mass_kg`` (the subject's body mass). ``given`` is
+    ``{joint: {direction: N·m}}`` (values already checked)."""
     out = {}
     who = sex or "male"
     for joint in JOINTS:
@@ -108,9 +131,16 @@ def resolve(given: Mapping[str, Any] | None, sex: str | None) -> dict[str, Stren
         values: dict[str, float | None] = {}
         sd: dict[str, float | None] = {}
         source: dict[str, str] = {}
+        men = False
         for d in DIRECTIONS:
             if own.get(d) is not None:
                 values[d], sd[d], source[d] = float(own[d]), None, "given"
+                continue
+            if (joint, d) in PER_KG:
+                per_kg, s, how, refs = PER_KG[(joint, d)]
+                values[d], sd[d] = per_kg * mass_kg, s * mass_kg
+                source[d] = (f"default for both sexes: {per_kg:g} ± {s:g} N·m/kg × body mass {mass_kg:g} kg; {how}; "
+                             + "; ".join(REFERENCES[r] for r in refs))
                 continue
             default = DEFAULTS.get((joint, who, d))
             if default is None:
@@ -120,9 +150,10 @@ def resolve(given: Mapping[str, Any] | None, sex: str | None) -> dict[str, Stren
                 continue
             mean, s, how, refs = default
             values[d], sd[d] = mean, s
+            men = men or not sex
             unsexed = "" if sex else " (subject.sex not given: the men's value; give subject.sex)"
             source[d] = f"default for {who}s{unsexed}: {how}; " + "; ".join(REFERENCES[r] for r in refs)
-        out[joint] = Strength(joint, values["flexion"], values["extension"], sd, source)
+        out[joint] = Strength(joint, values["flexion"], values["extension"], sd, source, men)
     return out
 
 

@@ -119,7 +119,8 @@ class StrengthOptions:
         "51 ± 11 N·m); women: those × 0.68 and × 0.80 (Vasavada et al. 2008).", kind=JointStrengthOptions,
         label="Cervicothoracic (C7/T1)", nullable=True, example={"flexion": 30.0, "extension": 51.0})
     lumbosacral: JointStrengthOptions | None = option(
-        None, doc="The trunk on the pelvis (L5/S1). No default: without it strength_pct.lumbosacral is absent.",
+        None, doc="The trunk on the pelvis (L5/S1). Default: Moreno Catalá et al. 2018 (healthy adults: flexion 2.06 ± "
+        "0.37, extension 3.86 ± 1.08 N·m per kg of body mass, for both sexes; docs/model.md).",
         kind=JointStrengthOptions, label="Lumbosacral (L5/S1)", nullable=True,
         example={"flexion": 150.0, "extension": 250.0})
 
@@ -210,8 +211,9 @@ class SubjectOptions(_SubjectValues):
         choices=("male", "female"), label="Sex", nullable=True, example="female")
     strength: StrengthOptions | None = option(
         None, doc="Maximal voluntary moments per joint, N·m, for strength_pct: {\"cervicothoracic\": "
-        "{\"flexion\": .., \"extension\": ..}, \"lumbosacral\": {...}}. What is left out is the default for "
-        "the subject's sex (docs/model.md).", kind=StrengthOptions, label="Strength", nullable=True,
+        "{\"flexion\": .., \"extension\": ..}, \"lumbosacral\": {...}}. What is left out is the default: the neck's "
+        "for the subject's sex, the lower back's per kg of body mass (docs/model.md).", kind=StrengthOptions,
+        label="Strength", nullable=True,
         example={"lumbosacral": {"flexion": 150.0, "extension": 250.0}})
 
 
@@ -331,7 +333,7 @@ class Subject:
         if sex is not None:
             _check_declared(faults, (*at, "sex"), sex, declared["sex"][1])
         strength_given = _strength(given.get("strength"), faults, (*at, "strength"))
-        resolved_strength = strength.resolve(strength_given, sex if sex in strength.SEXES else None)
+        resolved_strength = strength.resolve(strength_given, sex if sex in strength.SEXES else None, M)
         sources["sex"] = "given" if sex is not None else "not given"
         sources["strength"] = ("given, the rest default" if strength_given else "default") + \
             " (each value's source: strength.<joint>.source)"

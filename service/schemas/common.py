@@ -126,7 +126,7 @@ SubjectSdIn = options_model("SubjectSdIn", subject.SubjectSdOptions, "Standard d
 JointStrengthIn = options_model("JointStrengthIn", subject.JointStrengthOptions, "A joint's maximal voluntary "
                                 "isometric moments, N·m; a value left out is the default.")
 StrengthIn = options_model("StrengthIn", subject.StrengthOptions, "Maximal voluntary moments per joint, for "
-                           "strength_pct; a joint left out has the default for the subject's sex.")
+                           "strength_pct; a joint left out has its default (docs/model.md).")
 SubjectIn = options_model("SubjectIn", subject.SubjectOptions, "The subject. Every field is optional: the defaults "
                           "are the paper's anthropometry for a 1.75 m, 75 kg subject without springs.", _SubjectBase)
 

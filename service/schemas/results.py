@@ -96,11 +96,11 @@ SubjectOut = create_model(
 class StrengthPct(BaseModel):
     """Each joint moment as a percentage of the maximal voluntary moment in the direction it acts (flexion when
     the moment is positive, extension when negative): 100 |τ| / MVC, per frame; a joint whose strength is not
-    known (no default and none given: the lumbosacral joint) is absent, and a note says so."""
+    known is absent, and a note says so (both joints have defaults: docs/model.md)."""
 
     cervicothoracic: list[float] | None = out_field("C7/T1, per frame, % of the maximal voluntary moment", [8.7, 8.8],
                                                     None)
-    lumbosacral: list[float] | None = out_field("L5/S1, per frame, % (with subject.strength.lumbosacral)", None,
+    lumbosacral: list[float] | None = out_field("L5/S1, per frame, % of the maximal voluntary moment", [4.1, 4.2],
                                                 None)
 
 

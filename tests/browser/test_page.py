@@ -80,7 +80,7 @@ def upload(name: str, data: bytes) -> dict[str, Any]:
 #: of F is not drawn (it is zero), the force at the base (the support force) is.
 # F and the joint moments: three lines, then each line's ±1.96 sd band (its two edges)
 PLOT_TRACES = {"angles": 6, "smoothing": 3, "velocity": 3, "acceleration": 3, "forces": 9, "moments": 9,
-               "strength": 2, "parts-F1": 5, "parts-F2": 5, "parts-F3": 5, "base-force": 2}
+               "strength": 3, "parts-F1": 5, "parts-F2": 5, "parts-F3": 5, "base-force": 2}
 
 PLOTS_JS = """() => [...document.querySelectorAll('.plot')].map(d => ({
     id: d.dataset.plot, traces: d.data.map(t => ({name: t.name, x: t.x, y: t.y})),
@@ -207,11 +207,11 @@ def test_trajectory_mapped_in_the_page_plots_and_downloads_what_the_api_gives(op
     assert "Cutoff chosen per angle" in page.locator('[data-note="smoothing"]').inner_text()
     assert_cursor_colour_unused(page)
 
-    # the neck's moment against its strength (the men's default), with the 100 % line
+    # the neck's and the lower back's moments against their strengths (the defaults), with the 100 % line
     strength = plots["strength"]["traces"]
     assert strength[0]["y"] == expected["strength_pct"]["cervicothoracic"]
-    assert "lumbosacral" not in expected["strength_pct"]
-    assert strength[1]["name"].startswith("100 %") and set(strength[1]["y"]) == {100}
+    assert strength[1]["y"] == expected["strength_pct"]["lumbosacral"]
+    assert strength[2]["name"].startswith("100 %") and set(strength[2]["y"]) == {100}
     inertial = plots["parts-F2"]["traces"][0]
     assert inertial["name"] == "inertial" and inertial["y"] == expected["components"]["inertial"]["F2"]
 
@@ -246,7 +246,9 @@ def test_trajectory_mapped_in_the_page_plots_and_downloads_what_the_api_gives(op
     hint = page.locator("#" + flexion.get_attribute("aria-describedby"))
     assert hint.text_content().startswith("30 ± 6 N·m") and flexion.get_attribute("placeholder") == "30"
     lumbar = page.locator('[data-pointer="/subject/strength/lumbosacral/extension"]')
-    assert "no default" in page.locator("#" + lumbar.get_attribute("aria-describedby")).text_content()
+    lumbar_hint = page.locator("#" + lumbar.get_attribute("aria-describedby")).text_content()
+    assert lumbar_hint.startswith("289.5 ± 81 N·m") and "default for both sexes" in lumbar_hint, lumbar_hint
+    assert lumbar.get_attribute("placeholder") == "289.5"  # 3.86 ± 1.08 N·m/kg × the default 75 kg
     assert page.locator('select[data-pointer="/subject/sex"] option').all_inner_texts() == ["not given", "male",
                                                                                             "female"]
 

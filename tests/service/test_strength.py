@@ -8,7 +8,7 @@ import io
 import numpy as np
 import pytest
 
-from hns_core.strength import DEFAULTS
+from hns_core.strength import DEFAULTS, PER_KG
 
 T = np.arange(300) / 100.0
 
@@ -44,14 +44,39 @@ def test_the_neck_moment_against_the_strength_in_the_direction_it_acts(client, s
     if sex == "female":
         assert "Vasavada AN, Danaraj J, Siegmund GP (2008)" in echo["source"][direction]
     notes = res["notes"]
-    assert any("strength_pct.lumbosacral is absent" in n for n in notes)
-    assert "lumbosacral" not in res["strength_pct"]
+    assert not any("is absent" in n for n in notes)
     assert any("subject.sex is not given" in n for n in notes) == (sex is None)
     assert res["units"]["strength_pct"].startswith("%")
 
 
+@pytest.mark.parametrize(("sex", "mass", "posture", "direction"), [
+    (None, None, (20.0, 25.0, 35.0), "extension"),       # leaning forward: the back's extensors hold the trunk
+    ("female", 58.0, (20.0, 25.0, 35.0), "extension"),
+    ("male", 90.0, (-15.0, -20.0, -25.0), "flexion"),    # leaning back: the abdominals hold it
+])
+def test_the_lower_back_moment_against_the_per_kg_strength_times_the_body_mass(client, sex, mass, posture,
+                                                                              direction) -> None:
+    """Moreno Catalá et al. 2018: 2.06 ± 0.37 (flexion) and 3.86 ± 1.08 (extension) N·m/kg × body mass, both sexes."""
+    subject = {**({"sex": sex} if sex else {}), **({"mass": mass} if mass else {})}
+    res = post(client, body(posture, subject=subject)).json()
+    tau = np.asarray(res["joint_moments"]["lumbosacral"])
+    assert (np.sign(tau) == (-1 if direction == "extension" else 1)).all()
+    m = res["subject"]["mass"]
+    assert m == (mass or 75.0)
+    per_kg, sd = {"flexion": (2.06, 0.37), "extension": (3.86, 1.08)}[direction]
+    np.testing.assert_allclose(res["strength_pct"]["lumbosacral"], 100 * np.abs(tau) / (per_kg * m), rtol=1e-12)
+    echo = res["subject"]["strength"]["lumbosacral"]
+    assert echo[direction] == pytest.approx(per_kg * m, rel=1e-12)
+    assert echo["sd"][direction] == pytest.approx(sd * m, rel=1e-12)
+    assert "Moreno Catalá M, Schroll A, Laube G, Arampatzis A (2018)" in echo["source"][direction]
+    assert f"× body mass {m:g} kg" in echo["source"][direction] and "both sexes" in echo["source"][direction]
+
+
 def test_the_published_values_are_the_ones_stated() -> None:
-    """Fice et al. 2014, men: 30 ± 6 N·m flexion, 51 ± 11 N·m extension; women: × 0.68 and × 0.80."""
+    """Fice et al. 2014, men: 30 ± 6 N·m flexion, 51 ± 11 N·m extension; women: × 0.68 and × 0.80. Moreno Catalá
+    et al. 2018 (Table 2, healthy non-athletes, 5° of trunk flexion): 2.06 ± 0.37 and 3.86 ± 1.08 N·m/kg."""
+    assert PER_KG[("lumbosacral", "flexion")][:2] == (2.06, 0.37)
+    assert PER_KG[("lumbosacral", "extension")][:2] == (3.86, 1.08)
     assert DEFAULTS[("cervicothoracic", "male", "flexion")][:2] == (30.0, 6.0)
     assert DEFAULTS[("cervicothoracic", "male", "extension")][:2] == (51.0, 11.0)
     assert DEFAULTS[("cervicothoracic", "female", "flexion")][:2] == (20.4, 4.1)
@@ -125,3 +150,10 @@ def test_a_held_posture_against_the_closed_form_of_the_gravity_moment(client, se
     inner = res["kinematics"]["edge"]
     held = ~np.asarray(inner, dtype=bool)
     np.testing.assert_allclose(pct[held], 100 * abs(tau) / mvc, rtol=1e-6)
+    # and at L5/S1 the whole chain above the pelvis: τ_ls = −g (γ1 sin θ1 + γ2 sin θ2 + γ3 sin θ3), γ1 = m1 a1 +
+    # (m2 + m3) L1, against the per-kg default × body mass
+    m1, a1, L1 = s["trunk"]["mass"], s["trunk"]["com"], s["trunk"]["length"]
+    tau_ls = tau - s["gravity"] * (m1 * a1 + (m2 + m3) * L1) * np.sin(theta[0])
+    per_kg = 2.06 if tau_ls > 0 else 3.86
+    ls = np.asarray(res["strength_pct"]["lumbosacral"])
+    np.testing.assert_allclose(ls[held], 100 * abs(tau_ls) / (per_kg * s["mass"]), rtol=1e-6)
