@@ -16,7 +16,7 @@ from uvicorn.config import STARTUP_FAILURE
 
 from .observability import log_config, multiprocess_dir
 from .settings import Settings
-from .supervisor import Supervisor
+from .supervisor import ServerConfig, Supervisor
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -41,16 +41,16 @@ def main(argv: list[str] | None = None) -> None:
     # chunks), and the margin covers a machine shared with other work.
     # Metrics from every worker: the multiprocess directory exists, empty, before any worker starts.
     with multiprocess_dir(env.metrics_dir or os.environ.get("PROMETHEUS_MULTIPROC_DIR")) as metrics:
-        config = uvicorn.Config("service.app:app", host=args.host, port=args.port, workers=args.workers,
-                                log_level=args.log_level, loop="auto", http="service.protocol:HnsHttpProtocol",
-                                timeout_graceful_shutdown=env.graceful_shutdown_seconds, timeout_keep_alive=5,
-                                timeout_worker_healthcheck=env.worker_healthcheck_seconds,
-                                # /v1/stream: no per-message compression (answers are small and frequent: deflate
-                                # would cost more CPU than it saves bytes on loopback), a cap on one message's size;
-                                # uvicorn's sans-I/O protocol with a stream's data messages handed over directly
-                                ws="service.ws:StreamProtocol", ws_per_message_deflate=False,
-                                ws_max_size=env.stream_max_message_bytes,
-                                log_config=log_config(args.log_level), access_log=False)  # JSON lines: hns.access
+        config = ServerConfig("service.app:app", host=args.host, port=args.port, workers=args.workers,
+                              log_level=args.log_level, loop="auto", http="service.protocol:HnsHttpProtocol",
+                              timeout_graceful_shutdown=env.graceful_shutdown_seconds, timeout_keep_alive=5,
+                              timeout_worker_healthcheck=env.worker_healthcheck_seconds,
+                              # /v1/stream: no per-message compression (answers are small and frequent: deflate
+                              # would cost more CPU than it saves bytes on loopback), a cap on one message's size;
+                              # uvicorn's sans-I/O protocol with a stream's data messages handed over directly
+                              ws="service.ws:StreamProtocol", ws_per_message_deflate=False,
+                              ws_max_size=env.stream_max_message_bytes,
+                              log_config=log_config(args.log_level), access_log=False)  # JSON lines: hns.access
         serve(config, metrics)
 
 

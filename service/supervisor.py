@@ -26,6 +26,7 @@ import logging
 import os
 import signal
 import sys
+import threading
 import time
 from pathlib import Path
 from socket import socket
@@ -35,7 +36,7 @@ from uvicorn.supervisors.multiprocess import Multiprocess, Process, logger
 
 from . import metric_files
 
-__all__ = ["Supervisor", "die_with_supervisor"]
+__all__ = ["ServerConfig", "Supervisor", "die_with_supervisor"]
 
 log = logging.getLogger("hns.supervisor")
 
@@ -47,6 +48,29 @@ on a loaded machine, and the pod's startupProbe allows 2 minutes too."""
 DEATHS = ("hns_worker_deaths", "Workers that died or were killed for not answering uvicorn's health check, and were "
           "replaced, by reason (died, unresponsive).")
 LOST = ("hns_requests_lost", "Requests a worker had in flight when it died: their clients got no answer.")
+
+
+def _exit_on_sigterm(signum: int, frame: object) -> None:
+    raise SystemExit(0)
+
+
+class ServerConfig(Config):
+    """uvicorn's Config, with SIGTERM ending a process by a normal exit (status 0) once uvicorn has drained.
+
+    uvicorn takes SIGTERM while it serves, drains, then restores the handler it found and raises the signal
+    again. With the default handler that killed the process there and then, so nothing registered for its exit
+    ran: a one-worker server left its metrics directory (``hns-metrics-*``, made by ``python -m service`` and
+    removed in a ``finally`` that never ran) and exited with -15; every worker of a supervisor left
+    multiprocessing's directory of its stream-learning fork server (``pymp-*``, removed by a finalizer at the
+    worker's exit). ``configure_logging`` runs in every process uvicorn serves from, the launcher's own and each
+    worker's (``uvicorn._subprocess.subprocess_started``), before uvicorn saves the handlers it will restore, so
+    the handler put here is the one its second SIGTERM meets. A supervisor's own SIGTERM is uvicorn's (it
+    replaces this one) and it already exits with 0."""
+
+    def configure_logging(self) -> None:
+        super().configure_logging()
+        if threading.current_thread() is threading.main_thread():
+            signal.signal(signal.SIGTERM, _exit_on_sigterm)
 
 
 def die_with_supervisor() -> None:

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import asyncio
 import concurrent.futures
+import contextlib
 import logging
 import math
 import multiprocessing
@@ -112,10 +113,19 @@ class Streams:
         self.close()
 
     def close(self) -> None:
-        """End the learning process (the worker is stopping); a step still running in it is not waited for."""
+        """End the learning process (the worker is stopping); a step still running in it is not waited for.
+
+        The process is sent SIGTERM as well as the pool's shutdown: a worker's exit (multiprocessing's
+        ``_exit_function``) closes the pool's task queue before the pool's thread has queued the process's
+        stop, then waits for the process, which waits on that queue, and for its own worker to end: the worker
+        hung at exit until it was killed."""
         if self._pool is not None:
+            processes = list((getattr(self._pool, "_processes", None) or {}).values())
             self._pool.shutdown(wait=False, cancel_futures=True)
             self._pool = None
+            for p in processes:
+                with contextlib.suppress(OSError, ValueError, AttributeError):  # already gone, or closed
+                    p.terminate()
 
 
 def _metrics() -> Any:
