@@ -7,6 +7,7 @@ from __future__ import annotations
 import asyncio
 import multiprocessing
 import os
+import threading
 
 import numpy as np
 import pytest
@@ -65,7 +66,11 @@ def test_steps_are_paced_to_their_share_of_the_time(monkeypatch):
             clock[0] += 0.02
             return "model"
 
-    async def sleep(seconds):
+    real_sleep, here = asyncio.sleep, threading.get_ident()
+
+    async def sleep(seconds, *args, **kwargs):
+        if threading.get_ident() != here:  # another loop's (a session TestClient's event-loop watch): untouched
+            return await real_sleep(seconds, *args, **kwargs)
         waits.append(seconds)
         clock[0] += seconds
 
