@@ -812,8 +812,8 @@ def _levels(items: list[tuple[ChannelOperator, NoiseSpectrum, NoiseSpectrum | No
             Rc = None if coloured is None else res * coloured(grid)
             R.append((Rw, Rc))
             T2.append(T[2])
-        autocov = np.fft.irfft(np.stack([Rw if Rc is None else Rw + Rc for Rw, Rc in R]), n=n_grid, axis=1)
-        k2 = np.fft.irfft(np.stack(T2), n=n_grid, axis=1)
+        autocov = fft.irfft(np.stack([Rw if Rc is None else Rw + Rc for Rw, Rc in R]), n=n_grid, axis=1)
+        k2 = fft.irfft(np.stack(T2), n=n_grid, axis=1)
         for row, i in enumerate(members):
             op = items[i][0]
             Lk = min(op.kernel_frames(), n_grid // 2 - 1, (n - 1) // 2)

@@ -143,6 +143,28 @@ def _gains(omega: np.ndarray, dt: float, accuracy: int) -> tuple[np.ndarray, np.
     return d1, d2 + 0j
 
 
+_ON_GRID: dict[tuple, tuple[np.ndarray, Any]] = {}
+
+
+def _on_grid(omega: np.ndarray, key: tuple, make: Callable[[], Any]) -> Any:
+    """``make()``, kept per integration grid (the read-only arrays of :func:`_grid_of`) and ``key``: the terms
+    of the transfer functions that depend on the grid, the rate and the order only (the stencils' gains, the
+    differences' power), which every angle of every request shares; computed anew for any other ω. The same
+    expressions, so the same numbers."""
+    if omega.flags.writeable:
+        return make()
+    entry = _ON_GRID.get((id(omega),) + key)
+    if entry is not None and entry[0] is omega:
+        return entry[1]
+    value = make()
+    for a in value if isinstance(value, tuple) else (value,):
+        a.setflags(write=False)
+    if len(_ON_GRID) >= 256:
+        _ON_GRID.clear()
+    _ON_GRID[(id(omega),) + key] = (omega, value)
+    return value
+
+
 def _whittaker_decay(lam: float, m: int) -> float:
     """The slowest decay rate (per frame) of the Whittaker smoother's impulse response: the poles
     of 1/(1 + λ (2 sin(ω/2))^(2m)) lie where 2 sin(ω/2) = λ^(−1/2m) e^(iπ(2k+1)/2m)."""
@@ -163,7 +185,8 @@ def _filter_fn(info: dict[str, Any], j: int, fs: float) -> tuple[Callable[[np.nd
             return Whittaker(x, m).smooth(lam)
 
         def transfer(omega: np.ndarray) -> np.ndarray:
-            return 1.0 / (1.0 + lam * (2.0 * np.sin(omega / 2.0)) ** (2 * m))
+            return 1.0 / (1.0 + lam * _on_grid(omega, ("difference", m),
+                                               lambda: (2.0 * np.sin(omega / 2.0)) ** (2 * m)))
 
         fc = equivalent_cutoff(lam, fs, m)
         return apply, _whittaker_decay(lam, m), transfer, {"filter": "whittaker", "order": m, "lambda": lam,
@@ -238,7 +261,7 @@ def theta_operator(j: int, name: str, applied: dict[str, Any], fs: float, *, thr
 
         def transfer(omega: np.ndarray) -> np.ndarray:
             g = f_transfer(omega) + 0j
-            d1, d2 = _gains(omega, 1.0 / fs, accuracy)
+            d1, d2 = _on_grid(omega, ("gains", fs, accuracy), lambda: _gains(omega, 1.0 / fs, accuracy))
             return np.stack([g, g * d1, g * d2])
 
     smoothing = f_transfer if keeps else None
