@@ -399,6 +399,32 @@ class EndBlock:
             self._diagonal = x[np.arange(self.K), np.arange(self.K)]
         return self._diagonal
 
+    def ar_forms(self, S: NoiseSpectrum) -> tuple[np.ndarray, np.ndarray, float]:
+        """The rows' quadratic forms under S's autoregressive part, exactly (a stationary AR(1) or AR(2) of
+        unit innovation variance): (K, 3, 3) for the outputs' rows, (K,) for the residual's rows e_t − x_t,
+        and the factor (the part's level times the shape's innovation variance) that scales both to S's
+        part. An AR noise is e = Φ⁻¹η (Φ the recursion, η white), so rᵀe = (Φ⁻ᵀr)ᵀη: each row filtered
+        backwards by the recursion (z_u = r_u + a1 z_(u+1) + a2 z_(u+2)), continued before the first frame
+        until the poles have decayed to 1e-9 (the process's start in its stationary state), and the
+        filtered rows' inner products. Compiled, one pass per row; kept per recursion."""
+        a1, a2, innovation = S.ar_coefficients()
+        key = ("ar", a1, a2)
+        if key not in self._transforms:
+            r = math.sqrt(max(-a2, 0.0)) if a2 != 0 else abs(a1)  # the poles' radius
+            decay = -math.log(min(max(r, 1e-300), 1.0 - 1e-12))
+            before = int(math.ceil(-math.log(AR_START) / decay)) + 2
+            rows = self.rows
+            zero = np.zeros((self.K, self.N))
+            reach = np.array([rw is not None for rw in rows])
+            cov = np.zeros((self.K, 3, 3))
+            res = np.zeros(self.K)
+            _ar_forms_kernel(*[zero if rw is None else rw for rw in rows], reach, a1, a2, before, cov, res)
+            for a in (cov, res):
+                a.setflags(write=False)
+            self._transforms[key] = (cov, res)
+        cov, res = self._transforms[key]
+        return cov, res, S.level * innovation
+
     def for_spectrum(self, S: NoiseSpectrum) -> tuple[list[np.ndarray | None], np.ndarray, int]:
         """The transforms on a grid long enough for S's autocovariance (the spectrum's samples define
         the autocovariance aliased over nf frames: nf at least 16 of its decay lengths), the weights
@@ -415,6 +441,67 @@ class EndBlock:
         if nf % 2 == 0:
             c[-1] = 1.0
         return self.transforms(nf), c * S(omega) / nf, nf
+
+
+#: An autoregressive noise's rows are filtered back before the first frame until its poles decay to this.
+AR_START = 1e-9
+
+
+def _ar_forms_loops(x, d1, d2, reach, a1, a2, before, cov, res):  # pragma: no cover - compiled by numba
+    """:meth:`EndBlock.ar_forms`: rows x, d1, d2 (K, N) (``reach``: which are the error's; the others zero),
+    each filtered backwards by z_u = r_u + a1 z_(u+1) + a2 z_(u+2) over u = N − 1 .. −before (r_u = 0
+    before the first frame), and the residual's rows δ_t − x_t likewise; their inner products into cov
+    (K, 3, 3) and res (K,). The four recursions of a frame run side by side and the seven inner products in
+    one read of them."""
+    K, N = x.shape
+    L = N + before
+    z = np.zeros((L, 4))
+    for t in range(K):
+        p0 = p1 = p2 = p3 = 0.0  # z(u + 1)
+        q0 = q1 = q2 = q3 = 0.0  # z(u + 2)
+        for u in range(N - 1, -before - 1, -1):
+            if u >= 0:
+                v0, v1, v2 = x[t, u], d1[t, u], d2[t, u]
+                v3 = (1.0 if u == t else 0.0) - v0
+            else:
+                v0 = v1 = v2 = v3 = 0.0
+            z0 = v0 + a1 * p0 + a2 * q0
+            z1 = v1 + a1 * p1 + a2 * q1
+            z2 = v2 + a1 * p2 + a2 * q2
+            z3 = v3 + a1 * p3 + a2 * q3
+            i = u + before
+            z[i, 0] = z0
+            z[i, 1] = z1
+            z[i, 2] = z2
+            z[i, 3] = z3
+            q0, q1, q2, q3 = p0, p1, p2, p3
+            p0, p1, p2, p3 = z0, z1, z2, z3
+        s00 = s01 = s02 = s11 = s12 = s22 = s33 = 0.0
+        for i in range(L):
+            z0, z1, z2, z3 = z[i, 0], z[i, 1], z[i, 2], z[i, 3]
+            s00 += z0 * z0
+            s01 += z0 * z1
+            s02 += z0 * z2
+            s11 += z1 * z1
+            s12 += z1 * z2
+            s22 += z2 * z2
+            s33 += z3 * z3
+        cov[t, 0, 0] = s00
+        cov[t, 0, 1] = cov[t, 1, 0] = s01
+        cov[t, 0, 2] = cov[t, 2, 0] = s02
+        cov[t, 1, 1] = s11
+        cov[t, 1, 2] = cov[t, 2, 1] = s12
+        cov[t, 2, 2] = s22
+        res[t] = s33
+    for a in range(3):  # an output the error does not reach: zero (its rows were zero)
+        if not reach[a]:
+            for t in range(K):
+                for b in range(3):
+                    cov[t, a, b] = 0.0
+                    cov[t, b, a] = 0.0
+
+
+_ar_forms_kernel = kernels.jit(_ar_forms_loops)
 
 
 def _is_white(S: NoiseSpectrum) -> bool:
@@ -552,11 +639,18 @@ def _boundary_block(m: int) -> np.ndarray:
 
 
 def end_covariance(op: ChannelOperator, n: int, S: NoiseSpectrum) -> np.ndarray:
-    """(K, 3, 3) Cov of the error's outputs at the first K frames: the rows' exact quadratic forms,
-    Σ_k c_k Re(F_a F_b*) S(ω_k) / nf."""
+    """(K, 3, 3) Cov of the error's outputs at the first K frames: the rows' exact quadratic forms, under
+    white noise their inner products, under an autoregressive part those of the rows filtered by it
+    (:meth:`EndBlock.ar_forms`); with the kernels off, Σ_k c_k Re(F_a F_b*) S(ω_k) / nf."""
     blk = end_block(op, n)
     if _is_white(S):
         return blk.gram() * S.white
+    if _ar_forms_kernel is not None:
+        cov, _, scale = blk.ar_forms(S)
+        out = cov * scale
+        if S.white > 0:
+            out += blk.gram() * S.white
+        return out
     Fs, w, _ = blk.for_spectrum(S)
     out = np.zeros((blk.K, 3, 3))
     Fw = [None if F is None else F * w for F in Fs]
@@ -579,6 +673,12 @@ def end_residual_variance(op: ChannelOperator, n: int, S: NoiseSpectrum) -> np.n
     K = blk.K
     if _is_white(S):
         return S.white * (1.0 - 2.0 * blk.diagonal() + blk.gram()[:, 0, 0])
+    if _ar_forms_kernel is not None:
+        _, res, scale = blk.ar_forms(S)
+        out = res * scale
+        if S.white > 0:
+            out += S.white * (1.0 - 2.0 * blk.diagonal() + blk.gram()[:, 0, 0])
+        return out
     x = blk.rows[0]
     Fs, w, nf = blk.for_spectrum(S)
     F0 = Fs[0]
@@ -858,7 +958,11 @@ _selected_kernel = kernels.jit(_selected_loops)
 
 
 def warm_up() -> None:
-    """Compile (or load) this module's kernel; the service's warm-up calls it before /readyz (a small
-    analysis does not reach it: only a recording its smoothing spans does)."""
+    """Compile (or load) this module's kernels; the service's warm-up calls it before /readyz (a small
+    analysis may not reach them: the factor's only where an end block is long enough, the autoregressive
+    forms only where a coloured noise is found)."""
     if _selected_kernel is not None:
         _selected_gram(4, 1e6, 32, 16, 0.01, True)
+    if _ar_forms_kernel is not None:
+        rows = np.zeros((2, 8))
+        _ar_forms_kernel(rows, rows, rows, np.ones(3, dtype=bool), 0.5, 0.0, 4, np.zeros((2, 3, 3)), np.zeros(2))

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from scipy.linalg import toeplitz
 
-from hns_core import uncertainty
+from hns_core import kernels, uncertainty
 from hns_core.dynamics import Chain
 from hns_core.errors import SubjectError
 from hns_core.kinematics import ProcessingSpec, process
@@ -23,6 +23,7 @@ from hns_core.uncertainty.operators import (
     central_rows,
     end_block,
     end_covariance,
+    end_residual_variance,
     end_rows,
     half_line_rows,
     integration_grid,
@@ -81,11 +82,16 @@ def test_end_rows_are_the_whole_operators(spec: ProcessingSpec) -> None:
         R = toeplitz(_autocov(S, n))
         C = end_covariance(op, n, S)
         rc = row_covariance(W, S)
+        d = np.sqrt(np.einsum("kaa->ka", rc))
+        d = np.maximum(d, 1e-9 * d.max())  # an output the error does not reach, or barely
         if factored and S.kind == "white":
             # the rows end N frames in (their tail below FAR_TOLERANCE): the factor's Gram matrices, of a
             # longer problem, differ from theirs by that truncation's square, a few 1e-9 of the sds' scale
-            d = np.sqrt(np.einsum("kaa->ka", rc))
             assert (np.abs(C - rc) / (d[:, :, None] * d[:, None, :])).max() <= 3e-8
+        elif kernels.ENABLED and S.kind != "white":
+            # the compiled forms are exact for the AR noise (test_autoregressive_end_forms_are_the_dense_quadratic_
+            # forms); the FFT's are exact for its autocovariance aliased over 16 decay lengths (e^-16)
+            assert (np.abs(C - rc) / (d[:, :, None] * d[:, None, :])).max() <= 1e-6
         else:
             assert np.allclose(C, rc, rtol=1e-9, atol=1e-12 * np.abs(C).max())
         for i in (0, 1, 2, K // 3, K - 1):
@@ -414,3 +420,44 @@ def test_levels_in_one_batch_are_each_noises_own(monkeypatch, noise) -> None:
         for key in ("local_power_variance", "expected_if_stationary", "dispersion", "level_weight"):
             if key in info0:
                 assert info[key] == pytest.approx(info0[key], rel=1e-11, abs=1e-14)
+
+
+def _ar_autocov(S: NoiseSpectrum, n: int) -> np.ndarray:
+    """The exact autocovariance of S's autoregressive part (unit variance times its level), lags 0..n−1, by
+    the Yule–Walker recursion: ρ(1) = a1/(1 − a2), ρ(k) = a1 ρ(k−1) + a2 ρ(k−2)."""
+    a1, a2, _ = S.ar_coefficients()
+    rho = np.empty(n)
+    rho[0] = 1.0
+    rho[1] = a1 / (1.0 - a2)
+    for k in range(2, n):
+        rho[k] = a1 * rho[k - 1] + a2 * rho[k - 2]
+    return S.level * rho
+
+
+@pytest.mark.parametrize("spec", [ProcessingSpec(), ProcessingSpec(filter="butterworth")],
+                         ids=["default", "butterworth"])
+@pytest.mark.parametrize("S", [NoiseSpectrum(100.0, 0.0, "ar1", 4e-5, 6.4), NoiseSpectrum(100.0, 0.0, "ar1", 1e-5, 1.2),
+                               NoiseSpectrum(100.0, 3e-6, "ar2", 4e-5, 15.0, 0.2),
+                               NoiseSpectrum(100.0, 0.0, "ar2", 2e-5, 4.0, 0.6)],
+                         ids=["ar1", "ar1-slow", "ar2", "ar2-slow"])
+def test_autoregressive_end_forms_are_the_dense_quadratic_forms(spec, S) -> None:
+    """The end rows' covariances and residual variances under an autoregressive noise (the rows filtered back
+    by its recursion, compiled; with the kernels off the FFT of the rows) are the quadratic forms of the rows
+    with the noise's exact Toeplitz covariance (Yule–Walker), and those of the residual's rows e_t − x_t."""
+    _, t, y = _recording()
+    n = t.size
+    k = process(t, y, spec)
+    op = theta_operator(1, "θ2", k.applied, k.sample_rate_hz)
+    W, K = end_rows(op, n)
+    N = W.shape[2]
+    R = toeplitz(_ar_autocov(S, N)) + S.white * np.eye(N)
+    C = end_covariance(op, n, S)
+    dense = np.einsum("akn,nm,bkm->kab", W, R, W)
+    d = np.sqrt(np.einsum("kaa->ka", dense))
+    # with the kernels off the FFT of the rows is exact for the autocovariance aliased over 16 decay lengths
+    tol = 1e-9 if kernels.ENABLED else 1e-6
+    assert (np.abs(C - dense) / (d[:, :, None] * d[:, None, :])).max() <= tol
+    r = -W[0]
+    r[np.arange(K), np.arange(K)] += 1.0
+    dense_res = np.einsum("kn,nm,km->k", r, R, r)
+    np.testing.assert_allclose(end_residual_variance(op, n, S), dense_res, rtol=tol, atol=tol * dense_res.max())
