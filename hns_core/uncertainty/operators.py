@@ -960,9 +960,13 @@ _selected_kernel = kernels.jit(_selected_loops)
 def warm_up() -> None:
     """Compile (or load) this module's kernels; the service's warm-up calls it before /readyz (a small
     analysis may not reach them: the factor's only where an end block is long enough, the autoregressive
-    forms only where a coloured noise is found)."""
+    forms only where a coloured noise is found, the fits only where the residual is not zero), and the
+    spectra's fit."""
     if _selected_kernel is not None:
         _selected_gram(4, 1e6, 32, 16, 0.01, True)
+    from . import spectra
+
+    spectra.warm_up()
     if _ar_forms_kernel is not None:
         rows = np.zeros((2, 8))
         _ar_forms_kernel(rows, rows, rows, np.ones(3, dtype=bool), 0.5, 0.0, 4, np.zeros((2, 3, 3)), np.zeros(2))

@@ -259,17 +259,29 @@ def fit_residuals(P: np.ndarray, omega: np.ndarray, dof: float, transfer2: np.nd
     for i, j in enumerate(live):
         p, t, v, w, _ = cols[j][1]
         Pb[i, :p.size], Tb[i, :p.size], nu[i, :p.size], wb[i, :p.size] = p, t, v, w
-    # white noise alone: the gamma GLM with identity link, by IRLS (a padded bin has ν = 0)
-    s0 = (nu * Pb * Tb).sum(1) / (nu * Tb * Tb).sum(1)
-    for _ in range(3):
-        wt = nu / (s0[:, None] * Tb) ** 2
-        s0 = (wt * Tb * Pb).sum(1) / (wt * Tb * Tb).sum(1)
-    d0 = _deviance(Pb, s0[:, None] * Tb, nu)
-    # white plus each candidate shape (k, C), all at once
-    A, names = _candidate_shapes(np.array([f_lo_hz[j] / fs for j in live]), wb)  # (k, B, C)
-    X1 = A * Tb[:, :, None]
-    a, b, mu = (_irls_kernel(Pb, Tb, nu, X1, s0, _IRLS) if _irls_kernel is not None else _irls(Pb, Tb, nu, X1, s0))
-    dev = _deviance(Pb[:, :, None], mu, nu[:, :, None])
+    f_lo_rel = np.array([f_lo_hz[j] / fs for j in live])
+    if _fit_kernel is not None:
+        # the white fit, the candidates' shapes, their IRLS and every deviance in one compiled pass
+        f, f2 = _candidate_corners(f_lo_rel)
+        C = CORNERS * (1 + len(DAMPINGS))
+        s0, d0 = np.empty(len(live)), np.empty(len(live))
+        a, b, dev = (np.empty((len(live), C)) for _ in range(3))
+        _fit_kernel(Pb, Tb, nu, wb, 2.0 * np.pi * f, 2.0 * np.pi * f2, np.asarray(DAMPINGS, dtype=float), _IRLS,
+                    s0, d0, a, b, dev)
+        names = _candidate_names(f, f2)
+    else:
+        # white noise alone: the gamma GLM with identity link, by IRLS (a padded bin has ν = 0)
+        s0 = (nu * Pb * Tb).sum(1) / (nu * Tb * Tb).sum(1)
+        for _ in range(3):
+            wt = nu / (s0[:, None] * Tb) ** 2
+            s0 = (wt * Tb * Pb).sum(1) / (wt * Tb * Tb).sum(1)
+        d0 = _deviance(Pb, s0[:, None] * Tb, nu)
+        # white plus each candidate shape (k, C), all at once
+        A, names = _candidate_shapes(f_lo_rel, wb)  # (k, B, C)
+        X1 = A * Tb[:, :, None]
+        a, b, mu = (_irls_kernel(Pb, Tb, nu, X1, s0, _IRLS) if _irls_kernel is not None else
+                    _irls(Pb, Tb, nu, X1, s0))
+        dev = _deviance(Pb[:, :, None], mu, nu[:, :, None])
     for i, j in enumerate(live):
         basis = cols[j][0]
         n_band = cols[j][1][4]
@@ -295,15 +307,30 @@ def fit_residuals(P: np.ndarray, omega: np.ndarray, dof: float, transfer2: np.nd
     return out  # type: ignore[return-value]
 
 
-def _candidate_shapes(f_lo_rel: np.ndarray, omega: np.ndarray) -> tuple[np.ndarray, list]:
-    """The candidates' unit-variance spectra at ω (k, B): (k, B, C), C = CORNERS·(1 + len(DAMPINGS)),
-    corners from each column's f_lo to CORNER_MAX (shares of fs); and their (kind, corner (k,), damping)."""
+def _candidate_corners(f_lo_rel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(k, CORNERS) the AR(1) candidates' corners, geometric from each column's f_lo to CORNER_MAX, and the
+    oscillators' natural frequencies, from OSCILLATOR_MIN·f_lo (shares of fs)."""
     u = np.linspace(0.0, 1.0, CORNERS)
     lo = np.minimum(np.maximum(f_lo_rel, 1e-6), CORNER_MAX)
     f = lo[:, None] * (CORNER_MAX / lo[:, None]) ** u[None, :]  # (k, C1) geometric from f_lo to CORNER_MAX
-    w0 = 2.0 * np.pi * f
     lo2 = np.minimum(OSCILLATOR_MIN * lo, CORNER_MAX)
     f2 = lo2[:, None] * (CORNER_MAX / lo2[:, None]) ** u[None, :]  # the oscillators' natural frequencies
+    return f, f2
+
+
+def _candidate_names(f: np.ndarray, f2: np.ndarray) -> list:
+    """The candidates' (kind, corner (k,), damping), in the order of :func:`_candidate_shapes`' last axis."""
+    names: list = [("ar1", f[:, i], None) for i in range(CORNERS)]
+    for z in DAMPINGS:
+        names += [("ar2", f2[:, i], z) for i in range(CORNERS)]
+    return names
+
+
+def _candidate_shapes(f_lo_rel: np.ndarray, omega: np.ndarray) -> tuple[np.ndarray, list]:
+    """The candidates' unit-variance spectra at ω (k, B): (k, B, C), C = CORNERS·(1 + len(DAMPINGS)),
+    corners from each column's f_lo to CORNER_MAX (shares of fs); and their (kind, corner (k,), damping)."""
+    f, f2 = _candidate_corners(f_lo_rel)
+    w0 = 2.0 * np.pi * f
     w2 = 2.0 * np.pi * f2
     c1 = np.cos(omega)[:, :, None]  # (k, B, 1)
     c2 = np.cos(2.0 * omega)[:, :, None]
@@ -404,3 +431,110 @@ def _irls_loops(Pb, Tb, nu, X1, s0, steps):  # pragma: no cover - compiled by nu
 
 
 _irls_kernel = kernels.jit(_irls_loops)
+
+
+def _fit_loops(Pb, Tb, nu, wb, w0, w2, dampings, steps, s0, d0, a, b, dev):  # pragma: no cover - numba
+    """:func:`fit_residuals`' arithmetic from the bins on, per column and candidate: the white fit (its IRLS
+    and deviance), each candidate's unit-variance shape at the bins' frequencies (:func:`_candidate_shapes`'
+    formulas: AR(1) of corner w0, the damped oscillators of natural frequency w2 and each damping), its IRLS
+    (:func:`_irls_loops`, the same steps) and deviance; into s0, d0 (k,) and a, b, dev (k, C). Sums run over
+    the bins in their order; the transcendental functions are the compiler's, which may round a last bit
+    otherwise than numpy's vectorised ones (≤ 1e-15 relative, tests/core/test_kernels.py)."""
+    k, B = Pb.shape
+    C1 = w0.shape[1]
+    nd = dampings.shape[0]
+    tiny = np.finfo(np.float64).tiny
+    X1 = np.empty(B)
+    mu = np.empty(B)
+    c1 = np.empty(B)
+    c2 = np.empty(B)
+    for i in range(k):
+        n0 = 0.0
+        d = 0.0
+        for j in range(B):
+            n0 += nu[i, j] * Pb[i, j] * Tb[i, j]
+            d += nu[i, j] * Tb[i, j] * Tb[i, j]
+        s = n0 / d
+        for _ in range(3):
+            n0 = 0.0
+            d = 0.0
+            for j in range(B):
+                m = s * Tb[i, j]
+                wt = nu[i, j] / (m * m)
+                n0 += wt * Tb[i, j] * Pb[i, j]
+                d += wt * Tb[i, j] * Tb[i, j]
+            s = n0 / d
+        s0[i] = s
+        dv = 0.0
+        for j in range(B):
+            x = Pb[i, j] / (s * Tb[i, j])
+            dv += nu[i, j] * (x - np.log(x) - 1.0)
+        d0[i] = dv
+        for j in range(B):
+            c1[j] = np.cos(wb[i, j])
+            c2[j] = np.cos(2.0 * wb[i, j])
+        for c in range(C1 * (1 + nd)):
+            if c < C1:
+                phi = np.exp(-w0[i, c])
+                for j in range(B):
+                    X1[j] = (1.0 - phi * phi) / (1.0 - 2.0 * phi * c1[j] + phi * phi) * Tb[i, j]
+            else:
+                z = dampings[c // C1 - 1]
+                w = w2[i, c % C1]
+                r = np.exp(-z * w)
+                a1 = 2.0 * r * np.cos(w * np.sqrt(1.0 - z * z))
+                a2 = -r * r
+                g = (1.0 + a2) * ((1.0 - a2) ** 2 - a1 * a1) / (1.0 - a2)
+                for j in range(B):
+                    den = 1.0 + a1 * a1 + a2 * a2 - 2.0 * a1 * (1.0 - a2) * c1[j] - 2.0 * a2 * c2[j]
+                    X1[j] = g / den * Tb[i, j]
+            ai = s
+            bi = 0.0
+            for j in range(B):
+                mu[j] = ai * Tb[i, j]
+            for _ in range(steps):
+                g00 = g01 = g11 = h0 = h1 = 0.0
+                for j in range(B):
+                    wt = nu[i, j] / (mu[j] * mu[j])
+                    t = Tb[i, j]
+                    x = X1[j]
+                    g00 += wt * (t * t)
+                    g01 += wt * t * x
+                    g11 += wt * x * x
+                    h0 += wt * t * Pb[i, j]
+                    h1 += wt * x * Pb[i, j]
+                det = g00 * g11 - g01 * g01
+                if det > 0:
+                    ai = (g11 * h0 - g01 * h1) / det
+                    bi = (g00 * h1 - g01 * h0) / det
+                else:
+                    ai = h0 / g00
+                    bi = 0.0
+                if not (bi > 0):
+                    ai = h0 / g00
+                    bi = 0.0
+                if ai < 0:
+                    ai = 0.0
+                    bi = max(h1 / max(g11, tiny), 0.0)
+                for j in range(B):
+                    mu[j] = max(ai * Tb[i, j] + bi * X1[j], tiny)
+            a[i, c] = ai
+            b[i, c] = bi
+            dv = 0.0
+            for j in range(B):
+                x = Pb[i, j] / mu[j]
+                dv += nu[i, j] * (x - np.log(x) - 1.0)
+            dev[i, c] = dv
+
+
+_fit_kernel = kernels.jit(_fit_loops)
+
+
+def warm_up() -> None:
+    """Compile (or load) the fits' kernel (:func:`hns_core.uncertainty.operators.warm_up` calls it)."""
+    if _fit_kernel is not None:
+        P = np.ones((1, 4))
+        w = np.full((1, 4), 1.0)
+        C = CORNERS * (1 + len(DAMPINGS))
+        _fit_kernel(P, P, P, w, np.ones((1, CORNERS)), np.ones((1, CORNERS)), np.asarray(DAMPINGS, dtype=float),
+                    _IRLS, np.empty(1), np.empty(1), np.empty((1, C)), np.empty((1, C)), np.empty((1, C)))

@@ -30,7 +30,8 @@ PARTS = ("F", "joint_moments", "inertial", "coriolis", "gravity", "spring", "bas
 KERNELS = [(dynamics, "_frames_kernel"), (whittaker, "_residual_kernel"), (bandwidth, "_cosine_rows"),
            (chain, "_rows_kernel"), (derivatives, "_central_kernel"), (spectra, "_irls_kernel"),
            (operators, "_central_rows_kernel"), (uncertainty, "_parts_kernel"),
-           (noise, "_norms_kernel"), (noise, "_end_terms_kernel")]
+           (noise, "_norms_kernel"), (noise, "_end_terms_kernel"), (spectra, "_fit_kernel"),
+           (operators, "_ar_forms_kernel"), (operators, "_selected_kernel")]
 
 
 def test_numba_is_installed_and_used() -> None:
@@ -177,6 +178,7 @@ def test_noise_spectrum_fits_compiled_bit_for_bit(monkeypatch, noise, fs) -> Non
 
     _, t, y = ms.recording("brisk", noise, fs, 0)
     k = process(t, y)
+    monkeypatch.setattr(spectra, "_fit_kernel", None)  # the IRLS kernel alone (the fused fit: the next test)
     with monkeypatch.context() as m:
         m.setattr(spectra, "_irls_kernel", None)
         m.setattr(spectra, "_irls", recording)
@@ -190,6 +192,36 @@ def test_noise_spectrum_fits_compiled_bit_for_bit(monkeypatch, noise, fs) -> Non
     for part in ("noise", "smoothing", "subject"):
         for key in ("F", "joint_moments"):
             _identical(compiled.parts[part][key], reference.parts[part][key])
+
+
+@pytest.mark.parametrize("noise", ["white", "wobble", "marker"])
+@pytest.mark.parametrize("fs", [30.0, 100.0, 500.0])
+def test_noise_spectrum_fits_fused_within_rounding(monkeypatch, noise, fs) -> None:
+    """The fits from the bins on in one compiled pass (white fit, candidate shapes, IRLS, deviances) against
+    numpy's: the same chosen spectra; their parts and deviances equal to rounding (the compiler's exp, cos
+    and log, and plain sums, may round last bits otherwise, which the IRLS steps carry: ≤ 1e-9 relative),
+    and so the noise part."""
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "bench"))
+    import mocap_signals as ms
+
+    _, t, y = ms.recording("fast", noise, fs, 0)
+    k = process(t, y)
+    compiled = uncertainty.estimate(k, Subject.default())
+    with monkeypatch.context() as m:
+        m.setattr(spectra, "_fit_kernel", None)
+        reference = uncertainty.estimate(k, Subject.default())
+    for a, b in zip(compiled.applied["noise"]["angles"], reference.applied["noise"]["angles"]):
+        assert a.keys() == b.keys()
+        for key, v in b.items():
+            if isinstance(v, float) or (isinstance(v, list) and all(isinstance(x, float) for x in v)):
+                assert a[key] == pytest.approx(v, rel=1e-9, abs=1e-300), key
+            else:
+                assert a[key] == v, key
+    for key in ("F", "joint_moments"):
+        np.testing.assert_allclose(compiled.parts["noise"][key], reference.parts["noise"][key], rtol=1e-9)
 
 
 @pytest.mark.parametrize("n", [4, 5, 6, 97, 600])
