@@ -189,26 +189,36 @@ def local_level(residual: np.ndarray, kernel: np.ndarray, expected_white: np.nda
     Returns v for the coloured part (the white part's, for white noise alone), None when constant."""
     n = residual.shape[0]
     L = kernel.shape[0] // 2
-    cs = np.concatenate([[0.0], np.cumsum(kernel)])
-    t = np.arange(n)
-    mass = np.maximum(cs[np.minimum(2 * L, n - 1 - t + L) + 1] - cs[np.maximum(0, L - t)], 1e-12)
-    e_w = _smooth_profile(expected_white, kernel, mass)
-    e_c = np.zeros(n) if expected_coloured is None else _smooth_profile(expected_coloured, kernel, mass)
-    e_all = np.maximum(e_w + e_c, np.finfo(float).tiny)
     lags = min(autocov.size, kernel.size)
-    aq = (np.correlate(kernel, kernel, mode="full")[kernel.size - 1:kernel.size - 1 + lags]
-          if autocorrelation is None else autocorrelation[:lags])
-    c = np.full(lags, 2.0)
-    c[0] = 1.0
     inner = slice(min(L, n // 4), max(n - L, n - n // 4))
     if inner.stop <= inner.start:
         inner = slice(0, n)
-    e_in = float(e_all[(inner.start + inner.stop) // 2])  # the profiles are constant away from the ends
-    # u's relative sampling variance under a stationary noise (Isserlis), and its observed variance: over
-    # the whole recording, or for a long one over LEVEL_TEST_FRAMES of it in evenly spaced windows
-    V0 = 2.0 * float((c * aq * autocov[:lags] ** 2).sum()) / (e_in * e_in)
     p_hat = None
-    if power is not None:
+    compiled = _level_test_kernel is not None and power is not None and autocorrelation is not None
+    if compiled:
+        # the test in one compiled pass: the kernel's mass, the smoothed profiles, V0 and the observed variance
+        mass, e_w, e_c, e_all = (np.empty(n) for _ in range(4))
+        V0, V_obs = _level_test_kernel(kernel, expected_white, np.zeros(0) if expected_coloured is None else
+                                       expected_coloured, autocov, autocorrelation, power, lags, inner.start,
+                                       inner.stop, mass, e_w, e_c, e_all)
+    else:
+        cs = np.concatenate([[0.0], np.cumsum(kernel)])
+        t = np.arange(n)
+        mass = np.maximum(cs[np.minimum(2 * L, n - 1 - t + L) + 1] - cs[np.maximum(0, L - t)], 1e-12)
+        e_w = _smooth_profile(expected_white, kernel, mass)
+        e_c = np.zeros(n) if expected_coloured is None else _smooth_profile(expected_coloured, kernel, mass)
+        e_all = np.maximum(e_w + e_c, np.finfo(float).tiny)
+        aq = (np.correlate(kernel, kernel, mode="full")[kernel.size - 1:kernel.size - 1 + lags]
+              if autocorrelation is None else autocorrelation[:lags])
+        c = np.full(lags, 2.0)
+        c[0] = 1.0
+        e_in = float(e_all[(inner.start + inner.stop) // 2])  # the profiles are constant away from the ends
+        # u's relative sampling variance under a stationary noise (Isserlis), and its observed variance: over
+        # the whole recording, or for a long one over LEVEL_TEST_FRAMES of it in evenly spaced windows
+        V0 = 2.0 * float((c * aq * autocov[:lags] ** 2).sum()) / (e_in * e_in)
+    if compiled:
+        pass  # V_obs made above
+    elif power is not None:
         p_hat = power / mass
         V_obs = float(((np.maximum(p_hat[inner] / e_all[inner], 1e-6) - 1.0) ** 2).mean())
     elif n <= LEVEL_TEST_FRAMES:
@@ -233,7 +243,7 @@ def local_level(residual: np.ndarray, kernel: np.ndarray, expected_white: np.nda
         return None, {**info, "level": "constant (the residual's local power does not vary clearly more than a "
                                        "stationary noise's would)"}
     if p_hat is None:
-        p_hat = signal.oaconvolve(residual * residual, kernel, mode="same") / mass
+        p_hat = (signal.oaconvolve(residual * residual, kernel, mode="same") if power is None else power) / mass
     v_hat = (np.maximum(p_hat / e_all, 1e-6) if expected_coloured is None else
              (p_hat - e_w) / np.maximum(e_c, np.finfo(float).tiny))
     v = 1.0 + weight * (v_hat - 1.0)
@@ -251,6 +261,59 @@ def local_level(residual: np.ndarray, kernel: np.ndarray, expected_white: np.nda
     return v, {**info, "level": f"the {part} part's level varies over the recording (the residual's local power "
                                 "over what a stationary noise would give; mean 1)",
                "level_range": [float(v.min()), float(v.max())]}
+
+
+def _level_test_loops(kernel, e_w_in, e_c_in, autocov, aq, power, lags, i0, i1, mass, e_w, e_c, e_all):
+    # pragma: no cover - compiled by numba
+    """:func:`local_level`'s test from the convolutions made (power = kernel ∗ r², aq the kernel's
+    autocorrelation): the kernel's mass within the recording per frame, the expected profiles smoothed by
+    the kernel (:func:`_smooth_profile`: the constant plus the ends' deviations convolved directly), their
+    sum, u's variance V0 under a stationary noise and its observed variance over frames i0 .. i1 − 1, in
+    one pass each where numpy made about forty calls. Returns (V0, V_obs)."""
+    n = e_w_in.shape[0]
+    L = kernel.shape[0] // 2
+    cs = np.empty(kernel.shape[0] + 1)
+    cs[0] = 0.0
+    for i in range(kernel.shape[0]):
+        cs[i + 1] = cs[i] + kernel[i]
+    for t in range(n):
+        hi = min(2 * L, n - 1 - t + L) + 1
+        lo = max(0, L - t)
+        mass[t] = max(cs[hi] - cs[lo], 1e-12)
+    for q in range(2):
+        src = e_w_in if q == 0 else e_c_in
+        out = e_w if q == 0 else e_c
+        if src.shape[0] == 0:
+            out[:] = 0.0
+            continue
+        c = src[n // 2]
+        acc = np.zeros(n)
+        touched = np.zeros(n, dtype=np.bool_)
+        for s in range(n):
+            d = src[s] - c
+            if d == 0.0:
+                continue
+            for t in range(max(0, s - L), min(n, s + L + 1)):
+                acc[t] += d * kernel[t - s + L]
+                touched[t] = True
+        for t in range(n):
+            out[t] = c + acc[t] / mass[t] if touched[t] else c
+    tiny = np.finfo(np.float64).tiny
+    for t in range(n):
+        e_all[t] = max(e_w[t] + e_c[t], tiny)
+    e_in = e_all[(i0 + i1) // 2]
+    v0 = 0.0
+    for k in range(lags):
+        v0 += (1.0 if k == 0 else 2.0) * aq[k] * autocov[k] ** 2
+    V0 = 2.0 * v0 / (e_in * e_in)
+    acc2 = 0.0
+    for t in range(i0, i1):
+        u = max(power[t] / mass[t] / e_all[t], 1e-6) - 1.0
+        acc2 += u * u
+    return V0, acc2 / (i1 - i0)
+
+
+_level_test_kernel = kernels.jit(_level_test_loops)
 
 
 def _smooth_profile(e: np.ndarray, kernel: np.ndarray, mass: np.ndarray) -> np.ndarray:
@@ -860,3 +923,10 @@ def _expected(op: ChannelOperator, n: int, S: NoiseSpectrum, R: np.ndarray, weig
     e[:K] = ends
     e[n - K:] = ends[::-1]
     return e
+
+
+def warm_up() -> None:
+    """Compile (or load) the local level's test (:func:`hns_core.uncertainty.operators.warm_up` calls it)."""
+    if _level_test_kernel is not None:
+        e = np.ones(8)
+        _level_test_kernel(np.full(3, 1.0 / 3.0), e, np.zeros(0), e, e, e, 3, 2, 6, *(np.empty(8) for _ in range(4)))

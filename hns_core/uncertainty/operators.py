@@ -964,9 +964,10 @@ def warm_up() -> None:
     spectra's fit."""
     if _selected_kernel is not None:
         _selected_gram(4, 1e6, 32, 16, 0.01, True)
-    from . import spectra
+    from . import noise, spectra
 
     spectra.warm_up()
+    noise.warm_up()
     if _ar_forms_kernel is not None:
         rows = np.zeros((2, 8))
         _ar_forms_kernel(rows, rows, rows, np.ones(3, dtype=bool), 0.5, 0.0, 4, np.zeros((2, 3, 3)), np.zeros(2))

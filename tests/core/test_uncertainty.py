@@ -395,8 +395,9 @@ def test_the_rows_stencils_are_the_derivatives_own_numbers(n: int, accuracy: int
 
 @pytest.mark.parametrize("noise", ["white", "wobble", "marker"])
 def test_levels_in_one_batch_are_each_noises_own(monkeypatch, noise) -> None:
-    """_levels makes every noise's kernel convolution (and the kernels' autocorrelations) in one FFT; each
-    level and its test's numbers are those local_level computes alone (oaconvolve, correlate), to rounding."""
+    """_levels makes every noise's kernel convolution (and the kernels' autocorrelations) in one FFT, and its
+    test in one compiled pass; each level and its test's numbers are those local_level computes alone in
+    numpy (oaconvolve, correlate, _smooth_profile), to rounding."""
     from hns_core.uncertainty import noise as nz
 
     _, t, y = ms.recording("fast", noise, 100.0, 0)
