@@ -52,10 +52,11 @@ its Retry-After until --timeout.
 
 Outputs that exist are skipped unless --overwrite. A progress bar and then a summary of what
 failed and why go to stderr. Ctrl-C stops within a second: nothing more is sent, and the
-summary says what was written and what was not done.
+summary says what was written and what was not done; SIGTERM (kill, timeout, a job
+scheduler) stops it the same way. Its worker processes end with it, also when it is killed.
 
 Exit status: 0 when every file has its output, 1 when some failed, 2 for a usage error,
-130 when interrupted."""
+130 when interrupted (Ctrl-C), 143 when terminated (SIGTERM)."""
 
 #: A file's connection failures (each marks a server down) before the file fails.
 MAX_CONNECTION_FAILURES = 6
@@ -158,9 +159,23 @@ def _local(source: str, options_json: str | None, fmt: str) -> tuple[bool, bytes
     return True, table_for(fmt).encode(analysis, name)
 
 
-def _ignore_sigint() -> None:
-    """Worker processes leave Ctrl-C to the command, which terminates them."""
+def _worker_start(parent: int) -> None:
+    """Worker processes leave Ctrl-C to the command, which terminates them, and end when it does, however
+    it ends: a pool's process waits on its task queue for ever, so a command killed (SIGKILL, the OOM killer)
+    left them running, ~290 MB each."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)  # (not the command's own, which a fork inherits)
+    from .supervisor import die_with
+
+    die_with(parent)
+
+
+class _Terminated(KeyboardInterrupt):
+    """SIGTERM, stopping the batch as Ctrl-C does."""
+
+
+def _on_sigterm(signum: int, frame: Any) -> None:
+    raise _Terminated
 
 
 @dataclass
@@ -387,9 +402,11 @@ def main(argv: list[str] | None = None) -> int:
     bar = _bar(len(todo), args.no_progress)
     tally = _Tally()
     results: queue.Queue[tuple[Job, tuple[bool, bytes] | None]] = queue.Queue()
-    interrupted = False
+    interrupted: str | None = None  # how: "Ctrl-C" or "SIGTERM"
     stop = threading.Event()
     pool: concurrent.futures.ProcessPoolExecutor | None = None
+    # SIGTERM's default ended the command alone: its worker processes went on waiting for work for ever
+    signal.signal(signal.SIGTERM, _on_sigterm)
     try:
         if args.server:
             _start_remote(todo, args, options, workers, results, stop, bar)
@@ -404,21 +421,21 @@ def main(argv: list[str] | None = None) -> int:
             bar.update(1)
         if pool is not None:
             pool.shutdown()
-    except KeyboardInterrupt:
-        interrupted = True
+    except KeyboardInterrupt as e:
+        interrupted = "SIGTERM" if isinstance(e, _Terminated) else "Ctrl-C"
         stop.set()
         if pool is not None:
             _terminate(pool)
     bar.close()
     _summary(args, tally, skipped, len(todo), interrupted)
     if interrupted:
-        return 130
+        return 143 if interrupted == "SIGTERM" else 130
     return 1 if tally.failures or errors else 0
 
 
 def _start_local(todo: list[Job], options: str | None, fmt: str, workers: int,
                  results: queue.Queue[Any]) -> concurrent.futures.ProcessPoolExecutor:
-    pool = concurrent.futures.ProcessPoolExecutor(workers, initializer=_ignore_sigint)
+    pool = concurrent.futures.ProcessPoolExecutor(workers, initializer=_worker_start, initargs=(os.getpid(),))
     for job in todo:
         future = pool.submit(_local, str(job.source), options, fmt)
         future.add_done_callback(lambda f, job=job: results.put((job, _result_of(f))))
@@ -490,9 +507,9 @@ def _record(job: Job, outcome: tuple[bool, bytes] | None, tally: _Tally) -> None
         tally.failures.append((job, _reason(payload)))
 
 
-def _summary(args: argparse.Namespace, tally: _Tally, skipped: int, total: int, interrupted: bool) -> None:
+def _summary(args: argparse.Namespace, tally: _Tally, skipped: int, total: int, interrupted: str | None) -> None:
     undone = total - tally.done - len(tally.failures)
-    head = "hns batch: interrupted (Ctrl-C): " if interrupted else "hns batch: "
+    head = f"hns batch: interrupted ({interrupted}): " if interrupted else "hns batch: "
     tail = f", {undone} not done (nothing more was sent or computed)" if interrupted else ""
     print(f"{head}{tally.done} written, {skipped} skipped (output exists; --overwrite to redo), "
           f"{len(tally.failures)} failed{tail}, in {args.out}", file=sys.stderr)

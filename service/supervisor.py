@@ -36,7 +36,7 @@ from uvicorn.supervisors.multiprocess import Multiprocess, Process, logger
 
 from . import metric_files
 
-__all__ = ["ServerConfig", "Supervisor", "die_with_supervisor"]
+__all__ = ["ServerConfig", "Supervisor", "die_with", "die_with_supervisor"]
 
 log = logging.getLogger("hns.supervisor")
 
@@ -75,18 +75,25 @@ class ServerConfig(Config):
 
 def die_with_supervisor() -> None:
     """In a worker: be sent SIGTERM (and so drain, then exit) if the supervisor dies, instead of serving
-    on as an orphan that nothing restarts or stops (Linux's PR_SET_PDEATHSIG; elsewhere nothing)."""
+    on as an orphan that nothing restarts or stops."""
     parent = os.environ.get("HNS_SUPERVISOR_PID")
-    if not parent or not sys.platform.startswith("linux"):
+    if parent:
+        die_with(int(parent))
+
+
+def die_with(parent: int, sig: signal.Signals = signal.SIGTERM) -> None:
+    """Be sent ``sig`` when the calling thread's parent process ``parent`` dies (Linux's PR_SET_PDEATHSIG;
+    elsewhere nothing); at once if it has already."""
+    if not sys.platform.startswith("linux"):
         return
     try:
         import ctypes
 
-        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGTERM, 0, 0, 0)  # PR_SET_PDEATHSIG
+        ctypes.CDLL(None, use_errno=True).prctl(1, sig, 0, 0, 0)  # PR_SET_PDEATHSIG
     except (OSError, AttributeError):
         return
-    if os.getppid() != int(parent):  # it died before the call: nothing will send the signal
-        os.kill(os.getpid(), signal.SIGTERM)
+    if os.getppid() != parent:  # it died before the call: nothing will send the signal
+        os.kill(os.getpid(), sig)
 
 
 class Supervisor(Multiprocess):

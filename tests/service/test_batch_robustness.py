@@ -187,8 +187,8 @@ def _alive(pid: int) -> bool:
         return False
 
 
-def test_ctrl_c_stops_a_local_batch_and_its_worker_processes(tmp_path) -> None:
-    """Locally the workers compute; Ctrl-C terminates them, writes nothing more, and prints the summary."""
+def _local_batch_computing(tmp_path: Path) -> subprocess.Popen:
+    """A local batch of six long files on 2 worker processes, both in the middle of their first files."""
     root = tmp_path / "in"
     root.mkdir()
     rows = [b"time_s,trunk_deg,neck_deg,head_deg"] + [f"{i / 200:.4f},{i % 7},{i % 5},{i % 3}".encode()
@@ -213,18 +213,50 @@ def test_ctrl_c_stops_a_local_batch_and_its_worker_processes(tmp_path) -> None:
         proc.kill()
         proc.communicate()
         raise
+    return proc
+
+
+@pytest.mark.parametrize(("sig", "status", "how"), [(signal.SIGINT, 130, "Ctrl-C"), (signal.SIGTERM, 143, "SIGTERM")])
+def test_ctrl_c_or_sigterm_stops_a_local_batch_and_its_worker_processes(tmp_path, sig, status, how) -> None:
+    """Locally the workers compute; Ctrl-C terminates them, writes nothing more, and prints the summary.
+    SIGTERM (kill, timeout, a job scheduler) does the same: its default ended the command alone, and its two
+    worker processes (~290 MB each) waited for work for ever."""
+    proc = _local_batch_computing(tmp_path)
     workers = _children(proc.pid)
     sent = time.monotonic()
-    proc.send_signal(signal.SIGINT)
-    _, err = proc.communicate(timeout=30)
+    proc.send_signal(sig)
+    try:
+        _, err = proc.communicate(timeout=30)
+    finally:
+        for pid in workers:  # (left running by a failure: not by this test)
+            if _alive(pid):
+                os.kill(pid, signal.SIGKILL)
     took = time.monotonic() - sent
-    print(f"Ctrl-C to exit (local): {took:.2f} s")
-    assert proc.returncode == 130, err
+    print(f"{how} to exit (local): {took:.2f} s")
+    assert proc.returncode == status, err
     assert took < 1.5, took
-    assert "interrupted (Ctrl-C)" in err and "not done" in err and "Traceback" not in err, err
+    assert f"interrupted ({how})" in err and "not done" in err and "Traceback" not in err, err
     time.sleep(0.3)
     assert not [pid for pid in workers if _alive(pid)]
     assert not list((tmp_path / "out").glob("*.csv")) if (tmp_path / "out").exists() else True
+
+
+def test_a_killed_batch_takes_its_worker_processes_with_it(tmp_path) -> None:
+    """SIGKILL (or the OOM killer) of the command: its workers end too (they were left waiting on their task
+    queue, reparented to init, for ever)."""
+    proc = _local_batch_computing(tmp_path)
+    workers = _children(proc.pid)
+    proc.kill()
+    proc.wait(timeout=30)  # (not its pipes: a worker left running would hold them open)
+    proc.stdout.close()
+    proc.stderr.close()
+    deadline = time.monotonic() + 10
+    while [pid for pid in workers if _alive(pid)] and time.monotonic() < deadline:
+        time.sleep(0.1)
+    left = [pid for pid in workers if _alive(pid)]
+    for pid in left:
+        os.kill(pid, signal.SIGKILL)
+    assert left == []
 
 
 def test_two_inputs_never_write_one_path(tmp_path) -> None:
