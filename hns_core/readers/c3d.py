@@ -20,9 +20,12 @@ Axes
 
 How
     The points are decoded by ezc3d (pyomeca's C3D library). ezc3d only reads from a path, so the
-    bytes go to a private temporary file under :func:`tempfile.gettempdir` that is deleted in a
-    ``finally``. ezc3d trusts what a file declares (counts, offsets, dimensions) and some
-    inconsistencies make it allocate without bound or read out of bounds, so this module first
+    bytes go to a private temporary file under :func:`tempfile.gettempdir` (:func:`_private_copy`):
+    where the system has ``/proc/self/fd``, a file without a name (created unnamed, or unlinked
+    before ezc3d opens it through its descriptor), which goes with the process however it ends;
+    elsewhere a named one deleted in a ``finally``. ezc3d trusts what a file declares (counts,
+    offsets, dimensions) and some inconsistencies make it allocate without bound or read out of
+    bounds, so this module first
     walks the header and the whole parameter section itself, exactly as ezc3d will, and hands the
     file over only when every count is consistent, every parameter ezc3d will index is present,
     every byte ezc3d will read lies inside the file, and the work is under the caps below.
@@ -35,10 +38,11 @@ Faults
 
 from __future__ import annotations
 
+import contextlib
 import os
 import struct
 import tempfile
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -791,15 +795,45 @@ def _check_time_unit(time_unit: str | None, rate: float, filename: str) -> None:
                "it", column="time_unit", expected=f"no time_unit, or 'frames@{rate:g}'")
 
 
+@contextlib.contextmanager
+def _private_copy(data: bytes) -> Iterator[str]:
+    """A path to a private copy of ``data`` for a library that reads only from a path. With
+    ``/proc/self/fd`` the copy has no name in the file system while it is read (``O_TMPFILE``, else
+    unlinked at once), so a process killed during the read (the OOM killer, a health check) leaves
+    nothing behind: a named copy was left in ``/tmp`` for each such kill, up to
+    ``HNS_MAX_BODY_BYTES`` (64 MiB) each in the pod's 1 GiB ``/tmp``."""
+    tmp = tempfile.gettempdir()
+    nameless = os.path.isdir("/proc/self/fd")
+    name: str | None = None
+    fd = -1
+    if nameless and hasattr(os, "O_TMPFILE"):
+        try:
+            fd = os.open(tmp, os.O_TMPFILE | os.O_RDWR, 0o600)
+        except OSError:  # a file system without unnamed files
+            fd = -1
+    if fd < 0:
+        fd, name = tempfile.mkstemp(prefix="hns-upload-", suffix=".c3d", dir=tmp)
+    try:
+        view = memoryview(data)
+        while view:
+            view = view[os.write(fd, view):]
+        if name is not None and nameless:
+            os.unlink(name)
+            name = None
+        yield f"/proc/self/fd/{fd}" if name is None else name
+    finally:
+        os.close(fd)
+        if name is not None:
+            with contextlib.suppress(FileNotFoundError):
+                os.unlink(name)
+
+
 def _decode(data: bytes, filename: str, lay: _Layout, *, rotations: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """``(3, points, frames)`` coordinates and ``(points, frames)`` residuals, decoded by ezc3d; with
     ``rotations``, ``(4, 4, segments, frames)`` segment poses (the first sub-frame of each frame) instead."""
     import ezc3d  # the native library loads on first use, not when the readers are imported
 
-    fd, path = tempfile.mkstemp(prefix="hns-upload-", suffix=".c3d", dir=tempfile.gettempdir())
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
+    with _private_copy(data) as path:
         try:
             # The library's own object, not its Python mapping: that would also copy out the analog
             # channels and rotations, which hns does not use.
@@ -816,11 +850,6 @@ def _decode(data: bytes, filename: str, lay: _Layout, *, rotations: bool = False
             detail = str(err).splitlines()[0] if str(err) else type(err).__name__
             raise fail(filename, f"the C3D library could not read this file: {detail}", column="data",
                        expected="a valid C3D file") from None
-    finally:
-        try:
-            os.unlink(path)
-        except FileNotFoundError:
-            pass
     if rotations:
         want = lay.frames * lay.rotation_ratio
         if rot.ndim != 4 or rot.shape[:3] != (4, 4, lay.rotation_used) or rot.shape[3] < want:

@@ -3,7 +3,9 @@ layouts and faults ezc3d's writer cannot produce."""
 
 from __future__ import annotations
 
+import os
 import struct
+import tempfile
 import types
 
 import numpy as np
@@ -289,3 +291,28 @@ def test_a_file_with_neither_points_nor_segments_is_still_refused() -> None:
     data = build_c3d(np.zeros((0, 5, 3)), groups={"ROTATION": {"USED": 0, "RATIO": 1, "DATA_START": 2}})
     with pytest.raises(UnsupportedFormatError, match="no 3-D points"):
         c3d.read(probe(data))
+
+
+@pytest.mark.skipif(not os.path.isdir("/proc/self/fd"), reason="unnamed copies need /proc/self/fd")
+def test_the_copy_ezc3d_reads_has_no_name_while_it_is_read(trial, tmp_path, monkeypatch) -> None:
+    """ezc3d reads from a path: the upload's copy has no name in the temporary directory while ezc3d reads it,
+    so a worker killed during the read (the OOM killer, the health check) leaves nothing there; a named
+    hns-upload-*.c3d was left per kill, up to 64 MiB each. The read is the same as before (the fixture's
+    coordinates), and nothing is left after it either."""
+    import ezc3d
+
+    mov, data = trial
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    real, seen = ezc3d.ezc3d.c3d, []
+
+    def spy(path, *args):
+        seen.append((path, sorted(os.listdir(tmp_path))))
+        return real(path, *args)
+
+    monkeypatch.setattr(ezc3d.ezc3d, "c3d", spy)
+    r = c3d.read(probe(data))
+    assert len(seen) == 1 and seen[0][1] == [], seen
+    c7 = next(p for p in r.points if p.label == "C7")
+    np.testing.assert_allclose(np.column_stack([c7.x, c7.y, c7.z]), fx.lab_markers(mov, up="z")["C7"],
+                               rtol=2.0 ** -24, atol=0)
+    assert os.listdir(tmp_path) == []
