@@ -800,8 +800,8 @@ def _private_copy(data: bytes) -> Iterator[str]:
     """A path to a private copy of ``data`` for a library that reads only from a path. With
     ``/proc/self/fd`` the copy has no name in the file system while it is read (``O_TMPFILE``, else
     unlinked at once), so a process killed during the read (the OOM killer, a health check) leaves
-    nothing behind: a named copy was left in ``/tmp`` for each such kill, up to
-    ``HNS_MAX_BODY_BYTES`` (64 MiB) each in the pod's 1 GiB ``/tmp``."""
+    nothing behind: a named copy, as large as the file, was left in the temporary directory for each such
+    kill."""
     tmp = tempfile.gettempdir()
     nameless = os.path.isdir("/proc/self/fd")
     name: str | None = None
