@@ -384,6 +384,47 @@ def _irls(Pb: np.ndarray, Tb: np.ndarray, nu: np.ndarray, X1: np.ndarray, s0: np
     return a, b, mu
 
 
+def _irls_steps_loops(P, T, nu, X, mu, ai, steps, tiny):  # pragma: no cover - compiled by numba
+    """One column's IRLS (:func:`_irls`'s expressions, each sum over the bins in their order) from the white
+    part ``ai``: the white and coloured parts, the fitted means left in ``mu`` (B,). P, T, nu, X: the bins'
+    power, transfer, degrees of freedom and candidate shape (B,). Shared by :func:`_irls_loops` and
+    :func:`_fit_loops`."""
+    B = T.shape[0]
+    bi = 0.0
+    for j in range(B):
+        mu[j] = ai * T[j]
+    for _ in range(steps):
+        g00 = g01 = g11 = h0 = h1 = 0.0
+        for j in range(B):
+            wt = nu[j] / (mu[j] * mu[j])
+            t = T[j]
+            x = X[j]
+            g00 += wt * (t * t)
+            g01 += wt * t * x
+            g11 += wt * x * x
+            h0 += wt * t * P[j]
+            h1 += wt * x * P[j]
+        det = g00 * g11 - g01 * g01
+        if det > 0:
+            ai = (g11 * h0 - g01 * h1) / det
+            bi = (g00 * h1 - g01 * h0) / det
+        else:
+            ai = h0 / g00
+            bi = 0.0
+        if not (bi > 0):
+            ai = h0 / g00
+            bi = 0.0
+        if ai < 0:
+            ai = 0.0
+            bi = max(h1 / max(g11, tiny), 0.0)
+        for j in range(B):
+            mu[j] = max(ai * T[j] + bi * X[j], tiny)
+    return ai, bi
+
+
+_irls_steps = kernels.jit(_irls_steps_loops)
+
+
 def _irls_loops(Pb, Tb, nu, X1, s0, steps):  # pragma: no cover - compiled by numba
     """:func:`_irls`'s arithmetic, candidate by candidate: the same expressions in numpy's order (each sum
     over the bins in their order, as numpy reduces a middle axis), so the same numbers bit for bit
@@ -396,37 +437,7 @@ def _irls_loops(Pb, Tb, nu, X1, s0, steps):  # pragma: no cover - compiled by nu
     mu = np.empty((k, B, C))
     for i in range(k):
         for c in range(C):
-            ai = s0[i]
-            bi = 0.0
-            for j in range(B):
-                mu[i, j, c] = ai * Tb[i, j]
-            for _ in range(steps):
-                g00 = g01 = g11 = h0 = h1 = 0.0
-                for j in range(B):
-                    wt = nu[i, j] / (mu[i, j, c] * mu[i, j, c])
-                    t = Tb[i, j]
-                    x = X1[i, j, c]
-                    g00 += wt * (t * t)
-                    g01 += wt * t * x
-                    g11 += wt * x * x
-                    h0 += wt * t * Pb[i, j]
-                    h1 += wt * x * Pb[i, j]
-                det = g00 * g11 - g01 * g01
-                if det > 0:
-                    ai = (g11 * h0 - g01 * h1) / det
-                    bi = (g00 * h1 - g01 * h0) / det
-                else:
-                    ai = h0 / g00
-                    bi = 0.0
-                if not (bi > 0):
-                    ai = h0 / g00
-                    bi = 0.0
-                if ai < 0:
-                    ai = 0.0
-                    bi = max(h1 / max(g11, tiny), 0.0)
-                for j in range(B):
-                    mu[i, j, c] = max(ai * Tb[i, j] + bi * X1[i, j, c], tiny)
-            a[i, c], b[i, c] = ai, bi
+            a[i, c], b[i, c] = _irls_steps(Pb[i], Tb[i], nu[i], X1[i, :, c], mu[i, :, c], s0[i], steps, tiny)
     return a, b, mu
 
 
@@ -437,7 +448,7 @@ def _fit_loops(Pb, Tb, nu, wb, w0, w2, dampings, steps, s0, d0, a, b, dev):  # p
     """:func:`fit_residuals`' arithmetic from the bins on, per column and candidate: the white fit (its IRLS
     and deviance), each candidate's unit-variance shape at the bins' frequencies (:func:`_candidate_shapes`'
     formulas: AR(1) of corner w0, the damped oscillators of natural frequency w2 and each damping), its IRLS
-    (:func:`_irls_loops`, the same steps) and deviance; into s0, d0 (k,) and a, b, dev (k, C). Sums run over
+    (:func:`_irls_steps_loops`, the same steps) and deviance; into s0, d0 (k,) and a, b, dev (k, C). Sums run over
     the bins in their order; the transcendental functions are the compiler's, which may round a last bit
     otherwise than numpy's vectorised ones (≤ 1e-15 relative, tests/core/test_kernels.py)."""
     k, B = Pb.shape
@@ -488,36 +499,7 @@ def _fit_loops(Pb, Tb, nu, wb, w0, w2, dampings, steps, s0, d0, a, b, dev):  # p
                 for j in range(B):
                     den = 1.0 + a1 * a1 + a2 * a2 - 2.0 * a1 * (1.0 - a2) * c1[j] - 2.0 * a2 * c2[j]
                     X1[j] = g / den * Tb[i, j]
-            ai = s
-            bi = 0.0
-            for j in range(B):
-                mu[j] = ai * Tb[i, j]
-            for _ in range(steps):
-                g00 = g01 = g11 = h0 = h1 = 0.0
-                for j in range(B):
-                    wt = nu[i, j] / (mu[j] * mu[j])
-                    t = Tb[i, j]
-                    x = X1[j]
-                    g00 += wt * (t * t)
-                    g01 += wt * t * x
-                    g11 += wt * x * x
-                    h0 += wt * t * Pb[i, j]
-                    h1 += wt * x * Pb[i, j]
-                det = g00 * g11 - g01 * g01
-                if det > 0:
-                    ai = (g11 * h0 - g01 * h1) / det
-                    bi = (g00 * h1 - g01 * h0) / det
-                else:
-                    ai = h0 / g00
-                    bi = 0.0
-                if not (bi > 0):
-                    ai = h0 / g00
-                    bi = 0.0
-                if ai < 0:
-                    ai = 0.0
-                    bi = max(h1 / max(g11, tiny), 0.0)
-                for j in range(B):
-                    mu[j] = max(ai * Tb[i, j] + bi * X1[j], tiny)
+            ai, bi = _irls_steps(Pb[i], Tb[i], nu[i], X1, mu, s, steps, tiny)
             a[i, c] = ai
             b[i, c] = bi
             dv = 0.0
