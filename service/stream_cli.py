@@ -14,7 +14,7 @@
   ``landmarks``, ``forward`` and ``up`` in ``--options``, as for C3D and TRC; a ``forward`` or ``up``
   left to ``"auto"`` is estimated once, from the stream's first ``PIN_S`` seconds, and then kept). Its
   nominal rate is the stream's rate; timestamps are dejittered. It ends after ``--seconds`` of frames,
-  or when it has sent nothing for ``--lsl-timeout`` s (or on Ctrl-C); its last frames are then answered as at a stop.
+  or when it has sent nothing for ``--lsl-timeout`` s; its last frames are then answered as at a stop.
 * Without ``--server`` the processing runs here (hns_core.streaming); with ``--server URL`` the frames
   go to that service's ``/v1/stream`` (binary records) and its answers come back.
 * The answers go to ``--out`` (CSV: one row per frame, the record's columns with their units), to
@@ -23,8 +23,13 @@
 
 LSL finds streams on the network by multicast and the peers of its configuration (``LSLAPICFG``
 names a configuration file); tests/lsl_api.cfg keeps them to this machine.
+Ctrl-C or SIGTERM (kill, a job scheduler's timeout) while frames flow ends the input there: the frames
+read so far are answered as at a stop (the fixed lag's last frames included), the outputs closed and
+the summary printed; a second Ctrl-C stops at once.
+
 Exit status: 0 when every frame sent was answered, 1 when frames were refused or unanswered, 2 for
-a usage error (a bad option, a stream not found).
+a usage error (a bad option, a stream not found), 130 when stopped by Ctrl-C and 143 by SIGTERM (as
+``hns batch``).
 """
 
 from __future__ import annotations
@@ -34,6 +39,7 @@ import dataclasses
 import json
 import math
 import re
+import signal
 import sys
 import threading
 import time
@@ -70,9 +76,42 @@ class UsageError(Exception):
     pass
 
 
+class _Terminated(KeyboardInterrupt):
+    """SIGTERM before frames flow: the command stops as on Ctrl-C."""
+
+
+def _raise_terminated(signum: int, frame: Any) -> None:
+    raise _Terminated
+
+
+class _Interrupt:
+    """Ctrl-C and SIGTERM while frames flow: the first ends the input (the sources look at :attr:`how`
+    between chunks, at least every LSL pull's 0.2 s), so that what was read is still answered; a second
+    stops at once. (Raised where it lands, a KeyboardInterrupt left the fixed lag's last frames
+    unanswered, the outputs unclosed and no summary.)"""
+
+    def __init__(self) -> None:
+        self.how: str | None = None  # "Ctrl-C" or "SIGTERM" once asked
+
+    def __bool__(self) -> bool:
+        return self.how is not None
+
+    def install(self) -> None:
+        signal.signal(signal.SIGINT, self._asked)
+        signal.signal(signal.SIGTERM, self._asked)
+
+    def _asked(self, signum: int, frame: Any) -> None:
+        if self.how is not None:
+            raise _Terminated if signum == signal.SIGTERM else KeyboardInterrupt
+        self.how = "SIGTERM" if signum == signal.SIGTERM else "Ctrl-C"
+        print(f"hns stream: {self.how}: the input ends here; the frames read are answered as at a stop "
+              "(again to stop at once)", file=sys.stderr)
+
+
 # --- sources: (rate, channels, an iterator of (t (n,), values (n, C)) chunks, what was used) -----------
 
-def _replay(path: Path, options: Any, speed: float) -> tuple[float, dict[str, Any], Iterator[tuple[Any, Any]]]:
+def _replay(path: Path, options: Any, speed: float, stop: _Interrupt
+            ) -> tuple[float, dict[str, Any], Iterator[tuple[Any, Any]]]:
     from hns_core.analysis import AnalysisOptions
     from hns_core.errors import InputError
     from hns_core.kinematics import estimate_rate
@@ -101,6 +140,8 @@ def _replay(path: Path, options: Any, speed: float) -> tuple[float, dict[str, An
                 wait = start + (t[k] - t[0]) / speed - time.perf_counter()
                 if wait > 0:
                     time.sleep(wait)
+            if stop:
+                return
             yield t[k:k + 1], v[k:k + 1]
 
     return rate, info, frames()
@@ -148,7 +189,7 @@ def lsl_recording(labels: list[str], units: list[str | None], t: np.ndarray, dat
     return Recording(name, "lsl", "Lab Streaming Layer", "LSL", t, "LSL timestamps (dejittered)", angles=angles)
 
 
-def _lsl_in(name: str, options: Any, timeout: float, seconds: float | None
+def _lsl_in(name: str, options: Any, timeout: float, seconds: float | None, stop: _Interrupt
             ) -> tuple[float, dict[str, Any], Iterator[tuple[Any, Any]]]:
     import pylsl
 
@@ -217,7 +258,7 @@ def _lsl_in(name: str, options: Any, timeout: float, seconds: float | None
     def frames() -> Iterator[tuple[Any, Any]]:
         first: float | None = None
         heard = time.monotonic()
-        while True:
+        while not stop:
             chunk, stamps = inlet.pull_chunk(timeout=0.2)
             now = time.monotonic()
             if not stamps:
@@ -416,6 +457,8 @@ def run(args: argparse.Namespace) -> int:
     from service.problems import Problem
     from service.routes.files import _options  # the options field's own parsing and refusals
 
+    signal.signal(signal.SIGTERM, _raise_terminated)  # default: killed at once, no summary, exit -15
+    stop = _Interrupt()
     raw = args.options
     if raw is not None and raw.startswith("@"):
         raw = Path(raw[1:]).read_text(encoding="utf-8")
@@ -426,7 +469,7 @@ def run(args: argparse.Namespace) -> int:
         return 2
     try:
         if args.replay is not None:
-            rate, used, frames = _replay(args.replay, options, args.speed)
+            rate, used, frames = _replay(args.replay, options, args.speed, stop)
             offset: Callable[[float], float]
             try:
                 import pylsl
@@ -437,7 +480,7 @@ def run(args: argparse.Namespace) -> int:
             started = now()
             offset = lambda t0: started - t0  # noqa: E731 - the replay's frames in the LSL clock
         else:
-            rate, used, frames = _lsl_in(args.lsl_in, options, args.lsl_timeout, args.seconds)
+            rate, used, frames = _lsl_in(args.lsl_in, options, args.lsl_timeout, args.seconds, stop)
             offset = lambda t0: 0.0  # noqa: E731 - the input's own timestamps are the LSL clock
         for note in used.get("notes", []):
             print(f"hns stream: {note}", file=sys.stderr)
@@ -449,11 +492,14 @@ def run(args: argparse.Namespace) -> int:
         if args.warmup is not None:
             start["warmup_s"] = args.warmup
         print(f"hns stream: {used['source']} at {rate:g} Hz -> {args.server or 'in-process'}", file=sys.stderr)
+        stop.install()
         summary = (_remote if args.server else _local)(args, start, frames, rate, offset)
     except UsageError as e:
         print(f"hns stream: {e}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        return 1
+    except KeyboardInterrupt as e:  # before frames flowed, or a second Ctrl-C / SIGTERM
+        return 143 if isinstance(e, _Terminated) else 130
+    if stop:
+        return 143 if stop.how == "SIGTERM" else 130
     bad = summary.get("refused", 0) or summary.get("unanswered", 0)
     return 1 if bad else 0

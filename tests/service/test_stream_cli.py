@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import json
 import os
+import signal
 import subprocess
 import sys
 import threading
@@ -241,3 +243,82 @@ def test_lsl_markers_that_end_within_the_first_seconds_are_all_answered(server, 
     assert sum(1 for line in err.splitlines() if "estimated from the first" in line) == 1, err
     rows = [line for line in out.splitlines() if line and not line.startswith("#")]
     assert len(rows) == n + 1, (len(rows), rows[:2])  # the header and every frame
+
+
+def _summary(err: str) -> dict:
+    line = next(line for line in err.splitlines() if line.startswith("hns stream: summary "))
+    return json.loads(line.split("summary ", 1)[1])
+
+
+def test_ctrl_c_on_a_live_lsl_input_answers_every_frame_read(tmp_path):
+    """Ctrl-C while a live LSL input flows ends the input there: every frame read is still answered (the fixed
+    lag's last ones too), the CSV closed with all of them, the summary printed, exit 130. (The interrupt used to
+    land wherever the command was: the last frames unanswered, no summary, exit 1.)"""
+    fs = 100.0
+    n = int(20 * fs)  # more than is sent before the interrupt
+    t = np.arange(n) / fs
+    tag = f"ctrlc-{os.getpid()}-{time.monotonic_ns()}"
+    outlet = _outlet(f"hns-in-{tag}", ["trunk", "neck", "head"], ["degrees"] * 3, fs)
+    out = tmp_path / "a.csv"
+    proc = subprocess.Popen([*HNS, "stream", "--lsl-in", f"hns-in-{tag}", "--out", str(out), "--lsl-timeout", "5"],
+                            cwd=ROOT, env={**os.environ, "LSLAPICFG": str(LSL_CONFIG)}, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    assert outlet.wait_for_consumers(60)
+    stop = threading.Event()
+    pump = threading.Thread(target=_pump, args=(outlet, np.degrees(_motion(t)), fs, stop, {}))
+    pump.start()
+    time.sleep(4.0)  # past the 2 s warm-up: answers flow
+    proc.send_signal(signal.SIGINT)
+    try:
+        _, err = proc.communicate(timeout=60)
+    finally:
+        stop.set()
+        pump.join()
+    assert proc.returncode == 130, err
+    assert "Ctrl-C: the input ends here" in err, err
+    s = _summary(err)
+    assert 200 < s["frames_in"] < n and s["frames_out"] == s["frames_in"] and s["refused"] == 0, s
+    names, rows = _read_csv(out)
+    assert rows.shape[0] == s["frames_out"]
+    _check_forces(names, rows)
+    times = rows[:, names.index("time_s")]
+    assert np.all(np.diff(times) > 0) and np.allclose(np.diff(times), 1 / fs, atol=2e-3)
+
+
+@pytest.mark.parametrize("where", ["in-process", "server"])
+def test_sigterm_on_a_replay_answers_every_frame_sent_and_exits_143(tmp_path, server, where):
+    """SIGTERM (kill, a job's time limit) stops hns stream as Ctrl-C does, with 143 (it used to die at once: -15)."""
+    fs = 100.0
+    t = np.arange(3000) / fs  # 30 s: far longer than the test waits
+    src = tmp_path / "angles.csv"
+    src.write_text("time,trunk,neck,head\n" + "".join(f"{a:.3f},{b:.5f},{c:.5f},{d:.5f}\n"
+                                                       for a, b, c, d in zip(t, *np.degrees(_motion(t)).T)))
+    out = tmp_path / "answers.csv"
+    extra = ["--server", server] if where == "server" else []
+    proc = subprocess.Popen([*HNS, "stream", "--replay", str(src), "--options", '{"angle_unit": "deg"}', "--out",
+                             str(out), *extra], cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    lines: list[str] = []
+
+    def read() -> None:
+        assert proc.stderr is not None
+        with proc.stderr:
+            for line in proc.stderr:
+                lines.append(line)
+
+    reader = threading.Thread(target=read)
+    reader.start()
+    deadline = time.monotonic() + 60
+    while not any(" -> " in line for line in lines) and time.monotonic() < deadline:  # the frames begin
+        time.sleep(0.05)
+    time.sleep(3.0)
+    proc.send_signal(signal.SIGTERM)
+    proc.wait(timeout=60)
+    reader.join()
+    err = "".join(lines)
+    assert proc.returncode == 143, err
+    s = _summary(err)
+    assert 100 < s["frames_in"] < t.size and s["frames_out"] == s["frames_in"], s
+    names, rows = _read_csv(out)
+    assert rows.shape[0] == s["frames_out"]
+    np.testing.assert_allclose(rows[:, names.index("time_s")], t[:rows.shape[0]], atol=1e-9)  # the first frames, all
+    _check_forces(names, rows)
