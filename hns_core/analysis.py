@@ -36,6 +36,7 @@ from .errors import Fault, InputError, LimitError, ProcessingError, TrajectoryEr
 from .fields import DefaultWord, is_default, option, validate
 from .kinematics import Kinematics, ProcessingSpec, process
 from .mapping import AngleSelection, Mapping, angle_unit_notes, select
+from .normalisation import normalisation
 from .readers import read_file
 from .recording import Recording
 from .subject import Subject
@@ -373,8 +374,9 @@ def _force_notes(options: AnalysisOptions, dyn: InverseDynamics) -> list[str]:
                      "CG forces that depend on it are null there (Jx is singular)")
     notes += _strength_notes(options.subject, "joint_moments" in options.omit)
     if options.normalise != "none":
-        from .results import normalisation  # the table reads an Analysis; this reads only the options
-        notes.append(normalisation(options).note)
+        norm = normalisation(options.normalise, options.subject)
+        assert norm is not None
+        notes.append(norm.note)
     return notes
 
 

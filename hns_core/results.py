@@ -12,17 +12,18 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from . import strength
+from .normalisation import Normalisation, normalisation
 
 if TYPE_CHECKING:  # the table only reads an Analysis
-    from .analysis import Analysis, AnalysisOptions
+    from .analysis import Analysis
 
 __all__ = ["ResultColumn", "COLUMNS", "JOINT_NAMES", "PARTS", "UNCERTAINTY_PARTS", "present_columns",
-           "table_columns", "MATRIX_UNITS", "UNITS", "Normalisation", "normalisation", "units"]
+           "table_columns", "MATRIX_UNITS", "UNITS", "units"]
 
 JOINT_NAMES = ("lumbosacral", "cervicothoracic", "craniocervical")
 PARTS = ("inertial", "coriolis", "gravity", "spring", "base")
@@ -181,59 +182,6 @@ UNITS: dict[str, str] = {
 }
 
 
-@dataclass(frozen=True)
-class Normalisation:
-    """Moments and forces relative to body size (``AnalysisOptions.normalise``).
-
-    by:       "mass" or "mass_height".
-    moment_divisor, force_divisor: what every N·m and every N column is divided by: the body mass M (kg) for
-              "mass"; M·g·h (N·m) and M·g (N) for "mass_height" (body weight × height, body weight).
-    moment_unit, force_unit: the units then ("N·m/kg", "N/kg"; "BW·h", "BW": dimensionless).
-    moment_tag, force_tag:   what replaces "Nm" and "N" at the end of the tables' column names.
-    """
-
-    by: str
-    moment_divisor: float
-    force_divisor: float
-    moment_unit: str
-    force_unit: str
-    moment_tag: str
-    force_tag: str
-    mass_kg: float
-    height_m: float
-    gravity: float
-
-    @property
-    def note(self) -> str:
-        if self.by == "mass":
-            return (f"normalised by body mass ({self.mass_kg:g} kg): F, the joint moments, the parts of F and their "
-                    "uncertainty are in N·m/kg (columns *_Nm_per_kg), the base and CG forces in N/kg (*_N_per_kg); "
-                    "strength_pct and M are not normalised")
-        return (f"normalised by body weight × height: the moments (F, joint moments, parts of F and their "
-                f"uncertainty) are divided by m·g·h = {self.mass_kg:g} kg × {self.gravity:g} m/s² × "
-                f"{self.height_m:g} m = {self.moment_divisor:.6g} N·m (dimensionless, BW·h, OpenCap's "
-                f"torques_BWht; columns *_BWht), the base and CG forces by m·g = {self.force_divisor:.6g} N (BW; "
-                "columns *_BW); strength_pct and M are not normalised")
-
-    def as_dict(self) -> dict[str, Any]:
-        return {"by": self.by, "moment_divisor": self.moment_divisor, "moment_unit": self.moment_unit,
-                "force_divisor": self.force_divisor, "force_unit": self.force_unit, "mass_kg": self.mass_kg,
-                "height_m": self.height_m, "gravity_m_per_s2": self.gravity}
-
-
-def normalisation(options: AnalysisOptions) -> Normalisation | None:
-    """The normalisation the options ask for (None for "none"), from the subject actually used."""
-    if options.normalise == "none":
-        return None
-    s = options.subject
-    if options.normalise == "mass":
-        return Normalisation("mass", s.mass, s.mass, "N·m/kg", "N/kg", "Nm_per_kg", "N_per_kg", s.mass, s.height,
-                             s.gravity)
-    weight = s.mass * s.gravity
-    return Normalisation("mass_height", weight * s.height, weight, "BW·h", "BW", "BWht", "BW", s.mass, s.height,
-                         s.gravity)
-
-
 def _normalised(c: ResultColumn, values: np.ndarray, norm: Normalisation | None) -> tuple[ResultColumn, np.ndarray]:
     """A N·m or N column divided as ``norm`` says, its name and unit changed with it; the others as they are."""
     if norm is None or c.unit not in ("N·m", "N"):
@@ -248,7 +196,7 @@ def _normalised(c: ResultColumn, values: np.ndarray, norm: Normalisation | None)
 
 def units(analysis: Analysis) -> dict[str, str]:
     """:data:`UNITS` as this analysis answers them (normalised moments and forces in their units)."""
-    norm = normalisation(analysis.options)
+    norm = normalisation(analysis.options.normalise, analysis.options.subject)
     if norm is None:
         return UNITS
     return {k: (norm.moment_unit if v == "N·m" and not k.startswith("subject") else
@@ -259,8 +207,8 @@ def present_columns(analysis: Analysis, omit: Sequence[str] = (), *, table: bool
                     ) -> list[tuple[ResultColumn, np.ndarray]]:
     """The columns this analysis has and the caller did not omit, with their values, in the
     structured answer's order (``table=True``: the tables' rule for omitting); N·m and N columns
-    normalised when the options say (:func:`normalisation`)."""
-    norm = normalisation(analysis.options)
+    normalised when the options say (:func:`~hns_core.normalisation.normalisation`)."""
+    norm = normalisation(analysis.options.normalise, analysis.options.subject)
     out = []
     for c in COLUMNS:
         group = c.table_group if table else c.group

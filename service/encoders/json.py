@@ -16,7 +16,8 @@ import orjson
 from starlette.responses import Response
 
 from hns_core.analysis import OMITTABLE, Analysis
-from hns_core.results import normalisation, present_columns, units
+from hns_core.normalisation import normalisation
+from hns_core.results import present_columns, units
 
 from .. import __version__
 
@@ -95,7 +96,7 @@ def result_dict(analysis: Analysis) -> dict[str, Any]:
 
 
 def _normalisation(analysis: Analysis) -> dict[str, Any]:
-    norm = normalisation(analysis.options)
+    norm = normalisation(analysis.options.normalise, analysis.options.subject)
     return {"by": "none"} if norm is None else norm.as_dict()
 
 

@@ -44,7 +44,8 @@ from collections.abc import Iterator, Sequence
 import numpy as np
 
 from hns_core.analysis import Analysis
-from hns_core.results import normalisation, table_columns
+from hns_core.normalisation import normalisation
+from hns_core.results import table_columns
 
 from .csv import echo_lines
 from .rows import number_rows
@@ -139,7 +140,7 @@ def result_sto(analysis: Analysis, *, filename: str | None = None) -> Iterator[b
         label = {("time",): "time", ("F1",): "F1", ("F2",): "F2", ("F3",): "F3"}.get(c.key, c.name)
         cols.append((label, v))
     cols.sort(key=lambda cv: ["time", "F1", "F2", "F3"].index(cv[0]) if cv[0] in ("time", "F1", "F2", "F3") else 4)
-    norm = normalisation(analysis.options)
+    norm = normalisation(analysis.options.normalise, analysis.options.subject)
     name = ("hns inverse dynamics (N·m; N; SI units, radians)" if norm is None else
             f"hns inverse dynamics (moments in {norm.moment_unit}; forces in {norm.force_unit}; radians)")
     return sto_chunks(cols, name=name, header_lines=echo_lines(analysis, filename))
