@@ -12,6 +12,7 @@ a query parameter, or a file with line and column.
 
 from __future__ import annotations
 
+import difflib
 import logging
 import re
 from collections.abc import Iterable
@@ -149,6 +150,27 @@ def problem_response(body: dict[str, Any], *, status: int | None = None,
     return Response(orjson.dumps(body), status_code=status or body["status"], media_type=PROBLEM_JSON, headers=headers)
 
 
+def _routing_detail(request: Request, exc: StarletteHTTPException) -> str | None:
+    """What the router's own 404 and 405 (Starlette's bare "Not Found", "Method Not Allowed") leave unsaid: the
+    endpoint nearest the path asked for, or the methods the path takes. None for every other refusal."""
+    path = request.url.path
+    # the published API (FastAPI builds its document once and keeps it): each path with its methods
+    routes = {p: {m.upper() for m in ops} for p, ops in request.app.openapi().get("paths", {}).items()}
+    if exc.status_code == 404 and exc.detail == "Not Found":
+        paths = [p for p in routes if "{" not in p]
+        last = path.rstrip("/").rsplit("/", 1)[-1].lower()
+        near = ([p for p in paths if last and p.rsplit("/", 1)[-1].lower() == last][:1] or  # /v1/files
+                difflib.get_close_matches(path, paths, n=1, cutoff=0.6))
+        hint = (f"did you mean {' or '.join(f'{m} {near[0]}' for m in sorted(routes[near[0]]))}? " if near else "")
+        return f"no endpoint at {path}: {hint}the endpoints are listed at /docs and in /openapi.json"
+    if exc.status_code == 405 and exc.detail == "Method Not Allowed":
+        allow = (getattr(exc, "headers", None) or {}).get("Allow", "")  # the router's own list
+        allowed = [m.strip() for m in allow.split(",") if m.strip() and m.strip() != "HEAD"] or sorted(
+            routes.get(path, set()))
+        return f"{path} takes {' or '.join(allowed) if allowed else 'another method'}, not {request.method}"
+    return None
+
+
 def _body(pt: ProblemType, detail: str, request: Request, errors: list[dict[str, Any]] | None = None,
           **extra: Any) -> dict[str, Any]:
     body: dict[str, Any] = {"type": pt.uri, "title": pt.title, "status": pt.status, "detail": detail,
@@ -254,7 +276,7 @@ def install_handlers(app: FastAPI) -> None:
             body = {"type": "about:blank", "title": pt.title, "status": exc.status_code, "detail": str(exc.detail),
                     "instance": request.url.path}
         else:
-            body = _body(PROBLEM_TYPES[slug], str(exc.detail), request)
+            body = _body(PROBLEM_TYPES[slug], _routing_detail(request, exc) or str(exc.detail), request)
         return problem_response(body, headers=getattr(exc, "headers", None))
 
     @app.exception_handler(Exception)

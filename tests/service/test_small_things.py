@@ -116,3 +116,37 @@ def test_bootstrap_says_what_it_installs_on_a_first_run(tmp_path) -> None:
     again = subprocess.run(["bash", str(tmp_path / "scripts" / "bootstrap"), "test"], capture_output=True, text=True,
                            env=env, timeout=60)
     assert again.returncode == 0 and again.stderr == ""  # nothing to do: silent
+
+
+@pytest.mark.parametrize("path, hint", [
+    ("/v1/files", "did you mean POST /v1/inverse-dynamics/files?"),  # the same last segment
+    ("/v1/inverse-dynamics/file", "did you mean POST /v1/inverse-dynamics/files?"),
+    ("/v1/inverse-dynamic", "did you mean POST /v1/inverse-dynamics?"),
+    ("/formats", "did you mean GET /v1/formats?"),
+    ("/v1/modle/urdf", "did you mean GET /v1/model/urdf?"),
+    ("/v1", ""),  # nothing near: no guess
+])
+def test_a_path_that_is_no_endpoint_is_told_the_nearest_one(client, path, hint) -> None:
+    r = client.get(path)
+    assert r.status_code == 404 and r.headers["content-type"] == "application/problem+json"
+    detail = r.json()["detail"]
+    assert detail == f"no endpoint at {path}: {hint}{' ' if hint else ''}the endpoints are listed at /docs and in " \
+                     "/openapi.json", detail
+    if hint:  # the endpoint named exists, with that method
+        method, named = hint.removeprefix("did you mean ").rstrip("?").split(" ")
+        assert method.lower() in client.get("/openapi.json").json()["paths"][named]
+
+
+@pytest.mark.parametrize("method, path, takes", [("POST", "/livez", "GET"), ("GET", "/v1/inverse-dynamics", "POST"),
+                                                 ("DELETE", "/v1/model", "POST")])
+def test_a_method_an_endpoint_does_not_take_is_told_the_one_it_does(client, method, path, takes) -> None:
+    r = client.request(method, path)
+    assert r.status_code == 405 and r.headers["content-type"] == "application/problem+json"
+    assert r.json()["detail"] == f"{path} takes {takes}, not {method}"
+    assert r.headers["allow"] == takes
+
+
+def test_a_resource_that_is_not_there_keeps_its_own_detail(client) -> None:
+    """Only the router's bare 404 is rewritten: a route's own not-found says what it says."""
+    r = client.get("/static/no-such-file.js")
+    assert r.status_code == 404 and r.json()["detail"] == "no such file: /static/no-such-file.js"
