@@ -52,6 +52,9 @@ LEVEL_MAX = 50.0
 LEVEL_TEST_FRAMES = 100_000
 #: Frames whose residual variance is below this share of the interior's do not show the level.
 LEVEL_VISIBLE = 0.5
+#: The local level's batch convolves an expected profile's end deviations in its FFT (one more transform row)
+#: when their direct convolution would take more than this many multiply-adds per transform frame.
+PROFILE_FFT_WORK = 16
 #: Coherence between two angles' residuals below this many standard errors is taken as none.
 COHERENCE_Z = 2.5
 
@@ -160,7 +163,8 @@ def _estimate(raw: np.ndarray, smoothed: np.ndarray, ops: list[ChannelOperator],
 
 def local_level(residual: np.ndarray, kernel: np.ndarray, expected_white: np.ndarray,
                 expected_coloured: np.ndarray | None, autocov: np.ndarray, visible: np.ndarray | None = None,
-                power: np.ndarray | None = None, autocorrelation: np.ndarray | None = None
+                power: np.ndarray | None = None, autocorrelation: np.ndarray | None = None,
+                smoothed: tuple[np.ndarray | None, np.ndarray | None] | None = None
                 ) -> tuple[np.ndarray | None, dict[str, Any]]:
     """The local level of the noise per frame, from the residual's local power.
 
@@ -185,7 +189,9 @@ def local_level(residual: np.ndarray, kernel: np.ndarray, expected_white: np.nda
     of mean 1 (the spectrum keeps its level).
     ``power`` (kernel ∗ r², n frames, centred) and ``autocorrelation`` (the kernel's, at lags 0 ..
     len(kernel) − 1), when given, are those convolutions already made (:func:`_levels` makes them for
-    every source of a recording in one FFT); by default they are computed here.
+    every source of a recording in one FFT); by default they are computed here. ``smoothed``: for the
+    white and the coloured expected profile, kernel ∗ (profile − its interior constant) ("same", n frames)
+    made in that FFT too, or None where the profile's ends are short enough to convolve directly here.
     Returns v for the coloured part (the white part's, for white noise alone), None when constant."""
     n = residual.shape[0]
     L = kernel.shape[0] // 2
@@ -198,15 +204,17 @@ def local_level(residual: np.ndarray, kernel: np.ndarray, expected_white: np.nda
     if compiled:
         # the test in one compiled pass: the kernel's mass, the smoothed profiles, V0 and the observed variance
         mass, e_w, e_c, e_all = (np.empty(n) for _ in range(4))
+        conv_w, conv_c = (np.zeros(0) if x is None else x for x in (smoothed or (None, None)))
         V0, V_obs = _level_test_kernel(kernel, expected_white, np.zeros(0) if expected_coloured is None else
                                        expected_coloured, autocov, autocorrelation, power, lags, inner.start,
-                                       inner.stop, mass, e_w, e_c, e_all)
+                                       inner.stop, mass, e_w, e_c, e_all, conv_w, conv_c)
     else:
         cs = np.concatenate([[0.0], np.cumsum(kernel)])
         t = np.arange(n)
         mass = np.maximum(cs[np.minimum(2 * L, n - 1 - t + L) + 1] - cs[np.maximum(0, L - t)], 1e-12)
-        e_w = _smooth_profile(expected_white, kernel, mass)
-        e_c = np.zeros(n) if expected_coloured is None else _smooth_profile(expected_coloured, kernel, mass)
+        conv_w, conv_c = smoothed or (None, None)
+        e_w = _smooth_profile(expected_white, kernel, mass, conv_w)
+        e_c = np.zeros(n) if expected_coloured is None else _smooth_profile(expected_coloured, kernel, mass, conv_c)
         e_all = np.maximum(e_w + e_c, np.finfo(float).tiny)
         aq = (np.correlate(kernel, kernel, mode="full")[kernel.size - 1:kernel.size - 1 + lags]
               if autocorrelation is None else autocorrelation[:lags])
@@ -263,13 +271,15 @@ def local_level(residual: np.ndarray, kernel: np.ndarray, expected_white: np.nda
                "level_range": [float(v.min()), float(v.max())]}
 
 
-def _level_test_loops(kernel, e_w_in, e_c_in, autocov, aq, power, lags, i0, i1, mass, e_w, e_c, e_all):
+def _level_test_loops(kernel, e_w_in, e_c_in, autocov, aq, power, lags, i0, i1, mass, e_w, e_c, e_all, conv_w,
+                      conv_c):
     # pragma: no cover - compiled by numba
     """:func:`local_level`'s test from the convolutions made (power = kernel ∗ r², aq the kernel's
     autocorrelation): the kernel's mass within the recording per frame, the expected profiles smoothed by
-    the kernel (:func:`_smooth_profile`: the constant plus the ends' deviations convolved directly), their
-    sum, u's variance V0 under a stationary noise and its observed variance over frames i0 .. i1 − 1, in
-    one pass each where numpy made about forty calls. Returns (V0, V_obs)."""
+    the kernel (:func:`_smooth_profile`: the constant plus the ends' deviations convolved, by the batch's FFT
+    when conv_w / conv_c hold n frames, else directly here), their sum, u's variance V0 under a stationary
+    noise and its observed variance over frames i0 .. i1 − 1, in one pass each where numpy made about forty
+    calls. Returns (V0, V_obs)."""
     n = e_w_in.shape[0]
     L = kernel.shape[0] // 2
     cs = np.empty(kernel.shape[0] + 1)
@@ -287,6 +297,11 @@ def _level_test_loops(kernel, e_w_in, e_c_in, autocov, aq, power, lags, i0, i1, 
             out[:] = 0.0
             continue
         c = src[n // 2]
+        conv = conv_w if q == 0 else conv_c
+        if conv.shape[0] == n:  # the deviations' convolution made by the batch's FFT
+            for t in range(n):
+                out[t] = c + conv[t] / mass[t]
+            continue
         acc = np.zeros(n)
         touched = np.zeros(n, dtype=np.bool_)
         for s in range(n):
@@ -316,12 +331,16 @@ def _level_test_loops(kernel, e_w_in, e_c_in, autocov, aq, power, lags, i0, i1, 
 _level_test_kernel = kernels.jit(_level_test_loops)
 
 
-def _smooth_profile(e: np.ndarray, kernel: np.ndarray, mass: np.ndarray) -> np.ndarray:
+def _smooth_profile(e: np.ndarray, kernel: np.ndarray, mass: np.ndarray, conv: np.ndarray | None = None
+                    ) -> np.ndarray:
     """kernel ∗ e / mass for a profile e that is constant but within its first and last frames (the
-    ends' own values): the constant, plus the short convolutions of the ends' deviations."""
+    ends' own values): the constant, plus the short convolutions of the ends' deviations (``conv``: that
+    convolution, "same", already made)."""
     n = e.shape[0]
     L = kernel.shape[0] // 2
     c = float(e[n // 2])  # the constant (the ends' values are within their first and last frames)
+    if conv is not None:
+        return c + conv / mass
     d = e - c
     nz = np.flatnonzero(d)
     if nz.size == 0:
@@ -887,30 +906,56 @@ def _levels(items: list[tuple[ChannelOperator, NoiseSpectrum, NoiseSpectrum | No
             kern /= kern.sum()
             kernels_of[i] = (kern, autocov[row, :Lk + 1], R[row], weights)
             prepared.append(i)
+    expected = {}
+    for i in prepared:
+        op, white_part, coloured, _ = items[i]
+        _, _, (Rw, Rc), weights = kernels_of[i]
+        expected[i] = (_expected(op, n, white_part, Rw, weights),
+                       None if coloured is None else _expected(op, n, coloured, Rc, weights))
     power = corr = None
+    smoothed: dict[int, list[np.ndarray | None]] = {i: [None, None] for i in prepared}
     if prepared and n <= LEVEL_TEST_FRAMES:
         # kernel ∗ r² ("same") and the kernels' autocorrelations, every noise in one transform: the kernels
-        # centred in a common length 2Lmax + 1, the transform long enough for both without wrapping
+        # centred in a common length 2Lmax + 1, the transform long enough for both without wrapping. The
+        # expected profiles' deviations from their interior constant go into the same transform where the
+        # ends' reach makes their direct convolution longer than a transform row (a heavy smoothing's end
+        # block spans most of a short recording: 2K·(2L + 1) was ~10⁶ multiply-adds for one angle)
         Lmax = max(kernels_of[i][0].size // 2 for i in prepared)
         nf = fft.next_fast_len(n + 2 * Lmax, real=True)
         kp = np.zeros((len(prepared), 2 * Lmax + 1))
-        r2 = np.empty((len(prepared), n))
+        extra = []
         for row, i in enumerate(prepared):
             kern = kernels_of[i][0]
             L = kern.size // 2
             kp[row, Lmax - L:Lmax + L + 1] = kern
-            np.multiply(items[i][3], items[i][3], out=r2[row])
+            K = end_block(items[i][0], n).K
+            if min(n, 2 * K) * (2 * L + 1) > PROFILE_FFT_WORK * nf:
+                extra += [(row, i, q) for q in range(2) if expected[i][q] is not None]
+        P = len(prepared)
+        x = np.empty((P + len(extra), n))
+        for row, i in enumerate(prepared):
+            np.multiply(items[i][3], items[i][3], out=x[row])
+        for e, (_, i, q) in enumerate(extra):
+            prof = expected[i][q]
+            np.subtract(prof, prof[n // 2], out=x[P + e])
         kf = fft.rfft(kp, nf, axis=1)
-        power = fft.irfft(fft.rfft(r2, nf, axis=1) * kf, nf, axis=1)[:, Lmax:Lmax + n]
+        spec = fft.rfft(x, nf, axis=1)
+        spec[:P] *= kf
+        if extra:
+            spec[P:] *= kf[[row for row, _, _ in extra]]
+        conv = fft.irfft(spec, nf, axis=1)[:, Lmax:Lmax + n]
+        power = conv[:P]
+        for e, (_, i, q) in enumerate(extra):
+            smoothed[i][q] = conv[P + e]
         corr = fft.irfft(kf.real ** 2 + kf.imag ** 2, nf, axis=1)[:, :2 * Lmax + 1]
     for row, i in enumerate(prepared):
         op, white_part, coloured, residual = items[i]
-        kern, ac, (Rw, Rc), weights = kernels_of[i]
-        e_w = _expected(op, n, white_part, Rw, weights)
-        e_c = None if coloured is None else _expected(op, n, coloured, Rc, weights)
+        kern, ac, _, _ = kernels_of[i]
+        e_w, e_c = expected[i]
         out[i] = local_level(residual, kern, e_w, e_c, ac, residual_profile(op, n) >= LEVEL_VISIBLE,
                              power=None if power is None else power[row],
-                             autocorrelation=None if corr is None else corr[row])
+                             autocorrelation=None if corr is None else corr[row],
+                             smoothed=None if power is None else tuple(smoothed[i]))
     return out  # type: ignore[return-value]
 
 
@@ -929,4 +974,5 @@ def warm_up() -> None:
     """Compile (or load) the local level's test (:func:`hns_core.uncertainty.operators.warm_up` calls it)."""
     if _level_test_kernel is not None:
         e = np.ones(8)
-        _level_test_kernel(np.full(3, 1.0 / 3.0), e, np.zeros(0), e, e, e, 3, 2, 6, *(np.empty(8) for _ in range(4)))
+        _level_test_kernel(np.full(3, 1.0 / 3.0), e, np.zeros(0), e, e, e, 3, 2, 6, *(np.empty(8) for _ in range(4)),
+                           e, np.zeros(0))

@@ -393,14 +393,22 @@ def test_the_rows_stencils_are_the_derivatives_own_numbers(n: int, accuracy: int
             np.testing.assert_array_equal(g, w)
 
 
-@pytest.mark.parametrize("noise", ["white", "wobble", "marker"])
+@pytest.mark.parametrize("noise", ["white", "wobble", "marker", "slow"])
 def test_levels_in_one_batch_are_each_noises_own(monkeypatch, noise) -> None:
     """_levels makes every noise's kernel convolution (and the kernels' autocorrelations) in one FFT, and its
     test in one compiled pass; each level and its test's numbers are those local_level computes alone in
-    numpy (oaconvolve, correlate, _smooth_profile), to rounding."""
+    numpy (oaconvolve, correlate, _smooth_profile), to rounding. "slow": slow sinusoids with 0.2° of white
+    noise, whose heavy smoothing of θ1 has end blocks spanning the recording, so that the expected profiles'
+    deviations are convolved in the batch's FFT too (for every angle, and directly for none)."""
     from hns_core.uncertainty import noise as nz
 
-    _, t, y = ms.recording("fast", noise, 100.0, 0)
+    if noise == "slow":
+        t = np.arange(1000) / 100.0
+        A, w = np.array([8.0, 25.0, 35.0]), 2 * np.pi * np.array([0.4, 0.9, 1.3])
+        y = np.radians(A * np.sin(w * t[:, None]) + np.random.default_rng(1).normal(0, 0.2, (1000, 3)))
+        monkeypatch.setattr(nz, "PROFILE_FFT_WORK", 0)
+    else:
+        _, t, y = ms.recording("fast", noise, 100.0, 0)
     k = process(t, y)
     n = t.size
     ops = [theta_operator(j, "θ", k.applied, 100.0) for j in range(3)]
@@ -410,7 +418,7 @@ def test_levels_in_one_batch_are_each_noises_own(monkeypatch, noise) -> None:
     alone = []
     real = nz.local_level
     with monkeypatch.context() as mp:  # each noise's level with local_level's own convolutions
-        mp.setattr(nz, "local_level", lambda *a, power=None, autocorrelation=None: real(*a))
+        mp.setattr(nz, "local_level", lambda *a, power=None, autocorrelation=None, smoothed=None: real(*a))
         for item in items:
             alone.append(nz._levels([item], n)[0])
     assert any(v is not None for v, _ in batch) or noise != "wobble"  # wobble comes and goes: a level
