@@ -22,6 +22,7 @@ other method (Butterworth, no filter, Savitzky–Golay, the cubic spline) is app
 
 from __future__ import annotations
 
+import cmath
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -589,7 +590,13 @@ def half_line_rows(m: int, lam: float, c: int, N: int) -> np.ndarray:
     and zᵢ the m roots inside the unit circle of z^m + λ(−1)^m (z − 1)^(2m) = 0 (the homogeneous
     solutions of the interior equations that decay), αᵢ(s) from the m boundary rows of I + λDᵀD (the
     first rows of D, natural ends). Equal to a banded solve of the truncated problem (tested), at a
-    fraction of its cost."""
+    fraction of its cost; compiled (:func:`_half_line_loops`) where the kernels are on."""
+    if _half_line_kernel is not None:
+        Ab = _boundary_block(m) * lam
+        Ab[:, :m] += np.eye(m)
+        out = np.empty((c, N))
+        _half_line_kernel(m, float(lam), Ab, c, N, out)
+        return out
     coef = np.zeros(2 * m + 1)
     coef[0] = 1.0
     sign = (-1.0) ** m / lam
@@ -615,6 +622,63 @@ def half_line_rows(m: int, lam: float, c: int, N: int) -> np.ndarray:
     out += P.real @ alpha.real
     out -= P.imag @ alpha.imag  # Re(P α), in real products (complex ones of this size are slow in BLAS)
     return out
+
+
+def _half_line_loops(m, lam, Ab, c, N, out):  # pragma: no cover - compiled by numba
+    """:func:`half_line_rows` in one compiled pass (Ab = I + λDᵀD's first m rows, first 2m columns, natural
+    ends): the m roots inside the unit circle in closed form (z = e^(iω) where 2 sin(ω/2) = λ^(−1/2m) e^(iπ(2k+1)/2m),
+    :func:`_whittaker_decay`'s poles), the stationary kernel h(τ) = Σᵢ zᵢ^(m+τ−1) / p′(zᵢ) by residues
+    (p(z) = z^m + λ(−1)^m (z − 1)^(2m); exact, where the numpy code's inverse FFT is periodised), αᵢ(s) from
+    the boundary rows, and H(t, s) = h(|t − s|) + Re Σᵢ αᵢ(s) zᵢᵗ into out (c, N). The same closed form as the
+    numpy code, rounded otherwise: as close to refined solves as it (tests/core/test_kernels.py)."""
+    z = np.empty(m, np.complex128)
+    scale = lam ** (-1.0 / (2 * m))
+    for k in range(m):
+        ang = math.pi * (2 * k + 1) / (2 * m)
+        zz = cmath.exp(2j * cmath.asin(scale * complex(math.cos(ang), math.sin(ang)) / 2.0))
+        if abs(zz) > 1.0:
+            zz = 1.0 / zz
+        z[k] = zz
+    L = N + c
+    h = np.zeros(L)
+    sign = 1.0 if m % 2 == 0 else -1.0
+    for i in range(m):
+        zi = z[i]
+        r = zi ** (m - 1) / (m * zi ** (m - 1) + 2 * m * lam * sign * (zi - 1.0) ** (2 * m - 1))
+        for tau in range(L):
+            h[tau] += r.real
+            r *= zi
+    # the boundary rows: M α = rhs, M[k, i] = Σ_τ Ab[k, τ] zᵢ^τ, rhs[k, s] = δ_ks − Σ_τ Ab[k, τ] h(|τ − s|)
+    M = np.zeros((m, m), np.complex128)
+    for i in range(m):
+        p = 1.0 + 0j
+        for tp in range(2 * m):
+            for k in range(m):
+                M[k, i] += Ab[k, tp] * p
+            p *= z[i]
+    rhs = np.zeros((m, N), np.complex128)
+    for k in range(m):
+        for s in range(N):
+            acc = 1.0 if k == s else 0.0
+            for tp in range(2 * m):
+                acc -= Ab[k, tp] * h[abs(tp - s)]
+            rhs[k, s] = acc
+    alpha = np.linalg.solve(M, rhs)
+    ar = np.ascontiguousarray(alpha.real)
+    ai = np.ascontiguousarray(alpha.imag)
+    for t in range(c):
+        for s in range(N):
+            out[t, s] = h[abs(t - s)]
+    P = np.ones(m, np.complex128)
+    for t in range(c):
+        for i in range(m):
+            pr, pi = P[i].real, P[i].imag
+            for s in range(N):
+                out[t, s] += pr * ar[i, s] - pi * ai[i, s]
+            P[i] *= z[i]
+
+
+_half_line_kernel = kernels.jit(_half_line_loops)
 
 
 def _stationary_kernel(m: int, lam: float, L: int) -> np.ndarray:
@@ -968,6 +1032,8 @@ def warm_up() -> None:
 
     spectra.warm_up()
     noise.warm_up()
+    if _half_line_kernel is not None:
+        half_line_rows(4, 1e6, 4, 16)
     if _ar_forms_kernel is not None:
         rows = np.zeros((2, 8))
         _ar_forms_kernel(rows, rows, rows, np.ones(3, dtype=bool), 0.5, 0.0, 4, np.zeros((2, 3, 3)), np.zeros(2))

@@ -31,7 +31,8 @@ KERNELS = [(dynamics, "_frames_kernel"), (whittaker, "_residual_kernel"), (bandw
            (chain, "_rows_kernel"), (derivatives, "_central_kernel"), (spectra, "_irls_kernel"),
            (operators, "_central_rows_kernel"), (uncertainty, "_parts_kernel"),
            (noise, "_norms_kernel"), (noise, "_end_terms_kernel"), (spectra, "_fit_kernel"),
-           (operators, "_ar_forms_kernel"), (operators, "_selected_kernel"), (noise, "_level_test_kernel")]
+           (operators, "_ar_forms_kernel"), (operators, "_selected_kernel"), (noise, "_level_test_kernel"),
+           (operators, "_half_line_kernel")]
 
 
 def test_numba_is_installed_and_used() -> None:

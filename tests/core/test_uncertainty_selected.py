@@ -186,3 +186,24 @@ def test_end_blocks_from_the_banded_factor_are_as_close_to_refined_solves_as_the
         assert e_sel <= max(2e-7, 1.25 * e_old), (key, e_sel, e_old)
         assert e_sel <= 1e-4
         np.testing.assert_array_equal(new.parts["subject"][key], rows.parts["subject"][key])
+
+
+@pytest.mark.skipif(not kernels.ENABLED, reason="HNS_NUMBA=0: the compiled kernels are switched off")
+@pytest.mark.parametrize("m, lam, c, N", [(4, 5.6e5, 79, 206), (4, 4.7e4, 59, 152), (3, 2e5, 60, 500),
+                                          (4, 1e8, 60, 500), (4, 4e9, 300, 1000), (4, 3e10, 60, 500),
+                                          (2, 1e6, 60, 300), (2, 50.0, 30, 200), (1, 1e4, 60, 400)])
+def test_half_line_rows_compiled_are_as_close_to_refined_solves_as_the_numpy_code(monkeypatch, m, lam, c, N) -> None:
+    """half_line_rows compiled (the roots in closed form, the stationary kernel by residues, where the numpy
+    code takes np.roots and a periodised inverse FFT): against solves refined in long double, within twice the
+    numpy code's distance or 1e-7 of the rows' scale (both carry the closed form's rounding, which grows with
+    λ: about 1e-10 at λ ≈ 10⁶, 1e-5 at 3·10¹⁰, either way in turn), and the two within 2e-5 of each other."""
+    assert operators._half_line_kernel is not None
+    compiled = operators.half_line_rows(m, lam, c, N)
+    with monkeypatch.context() as mp:
+        mp.setattr(operators, "_half_line_kernel", None)
+        numpy_code = operators.half_line_rows(m, lam, c, N)
+    ref = _refined_half_line(m, lam, c, N)
+    scale = np.abs(ref).max()
+    e_compiled, e_numpy = (np.abs(x - ref).max() / scale for x in (compiled, numpy_code))
+    assert e_compiled <= max(1e-7, 2.0 * e_numpy), (e_compiled, e_numpy)
+    assert np.abs(compiled - numpy_code).max() <= 2e-5 * scale
