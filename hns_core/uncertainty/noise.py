@@ -583,7 +583,10 @@ def _end_terms_loops(Cn, t, at_end, levels, idx, dims, interior, ends, K, flip, 
     """:meth:`NoisePart._end_terms` frame by frame: per block z Σ(t) z − z Σ₀ z (Σ(t) the end rows' own
     covariance, mirrored with θ̇'s sign at the last end; Σ₀ the interior's) times its level, and per pair
     of correlated blocks the interior correlation at the rows' own sds. The quadratic forms are summed in
-    loops where numpy's einsums and products sum otherwise: ≤ 1e-13 of the terms (tests/core/test_kernels.py)."""
+    loops where numpy's einsums and products sum otherwise: ≤ 1e-13 of the terms (tests/core/test_kernels.py).
+    A block whose end rows a frame is past adds exactly zero (its Σ(t) is the interior's) and is skipped, as is
+    a pair of such blocks: a heavy smoothing's block reaching the whole recording no longer makes every other
+    block's 3 × 3 forms at every frame."""
     nn, P, _ = Cn.shape
     nb = idx.shape[0]
     S = np.empty((nb, 3, 3))
@@ -592,6 +595,10 @@ def _end_terms_loops(Cn, t, at_end, levels, idx, dims, interior, ends, K, flip, 
         ti = t[i]
         for b in range(nb):
             d = dims[b]
+            if ti >= K[b]:  # past this block's end rows: Σ(t) is its interior's, its terms are zero
+                for a in range(d):
+                    r[b, a] = 1.0
+                continue
             for a in range(d):
                 for c in range(d):
                     if ti < K[b]:
@@ -606,6 +613,8 @@ def _end_terms_loops(Cn, t, at_end, levels, idx, dims, interior, ends, K, flip, 
         for p in range(P):
             acc = 0.0
             for b in range(nb):
+                if ti >= K[b]:
+                    continue
                 d = dims[b]
                 q1 = 0.0
                 q0 = 0.0
@@ -622,6 +631,8 @@ def _end_terms_loops(Cn, t, at_end, levels, idx, dims, interior, ends, K, flip, 
                 acc += (q1 - q0) * levels[b, i]
             for e in range(pairs.shape[0]):
                 bj, bk = pairs[e, 0], pairs[e, 1]
+                if ti >= K[bj] and ti >= K[bk]:  # both at their interior sds: r r − 1 = 0
+                    continue
                 q = 0.0
                 for a in range(dims[bj]):
                     za = Cn[i, p, idx[bj, a]]
