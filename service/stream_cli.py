@@ -496,6 +496,8 @@ def run(args: argparse.Namespace) -> int:
         summary = (_remote if args.server else _local)(args, start, frames, rate, offset)
     except UsageError as e:
         print(f"hns stream: {e}", file=sys.stderr)
+        if stop:  # interrupted before any frame came ("no frames arrived"): the interrupt's status
+            return 143 if stop.how == "SIGTERM" else 130
         return 2
     except KeyboardInterrupt as e:  # before frames flowed, or a second Ctrl-C / SIGTERM
         return 143 if isinstance(e, _Terminated) else 130

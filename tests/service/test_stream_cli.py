@@ -322,3 +322,19 @@ def test_sigterm_on_a_replay_answers_every_frame_sent_and_exits_143(tmp_path, se
     assert rows.shape[0] == s["frames_out"]
     np.testing.assert_allclose(rows[:, names.index("time_s")], t[:rows.shape[0]], atol=1e-9)  # the first frames, all
     _check_forces(names, rows)
+
+
+def test_ctrl_c_before_any_frame_came_is_still_an_interrupt():
+    """Ctrl-C while a found LSL input has sent nothing yet: no frames to answer, said so, and exit 130 (not 2, a
+    usage error)."""
+    tag = f"silent-{os.getpid()}-{time.monotonic_ns()}"
+    outlet = _outlet(f"hns-in-{tag}", ["trunk", "neck", "head"], ["degrees"] * 3, 100.0)
+    proc = subprocess.Popen([*HNS, "stream", "--lsl-in", f"hns-in-{tag}", "--lsl-timeout", "30"], cwd=ROOT,
+                            env={**os.environ, "LSLAPICFG": str(LSL_CONFIG)}, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE, text=True)
+    assert outlet.wait_for_consumers(60)
+    time.sleep(1.0)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=30)
+    assert proc.returncode == 130, err
+    assert "Ctrl-C: the input ends here" in err and "no frames arrived" in err, err
