@@ -190,19 +190,31 @@ def periodograms(r: np.ndarray, windows: list[slice]) -> tuple[np.ndarray, np.nd
         C += X[:, :, None] * np.conj(X[:, None, :])
     P /= s2 * len(windows)
     C /= s2 * len(windows)
-    omega = 2.0 * np.pi * np.arange(K) / L
-    return omega, P, C, 2.0 * len(windows) * eff
+    return _frequencies(L), P, C, 2.0 * len(windows) * eff
 
 
+@lru_cache(maxsize=16)
+def _frequencies(L: int) -> np.ndarray:
+    """The periodogram's ω (rad per frame) for windows of L frames, read-only and kept: the smoothers' transfer
+    terms on it are then made once per grid (:func:`hns_core.uncertainty.operators._on_grid`), not per angle."""
+    omega = 2.0 * np.pi * np.arange(L // 2 + 1) / L
+    omega.setflags(write=False)
+    return omega
+
+
+@lru_cache(maxsize=256)
 def _bins(k0: int, K: int) -> np.ndarray:
-    """Bin edges from ordinate k0 to K (exclusive): 1/8 octave, at least BIN_MIN_ORDINATES each."""
+    """Bin edges from ordinate k0 to K (exclusive): 1/8 octave, at least BIN_MIN_ORDINATES each (read-only,
+    kept: a recording's angles and its next requests mostly share their bands)."""
     edges = [k0]
     step = 2.0 ** BIN_OCTAVE
     while edges[-1] < K:
         edges.append(min(max(edges[-1] + BIN_MIN_ORDINATES, int(edges[-1] * step)), K))
     if len(edges) > 2 and edges[-1] - edges[-2] < BIN_MIN_ORDINATES // 2:
         edges.pop(-2)
-    return np.asarray(edges)
+    out = np.asarray(edges)
+    out.setflags(write=False)
+    return out
 
 
 def fit_residual(P: np.ndarray, omega: np.ndarray, dof: float, transfer2: np.ndarray, fs: float, f_lo_hz: float,
@@ -268,7 +280,7 @@ def fit_residuals(P: np.ndarray, omega: np.ndarray, dof: float, transfer2: np.nd
         a, b, dev = (np.empty((len(live), C)) for _ in range(3))
         _fit_kernel(Pb, Tb, nu, wb, 2.0 * np.pi * f, 2.0 * np.pi * f2, np.asarray(DAMPINGS, dtype=float), _IRLS,
                     s0, d0, a, b, dev)
-        names = _candidate_names(f, f2)
+        names = _CandidateNames(f, f2)
     else:
         # white noise alone: the gamma GLM with identity link, by IRLS (a padded bin has ν = 0)
         s0 = (nu * Pb * Tb).sum(1) / (nu * Tb * Tb).sum(1)
@@ -316,6 +328,18 @@ def _candidate_corners(f_lo_rel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     lo2 = np.minimum(OSCILLATOR_MIN * lo, CORNER_MAX)
     f2 = lo2[:, None] * (CORNER_MAX / lo2[:, None]) ** u[None, :]  # the oscillators' natural frequencies
     return f, f2
+
+
+class _CandidateNames:
+    """:func:`_candidate_names`' entries made only when asked for (a fit reads one per column, of 80)."""
+
+    def __init__(self, f: np.ndarray, f2: np.ndarray) -> None:
+        self.f, self.f2 = f, f2
+
+    def __getitem__(self, c: int) -> tuple:
+        if c < CORNERS:
+            return "ar1", self.f[:, c], None
+        return "ar2", self.f2[:, c % CORNERS], DAMPINGS[c // CORNERS - 1]
 
 
 def _candidate_names(f: np.ndarray, f2: np.ndarray) -> list:
