@@ -42,7 +42,7 @@ from .recording import Recording
 from .subject import Subject
 from .uncertainty import Uncertainty
 from .uncertainty import estimate as estimate_uncertainty
-from .uncertainty import operators as uncertainty_operators
+from .uncertainty import warm_up as warm_up_uncertainty
 
 __all__ = ["AnalysisOptions", "Analysis", "InputEcho", "analyse", "analyse_recording", "analyse_file", "analyse_path",
            "warm_up", "OMITTABLE", "ANGLE_UNITS", "CONVENTIONS"]
@@ -619,4 +619,4 @@ def warm_up() -> None:
     analyse(t, th, AnalysisOptions(angle_unit="rad"))
     analyse(t, th, AnalysisOptions.create(angle_unit="rad", processing={"whittaker_lambda": "gcv"}))
     analyse(t, th, AnalysisOptions(angle_unit="rad"), base=np.column_stack([0.1 * t, 0.01 * np.sin(t)]))
-    uncertainty_operators.warm_up()
+    warm_up_uncertainty()

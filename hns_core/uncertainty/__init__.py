@@ -32,11 +32,12 @@ import numpy as np
 from .. import equations as eq
 from .. import kernels
 from ..subject import Subject
+from . import noise, operators, spectra
 from .noise import STATE, NoisePart, _norms_with_moments, noise_sources
 from .smoothing import UNIFORM_FACTOR, smoothing_alternatives, smoothing_differences
 from .subject_part import check_sd, resolved_gradients, subject_spread
 
-__all__ = ["Uncertainty", "estimate", "PARTS", "INCLUDES", "EXCLUDES", "check_sd"]
+__all__ = ["Uncertainty", "estimate", "PARTS", "INCLUDES", "EXCLUDES", "check_sd", "warm_up"]
 
 PARTS = ("noise", "smoothing", "subject")
 #: What the band holds and what it does not, in words (the notes and the echo say them).
@@ -256,3 +257,11 @@ def estimate(kin: Any, subject: Subject, *, model: str = "nonlinear", theta_sd: 
                  "square of its noise, smoothing and subject parts; it does not include the model's own error "
                  "(a rigid trunk, a planar chain)")
     return Uncertainty(total[:, :3], total[:, 3:], parts, applied, tuple(notes))
+
+
+def warm_up() -> None:
+    """Compile (or load) the kernels of the uncertainty's modules that a small analysis may not reach (the
+    service's warm-up calls it before /readyz)."""
+    operators.warm_up()
+    spectra.warm_up()
+    noise.warm_up()

@@ -982,7 +982,7 @@ def _expected(op: ChannelOperator, n: int, S: NoiseSpectrum, R: np.ndarray, weig
 
 
 def warm_up() -> None:
-    """Compile (or load) the local level's test (:func:`hns_core.uncertainty.operators.warm_up` calls it)."""
+    """Compile (or load) the local level's test (:func:`hns_core.uncertainty.warm_up` calls it)."""
     if _level_test_kernel is not None:
         e = np.ones(8)
         _level_test_kernel(np.full(3, 1.0 / 3.0), e, np.zeros(0), e, e, e, 3, 2, 6, *(np.empty(8) for _ in range(4)),

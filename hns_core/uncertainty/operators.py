@@ -1022,16 +1022,11 @@ _selected_kernel = kernels.jit(_selected_loops)
 
 
 def warm_up() -> None:
-    """Compile (or load) this module's kernels; the service's warm-up calls it before /readyz (a small
-    analysis may not reach them: the factor's only where an end block is long enough, the autoregressive
-    forms only where a coloured noise is found, the fits only where the residual is not zero), and the
-    spectra's fit."""
+    """Compile (or load) this module's kernels (:func:`hns_core.uncertainty.warm_up` calls it, for the service's
+    warm-up before /readyz: a small analysis may not reach them, the factor's only where an end block is long
+    enough, the autoregressive forms only where a coloured noise is found)."""
     if _selected_kernel is not None:
         _selected_gram(4, 1e6, 32, 16, 0.01, True)
-    from . import noise, spectra
-
-    spectra.warm_up()
-    noise.warm_up()
     if _half_line_kernel is not None:
         half_line_rows(4, 1e6, 4, 16)
     if _ar_forms_kernel is not None:

@@ -537,7 +537,7 @@ _fit_kernel = kernels.jit(_fit_loops)
 
 
 def warm_up() -> None:
-    """Compile (or load) the fits' kernel (:func:`hns_core.uncertainty.operators.warm_up` calls it)."""
+    """Compile (or load) the fits' kernel (:func:`hns_core.uncertainty.warm_up` calls it)."""
     if _fit_kernel is not None:
         P = np.ones((1, 4))
         w = np.full((1, 4), 1.0)
