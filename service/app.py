@@ -67,6 +67,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         runtime.warm_up()
+        # The OpenAPI document, built on first use (/openapi.json, /docs, the router's 404/405 hints), takes
+        # ~150 ms of the event loop: built here, before the worker serves, no request stalls the loop for it
+        app.openapi()
         # What lives as long as the worker (modules, the app, the default chain) is moved out of
         # the cyclic collector's reach, so the collections each request's allocations trigger do
         # not rescan it: 0.37 -> 0.12 ms of collection per 1000-frame request, measured in-process.
