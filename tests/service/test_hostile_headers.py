@@ -21,7 +21,7 @@ import pytest
 from tests.conftest import running_server
 
 from .test_hostile_input import body
-from .test_hostile_server import _children, _status_kib
+from .test_hostile_server import _settled, _status_kib
 
 pytestmark = pytest.mark.server
 
@@ -126,7 +126,7 @@ def test_more_header_fields_than_the_cap_are_431(server) -> None:
 
 def test_row_4_a_60_mb_header_is_cut_off_at_the_cap_and_the_worker_keeps_its_memory(server) -> None:
     url, proc = server
-    workers = _children(proc)
+    workers = _settled(proc)  # every worker's warm-up done: it is not the headers' cost
     before = {pid: _status_kib(pid, "VmRSS") for pid in workers}
     for pid in workers:
         with open(f"/proc/{pid}/clear_refs", "w") as f:
@@ -143,8 +143,9 @@ def test_row_4_a_60_mb_header_is_cut_off_at_the_cap_and_the_worker_keeps_its_mem
             assert time.monotonic() - started < 30
     growth = max(_status_kib(pid, "VmHWM") - before[pid] for pid in workers) / 1024
     print(f"worker peak growth over a 60 MB and two 200 MB headers: {growth:.1f} MiB")
-    # Was +324 MB, kept. Alone this measures +0.1 MiB; in the whole suite on a loaded machine up to 17 MiB
-    # (the worker's own housekeeping lands in the window), so the bound is 32 MiB: a tenth of the old cost.
+    # Was +324 MB, kept. Alone this measures +0.1 MiB; in the whole suite on a loaded machine up to 17 MiB, and
+    # once 42.8 MiB before the workers were let settle (a worker's warm-up, seconds after /readyz, landed in the
+    # window), so the bound is 32 MiB: a tenth of the old cost.
     assert growth < 32, growth
 
 

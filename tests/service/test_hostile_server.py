@@ -192,6 +192,31 @@ def _children(proc) -> list[int]:
                                            text=True).stdout.split()]
 
 
+def _settled(proc, quiet_s: float = 1.0, timeout_s: float = 90.0) -> list[int]:
+    """The server's processes once each is idle: /readyz is answered by the first worker whose warm-up is done,
+    while another may still be loading its kernels (tens of MB; on a loaded machine seconds after), which a
+    measurement of the workers' memory must not count as its own. Idle: under 5 % of a core over quiet_s (a warm-up
+    takes a whole one; an idle worker its health checks, ~1 %)."""
+    import os
+    from pathlib import Path
+
+    def cpu(pid: int) -> float:
+        try:
+            fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+        except FileNotFoundError:
+            return 0.0
+        return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+    deadline = time.monotonic() + timeout_s
+    while True:
+        pids = _children(proc)
+        before = {p: cpu(p) for p in pids}
+        time.sleep(quiet_s)
+        if all(cpu(p) - before[p] < 0.05 * quiet_s for p in pids) and pids == _children(proc):
+            return pids
+        assert time.monotonic() < deadline, "the server's processes did not settle"
+
+
 def _status_kib(pid: int, field: str) -> int:
     from pathlib import Path
 
@@ -211,7 +236,7 @@ def test_row_2_four_64_mb_c3d_files_at_once_are_refused_from_their_headers(tmp_p
     data = build_c3d(np.random.default_rng(2).normal(size=(1, 3_990_000, 3)))
     assert 60 * 2**20 < len(data) < 64 * 2**20
     with running_server(tmp_path / "server.log") as (url, proc):
-        workers = _children(proc)
+        workers = _settled(proc)
         before = {pid: _status_kib(pid, "VmRSS") for pid in workers}
         for pid in workers:
             with open(f"/proc/{pid}/clear_refs", "w") as f:
