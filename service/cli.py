@@ -170,12 +170,13 @@ def _worker_start(parent: int) -> None:
     die_with(parent)
 
 
-class _Terminated(KeyboardInterrupt):
-    """SIGTERM, stopping the batch as Ctrl-C does."""
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, stopping a command (``hns batch``, ``hns stream``) as Ctrl-C does: exit 143, not 130."""
 
 
-def _on_sigterm(signum: int, frame: Any) -> None:
-    raise _Terminated
+def on_sigterm(signum: int, frame: Any) -> None:
+    """The SIGTERM handler that raises :class:`Terminated`."""
+    raise Terminated
 
 
 @dataclass
@@ -406,7 +407,7 @@ def main(argv: list[str] | None = None) -> int:
     stop = threading.Event()
     pool: concurrent.futures.ProcessPoolExecutor | None = None
     # SIGTERM's default ended the command alone: its worker processes went on waiting for work for ever
-    signal.signal(signal.SIGTERM, _on_sigterm)
+    signal.signal(signal.SIGTERM, on_sigterm)
     try:
         if args.server:
             _start_remote(todo, args, options, workers, results, stop, bar)
@@ -422,7 +423,7 @@ def main(argv: list[str] | None = None) -> int:
         if pool is not None:
             pool.shutdown()
     except KeyboardInterrupt as e:
-        interrupted = "SIGTERM" if isinstance(e, _Terminated) else "Ctrl-C"
+        interrupted = "SIGTERM" if isinstance(e, Terminated) else "Ctrl-C"
         stop.set()
         if pool is not None:
             _terminate(pool)

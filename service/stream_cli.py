@@ -49,6 +49,8 @@ from typing import Any
 
 import numpy as np
 
+from .cli import Terminated, on_sigterm
+
 __all__ = ["add_parser", "run", "lsl_recording"]
 
 
@@ -76,14 +78,6 @@ class UsageError(Exception):
     pass
 
 
-class _Terminated(KeyboardInterrupt):
-    """SIGTERM before frames flow: the command stops as on Ctrl-C."""
-
-
-def _raise_terminated(signum: int, frame: Any) -> None:
-    raise _Terminated
-
-
 class _Interrupt:
     """Ctrl-C and SIGTERM while frames flow: the first ends the input (the sources look at :attr:`how`
     between chunks, at least every LSL pull's 0.2 s), so that what was read is still answered; a second
@@ -102,7 +96,7 @@ class _Interrupt:
 
     def _asked(self, signum: int, frame: Any) -> None:
         if self.how is not None:
-            raise _Terminated if signum == signal.SIGTERM else KeyboardInterrupt
+            raise Terminated if signum == signal.SIGTERM else KeyboardInterrupt
         self.how = "SIGTERM" if signum == signal.SIGTERM else "Ctrl-C"
         print(f"hns stream: {self.how}: the input ends here; the frames read are answered as at a stop "
               "(again to stop at once)", file=sys.stderr)
@@ -457,7 +451,7 @@ def run(args: argparse.Namespace) -> int:
     from service.problems import Problem
     from service.routes.files import _options  # the options field's own parsing and refusals
 
-    signal.signal(signal.SIGTERM, _raise_terminated)  # default: killed at once, no summary, exit -15
+    signal.signal(signal.SIGTERM, on_sigterm)  # default: killed at once, no summary, exit -15
     stop = _Interrupt()
     raw = args.options
     if raw is not None and raw.startswith("@"):
@@ -500,7 +494,7 @@ def run(args: argparse.Namespace) -> int:
             return 143 if stop.how == "SIGTERM" else 130
         return 2
     except KeyboardInterrupt as e:  # before frames flowed, or a second Ctrl-C / SIGTERM
-        return 143 if isinstance(e, _Terminated) else 130
+        return 143 if isinstance(e, Terminated) else 130
     if stop:
         return 143 if stop.how == "SIGTERM" else 130
     bad = summary.get("refused", 0) or summary.get("unanswered", 0)
