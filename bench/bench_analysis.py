@@ -20,8 +20,9 @@ then the Python-level calls per analysis (``sys.setprofile``), the 1,000,000-fra
 
 ``--sensitivity`` prints why the λ searches and the smoother had to keep numpy's arithmetic bit
 for bit (issue 22 asks for the same numbers to 1e-12): how far λ and F move when the input angles
-move by one unit in the last place, and how far the GCV criterion's own value at a λ moves when
-the numpy code evaluates it in a batch of other λ.
+move by one unit in the last place (also with λ fixed, no search: the smoother's own rounding), and
+how far the GCV criterion's own value at a λ moves when the numpy code evaluates it in a batch of
+other λ.
 
 Targets (issue 22): ``analyse`` median ≤ 1.2 ms; 1,000,000 frames ≤ 1.0 s.
 
@@ -179,6 +180,19 @@ def sensitivity() -> None:
             worst_f = max(worst_f, float(np.max(np.abs(b.dynamics.F - a.dynamics.F)) / np.max(np.abs(a.dynamics.F))))
         print(f"  {n} frames at {fs:g} Hz, {rule}: one-ulp change of the angles moves λ by up to {worst_lam:.1e} "
               f"and F by up to {worst_f:.1e} (relative)")
+        if rule == "block_cv" and n == 1000:
+            # no search at all: λ fixed (the largest chosen, for every angle); what moves F is the smoother's own
+            # rounding, so any other arithmetic moves it as far
+            fixed = AnalysisOptions.create(processing={"whittaker_lambda": float(lam0.max())})
+            a = analyse(t, th, fixed)
+            scale = np.max(np.abs(a.dynamics.F))
+            ends = mid = 0.0
+            for _ in range(5):
+                b = analyse(t, th * (1 + rng.choice([-1.0, 0.0, 1.0], th.shape) * 2.0 ** -52), fixed)
+                d = np.abs(b.dynamics.F - a.dynamics.F) / scale
+                ends, mid = max(ends, float(d.max())), max(mid, float(np.median(d)))
+            print(f"    with λ fixed at {lam0.max():.3g} (no search): F moves by up to {ends:.1e} (the worst frame) "
+                  f"and {mid:.1e} (the median frame)")
     t = np.arange(1000) / 100.0
     y = np.radians(np.sin(2 * np.pi * 0.9 * t))[:, None] * np.ones(3) + rng.normal(0, 0.003, (1000, 3))
     smoother = whittaker.Whittaker(y, 4)
