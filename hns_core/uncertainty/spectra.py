@@ -244,6 +244,13 @@ def fit_residuals(P: np.ndarray, omega: np.ndarray, dof: float, transfer2: np.nd
             cols.append((basis, None))
             continue
         edges = _bins(k0, k1)
+        if _bin_kernel is not None:
+            # the bins' means, their transfer-weighted frequencies and degrees of freedom in one compiled pass
+            # (numpy's sums, bit for bit), where numpy made a dozen calls per column
+            buf = np.empty((4, edges.size - 1))
+            m = _bin_kernel(P, transfer2, omega, j, edges, dof, buf)
+            cols.append((basis, (buf[0, :m], buf[1, :m], buf[2, :m], buf[3, :m], n_band)))
+            continue
         cnt = np.diff(edges).astype(float)
         starts = edges[:-1] - k0
         T = transfer2[k0:k1, j]
@@ -317,6 +324,105 @@ def fit_residuals(P: np.ndarray, omega: np.ndarray, dof: float, transfer2: np.nd
                                                                             if kind == "ar1" else
                                                                             "a damped oscillation")})
     return out  # type: ignore[return-value]
+
+
+def _pairwise_loops(a, lo, n):  # pragma: no cover - compiled by numba
+    """a[lo] + ... + a[lo + n − 1] as numpy's pairwise summation adds a run of values (−0 plus each in turn
+    below 8 values, eight partial sums up to 128, beyond that the sum of the two halves' sums, the first half a
+    multiple of 8 long), so the same number bit for bit (tests/core/test_kernels.py): np.sum is +0 plus it,
+    np.add.reduceat's sum of a segment its first value plus the rest's. The halving by an explicit stack (a
+    recursive kernel cannot be cached)."""
+    los = np.empty(64, np.int64)
+    ns = np.empty(64, np.int64)
+    stage = np.zeros(64, np.int64)
+    part = np.empty(64)
+    sp = 0
+    los[0], ns[0] = lo, n
+    ret = 0.0
+    while sp >= 0:
+        b, m = los[sp], ns[sp]
+        if m <= 128:
+            if m < 8:
+                res = -0.0
+                for i in range(b, b + m):
+                    res += a[i]
+            else:
+                r0, r1, r2, r3 = a[b], a[b + 1], a[b + 2], a[b + 3]
+                r4, r5, r6, r7 = a[b + 4], a[b + 5], a[b + 6], a[b + 7]
+                i = 8
+                while i < m - (m % 8):
+                    r0 += a[b + i]
+                    r1 += a[b + i + 1]
+                    r2 += a[b + i + 2]
+                    r3 += a[b + i + 3]
+                    r4 += a[b + i + 4]
+                    r5 += a[b + i + 5]
+                    r6 += a[b + i + 6]
+                    r7 += a[b + i + 7]
+                    i += 8
+                res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+                while i < m:
+                    res += a[b + i]
+                    i += 1
+            ret = res
+            sp -= 1
+            continue
+        half = m // 2
+        half -= half % 8
+        if stage[sp] == 0:  # first the left half
+            stage[sp] = 1
+            sp += 1
+            los[sp], ns[sp], stage[sp] = b, half, 0
+        elif stage[sp] == 1:  # the left half's sum returned: then the right half
+            part[sp] = ret
+            stage[sp] = 2
+            sp += 1
+            los[sp], ns[sp], stage[sp] = b + half, m - half, 0
+        else:  # both returned
+            ret = part[sp] + ret
+            sp -= 1
+    return ret
+
+
+_pairwise = kernels.jit(_pairwise_loops)
+
+
+def _bin_loops(P, T, omega, col, edges, dof, out):  # pragma: no cover - compiled by numba
+    """:func:`fit_residuals`' bins of column ``col`` (numpy's expressions: np.add.reduceat's sums, which are
+    the first value plus the pairwise sum of the rest, then the divisions): the mean periodogram, the mean
+    transfer, the degrees of freedom and the transfer-weighted mean frequency of each bin between ``edges``
+    whose mean periodogram and transfer are positive, into out[0..3, :m]; returns m."""
+    tiny = np.finfo(np.float64).tiny
+    nb = edges.shape[0] - 1
+    w = edges[nb] - edges[0]
+    p = np.empty(w)
+    t = np.empty(w)
+    tw = np.empty(w)
+    for u in range(w):
+        i = edges[0] + u
+        p[u] = P[i, col]
+        t[u] = T[i, col]
+        tw[u] = T[i, col] * omega[i]
+    m = 0
+    for e in range(nb):
+        lo = edges[e] - edges[0]
+        n = edges[e + 1] - edges[e]
+        c = float(n)
+        ps = p[lo] + _pairwise(p, lo + 1, n - 1)
+        ts = t[lo] + _pairwise(t, lo + 1, n - 1)
+        ws = tw[lo] + _pairwise(tw, lo + 1, n - 1)
+        pb = ps / c
+        tb = ts / c
+        if tb > 0 and pb > 0:
+            out[0, m] = pb
+            out[1, m] = tb
+            out[2, m] = c * dof
+            out[3, m] = ws / max(ts, tiny)
+            m += 1
+    return m
+
+
+_bin_kernel = kernels.jit(_bin_loops)
 
 
 def _candidate_corners(f_lo_rel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -472,17 +578,29 @@ def _fit_loops(Pb, Tb, nu, wb, w0, w2, dampings, steps, s0, d0, a, b, dev):  # p
     """:func:`fit_residuals`' arithmetic from the bins on, per column and candidate: the white fit (its IRLS
     and deviance), each candidate's unit-variance shape at the bins' frequencies (:func:`_candidate_shapes`'
     formulas: AR(1) of corner w0, the damped oscillators of natural frequency w2 and each damping), its IRLS
-    (:func:`_irls_steps_loops`, the same steps) and deviance; into s0, d0 (k,) and a, b, dev (k, C). Sums run over
-    the bins in their order; the transcendental functions are the compiler's, which may round a last bit
-    otherwise than numpy's vectorised ones (≤ 1e-15 relative, tests/core/test_kernels.py)."""
+    (:func:`_irls_steps_loops`' steps and expressions) and deviance; into s0, d0 (k,) and a, b, dev (k, C).
+    The candidates run side by side (the innermost loop is over them, which the compiler vectorises: the IRLS
+    is mostly one division per bin and candidate), each one's sums still over the bins in their order, so each
+    candidate's numbers are :func:`_irls_steps_loops`' bit for bit (tests/core/test_kernels.py). The
+    transcendental functions are the compiler's, which may round a last bit otherwise than numpy's vectorised
+    ones (≤ 1e-15 relative, tests/core/test_kernels.py)."""
     k, B = Pb.shape
     C1 = w0.shape[1]
     nd = dampings.shape[0]
+    C = C1 * (1 + nd)
     tiny = np.finfo(np.float64).tiny
-    X1 = np.empty(B)
-    mu = np.empty(B)
+    X = np.empty((B, C))
+    mu = np.empty((B, C))
     c1 = np.empty(B)
     c2 = np.empty(B)
+    ai = np.empty(C)
+    bi = np.empty(C)
+    g00 = np.empty(C)
+    g01 = np.empty(C)
+    g11 = np.empty(C)
+    h0 = np.empty(C)
+    h1 = np.empty(C)
+    dv = np.empty(C)
     for i in range(k):
         n0 = 0.0
         d = 0.0
@@ -500,19 +618,20 @@ def _fit_loops(Pb, Tb, nu, wb, w0, w2, dampings, steps, s0, d0, a, b, dev):  # p
                 d += wt * Tb[i, j] * Tb[i, j]
             s = n0 / d
         s0[i] = s
-        dv = 0.0
+        dv0 = 0.0
         for j in range(B):
             x = Pb[i, j] / (s * Tb[i, j])
-            dv += nu[i, j] * (x - np.log(x) - 1.0)
-        d0[i] = dv
+            dv0 += nu[i, j] * (x - np.log(x) - 1.0)
+        d0[i] = dv0
         for j in range(B):
             c1[j] = np.cos(wb[i, j])
             c2[j] = np.cos(2.0 * wb[i, j])
-        for c in range(C1 * (1 + nd)):
+        # every candidate's shape times the transfer, X[j, c]
+        for c in range(C):
             if c < C1:
                 phi = np.exp(-w0[i, c])
                 for j in range(B):
-                    X1[j] = (1.0 - phi * phi) / (1.0 - 2.0 * phi * c1[j] + phi * phi) * Tb[i, j]
+                    X[j, c] = (1.0 - phi * phi) / (1.0 - 2.0 * phi * c1[j] + phi * phi) * Tb[i, j]
             else:
                 z = dampings[c // C1 - 1]
                 w = w2[i, c % C1]
@@ -522,15 +641,68 @@ def _fit_loops(Pb, Tb, nu, wb, w0, w2, dampings, steps, s0, d0, a, b, dev):  # p
                 g = (1.0 + a2) * ((1.0 - a2) ** 2 - a1 * a1) / (1.0 - a2)
                 for j in range(B):
                     den = 1.0 + a1 * a1 + a2 * a2 - 2.0 * a1 * (1.0 - a2) * c1[j] - 2.0 * a2 * c2[j]
-                    X1[j] = g / den * Tb[i, j]
-            ai, bi = _irls_steps(Pb[i], Tb[i], nu[i], X1, mu, s, steps, tiny)
-            a[i, c] = ai
-            b[i, c] = bi
-            dv = 0.0
+                    X[j, c] = g / den * Tb[i, j]
+        # the IRLS of every candidate from the white fit (_irls_steps_loops, candidate by candidate)
+        for c in range(C):
+            ai[c] = s
+            bi[c] = 0.0
+        for j in range(B):
+            t = Tb[i, j]
+            for c in range(C):
+                mu[j, c] = s * t
+        for _ in range(steps):
+            for c in range(C):
+                g00[c] = 0.0
+                g01[c] = 0.0
+                g11[c] = 0.0
+                h0[c] = 0.0
+                h1[c] = 0.0
             for j in range(B):
-                x = Pb[i, j] / mu[j]
-                dv += nu[i, j] * (x - np.log(x) - 1.0)
-            dev[i, c] = dv
+                t = Tb[i, j]
+                p = Pb[i, j]
+                n = nu[i, j]
+                tt = t * t
+                for c in range(C):
+                    m = mu[j, c]
+                    wt = n / (m * m)
+                    x = X[j, c]
+                    g00[c] += wt * tt
+                    g01[c] += wt * t * x
+                    g11[c] += wt * x * x
+                    h0[c] += wt * t * p
+                    h1[c] += wt * x * p
+            for c in range(C):
+                det = g00[c] * g11[c] - g01[c] * g01[c]
+                if det > 0:
+                    aa = (g11[c] * h0[c] - g01[c] * h1[c]) / det
+                    bb = (g00[c] * h1[c] - g01[c] * h0[c]) / det
+                else:
+                    aa = h0[c] / g00[c]
+                    bb = 0.0
+                if not (bb > 0):
+                    aa = h0[c] / g00[c]
+                    bb = 0.0
+                if aa < 0:
+                    aa = 0.0
+                    bb = max(h1[c] / max(g11[c], tiny), 0.0)
+                ai[c] = aa
+                bi[c] = bb
+            for j in range(B):
+                t = Tb[i, j]
+                for c in range(C):
+                    mu[j, c] = max(ai[c] * t + bi[c] * X[j, c], tiny)
+        for c in range(C):
+            dv[c] = 0.0
+        for j in range(B):
+            p = Pb[i, j]
+            n = nu[i, j]
+            for c in range(C):
+                x = p / mu[j, c]
+                dv[c] += n * (x - np.log(x) - 1.0)
+        for c in range(C):
+            a[i, c] = ai[c]
+            b[i, c] = bi[c]
+            dev[i, c] = dv[c]
 
 
 _fit_kernel = kernels.jit(_fit_loops)
@@ -538,6 +710,10 @@ _fit_kernel = kernels.jit(_fit_loops)
 
 def warm_up() -> None:
     """Compile (or load) the fits' kernel (:func:`hns_core.uncertainty.warm_up` calls it)."""
+    if _bin_kernel is not None:
+        edges = np.asarray([1, 3, 5])
+        edges.setflags(write=False)
+        _bin_kernel(np.ones((6, 3)), np.ones((6, 3)), _frequencies(10), 0, edges, 2.0, np.empty((4, 2)))
     if _fit_kernel is not None:
         P = np.ones((1, 4))
         w = np.full((1, 4), 1.0)

@@ -32,7 +32,8 @@ KERNELS = [(dynamics, "_frames_kernel"), (whittaker, "_residual_kernel"), (bandw
            (operators, "_central_rows_kernel"), (uncertainty, "_parts_kernel"),
            (noise, "_norms_kernel"), (noise, "_end_terms_kernel"), (spectra, "_fit_kernel"),
            (operators, "_ar_forms_kernel"), (operators, "_selected_kernel"), (noise, "_level_test_kernel"),
-           (operators, "_half_line_kernel")]
+           (operators, "_half_line_kernel"), (spectra, "_pairwise"), (spectra, "_bin_kernel"),
+           (noise, "_coherence_kernel")]
 
 
 def test_numba_is_installed_and_used() -> None:
@@ -223,6 +224,161 @@ def test_noise_spectrum_fits_fused_within_rounding(monkeypatch, noise, fs) -> No
                 assert a[key] == v, key
     for key in ("F", "joint_moments"):
         np.testing.assert_allclose(compiled.parts["noise"][key], reference.parts["noise"][key], rtol=1e-9)
+
+
+def _scalar_fit_loops(Pb, Tb, nu, wb, w0, w2, dampings, steps, s0, d0, a, b, dev):  # pragma: no cover
+    """The fused fit as it was before its candidates ran side by side (one candidate at a time, each through
+    spectra._irls_steps): the reference for the batched kernel."""
+    k, B = Pb.shape
+    C1 = w0.shape[1]
+    nd = dampings.shape[0]
+    tiny = np.finfo(np.float64).tiny
+    X1 = np.empty(B)
+    mu = np.empty(B)
+    c1 = np.empty(B)
+    c2 = np.empty(B)
+    for i in range(k):
+        n0 = 0.0
+        d = 0.0
+        for j in range(B):
+            n0 += nu[i, j] * Pb[i, j] * Tb[i, j]
+            d += nu[i, j] * Tb[i, j] * Tb[i, j]
+        s = n0 / d
+        for _ in range(3):
+            n0 = 0.0
+            d = 0.0
+            for j in range(B):
+                m = s * Tb[i, j]
+                wt = nu[i, j] / (m * m)
+                n0 += wt * Tb[i, j] * Pb[i, j]
+                d += wt * Tb[i, j] * Tb[i, j]
+            s = n0 / d
+        s0[i] = s
+        dv = 0.0
+        for j in range(B):
+            x = Pb[i, j] / (s * Tb[i, j])
+            dv += nu[i, j] * (x - np.log(x) - 1.0)
+        d0[i] = dv
+        for j in range(B):
+            c1[j] = np.cos(wb[i, j])
+            c2[j] = np.cos(2.0 * wb[i, j])
+        for c in range(C1 * (1 + nd)):
+            if c < C1:
+                phi = np.exp(-w0[i, c])
+                for j in range(B):
+                    X1[j] = (1.0 - phi * phi) / (1.0 - 2.0 * phi * c1[j] + phi * phi) * Tb[i, j]
+            else:
+                z = dampings[c // C1 - 1]
+                w = w2[i, c % C1]
+                r = np.exp(-z * w)
+                a1 = 2.0 * r * np.cos(w * np.sqrt(1.0 - z * z))
+                a2 = -r * r
+                g = (1.0 + a2) * ((1.0 - a2) ** 2 - a1 * a1) / (1.0 - a2)
+                for j in range(B):
+                    den = 1.0 + a1 * a1 + a2 * a2 - 2.0 * a1 * (1.0 - a2) * c1[j] - 2.0 * a2 * c2[j]
+                    X1[j] = g / den * Tb[i, j]
+            ai, bi = spectra._irls_steps(Pb[i], Tb[i], nu[i], X1, mu, s, steps, tiny)
+            a[i, c] = ai
+            b[i, c] = bi
+            dv = 0.0
+            for j in range(B):
+                x = Pb[i, j] / mu[j]
+                dv += nu[i, j] * (x - np.log(x) - 1.0)
+            dev[i, c] = dv
+
+
+def _matrix_recordings():
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "bench"))
+    import mocap_signals as ms
+
+    for motion in ("brisk", "fast"):
+        for kind in ("white", "wobble", "marker"):
+            for fs in (30.0, 100.0, 500.0):
+                _, t, y = ms.recording(motion, kind, fs, 0)
+                yield process(t, y)
+
+
+def test_fits_with_the_candidates_side_by_side_are_each_candidates_own_bit_for_bit(monkeypatch) -> None:
+    """The fused fit's kernel runs the 80 candidates' IRLS side by side (the innermost loop over them): every
+    part, deviance and white fit equal to the candidate-by-candidate kernel's, bit for bit, on the inputs of the
+    matrix's recordings and on edge cases (a padded bin of ν = 0, zero and no IRLS steps)."""
+    import numba
+
+    reference = numba.njit(error_model="numpy")(_scalar_fit_loops)
+    seen = []
+    fused = spectra._fit_kernel
+
+    def capture(*args):
+        seen.append(args)
+        return fused(*args)
+
+    monkeypatch.setattr(spectra, "_fit_kernel", capture)
+    for k in _matrix_recordings():
+        noise.noise_sources(k)
+    assert len(seen) == 18
+    padded = list(seen[0])
+    padded[2] = padded[2].copy()
+    padded[2][:, -1] = 0.0
+    cases = seen + [tuple(padded)] + [(*seen[1][:7], steps, *seen[1][8:]) for steps in (0, 1)]
+    for args in cases:
+        outs = []
+        for kernel in (fused, reference):
+            k, C = args[10].shape
+            out = (np.empty(k), np.empty(k), np.empty((k, C)), np.empty((k, C)), np.empty((k, C)))
+            kernel(*args[:8], *out)
+            outs.append(out)
+        for u, v in zip(*outs):
+            _identical(u, v)
+
+
+def test_pairwise_sum_is_numpys_bit_for_bit() -> None:
+    """spectra._pairwise: numpy's pairwise summation of a run of values, bit for bit, for runs short and long
+    (the halving beyond 128 values, several levels deep), at any offset, signed zeros included: np.sum is +0
+    plus it, np.add.reduceat's sum of a segment its first value plus the rest's."""
+    for n in list(range(0, 140)) + [255, 256, 257, 1000, 4099, 20001]:
+        for _ in range(8):
+            x = RNG.normal(size=n + 5) * 10.0 ** RNG.integers(-8, 8, n + 5)
+            lo = int(RNG.integers(0, 5))
+            got = np.float64(0.0 + spectra._pairwise(x, lo, n))  # np.sum starts from +0
+            _identical(np.atleast_1d(got), np.atleast_1d(np.sum(x[lo:lo + n])))
+            if n:
+                seg = np.add.reduceat(x[lo:lo + n], [0])
+                _identical(np.atleast_1d(x[lo] + spectra._pairwise(x, lo + 1, n - 1)), seg)
+    _identical(np.atleast_1d(np.float64(spectra._pairwise(np.array([-0.0, -0.0]), 0, 2))), np.atleast_1d(-0.0))
+
+
+def test_fit_bins_and_coherence_compiled_bit_for_bit(monkeypatch) -> None:
+    """The fits' bins (spectra._bin_kernel) and the coherence's sums (noise._coherence_kernel), compiled and
+    numpy, on the matrix's recordings and on one whose angles share a correlated noise (the coherence used, its
+    matrix made positive semi-definite): the same spectra and echo (every float's bits), the same coherence."""
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "bench"))
+    import mocap_signals as ms
+
+    recordings = list(_matrix_recordings())
+    t = np.arange(2000) / 100.0
+    y = ms.motion("brisk", 1)(t)[0]
+    common = RNG.normal(0.0, 0.004, (2000, 1))
+    recordings.append(process(t, y + common * np.array([1.0, -0.8, 0.9]) + RNG.normal(0.0, 0.001, (2000, 3))))
+    used = 0
+    for k in recordings:
+        compiled = noise.noise_sources(k)
+        with monkeypatch.context() as m:
+            m.setattr(spectra, "_bin_kernel", None)
+            m.setattr(noise, "_coherence_kernel", None)
+            reference = noise.noise_sources(k)
+        assert repr(compiled[2]) == repr(reference[2])  # the echo: spectra, bands, bins, deviances, coherence
+        for key in reference[1]:
+            _identical(compiled[1][key], reference[1][key])
+        for a, b in zip(compiled[0], reference[0]):
+            assert repr(a.spectrum) == repr(b.spectrum) and a.spectrum.basis == b.spectrum.basis
+        used += sum(v["used"] for v in compiled[2].get("coherence", {}).values())
+    assert used >= 2
 
 
 @pytest.mark.parametrize("n", [4, 5, 6, 97, 600])
