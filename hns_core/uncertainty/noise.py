@@ -118,12 +118,12 @@ def _estimate(raw: np.ndarray, smoothed: np.ndarray, ops: list[ChannelOperator],
                                    not op.identity else np.ones(n) for op in ops], axis=1))
     omega, P, X, dof = periodograms(scaled, wins)
     L = wins[0].stop - wins[0].start
-    grid, _, n_grid = integration_grid(ops)
     T0 = np.empty((omega.size, k))
     for j, op in enumerate(ops):
         if op.smoothing_transfer is not None:
             T0[:, j] = op.smoothing_transfer(omega)
         else:
+            grid, _, n_grid = integration_grid(ops)
             T0[:, j] = np.interp(omega, grid, np.abs(op.transfers(grid, n_grid)[0]))
     fc = np.array([_cutoff_of(T0[:, j], omega, fs) for j in range(k)])
     transfer2 = np.abs(1.0 - T0) ** 2
@@ -947,7 +947,7 @@ def _levels(items: list[tuple[ChannelOperator, NoiseSpectrum, NoiseSpectrum | No
             op, white_part, coloured, _ = items[i]
             T = op.transfers(grid, n_grid)
             res = np.abs(1.0 - T[0]) ** 2
-            Rw = res * white_part(grid)
+            Rw = res * (white_part.white if white_part.kind == "white" else white_part(grid))  # at every ω
             Rc = None if coloured is None else res * coloured(grid)
             R.append((Rw, Rc))
             T2.append(T[2])

@@ -248,7 +248,12 @@ def theta_operator(j: int, name: str, applied: dict[str, Any], fs: float, *, thr
         def apply_x(x: np.ndarray) -> Block:
             return f_apply(x), None, None
 
-        tr = None if f_transfer is None else (lambda om: np.stack([f_transfer(om) + 0j, 0 * om, 0 * om]))
+        def tr(om: np.ndarray) -> np.ndarray:
+            T = np.zeros((3, om.size), dtype=complex)
+            T[0] = f_transfer(om)
+            return T
+
+        tr = None if f_transfer is None else tr
         return ChannelOperator(name, fs, (True, False, False), apply_x, f_decay, 0, tr,
                                info.get("type") == "whittaker", f_transfer, echo)
     d_apply, d_decay, stencil, keeps = _derivative_fn(applied["derivative"], j, fs)
@@ -261,9 +266,12 @@ def theta_operator(j: int, name: str, applied: dict[str, Any], fs: float, *, thr
         accuracy = int(applied["derivative"].get("accuracy", 4))
 
         def transfer(omega: np.ndarray) -> np.ndarray:
-            g = f_transfer(omega) + 0j
+            T = np.empty((3, omega.size), dtype=complex)
+            T[0] = f_transfer(omega)  # g + 0j
             d1, d2 = _on_grid(omega, ("gains", fs, accuracy), lambda: _gains(omega, 1.0 / fs, accuracy))
-            return np.stack([g, g * d1, g * d2])
+            np.multiply(T[0], d1, out=T[1])
+            np.multiply(T[0], d2, out=T[2])
+            return T
 
     smoothing = f_transfer if keeps else None
     decay = min(f_decay, d_decay)
@@ -318,14 +326,21 @@ def integration_grid(ops: list[ChannelOperator]) -> tuple[np.ndarray, np.ndarray
     """A uniform grid ω_k = πk/(K − 1) on [0, π] fine enough for every operator's transfer functions
     (spacing at most a quarter of the slowest decay rate) and long enough for their kernels; its
     trapezoid weights (summing to 1 over [0, π] after the 1/π) and n = 2(K − 1)."""
-    decay = min((op.decay for op in ops), default=math.inf)
-    K = 1025
-    if decay < math.inf:
-        K = max(K, int(math.ceil(4.0 * math.pi / decay)) + 1)
-    for op in ops:
+    return _grid_of(max((_grid_frames(op) for op in ops), default=1025))
+
+
+def _grid_frames(op: ChannelOperator) -> int:
+    """The grid's ordinates one operator needs (:func:`integration_grid` takes the most of its operators'), kept
+    on the operator."""
+    K = op.__dict__.get("_grid_frames")
+    if K is None:
+        K = 1025
+        if op.decay < math.inf:
+            K = max(K, int(math.ceil(4.0 * math.pi / op.decay)) + 1)
         if op.transfer is None:
             K = max(K, op.kernel_frames() + 2)
-    return _grid_of(K)
+        op.__dict__["_grid_frames"] = K
+    return K
 
 
 @lru_cache(maxsize=64)
@@ -365,6 +380,7 @@ class EndBlock:
     _transforms: dict = field(default_factory=dict)
     _gram: np.ndarray | None = None
     _diagonal: np.ndarray | None = None
+    _white_residual: np.ndarray | None = None
 
     @property
     def rows(self) -> list[np.ndarray | None]:
@@ -392,6 +408,15 @@ class EndBlock:
             g.setflags(write=False)
             self._gram = g
         return self._gram
+
+    def white_residual(self) -> np.ndarray:
+        """(K,) the residual rows' (e_t − x_t) inner products, 1 − 2 H[t, t] + x_tᵀx_t: the residual's variance
+        under white noise of unit variance; kept (read-only)."""
+        if self._white_residual is None:
+            r = 1.0 - 2.0 * self.diagonal() + self.gram()[:, 0, 0]
+            r.setflags(write=False)
+            self._white_residual = r
+        return self._white_residual
 
     def diagonal(self) -> np.ndarray:
         """(K,) x's rows at their own frame (the smoother's diagonal)."""
@@ -736,12 +761,12 @@ def end_residual_variance(op: ChannelOperator, n: int, S: NoiseSpectrum) -> np.n
     blk = end_block(op, n)
     K = blk.K
     if _is_white(S):
-        return S.white * (1.0 - 2.0 * blk.diagonal() + blk.gram()[:, 0, 0])
+        return S.white * blk.white_residual()
     if _ar_forms_kernel is not None:
         _, res, scale = blk.ar_forms(S)
         out = res * scale
         if S.white > 0:
-            out += S.white * (1.0 - 2.0 * blk.diagonal() + blk.gram()[:, 0, 0])
+            out += S.white * blk.white_residual()
         return out
     x = blk.rows[0]
     Fs, w, nf = blk.for_spectrum(S)

@@ -709,7 +709,7 @@ _fit_kernel = kernels.jit(_fit_loops)
 
 
 def warm_up() -> None:
-    """Compile (or load) the fits' kernel (:func:`hns_core.uncertainty.warm_up` calls it)."""
+    """Compile (or load) the bins' and fits' kernels (:func:`hns_core.uncertainty.warm_up` calls it)."""
     if _bin_kernel is not None:
         edges = np.asarray([1, 3, 5])
         edges.setflags(write=False)
