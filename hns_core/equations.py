@@ -130,7 +130,9 @@ def _trig(theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def mass_matrix_from(M0: np.ndarray, s: np.ndarray, c: np.ndarray, *, out: np.ndarray | None = None) -> np.ndarray:
-    """M(θ) from M0 and s = sin θ, c = cos θ (``(n, 3)`` each), written into ``out`` when given."""
+    """M(θ) from M0 and s = sin θ, c = cos θ (``(n, 3)`` each), written into ``out`` when given.
+    Its per-frame twin (the uncertainty's compiled pass) is in hns_core/uncertainty/frames.py: keep the two alike.
+    """
     if out is None:
         out = np.empty(s.shape[:-1] + (3, 3))
     for i in range(3):
@@ -377,7 +379,9 @@ def regressor_from(s: np.ndarray, c: np.ndarray, thd: np.ndarray, thdd: np.ndarr
                    trig: tuple[list[np.ndarray], list[np.ndarray]] | None = None) -> np.ndarray:
     """Y with M θ̈ + h + G + B = Y π (π as :func:`lumped_parameters`), ``(n, 3, 9)``, from s = sin θ,
     c = cos θ, θ̇, θ̈ ``(n, 3)``, g and the base's acceleration a ``(n, 2)`` (None: a fixed base).
-    ``trig``: :func:`pair_trig` of s, c when already computed."""
+    ``trig``: :func:`pair_trig` of s, c when already computed.
+    Its per-frame twin (the uncertainty's compiled pass) is in hns_core/uncertainty/frames.py: keep the two alike.
+    """
     Y = np.zeros(s.shape[:-1] + (3, 9)) if out is None else out
     if out is not None:
         Y[...] = 0.0
@@ -399,7 +403,9 @@ def regressor_from(s: np.ndarray, c: np.ndarray, thd: np.ndarray, thdd: np.ndarr
 def linear_regressor_from(theta: np.ndarray, thdd: np.ndarray, gravity: float, a: np.ndarray | None = None, *,
                           out: np.ndarray | None = None) -> np.ndarray:
     """Y of the small-angle model, M0 θ̈ + K_g θ + γ (a_x − a_y θ) = Y π, ``(n, 3, 9)``: Y_i,Mii = θ̈_i,
-    Y_i,μij = θ̈_j (and the same with i, j swapped), Y_i,γi = a_x − (g + a_y) θ_i."""
+    Y_i,μij = θ̈_j (and the same with i, j swapped), Y_i,γi = a_x − (g + a_y) θ_i.
+    Its per-frame twin (the uncertainty's compiled pass) is in hns_core/uncertainty/frames.py: keep the two alike.
+    """
     Y = np.zeros(theta.shape[:-1] + (3, 9)) if out is None else out
     if out is not None:
         Y[...] = 0.0
@@ -424,7 +430,9 @@ def linearisation_from(subject: Subject, s: np.ndarray, c: np.ndarray, thd: np.n
     ``(n, 3, 2)`` (None for a fixed base), from s = sin θ, c = cos θ, θ̇, θ̈ ``(n, 3)`` and the base's
     acceleration a; ∂F/∂θ̈ is M(θ) (:func:`mass_matrix_from`). ``trig``: :func:`pair_trig` of s, c when
     already computed; ``out``: the three arrays to write them into (views of a larger one will do; the
-    third only with a base)."""
+    third only with a base).
+    Its per-frame twin (the uncertainty's compiled pass) is in hns_core/uncertainty/frames.py: keep the two alike.
+    """
     M0 = mass_matrix_upright(subject)
     gamma = mass_moments(subject)
     g = subject.gravity
@@ -470,7 +478,9 @@ def _ell(subject: Subject) -> np.ndarray:
 
 
 def spring_jacobian_from(subject: Subject, s: np.ndarray, c: np.ndarray) -> np.ndarray:
-    """∂S/∂θ ``(n, 3, 3)`` from s = sin θ and c = cos θ: S = 2 diag(c) Lᵀ diag(k) L s, L = Jx(0)."""
+    """∂S/∂θ ``(n, 3, 3)`` from s = sin θ and c = cos θ: S = 2 diag(c) Lᵀ diag(k) L s, L = Jx(0).
+    Its per-frame twin (the uncertainty's compiled pass) is in hns_core/uncertainty/frames.py: keep the two alike.
+    """
     ell = _ell(subject)
     k = np.asarray(subject.stiffness, dtype=float)
     KL = k[:, None] * ell  # diag(k) L
@@ -485,7 +495,9 @@ def spring_jacobian_from(subject: Subject, s: np.ndarray, c: np.ndarray) -> np.n
 
 def spring_parameter_derivatives_from(subject: Subject, s: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """∂S/∂(k1, k2, k3) ``(n, 3, 3)`` and ∂S/∂(resolved values of :data:`RESOLVED_NAMES`) ``(n, 3, 12)``
-    from s = sin θ and c = cos θ (S = 2 diag(c) Lᵀ diag(k) L s; L = Jx(0) holds L1, L2, a1, a2, a3)."""
+    from s = sin θ and c = cos θ (S = 2 diag(c) Lᵀ diag(k) L s; L = Jx(0) holds L1, L2, a1, a2, a3).
+    Its per-frame twin (the uncertainty's compiled pass) is in hns_core/uncertainty/frames.py: keep the two alike.
+    """
     ell = _ell(subject)
     k = np.asarray(subject.stiffness, dtype=float)
     x = s @ ell.T  # (n, 3): x_k = ℓ_k · s

@@ -30,9 +30,8 @@ from typing import Any
 import numpy as np
 
 from .. import equations as eq
-from .. import kernels
 from ..subject import Subject
-from . import noise, operators, spectra
+from . import frames, noise, operators, spectra
 from .noise import STATE, NoisePart, _norms_with_moments, noise_sources
 from .smoothing import UNIFORM_FACTOR, smoothing_alternatives, smoothing_differences
 from .subject_part import check_sd, resolved_gradients, subject_spread
@@ -92,45 +91,94 @@ def _coefficients(subject: Subject, th: np.ndarray, thd: np.ndarray, thdd: np.nd
     return C
 
 
-def _parts_loops(v_noise, dF, v_subj, o_noise, o_smooth, o_subj, total, smoothing, subject, factor):  # pragma: no cover
-    """:func:`estimate`'s last steps per chunk, element by element in the numpy code's order: the noise and
-    subject sds (square roots of their variances), the smoothing part (|dF| times the uniform factor) and
-    the total sqrt((noise² + smoothing²) + subject²), an absent part neither written nor added. The same
-    numbers bit for bit (tests/core/test_kernels.py) in one pass, where numpy made about ten over the
-    chunk's (m, 6) arrays. Flat contiguous arrays and a loop per combination of parts, so that the
-    compiler vectorises the square roots."""
-    n = v_noise.size
-    if smoothing and subject:
-        for i in range(n):
-            a = np.sqrt(v_noise[i])
-            b = np.abs(dF[i]) * factor
-            c = np.sqrt(v_subj[i])
-            o_noise[i] = a
-            o_smooth[i] = b
-            o_subj[i] = c
-            total[i] = np.sqrt((a * a + b * b) + c * c)
-    elif smoothing:
-        for i in range(n):
-            a = np.sqrt(v_noise[i])
-            b = np.abs(dF[i]) * factor
-            o_noise[i] = a
-            o_smooth[i] = b
-            total[i] = np.sqrt(a * a + b * b)
-    elif subject:
-        for i in range(n):
-            a = np.sqrt(v_noise[i])
-            c = np.sqrt(v_subj[i])
-            o_noise[i] = a
-            o_subj[i] = c
-            total[i] = np.sqrt(a * a + c * c)
-    else:
-        for i in range(n):
-            a = np.sqrt(v_noise[i])
-            o_noise[i] = a
-            total[i] = np.sqrt(a * a)
+def _numpy_chunks(kin: Any, subject: Subject, noise: NoisePart, linear: bool, M0: np.ndarray, springs: bool,
+                  gravity: bool, delta: np.ndarray | None, LJG: np.ndarray | None, G: np.ndarray,
+                  out: dict[str, np.ndarray], total: np.ndarray, chunk: int) -> None:
+    """:func:`estimate`'s chunk loop in numpy (what runs with ``HNS_NUMBA=0``; :func:`_compiled_chunks` is its
+    compiled twin): per chunk C(t) (m, 3, 11), the noise part's variances, the smoothing part's C δ, the
+    subject part's Y LJG and their norms, written into ``out`` and ``total``."""
+    n = kin.n_frames
+    th_all, thd_all, thdd_all = np.asarray(kin.theta), np.asarray(kin.theta_dot), np.asarray(kin.theta_ddot)
+    a_all = None if kin.base_ddot is None else np.asarray(kin.base_ddot)
+    # reused: chunks write the same entries; without a base its two columns (zero) are left out
+    mc = min(chunk, n)
+    Cbuf = np.zeros((mc, 3, len(STATE) if a_all is not None else len(STATE) - 2))
+    # the chunks' work arrays, made once: fresh arrays of a few MB per chunk are pages the kernel maps and
+    # zeroes every time (at 1M frames that was as much system time as the arithmetic's)
+    sbuf, cbuf, sq = np.empty((mc, 3)), np.empty((mc, 3)), np.empty((mc, 6))
+    Ybuf = np.empty((mc, 3, 9)) if LJG is not None else None
+    Dbuf = np.empty((mc * 3, LJG.shape[1])) if LJG is not None else None
+    vbuf = np.empty((mc, 6))
+    for start in range(0, n, chunk):
+        sl = slice(start, min(n, start + chunk))
+        th, thd, thdd = th_all[sl], thd_all[sl], thdd_all[sl]
+        a = None if a_all is None else a_all[sl]
+        m = th.shape[0]
+        s, c = np.sin(th, out=sbuf[:m]), np.cos(th, out=cbuf[:m])
+        trig = None if linear else eq.pair_trig(s, c)
+        C = _coefficients(subject, th, thd, thdd, a, linear, M0, s, c, Cbuf[:m], trig)
+        v_noise = noise.variances_with_moments(C, start)
+        dF = v_subject = None
+        if delta is not None:
+            dF = _with_moments(np.einsum("mpi,mi->mp", C, delta[sl, :C.shape[2]]))
+        if LJG is not None:
+            Y = (eq.linear_regressor_from(th, thdd, subject.gravity, a, out=Ybuf[:m]) if linear else
+                 eq.regressor_from(s, c, thd, thdd, subject.gravity, a, trig=trig, out=Ybuf[:m]))
+            # one product, not m small ones
+            Dm = np.matmul(Y.reshape(m * 3, -1), LJG, out=Dbuf[:m * 3]).reshape(m, 3, -1)
+            if springs or gravity:
+                Dm += resolved_gradients(subject, s, c, np.zeros_like(Y), linear, th, springs=springs,
+                                         gravity=gravity) @ G
+            v_subject = _norms_with_moments(Dm, out=vbuf[:m])
+        np.sqrt(v_noise, out=out["noise"][sl])
+        if dF is not None:
+            np.multiply(np.abs(dF), UNIFORM_FACTOR, out=out["smoothing"][sl])
+        if v_subject is not None:
+            np.sqrt(v_subject, out=out["subject"][sl])
+        tot = total[sl]
+        np.multiply(out["noise"][sl], out["noise"][sl], out=tot)
+        for part, present in (("smoothing", dF is not None), ("subject", v_subject is not None)):
+            if present:  # an absent part is zero: its pages are not even touched
+                tot += np.multiply(out[part][sl], out[part][sl], out=sq[:m])
+        np.sqrt(tot, out=tot)
 
 
-_parts_kernel = kernels.jit(_parts_loops)
+def _compiled_chunks(kin: Any, subject: Subject, noise: NoisePart, linear: bool, M0: np.ndarray, springs: bool,
+                     gravity: bool, delta: np.ndarray | None, LJG: np.ndarray | None, G: np.ndarray,
+                     out: dict[str, np.ndarray], total: np.ndarray, chunk: int) -> None:
+    """:func:`estimate`'s chunk loop through :data:`frames.chunk_kernel`: numpy's sin θ and cos θ per chunk
+    (as the dynamics makes them), everything else per frame in the kernel, written into ``out`` and ``total``.
+    Every argument has one type whatever the request (the kernel compiles once, at the warm-up)."""
+    n = kin.n_frames
+    th_all = np.ascontiguousarray(kin.theta, dtype=float)
+    thd_all = np.ascontiguousarray(kin.theta_dot, dtype=float)
+    thdd_all = np.ascontiguousarray(kin.theta_ddot, dtype=float)
+    has_base = kin.base_ddot is not None
+    a_all = np.ascontiguousarray(kin.base_ddot, dtype=float) if has_base else np.zeros((0, 2))
+    D = len(STATE) if has_base else len(STATE) - 2
+    gamma = eq.mass_moments(subject)
+    ell = eq._ell(subject)
+    k = np.asarray(subject.stiffness, dtype=float)
+    A = ell.T @ (k[:, None] * ell)  # as equations.spring_jacobian_from makes it
+    Kc = eq.gravity_stiffness(subject) + eq.spring_stiffness(subject) if linear else np.zeros((3, 3))
+    noise_arrays = noise.kernel_arrays(D)  # the factor (3 arrays), the blocks (5), then levels, the rest
+    smoothing, subj = delta is not None, LJG is not None
+    resolved = subj and (springs or gravity)
+    no_delta = np.zeros((0, 11))
+    LJG = LJG if subj else np.zeros((9, 0))
+    G = np.ascontiguousarray(G) if resolved else np.zeros((16, LJG.shape[1]))
+    mc = min(chunk, n)
+    sbuf, cbuf = np.empty((mc, 3)), np.empty((mc, 3))
+    for start in range(0, n, chunk):
+        sl = slice(start, min(n, start + chunk))
+        th = th_all[sl]
+        m = th.shape[0]
+        s, c = (th, th) if linear else (np.sin(th, out=sbuf[:m]), np.cos(th, out=cbuf[:m]))
+        frames.chunk_kernel(s, c, th, thd_all[sl], thdd_all[sl], a_all[sl] if has_base else a_all, has_base, linear,
+                            M0, gamma, float(subject.gravity), Kc, ell, k, A, bool(any(subject.stiffness)),
+                            *noise_arrays[:8], noise.chunk_levels(start, m), *noise_arrays[8:], start, n,
+                            delta[sl] if smoothing else no_delta, smoothing, UNIFORM_FACTOR, LJG, subj, resolved, G,
+                            springs, gravity, out["noise"][sl], out["smoothing"][sl], out["subject"][sl], total[sl])
 
 
 def _with_moments(dF: np.ndarray) -> np.ndarray:
@@ -181,8 +229,6 @@ def estimate(kin: Any, subject: Subject, *, model: str = "nonlinear", theta_sd: 
     M0 = eq.mass_matrix_upright(subject)
     out = {p: np.zeros((n, 6)) for p in PARTS}
     total = np.empty((n, 6))
-    th_all, thd_all, thdd_all = np.asarray(kin.theta), np.asarray(kin.theta_dot), np.asarray(kin.theta_ddot)
-    a_all = None if kin.base_ddot is None else np.asarray(kin.base_ddot)
     # the subject part's gradient factor through the lumped parameters (the regressor's columns), plus the
     # springs' and gravity's columns when a spread reaches them
     LJG = eq.lumped_jacobian(subject) @ G[:12] if not spread.empty else None
@@ -191,53 +237,9 @@ def estimate(kin: Any, subject: Subject, *, model: str = "nonlinear", theta_sd: 
         w, V = np.linalg.eigh(LJG @ LJG.T)
         keep = w > max(float(w.max()), 0.0) * 1e-14
         LJG = np.ascontiguousarray(V[:, keep] * np.sqrt(w[keep]))
-    # reused: chunks write the same entries; without a base its two columns (zero) are left out
-    mc = min(chunk, n)
-    Cbuf = np.zeros((mc, 3, len(STATE) if a_all is not None else len(STATE) - 2))
-    # the chunks' work arrays, made once: fresh arrays of a few MB per chunk are pages the kernel maps and
-    # zeroes every time (at 1M frames that was as much system time as the arithmetic's)
-    sbuf, cbuf, sq = np.empty((mc, 3)), np.empty((mc, 3)), np.empty((mc, 6))
-    Ybuf = np.empty((mc, 3, 9)) if LJG is not None else None
-    Dbuf = np.empty((mc * 3, LJG.shape[1])) if LJG is not None else None
-    vbuf = np.empty((mc, 6))
-    for start in range(0, n, chunk):
-        sl = slice(start, min(n, start + chunk))
-        th, thd, thdd = th_all[sl], thd_all[sl], thdd_all[sl]
-        a = None if a_all is None else a_all[sl]
-        m = th.shape[0]
-        s, c = np.sin(th, out=sbuf[:m]), np.cos(th, out=cbuf[:m])
-        trig = None if linear else eq.pair_trig(s, c)
-        C = _coefficients(subject, th, thd, thdd, a, linear, M0, s, c, Cbuf[:m], trig)
-        v_noise = noise.variances_with_moments(C, start)
-        dF = v_subject = None
-        if delta is not None:
-            dF = _with_moments(np.einsum("mpi,mi->mp", C, delta[sl, :C.shape[2]]))
-        if LJG is not None:
-            Y = (eq.linear_regressor_from(th, thdd, subject.gravity, a, out=Ybuf[:m]) if linear else
-                 eq.regressor_from(s, c, thd, thdd, subject.gravity, a, trig=trig, out=Ybuf[:m]))
-            # one product, not m small ones
-            Dm = np.matmul(Y.reshape(m * 3, -1), LJG, out=Dbuf[:m * 3]).reshape(m, 3, -1)
-            if springs or gravity:
-                Dm += resolved_gradients(subject, s, c, np.zeros_like(Y), linear, th, springs=springs,
-                                         gravity=gravity) @ G
-            v_subject = _norms_with_moments(Dm, out=vbuf[:m])
-        if _parts_kernel is not None:  # the parts' sds and the total in one pass (the same numbers)
-            flat = [x.reshape(-1) for x in (v_noise, sq[:m] if dF is None else dF,
-                                            sq[:m] if v_subject is None else v_subject, out["noise"][sl],
-                                            out["smoothing"][sl], out["subject"][sl], total[sl])]
-            _parts_kernel(*flat, dF is not None, v_subject is not None, UNIFORM_FACTOR)
-            continue
-        np.sqrt(v_noise, out=out["noise"][sl])
-        if dF is not None:
-            np.multiply(np.abs(dF), UNIFORM_FACTOR, out=out["smoothing"][sl])
-        if v_subject is not None:
-            np.sqrt(v_subject, out=out["subject"][sl])
-        tot = total[sl]
-        np.multiply(out["noise"][sl], out["noise"][sl], out=tot)
-        for part, present in (("smoothing", dF is not None), ("subject", v_subject is not None)):
-            if present:  # an absent part is zero: its pages are not even touched
-                tot += np.multiply(out[part][sl], out[part][sl], out=sq[:m])
-        np.sqrt(tot, out=tot)
+    # the per-frame pass: one compiled kernel (frames.py, the same formulas), or numpy's chunk by chunk
+    (_numpy_chunks if frames.chunk_kernel is None else _compiled_chunks)(
+        kin, subject, noise, linear, M0, springs, gravity, delta, LJG, G, out, total, chunk)
     parts = {p: {"F": out[p][:, :3], "joint_moments": out[p][:, 3:]} for p in PARTS}
     applied = {
         "parts": list(PARTS),
@@ -265,3 +267,4 @@ def warm_up() -> None:
     operators.warm_up()
     spectra.warm_up()
     noise.warm_up()
+    frames.warm_up()

@@ -444,14 +444,18 @@ class NoisePart:
         ops = [s.op for s in self.sources]
         grid, weights, n_grid = integration_grid(ops) if ops else (np.zeros(2), np.zeros(2), 2)
         self.blocks: list[_Block] = []
+        on_grid: dict[int, np.ndarray] = {}  # each source's spectrum on the grid, made once (the cross blocks too)
         for s in self.sources:
             outs = [a for a in range(3) if s.op.reaches[a] and _state_index(s.channel, a) is not None]
             T = s.op.transfers(grid, n_grid)
-            full = interior_covariance(T, T, s.spectrum(grid), weights)
+            on_grid[id(s)] = s.spectrum(grid)
+            full = interior_covariance(T, T, on_grid[id(s)], weights)
             ends = end_covariance(s.op, n, s.spectrum)
-            sel = np.ix_(outs, outs)
-            self.blocks.append(_Block(s, [_state_index(s.channel, a) for a in outs], outs, T, full[sel],
-                                      ends[(slice(None),) + sel], np.array([(1.0, -1.0, 1.0)[a] for a in outs])))
+            if len(outs) < 3:  # (fresh arrays either way: interior_covariance and end_covariance make them)
+                sel = np.ix_(outs, outs)
+                full, ends = full[sel], ends[(slice(None),) + sel]
+            self.blocks.append(_Block(s, [_state_index(s.channel, a) for a in outs], outs, T, full, ends,
+                                      np.array([(1.0, -1.0, 1.0)[a] for a in outs])))
         # angles whose noises are correlated (a constant coherence ρ: S_jk = ρ √(S_j S_k)), per group of
         # sources: the estimated noises' white parts with each other and their coloured parts likewise, or
         # each kind of stated noise (θ, θ̇, θ̈) with its own kind
@@ -466,7 +470,7 @@ class NoisePart:
                     r = float(R[bj.source.channel, bk.source.channel])
                     if r == 0.0:
                         continue
-                    Sjk = r * np.sqrt(bj.source.spectrum(grid) * bk.source.spectrum(grid))
+                    Sjk = r * np.sqrt(on_grid[id(bj.source)] * on_grid[id(bk.source)])
                     X = interior_covariance(bj.transfer, bk.transfer, Sjk, weights)
                     self.cross.append((bj, bk, X[np.ix_(bj.outputs, bk.outputs)]))
         self.reach = max((b.ends.shape[0] for b in self.blocks), default=0)
@@ -477,11 +481,13 @@ class NoisePart:
         S = np.zeros((D, D))
         for b in self.blocks:
             if b.level is None:
-                S[np.ix_(b.idx, b.idx)] += b.interior
+                ix = np.array(b.idx)
+                S[ix[:, None], ix] += b.interior
         for bj, bk, X in self.cross:
             if bj.level is None and bk.level is None:
-                S[np.ix_(bj.idx, bk.idx)] += X
-                S[np.ix_(bk.idx, bj.idx)] += X.T
+                ij, ik = np.array(bj.idx), np.array(bk.idx)
+                S[ij[:, None], ik] += X
+                S[ik[:, None], ij] += X.T
         w, V = np.linalg.eigh(S)
         keep = w > max(float(w.max()), 0.0) * 1e-13 if w.size else np.zeros(0, dtype=bool)
         return np.ascontiguousarray(V[:, keep] * np.sqrt(w[keep]))
@@ -563,7 +569,7 @@ class NoisePart:
         return var
 
     def _end_packed(self) -> tuple[np.ndarray, ...]:
-        """The blocks and cross blocks as padded arrays for :func:`_end_terms_loops` (made once)."""
+        """The blocks and cross blocks as padded arrays for :data:`.frames.chunk_kernel` (made once)."""
         if "_packed" not in self.__dict__:
             nb = len(self.blocks)
             kmax = max((b.ends.shape[0] for b in self.blocks), default=1)
@@ -589,17 +595,46 @@ class NoisePart:
             self._packed = (idx, dims, interior, ends, K, flip, pairs, X)
         return self._packed
 
+    def kernel_arrays(self, D: int) -> tuple[Any, ...]:
+        """What :data:`hns_core.uncertainty.frames.chunk_kernel` takes of the noise part (made once per
+        estimate): the stationary factor's first D rows (:meth:`_compact_factor`), whether any block or cross
+        block has a level, the blocks packed (:meth:`_end_packed`) with which of them have a level, the cross
+        blocks' pairs with which of them have one, and the reach of the end rows."""
+        if "_kernel_arrays" not in self.__dict__:
+            idx, dims, interior, ends, K, flip, pairs, X = self._end_packed()
+            lev = np.array([b.level is not None for b in self.blocks], dtype=np.bool_)
+            cross_lev = np.array([bj.level is not None or bk.level is not None for bj, bk, _ in self.cross],
+                                 dtype=np.bool_)
+            self._kernel_arrays = (bool(self._levelled), idx, dims, interior, lev, pairs, X, cross_lev, ends, K,
+                                   flip, int(self.reach))
+        return self._compact_factor(D) + self._kernel_arrays
+
+    def _compact_factor(self, D: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The stationary factor's first D rows by columns, each column's nonzero entries first: values and row
+        indices (r, D) (in row order, then the zeros) and the nonzero counts (r,). A product with it is the dense
+        product's sum without its zero terms (independent angles leave a third to two thirds of the factor zero)."""
+        key = f"_compact_{D}"
+        if key not in self.__dict__:
+            f = self.factor[:D]
+            nz = f != 0.0
+            order = np.argsort(~nz, axis=0, kind="stable")  # each column's nonzero rows first, in order
+            self.__dict__[key] = (np.ascontiguousarray(np.take_along_axis(f, order, 0).T),
+                                  np.ascontiguousarray(order.T, dtype=np.int64), nz.sum(axis=0).astype(np.int64))
+        return self.__dict__[key]
+
+    def chunk_levels(self, start: int, m: int) -> np.ndarray:
+        """(blocks, m) each block's level at frames start .. start + m (1 where it has none; a work array)."""
+        levels = self._work("levels", (len(self.blocks), m))
+        for i, b in enumerate(self.blocks):
+            if b.level is None:
+                levels[i] = 1.0
+            else:
+                levels[i] = b.level[start:start + m]
+        return levels
+
     def _end_terms(self, Cn: np.ndarray, t: np.ndarray, at_end: np.ndarray, frames: np.ndarray) -> np.ndarray:
         """What the end rows' own covariance adds to the interior's at frames ``frames`` (C's rows Cn there,
         t their distance to the nearest end)."""
-        if _end_terms_kernel is not None and self.blocks:
-            levels = np.ones((len(self.blocks), t.size))
-            for i, b in enumerate(self.blocks):
-                if b.level is not None:
-                    levels[i] = b.level[frames]
-            var = np.zeros(Cn.shape[:2])
-            _end_terms_kernel(np.ascontiguousarray(Cn), t.astype(np.int64), at_end, levels, *self._end_packed(), var)
-            return var
         var = np.zeros(Cn.shape[:2])
         ratios: dict[int, np.ndarray] = {}
         for b in self.blocks:
@@ -622,75 +657,6 @@ class NoisePart:
                 q *= np.sqrt((1.0 if lj is None else lj[frames]) * (1.0 if lk is None else lk[frames]))[:, None]
             var += 2.0 * q
         return var
-
-
-def _end_terms_loops(Cn, t, at_end, levels, idx, dims, interior, ends, K, flip, pairs, X, var):
-    # pragma: no cover - compiled by numba
-    """:meth:`NoisePart._end_terms` frame by frame: per block z Σ(t) z − z Σ₀ z (Σ(t) the end rows' own
-    covariance, mirrored with θ̇'s sign at the last end; Σ₀ the interior's) times its level, and per pair
-    of correlated blocks the interior correlation at the rows' own sds. The quadratic forms are summed in
-    loops where numpy's einsums and products sum otherwise: ≤ 1e-13 of the terms (tests/core/test_kernels.py).
-    A block whose end rows a frame is past adds exactly zero (its Σ(t) is the interior's) and is skipped, as is
-    a pair of such blocks: a heavy smoothing's block reaching the whole recording no longer makes every other
-    block's 3 × 3 forms at every frame."""
-    nn, P, _ = Cn.shape
-    nb = idx.shape[0]
-    S = np.empty((nb, 3, 3))
-    r = np.ones((nb, 3))
-    for i in range(nn):
-        ti = t[i]
-        for b in range(nb):
-            d = dims[b]
-            if ti >= K[b]:  # past this block's end rows: Σ(t) is its interior's, its terms are zero
-                for a in range(d):
-                    r[b, a] = 1.0
-                continue
-            for a in range(d):
-                for c in range(d):
-                    if ti < K[b]:
-                        v = ends[b, ti, a, c]
-                        if at_end[i]:
-                            v = v * (flip[b, a] * flip[b, c])
-                    else:
-                        v = interior[b, a, c]
-                    S[b, a, c] = v
-            for a in range(d):
-                r[b, a] = np.sqrt(max(S[b, a, a], 0.0)) / np.sqrt(max(interior[b, a, a], 1e-300))
-        for p in range(P):
-            acc = 0.0
-            for b in range(nb):
-                if ti >= K[b]:
-                    continue
-                d = dims[b]
-                q1 = 0.0
-                q0 = 0.0
-                for a in range(d):
-                    za = Cn[i, p, idx[b, a]]
-                    s1 = 0.0
-                    s0 = 0.0
-                    for c in range(d):
-                        zc = Cn[i, p, idx[b, c]]
-                        s1 += S[b, a, c] * zc
-                        s0 += interior[b, a, c] * zc
-                    q1 += za * s1
-                    q0 += za * s0
-                acc += (q1 - q0) * levels[b, i]
-            for e in range(pairs.shape[0]):
-                bj, bk = pairs[e, 0], pairs[e, 1]
-                if ti >= K[bj] and ti >= K[bk]:  # both at their interior sds: r r − 1 = 0
-                    continue
-                q = 0.0
-                for a in range(dims[bj]):
-                    za = Cn[i, p, idx[bj, a]]
-                    sa = 0.0
-                    for c in range(dims[bk]):
-                        sa += X[e, a, c] * (r[bj, a] * r[bk, c] - 1.0) * Cn[i, p, idx[bk, c]]
-                    q += za * sa
-                acc += 2.0 * q * np.sqrt(levels[bj, i] * levels[bk, i])
-            var[i, p] += acc
-
-
-_end_terms_kernel = kernels.jit(_end_terms_loops)
 
 
 def with_moment_rows(C: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:

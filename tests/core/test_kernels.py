@@ -16,7 +16,7 @@ from hns_core import chain, dynamics, kernels, uncertainty
 from hns_core.analysis import AnalysisOptions, analyse
 from hns_core.kinematics import ProcessingSpec, bandwidth, derivatives, process, whittaker
 from hns_core.subject import Subject
-from hns_core.uncertainty import noise, operators, spectra
+from hns_core.uncertainty import frames, noise, operators, spectra
 
 pytestmark = pytest.mark.skipif(os.environ.get("HNS_NUMBA", "1") == "0",
                                 reason="HNS_NUMBA=0: the compiled kernels are switched off")
@@ -29,8 +29,8 @@ PARTS = ("F", "joint_moments", "inertial", "coriolis", "gravity", "spring", "bas
 #: Every compiled kernel, by the module attribute its numpy twin checks.
 KERNELS = [(dynamics, "_frames_kernel"), (whittaker, "_residual_kernel"), (bandwidth, "_cosine_rows"),
            (chain, "_rows_kernel"), (derivatives, "_central_kernel"), (spectra, "_irls_kernel"),
-           (operators, "_central_rows_kernel"), (uncertainty, "_parts_kernel"),
-           (noise, "_norms_kernel"), (noise, "_end_terms_kernel"), (spectra, "_fit_kernel"),
+           (operators, "_central_rows_kernel"), (frames, "chunk_kernel"),
+           (noise, "_norms_kernel"), (spectra, "_fit_kernel"),
            (operators, "_ar_forms_kernel"), (operators, "_selected_kernel"), (noise, "_level_test_kernel"),
            (operators, "_half_line_kernel"), (spectra, "_pairwise"), (spectra, "_bin_kernel"),
            (noise, "_coherence_kernel")]
@@ -399,31 +399,62 @@ def test_central_rows_compiled_bit_for_bit(monkeypatch, n, accuracy) -> None:
         _identical(u, v)
 
 
-@pytest.mark.parametrize("case", ["default", "no parts", "springs and sd", "moving base, 20k frames"])
-def test_uncertainty_parts_and_total_compiled_bit_for_bit(monkeypatch, case) -> None:
-    """The estimate's last pass (the parts' sds and their root-sum-square), compiled and numpy, over
-    several chunks and with absent parts: every array equal."""
+def _close_to_numpy(a, b) -> None:
+    """The compiled chunk pass's estimate a against the numpy chunks' b: the noise and subject parts and the
+    totals per value to 1e-13 relative (sums of squares: no cancellation beyond the moments' own), the
+    smoothing part |C δ| to 1e-13 of its series' peak (C δ crosses zero: a value near a crossing is a
+    difference of terms of the peak's size)."""
+    assert a.applied == b.applied
+    for part in uncertainty.PARTS:
+        for key in ("F", "joint_moments"):
+            x, y = a.parts[part][key], b.parts[part][key]
+            if part == "smoothing":
+                assert np.all(np.abs(x - y) <= 1e-13 * np.abs(y).max(axis=0)), (part, key)
+            else:
+                np.testing.assert_allclose(x, y, rtol=1e-13, atol=0, err_msg=f"{part} {key}")
+    np.testing.assert_allclose(a.F, b.F, rtol=1e-13, atol=0)
+    np.testing.assert_allclose(a.joint_moments, b.joint_moments, rtol=1e-13, atol=0)
+
+
+CHUNK_CASES = ["default", "linear", "no parts", "springs and sd", "springs, gravity sd, linear",
+               "moving base, 20k frames", "moving base, linear, springs", "stated sds, correlated"]
+
+
+@pytest.mark.parametrize("case", CHUNK_CASES)
+def test_uncertainty_chunk_pass_compiled_within_rounding(monkeypatch, case) -> None:
+    """The estimate's per-frame pass in one compiled kernel (hns_core/uncertainty/frames.py: C(t)'s rows, the
+    noise, smoothing and subject parts, the sds and the total) against the numpy chunks it shadows (equations.py's
+    functions, the noise part's products and end rows): the nonlinear and the small-angle model, with and without
+    a base and springs, the subject part through the lumped parameters alone and with the springs' and gravity's
+    columns, stated sds of correlated angles, over several chunks."""
     n = 20_000 if "20k" in case else 1500
     t = np.arange(n) / 100.0
     th = np.radians(np.array([8.0, 25.0, 35.0]) * np.sin(2 * np.pi * np.array([0.4, 0.9, 1.3]) * t[:, None]))
     th += RNG.normal(0, 0.003, th.shape)
     subject = Subject.default()
-    kw = {}
-    if case == "no parts":
-        subject = Subject.create(height=1.75, mass=70)  # measured values: sd 0 unless stated
-        kw = {"subject_sd": {}}
-    elif case == "springs and sd":
+    kw = {"model": "linear" if "linear" in case else "nonlinear"}
+    if case == "no parts":  # every value measured (sd 0 unless stated): no subject part
+        subject = Subject.create(height=1.75, mass=70, trunk={"length": 0.5, "mass": 30.0, "com": 0.25, "inertia": 1.0},
+                                 neck={"length": 0.1, "mass": 1.0, "com": 0.05, "inertia": 0.01},
+                                 head={"length": 0.2, "mass": 4.0, "com": 0.1, "inertia": 0.02})
+        kw["subject_sd"] = {}
+    elif "springs" in case:
         subject = Subject.create(stiffness=[800, 500, 300])
-        kw = {"subject_sd": {"mass": 2.0, "stiffness": [50, 50, 50]}}
+        kw["subject_sd"] = {"mass": 2.0, "stiffness": [50, 50, 50]}
+        if "gravity" in case:
+            kw["subject_sd"]["gravity"] = 0.05
+    elif "correlated" in case:
+        kw["theta_sd"] = np.radians([0.3, 0.2, 0.4])
+        kw["correlation"] = np.array([[1.0, 0.6, -0.3], [0.6, 1.0, 0.2], [-0.3, 0.2, 1.0]])
     base = np.column_stack([0.3 * t, 0.02 * np.sin(5 * t)]) if "base" in case else None
     k = process(t, th) if base is None else process(t, th, base=base)
-    a, b = _both(monkeypatch, uncertainty, "_parts_kernel", uncertainty.estimate, k, subject, chunk=4096, **kw)
-    _identical(a.F, b.F)
-    _identical(a.joint_moments, b.joint_moments)
-    for part in uncertainty.PARTS:
-        for key in ("F", "joint_moments"):
-            _identical(a.parts[part][key], b.parts[part][key])
-    assert a.applied == b.applied
+    a, b = _both(monkeypatch, frames, "chunk_kernel", uncertainty.estimate, k, subject, chunk=4096, **kw)
+    _close_to_numpy(a, b)
+    if case == "no parts":
+        assert not a.parts["subject"]["F"].any() and not b.parts["subject"]["F"].any()
+    if "correlated" in case:
+        sources, rho, _, _ = noise.noise_sources(k, theta_sd=kw["theta_sd"], correlation=kw["correlation"])
+        assert noise.NoisePart(sources, n, rho).cross
 
 
 @pytest.mark.parametrize("r", [1, 6, 9, 17])
@@ -443,10 +474,11 @@ def test_moment_norms_compiled_within_rounding(monkeypatch, r) -> None:
 
 @pytest.mark.parametrize("motion, kind, fs", [("brisk", "wobble", 100.0), ("brisk", "marker", 500.0),
                                               ("brisk", "white", 100.0), ("fast", "wobble", 30.0)])
-def test_end_frames_covariance_compiled_within_rounding(monkeypatch, motion, kind, fs) -> None:
-    """The end frames' own covariances (each block's end rows, mirrored at the last end, with its local
-    level; the correlated angles' cross blocks at the rows' own sds), compiled and numpy: the noise part
-    the same to rounding (the quadratic forms are summed in another order), the other parts bit for bit."""
+def test_uncertainty_chunk_pass_levels_and_ends_compiled_within_rounding(monkeypatch, motion, kind, fs) -> None:
+    """The compiled chunk pass on the matrix's recordings, whose estimated noises have local levels, correlated
+    angles (cross blocks) and coloured end rows: the end frames' own covariances (each block's end rows,
+    mirrored at the last end, with its level; the cross blocks at the rows' own sds) and the levelled blocks
+    the same as numpy's to rounding, in a chunk that holds both ends and in chunks that split them."""
     import sys
     from pathlib import Path
 
@@ -459,12 +491,9 @@ def test_end_frames_covariance_compiled_within_rounding(monkeypatch, motion, kin
     part = noise.NoisePart(sources, k.n_frames, rho)
     if (motion, kind, fs) == ("brisk", "wobble", 100.0):  # the case that has both
         assert part.cross and any(b.level is not None for b in part.blocks)
-    a, b = _both(monkeypatch, noise, "_end_terms_kernel", uncertainty.estimate, k, Subject.default())
-    for key in ("F", "joint_moments"):
-        np.testing.assert_allclose(a.parts["noise"][key], b.parts["noise"][key], rtol=1e-13, atol=0)
-        _identical(a.parts["subject"][key], b.parts["subject"][key])
-        _identical(a.parts["smoothing"][key], b.parts["smoothing"][key])
-    reach = part.reach
-    assert 0 < reach < k.n_frames // 2
-    inner = slice(reach, k.n_frames - reach)  # away from the ends the kernel is not used: bit for bit
-    _identical(a.parts["noise"]["F"][inner], b.parts["noise"]["F"][inner])
+    assert 0 < part.reach < k.n_frames // 2
+    for chunk in (uncertainty._CHUNK, 97):
+        a, b = _both(monkeypatch, frames, "chunk_kernel", uncertainty.estimate, k, Subject.default(), chunk=chunk)
+        _close_to_numpy(a, b)
+        if kind == "marker":  # a smoothing part (the criteria disagree for one angle here)
+            assert a.parts["smoothing"]["F"].any()
