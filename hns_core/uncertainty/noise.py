@@ -912,21 +912,23 @@ def _levels(items: list[tuple[ChannelOperator, NoiseSpectrum, NoiseSpectrum | No
         for i in members:
             op, white_part, coloured, _ = items[i]
             T = op.transfers(grid, n_grid)
-            res = np.abs(1.0 - T[0]) ** 2
+            res = op.residual_power(grid, n_grid)
             Rw = res * (white_part.white if white_part.kind == "white" else white_part(grid))  # at every ω
             Rc = None if coloured is None else res * coloured(grid)
             R.append((Rw, Rc))
             T2.append(T[2])
-        autocov = fft.irfft(np.stack([Rw if Rc is None else Rw + Rc for Rw, Rc in R]), n=n_grid, axis=1)
-        k2 = fft.irfft(np.stack(T2), n=n_grid, axis=1)
+        # the autocovariances and the θ̈ kernels, in one transform
+        both = fft.irfft(np.stack([Rw if Rc is None else Rw + Rc for Rw, Rc in R] + T2), n=n_grid, axis=1)
+        autocov, k2 = both[:len(members)], both[len(members):]
         for row, i in enumerate(members):
             op = items[i][0]
             Lk = min(op.kernel_frames(), n_grid // 2 - 1, (n - 1) // 2)
             kern = np.concatenate([k2[row, n_grid - Lk:], k2[row, :Lk + 1]]) ** 2
-            if kern.sum() <= 0:
+            mass = kern.sum()
+            if mass <= 0:
                 out[i] = (None, {"level": "constant"})
                 continue
-            kern /= kern.sum()
+            kern /= mass
             kernels_of[i] = (kern, autocov[row, :Lk + 1], R[row], weights)
             prepared.append(i)
     expected = {}

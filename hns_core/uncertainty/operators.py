@@ -114,6 +114,16 @@ class ChannelOperator:
             cache[n_grid] = T
         return cache[n_grid]
 
+    def residual_power(self, omega: np.ndarray, n_grid: int) -> np.ndarray:
+        """|1 − T0(ω)|² on the grid of :meth:`transfers`: the power transfer of the smoothing's residual (the
+        residual's spectrum over the noise's), kept per grid (read-only)."""
+        cache = self.__dict__.setdefault("_res2", {})
+        if n_grid not in cache:
+            r = np.abs(1.0 - self.transfers(omega, n_grid)[0]) ** 2
+            r.setflags(write=False)
+            cache[n_grid] = r
+        return cache[n_grid]
+
     def _transfers(self, omega: np.ndarray, n_grid: int) -> np.ndarray:
         if self.transfer is not None:
             return self.transfer(omega)
@@ -807,8 +817,7 @@ def residual_profile(op: ChannelOperator, n: int) -> np.ndarray:
     blk = end_block(op, n)
     ends = end_residual_variance(op, n, NoiseSpectrum(op.fs, 1.0))
     grid, weights, n_grid = integration_grid([op])
-    T0 = op.transfers(grid, n_grid)[0]
-    inner = float((np.abs(1.0 - T0) ** 2 * weights).sum())
+    inner = float((op.residual_power(grid, n_grid) * weights).sum())
     out = np.ones(n)
     if inner > 0:
         out[:blk.K] = ends / inner
