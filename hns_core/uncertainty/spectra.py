@@ -234,23 +234,27 @@ def fit_residuals(P: np.ndarray, omega: np.ndarray, dof: float, transfer2: np.nd
     times the shape at the bin's transfer-weighted mean frequency (the shapes vary little over a bin)."""
     K, k = P.shape
     k1 = K - 1 if L % 2 == 0 else K  # the Nyquist ordinate (even L) has half the degrees of freedom: left out
-    cols = []
+    cols: list[tuple[dict[str, Any], np.ndarray | None]] = []
     for j in range(k):
         k0 = max(1, int(math.ceil(f_lo_hz[j] / fs * L - 1e-9)))
         n_band = max(0, k1 - k0)
         basis: dict[str, Any] = {"band_hz": [k0 * fs / L, (k1 - 1) * fs / L] if n_band else None,
                                  "band_ordinates": int(n_band), "ordinate_dof": dof}
-        if n_band < 2:
-            cols.append((basis, None))
+        cols.append((basis, None if n_band < 2 else _bins(k0, k1)))
+    # each column's bins (mean periodogram, mean transfer, degrees of freedom, transfer-weighted frequency) in a
+    # row of one array, padded (a padded bin has ν = 0) to the most bins of any column
+    widths = [0 if edges is None else edges.size - 1 for _, edges in cols]
+    bins = np.empty((4, k, max(widths)))
+    bins[:] = _BIN_PADS
+    counts = [0] * k
+    for j, (_, edges) in enumerate(cols):
+        if edges is None:
             continue
-        edges = _bins(k0, k1)
         if _bin_kernel is not None:
-            # the bins' means, their transfer-weighted frequencies and degrees of freedom in one compiled pass
-            # (numpy's sums, bit for bit), where numpy made a dozen calls per column
-            buf = np.empty((4, edges.size - 1))
-            m = _bin_kernel(P, transfer2, omega, j, edges, dof, buf)
-            cols.append((basis, (buf[0, :m], buf[1, :m], buf[2, :m], buf[3, :m], n_band)))
+            # in one compiled pass (numpy's sums, bit for bit), where numpy made a dozen calls per column
+            counts[j] = _bin_kernel(P, transfer2, omega, j, edges, dof, bins, j)
             continue
+        k0 = int(edges[0])
         cnt = np.diff(edges).astype(float)
         starts = edges[:-1] - k0
         T = transfer2[k0:k1, j]
@@ -259,25 +263,21 @@ def fit_residuals(P: np.ndarray, omega: np.ndarray, dof: float, transfer2: np.nd
         Tb = Tsum / cnt
         wb = np.add.reduceat(T * omega[k0:k1], starts) / np.maximum(Tsum, np.finfo(float).tiny)
         ok = (Tb > 0) & (Pb > 0)
-        cols.append((basis, (Pb[ok], Tb[ok], cnt[ok] * dof, wb[ok], n_band)))
+        m = int(ok.sum())
+        bins[0, j, :m], bins[1, j, :m], bins[2, j, :m], bins[3, j, :m] = Pb[ok], Tb[ok], cnt[ok] * dof, wb[ok]
+        counts[j] = m
     out: list[NoiseSpectrum | None] = [None] * k
-    live = [j for j in range(k) if cols[j][1] is not None and cols[j][1][0].size]
+    live = [j for j in range(k) if counts[j]]
     for j in range(k):
-        basis, data = cols[j]
-        if data is None:
+        basis, edges = cols[j]
+        if edges is None:
             out[j] = NoiseSpectrum(fs, 0.0, basis={**basis, "estimate": "none: no ordinates above the cutoff"})
-        elif not data[0].size:
+        elif not counts[j]:
             out[j] = NoiseSpectrum(fs, 0.0, basis={**basis, "estimate": "zero: the residual is zero"})
     if not live:
         return out  # type: ignore[return-value]
-    B = max(cols[j][1][0].size for j in live)
-    Pb = np.ones((len(live), B))
-    Tb = np.ones((len(live), B))
-    nu = np.zeros((len(live), B))
-    wb = np.full((len(live), B), np.pi / 2)
-    for i, j in enumerate(live):
-        p, t, v, w, _ = cols[j][1]
-        Pb[i, :p.size], Tb[i, :p.size], nu[i, :p.size], wb[i, :p.size] = p, t, v, w
+    B = max(counts[j] for j in live)
+    Pb, Tb, nu, wb = bins if len(live) == k else bins[:, live]  # (live, ≥ B) each; the fits read B bins
     f_lo_rel = np.array([f_lo_hz[j] / fs for j in live])
     if _fit_kernel is not None:
         # the white fit, the candidates' shapes, their IRLS and every deviance in one compiled pass
@@ -285,10 +285,11 @@ def fit_residuals(P: np.ndarray, omega: np.ndarray, dof: float, transfer2: np.nd
         C = CORNERS * (1 + len(DAMPINGS))
         s0, d0 = np.empty(len(live)), np.empty(len(live))
         a, b, dev = (np.empty((len(live), C)) for _ in range(3))
-        _fit_kernel(Pb, Tb, nu, wb, 2.0 * np.pi * f, 2.0 * np.pi * f2, np.asarray(DAMPINGS, dtype=float), _IRLS,
+        _fit_kernel(Pb, Tb, nu, wb, B, 2.0 * np.pi * f, 2.0 * np.pi * f2, np.asarray(DAMPINGS, dtype=float), _IRLS,
                     s0, d0, a, b, dev)
         names = _CandidateNames(f, f2)
     else:
+        Pb, Tb, nu, wb = (np.ascontiguousarray(x[:, :B]) for x in (Pb, Tb, nu, wb))
         # white noise alone: the gamma GLM with identity link, by IRLS (a padded bin has ν = 0)
         s0 = (nu * Pb * Tb).sum(1) / (nu * Tb * Tb).sum(1)
         for _ in range(3):
@@ -303,15 +304,15 @@ def fit_residuals(P: np.ndarray, omega: np.ndarray, dof: float, transfer2: np.nd
         dev = _deviance(Pb[:, :, None], mu, nu[:, :, None])
     for i, j in enumerate(live):
         basis = cols[j][0]
-        n_band = cols[j][1][4]
-        basis = {**basis, "bins": int(cols[j][1][0].size), "white_deviance": float(d0[i])}
+        n_band = basis["band_ordinates"]
+        basis = {**basis, "bins": counts[j], "white_deviance": float(d0[i])}
         if not allow_colour or n_band < MIN_BAND_ORDINATES:
             why = (f"too short to estimate the correlation: fewer than {MIN_BAND_ORDINATES} periodogram "
                    "ordinates above the cutoff") if allow_colour else "white noise only"
             out[j] = NoiseSpectrum(fs, float(s0[i]), basis={**basis, "estimate": "white", "why": why})
             continue
         c = int(np.argmin(dev[i]))
-        penalty = 2.0 * math.log(float(nu[i].sum()) / 2.0)  # BIC for the coloured part's variance and shape
+        penalty = 2.0 * math.log(float(nu[i, :B].sum()) / 2.0)  # BIC for the coloured part's variance and shape
         basis.update({"coloured_deviance": float(dev[i, c]), "bic_penalty": penalty})
         if d0[i] - dev[i, c] <= penalty or b[i, c] <= 0:
             out[j] = NoiseSpectrum(fs, float(s0[i]), basis={**basis, "estimate": "white",
@@ -387,11 +388,15 @@ def _pairwise_loops(a, lo, n):  # pragma: no cover - compiled by numba
 _pairwise = kernels.jit(_pairwise_loops)
 
 
-def _bin_loops(P, T, omega, col, edges, dof, out):  # pragma: no cover - compiled by numba
+#: A padded bin: mean periodogram and transfer 1, no degrees of freedom, frequency π/2 (any finite shape).
+_BIN_PADS = np.array([1.0, 1.0, 0.0, np.pi / 2])[:, None, None]
+
+
+def _bin_loops(P, T, omega, col, edges, dof, out, row):  # pragma: no cover - compiled by numba
     """:func:`fit_residuals`' bins of column ``col`` (numpy's expressions: np.add.reduceat's sums, which are
     the first value plus the pairwise sum of the rest, then the divisions): the mean periodogram, the mean
     transfer, the degrees of freedom and the transfer-weighted mean frequency of each bin between ``edges``
-    whose mean periodogram and transfer are positive, into out[0..3, :m]; returns m."""
+    whose mean periodogram and transfer are positive, into out[0..3, row, :m]; returns m."""
     tiny = np.finfo(np.float64).tiny
     nb = edges.shape[0] - 1
     w = edges[nb] - edges[0]
@@ -414,10 +419,10 @@ def _bin_loops(P, T, omega, col, edges, dof, out):  # pragma: no cover - compile
         pb = ps / c
         tb = ts / c
         if tb > 0 and pb > 0:
-            out[0, m] = pb
-            out[1, m] = tb
-            out[2, m] = c * dof
-            out[3, m] = ws / max(ts, tiny)
+            out[0, row, m] = pb
+            out[1, row, m] = tb
+            out[2, row, m] = c * dof
+            out[3, row, m] = ws / max(ts, tiny)
             m += 1
     return m
 
@@ -574,7 +579,7 @@ def _irls_loops(Pb, Tb, nu, X1, s0, steps):  # pragma: no cover - compiled by nu
 _irls_kernel = kernels.jit(_irls_loops)
 
 
-def _fit_loops(Pb, Tb, nu, wb, w0, w2, dampings, steps, s0, d0, a, b, dev):  # pragma: no cover - numba
+def _fit_loops(Pb, Tb, nu, wb, B, w0, w2, dampings, steps, s0, d0, a, b, dev):  # pragma: no cover - numba
     """:func:`fit_residuals`' arithmetic from the bins on, per column and candidate: the white fit (its IRLS
     and deviance), each candidate's unit-variance shape at the bins' frequencies (:func:`_candidate_shapes`'
     formulas: AR(1) of corner w0, the damped oscillators of natural frequency w2 and each damping), its IRLS
@@ -583,8 +588,8 @@ def _fit_loops(Pb, Tb, nu, wb, w0, w2, dampings, steps, s0, d0, a, b, dev):  # p
     is mostly one division per bin and candidate), each one's sums still over the bins in their order, so each
     candidate's numbers are :func:`_irls_steps_loops`' bit for bit (tests/core/test_kernels.py). The
     transcendental functions are the compiler's, which may round a last bit otherwise than numpy's vectorised
-    ones (≤ 1e-15 relative, tests/core/test_kernels.py)."""
-    k, B = Pb.shape
+    ones (≤ 1e-15 relative, tests/core/test_kernels.py). Pb, Tb, nu, wb (k, ≥ B): the first B bins are read."""
+    k = Pb.shape[0]
     C1 = w0.shape[1]
     nd = dampings.shape[0]
     C = C1 * (1 + nd)
@@ -713,10 +718,10 @@ def warm_up() -> None:
     if _bin_kernel is not None:
         edges = np.asarray([1, 3, 5])
         edges.setflags(write=False)
-        _bin_kernel(np.ones((6, 3)), np.ones((6, 3)), _frequencies(10), 0, edges, 2.0, np.empty((4, 2)))
+        _bin_kernel(np.ones((6, 3)), np.ones((6, 3)), _frequencies(10), 0, edges, 2.0, np.empty((4, 3, 2)), 0)
     if _fit_kernel is not None:
         P = np.ones((1, 4))
         w = np.full((1, 4), 1.0)
         C = CORNERS * (1 + len(DAMPINGS))
-        _fit_kernel(P, P, P, w, np.ones((1, CORNERS)), np.ones((1, CORNERS)), np.asarray(DAMPINGS, dtype=float),
+        _fit_kernel(P, P, P, w, 4, np.ones((1, CORNERS)), np.ones((1, CORNERS)), np.asarray(DAMPINGS, dtype=float),
                     _IRLS, np.empty(1), np.empty(1), np.empty((1, C)), np.empty((1, C)), np.empty((1, C)))

@@ -226,10 +226,11 @@ def test_noise_spectrum_fits_fused_within_rounding(monkeypatch, noise, fs) -> No
         np.testing.assert_allclose(compiled.parts["noise"][key], reference.parts["noise"][key], rtol=1e-9)
 
 
-def _scalar_fit_loops(Pb, Tb, nu, wb, w0, w2, dampings, steps, s0, d0, a, b, dev):  # pragma: no cover
+def _scalar_fit_loops(Pb, Tb, nu, wb, B, w0, w2, dampings, steps, s0, d0, a, b, dev):  # pragma: no cover
     """The fused fit as it was before its candidates ran side by side (one candidate at a time, each through
-    spectra._irls_steps): the reference for the batched kernel."""
-    k, B = Pb.shape
+    spectra._irls_steps, on compact arrays of B bins): the reference for the batched kernel."""
+    k = Pb.shape[0]
+    Pb, Tb, nu, wb = Pb[:, :B].copy(), Tb[:, :B].copy(), nu[:, :B].copy(), wb[:, :B].copy()
     C1 = w0.shape[1]
     nd = dampings.shape[0]
     tiny = np.finfo(np.float64).tiny
@@ -304,7 +305,8 @@ def _matrix_recordings():
 def test_fits_with_the_candidates_side_by_side_are_each_candidates_own_bit_for_bit(monkeypatch) -> None:
     """The fused fit's kernel runs the 80 candidates' IRLS side by side (the innermost loop over them): every
     part, deviance and white fit equal to the candidate-by-candidate kernel's, bit for bit, on the inputs of the
-    matrix's recordings and on edge cases (a padded bin of ν = 0, zero and no IRLS steps)."""
+    matrix's recordings and on edge cases (a padded bin of ν = 0, arrays wider than the B bins read, zero and one
+    IRLS steps)."""
     import numba
 
     reference = numba.njit(error_model="numpy")(_scalar_fit_loops)
@@ -322,13 +324,15 @@ def test_fits_with_the_candidates_side_by_side_are_each_candidates_own_bit_for_b
     padded = list(seen[0])
     padded[2] = padded[2].copy()
     padded[2][:, -1] = 0.0
-    cases = seen + [tuple(padded)] + [(*seen[1][:7], steps, *seen[1][8:]) for steps in (0, 1)]
+    wider = [np.pad(x, ((0, 0), (0, 5)), constant_values=v) for x, v in zip(seen[2][:4], (1.0, 1.0, 0.0, 2.0))]
+    cases = (seen + [tuple(padded), (*wider, *seen[2][4:])]
+             + [(*seen[1][:8], steps, *seen[1][9:]) for steps in (0, 1)])
     for args in cases:
         outs = []
         for kernel in (fused, reference):
-            k, C = args[10].shape
+            k, C = args[11].shape
             out = (np.empty(k), np.empty(k), np.empty((k, C)), np.empty((k, C)), np.empty((k, C)))
-            kernel(*args[:8], *out)
+            kernel(*args[:9], *out)
             outs.append(out)
         for u, v in zip(*outs):
             _identical(u, v)
