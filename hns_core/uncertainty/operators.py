@@ -179,9 +179,17 @@ def _on_grid(omega: np.ndarray, key: tuple, make: Callable[[], Any]) -> Any:
 def _whittaker_decay(lam: float, m: int) -> float:
     """The slowest decay rate (per frame) of the Whittaker smoother's impulse response: the poles
     of 1/(1 + λ (2 sin(ω/2))^(2m)) lie where 2 sin(ω/2) = λ^(−1/2m) e^(iπ(2k+1)/2m)."""
-    z = lam ** (-1.0 / (2 * m)) * np.exp(1j * np.pi * (2 * np.arange(m) + 1) / (2 * m))  # 2 sin(ω/2), upper half
+    z = lam ** (-1.0 / (2 * m)) * _unit_roots(m)  # 2 sin(ω/2), upper half
     w = 2.0 * np.arcsin(z / 2.0)
     return float(np.min(np.abs(w.imag)))
+
+
+@lru_cache(maxsize=8)
+def _unit_roots(m: int) -> np.ndarray:
+    """e^(iπ(2k+1)/2m), k = 0..m−1 (read-only, kept per order)."""
+    r = np.exp(1j * np.pi * (2 * np.arange(m) + 1) / (2 * m))
+    r.setflags(write=False)
+    return r
 
 
 def _filter_fn(info: dict[str, Any], j: int, fs: float) -> tuple[Callable[[np.ndarray], np.ndarray], float,

@@ -430,10 +430,15 @@ def _bin_loops(P, T, omega, col, edges, dof, out, row):  # pragma: no cover - co
 _bin_kernel = kernels.jit(_bin_loops)
 
 
+#: The candidates' corners' steps from f_lo to CORNER_MAX, in shares of the log range (read-only).
+_CORNER_STEPS = np.linspace(0.0, 1.0, CORNERS)
+_CORNER_STEPS.setflags(write=False)
+
+
 def _candidate_corners(f_lo_rel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(k, CORNERS) the AR(1) candidates' corners, geometric from each column's f_lo to CORNER_MAX, and the
     oscillators' natural frequencies, from OSCILLATOR_MIN·f_lo (shares of fs)."""
-    u = np.linspace(0.0, 1.0, CORNERS)
+    u = _CORNER_STEPS
     lo = np.minimum(np.maximum(f_lo_rel, 1e-6), CORNER_MAX)
     f = lo[:, None] * (CORNER_MAX / lo[:, None]) ** u[None, :]  # (k, C1) geometric from f_lo to CORNER_MAX
     lo2 = np.minimum(OSCILLATOR_MIN * lo, CORNER_MAX)
