@@ -23,6 +23,7 @@ Everything is vectorised over frames, in chunks (memory linear in frames, bounde
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
@@ -91,6 +92,17 @@ def _coefficients(subject: Subject, th: np.ndarray, thd: np.ndarray, thdd: np.nd
     return C
 
 
+@functools.lru_cache(maxsize=64)
+def _constants(subject: Subject) -> tuple[np.ndarray, ...]:
+    """The subject's constants of the per-frame pass, kept per subject value (shared: never written; writeable,
+    as the compiled kernel's one signature has them): M0, γ, L = Jx(0), k, A = Lᵀ diag(k) L (as
+    equations.spring_jacobian_from makes it) and the small-angle model's K_g + K_s."""
+    ell = eq._ell(subject)
+    k = np.asarray(subject.stiffness, dtype=float)
+    return (eq.mass_matrix_upright(subject), eq.mass_moments(subject), ell, k, ell.T @ (k[:, None] * ell),
+            eq.gravity_stiffness(subject) + eq.spring_stiffness(subject))
+
+
 def _numpy_chunks(kin: Any, subject: Subject, noise: NoisePart, linear: bool, M0: np.ndarray, springs: bool,
                   gravity: bool, delta: np.ndarray | None, LJG: np.ndarray | None, G: np.ndarray,
                   out: dict[str, np.ndarray], total: np.ndarray, chunk: int) -> None:
@@ -146,8 +158,8 @@ def _numpy_chunks(kin: Any, subject: Subject, noise: NoisePart, linear: bool, M0
 def _compiled_chunks(kin: Any, subject: Subject, noise: NoisePart, linear: bool, M0: np.ndarray, springs: bool,
                      gravity: bool, delta: np.ndarray | None, LJG: np.ndarray | None, G: np.ndarray,
                      out: dict[str, np.ndarray], total: np.ndarray, chunk: int) -> None:
-    """:func:`estimate`'s chunk loop through :data:`frames.chunk_kernel`: numpy's sin θ and cos θ per chunk
-    (as the dynamics makes them), everything else per frame in the kernel, written into ``out`` and ``total``.
+    """:func:`estimate`'s chunk loop through :data:`frames.chunk_kernel`, everything per frame in the kernel
+    (sin θ and cos θ included), written into ``out`` and ``total``.
     Every argument has one type whatever the request (the kernel compiles once, at the warm-up)."""
     n = kin.n_frames
     th_all = np.ascontiguousarray(kin.theta, dtype=float)
@@ -156,25 +168,18 @@ def _compiled_chunks(kin: Any, subject: Subject, noise: NoisePart, linear: bool,
     has_base = kin.base_ddot is not None
     a_all = np.ascontiguousarray(kin.base_ddot, dtype=float) if has_base else np.zeros((0, 2))
     D = len(STATE) if has_base else len(STATE) - 2
-    gamma = eq.mass_moments(subject)
-    ell = eq._ell(subject)
-    k = np.asarray(subject.stiffness, dtype=float)
-    A = ell.T @ (k[:, None] * ell)  # as equations.spring_jacobian_from makes it
-    Kc = eq.gravity_stiffness(subject) + eq.spring_stiffness(subject) if linear else np.zeros((3, 3))
+    M0, gamma, ell, k, A, Kc = _constants(subject)
     noise_arrays = noise.kernel_arrays(D)  # the factor (3 arrays), the blocks (5), then levels, the rest
     smoothing, subj = delta is not None, LJG is not None
     resolved = subj and (springs or gravity)
     no_delta = np.zeros((0, 11))
     LJG = LJG if subj else np.zeros((9, 0))
     G = np.ascontiguousarray(G) if resolved else np.zeros((16, LJG.shape[1]))
-    mc = min(chunk, n)
-    sbuf, cbuf = np.empty((mc, 3)), np.empty((mc, 3))
     for start in range(0, n, chunk):
         sl = slice(start, min(n, start + chunk))
         th = th_all[sl]
         m = th.shape[0]
-        s, c = (th, th) if linear else (np.sin(th, out=sbuf[:m]), np.cos(th, out=cbuf[:m]))
-        frames.chunk_kernel(s, c, th, thd_all[sl], thdd_all[sl], a_all[sl] if has_base else a_all, has_base, linear,
+        frames.chunk_kernel(th, thd_all[sl], thdd_all[sl], a_all[sl] if has_base else a_all, has_base, linear,
                             M0, gamma, float(subject.gravity), Kc, ell, k, A, bool(any(subject.stiffness)),
                             *noise_arrays[:8], noise.chunk_levels(start, m), *noise_arrays[8:], start, n,
                             delta[sl] if smoothing else no_delta, smoothing, UNIFORM_FACTOR, LJG, subj, resolved, G,
@@ -223,20 +228,12 @@ def estimate(kin: Any, subject: Subject, *, model: str = "nonlinear", theta_sd: 
     alts, smooth_echo = smoothing_alternatives(kin.applied, fs)
     delta = smoothing_differences(kin, alts)
     spread = subject_spread(subject, subject.sd if subject_sd is None else subject_sd)
-    G = spread.gradient_factor()
-    springs = bool(any(subject.stiffness) or np.any(G[12:15]))
-    gravity = bool(np.any(G[15]))
-    M0 = eq.mass_matrix_upright(subject)
+    # the subject part's gradient factor through the lumped parameters (the regressor's columns), plus the
+    # springs' and gravity's columns when a spread reaches them (made once per spread)
+    G, LJG, springs, gravity = spread.frame_factors(subject)
+    M0 = _constants(subject)[0]
     out = {p: np.zeros((n, 6)) for p in PARTS}
     total = np.empty((n, 6))
-    # the subject part's gradient factor through the lumped parameters (the regressor's columns), plus the
-    # springs' and gravity's columns when a spread reaches them
-    LJG = eq.lumped_jacobian(subject) @ G[:12] if not spread.empty else None
-    if LJG is not None and not (springs or gravity):
-        # only the nine lumped parameters move: their covariance's factor has at most nine columns
-        w, V = np.linalg.eigh(LJG @ LJG.T)
-        keep = w > max(float(w.max()), 0.0) * 1e-14
-        LJG = np.ascontiguousarray(V[:, keep] * np.sqrt(w[keep]))
     # the per-frame pass: one compiled kernel (frames.py, the same formulas), or numpy's chunk by chunk
     (_numpy_chunks if frames.chunk_kernel is None else _compiled_chunks)(
         kin, subject, noise, linear, M0, springs, gravity, delta, LJG, G, out, total, chunk)

@@ -1,25 +1,26 @@
 """The uncertainty's per-frame pass in one compiled kernel (numba): the twin of ``estimate``'s numpy chunks.
 
-:func:`hns_core.uncertainty.estimate` hands :data:`chunk_kernel`, chunk by chunk, s = sin θ and c = cos θ
-(numpy's, as the dynamics makes them), θ, θ̇, θ̈ (and the base's acceleration), and the kernel does per frame
-what ``uncertainty._numpy_chunks`` does with arrays of the whole chunk:
+:func:`hns_core.uncertainty.estimate` hands :data:`chunk_kernel`, chunk by chunk, θ, θ̇, θ̈ (and the base's
+acceleration), and the kernel does per frame what ``uncertainty._numpy_chunks`` does with arrays of the whole
+chunk:
 
-1. C(t), F's three rows over the state of :data:`~hns_core.uncertainty.noise.STATE`: ∂F/∂θ, ∂F/∂θ̇, M(θ)
+1. sin θ and cos θ (libm's, which numpy's float64 ufuncs are here: the same values);
+2. C(t), F's three rows over the state of :data:`~hns_core.uncertainty.noise.STATE`: ∂F/∂θ, ∂F/∂θ̇, M(θ)
    and ∂F/∂a, the formulas of :func:`hns_core.equations.linearisation_from`,
    :func:`~hns_core.equations.mass_matrix_from` and :func:`~hns_core.equations.spring_jacobian_from` (the
    small-angle model: ``uncertainty._coefficients``' constant rows), each entry in their order of operations;
-2. the noise part's variances of F and of the joint moments (τ = T⁻ᵀF: their rows are sums of F's): the
+3. the noise part's variances of F and of the joint moments (τ = T⁻ᵀF: their rows are sums of F's): the
    level-free blocks through the stationary factor f, |C f|² (``NoisePart.variances_with_moments`` and
    ``noise._norms_with_moments``), the blocks and cross blocks with a level at their interior covariance
    times it (``NoisePart._level_terms``), and within reach of an end the end rows' own covariance
    (``NoisePart._end_terms``: per block z Σ(t) z − z Σ₀ z, mirrored with θ̇'s sign at the last end; per pair
    of correlated blocks the interior correlation at the rows' own sds); then max(·, 0);
-3. the smoothing part |C δ| times the uniform factor (``uncertainty._with_moments``);
-4. the subject part |Y LJG + R G|²: Y the regressor of :func:`~hns_core.equations.regressor_from` /
+4. the smoothing part |C δ| times the uniform factor (``uncertainty._with_moments``);
+5. the subject part |Y LJG + R G|²: Y the regressor of :func:`~hns_core.equations.regressor_from` /
    :func:`~hns_core.equations.linear_regressor_from`, R the springs' and gravity's columns of
    ``subject_part.resolved_gradients`` (:func:`~hns_core.equations.spring_parameter_derivatives_from`), only
    when a spread reaches them;
-5. the parts' sds and their root-sum-square sqrt((noise² + smoothing²) + subject²), an absent part neither
+6. the parts' sds and their root-sum-square sqrt((noise² + smoothing²) + subject²), an absent part neither
    written nor added.
 
 Nothing of size (m, 3, 11) or (3m, r) is made: a frame's rows live in small work arrays, and the kernel is
@@ -38,23 +39,24 @@ from .. import kernels
 __all__ = ["chunk_kernel", "warm_up"]
 
 
-def _chunk_loops(s, c, th, thd, thdd, acc, has_base, linear, M0, gamma, g, Kc, ell, k, A, springs,
+def _chunk_loops(th, thd, thdd, acc, has_base, linear, M0, gamma, g, Kc, ell, k, A, springs,
                  fval, fidx, fdim, levelled, idx, dims, interior, lev, levels, pairs, X, cross_lev, ends, K, flip,
                  reach, start, n,
                  delta, smoothing, uniform, LJG, subject, resolved, G, springs_g, gravity_g,
                  o_noise, o_smooth, o_subj, total):  # pragma: no cover - compiled by numba
-    """Frames start .. start + m of ``estimate`` (see the module's docstring). Arguments: s, c, θ, θ̇, θ̈
+    """Frames start .. start + m of ``estimate`` (see the module's docstring). Arguments: θ, θ̇, θ̈
     (m, 3) and the base's acceleration (m, 2) (or (0, 2)); the model's constants (M0, γ, g, K_g + K_s for the
     small-angle model, L = Jx(0), k, A = Lᵀ diag(k) L, whether there are springs); the noise part's
     (:meth:`~hns_core.uncertainty.noise.NoisePart.kernel_arrays`, the blocks' levels (nb, m) of
     :meth:`~hns_core.uncertainty.noise.NoisePart.chunk_levels`); δ (m, 11) and the uniform factor; the subject
     part's LJG (9, P), G (16, P) and which resolved columns move; the outputs (m, 6) each."""
-    m = s.shape[0]
+    m = th.shape[0]
     D = 11 if has_base else 9  # the state's columns of C (the base's two only with a base)
     r = fdim.shape[0]
     P = LJG.shape[1]
     nb = idx.shape[0]
     rows = np.zeros((6, D))
+    sv, cv = np.empty(3), np.empty(3)
     Y = np.zeros((3, 9))
     R = np.zeros((3, 16))
     var = np.empty(6)
@@ -63,8 +65,16 @@ def _chunk_loops(s, c, th, thd, thdd, acc, has_base, linear, M0, gamma, g, Kc, e
     rr = np.ones((max(nb, 1), 3))
     for i in range(m):
         # ---- C(t)'s rows (equations.linearisation_from, mass_matrix_from, spring_jacobian_from)
-        s0, s1, s2 = s[i, 0], s[i, 1], s[i, 2]
-        c0, c1, c2 = c[i, 0], c[i, 1], c[i, 2]
+        if linear:  # the small-angle forms of sin θ and cos θ (subject_part.resolved_gradients'): θ and 1
+            for p in range(3):
+                sv[p] = th[i, p]
+                cv[p] = 1.0
+        else:  # libm's sin and cos, as numpy's (the same values: tests/core/test_kernels.py)
+            for p in range(3):
+                sv[p] = np.sin(th[i, p])
+                cv[p] = np.cos(th[i, p])
+        s0, s1, s2 = sv[0], sv[1], sv[2]
+        c0, c1, c2 = cv[0], cv[1], cv[2]
         w0, w1, w2 = thd[i, 0], thd[i, 1], thd[i, 2]
         a0, a1, a2 = thdd[i, 0], thdd[i, 1], thdd[i, 2]
         # the pairs (0, 1), (0, 2), (1, 2): cos(θi − θj), sin(θi − θj) (equations._pair_trig)
@@ -111,9 +121,9 @@ def _chunk_loops(s, c, th, thd, thdd, acc, has_base, linear, M0, gamma, g, Kc, e
                         x_k = (ell[kk, 0] * s0 + ell[kk, 1] * s1) + ell[kk, 2] * s2
                         q_p += (k[kk] * x_k) * ell[kk, p]
                     for j in range(3):
-                        v = ((2.0 * c[i, p]) * A[p, j]) * c[i, j]
+                        v = ((2.0 * cv[p]) * A[p, j]) * cv[j]
                         if j == p:
-                            v -= (2.0 * s[i, p]) * q_p
+                            v -= (2.0 * sv[p]) * q_p
                         rows[p, j] += v
             # ∂F/∂θ̇: 2 μ sin Δ θ̇_j in F_i, −2 μ sin Δ θ̇_i in F_j
             rows[0, 3], rows[0, 4], rows[0, 5] = 0.0, ((2.0 * mu01) * sd01) * w1, ((2.0 * mu02) * sd02) * w2
@@ -126,8 +136,8 @@ def _chunk_loops(s, c, th, thd, thdd, acc, has_base, linear, M0, gamma, g, Kc, e
             rows[2, 6], rows[2, 7], rows[2, 8] = m02, m12, M0[2, 2]
             if has_base:  # ∂F/∂a = (γ c, −γ s)
                 for p in range(3):
-                    rows[p, 9] = gamma[p] * c[i, p]
-                    rows[p, 10] = -gamma[p] * s[i, p]
+                    rows[p, 9] = gamma[p] * cv[p]
+                    rows[p, 10] = -gamma[p] * sv[p]
         # ---- the noise part: the level-free blocks through the stationary factor, |C f|² (noise._norms_loops)
         v0 = v1 = v2 = e01 = e02 = e12 = 0.0
         for q in range(r):
@@ -193,14 +203,14 @@ def _chunk_loops(s, c, th, thd, thdd, acc, has_base, linear, M0, gamma, g, Kc, e
                     for a in range(d):
                         rr[b, a] = 1.0
                     continue
-                for a in range(d):
+                for a in range(d):  # S = Σ(t) − Σ₀ (z Σ(t) z − z Σ₀ z as one form), rr Σ(t)'s sds over Σ₀'s
                     for cc in range(d):
                         v = ends[b, ti, a, cc]
                         if at_end:
                             v = v * (flip[b, a] * flip[b, cc])
-                        S[b, a, cc] = v
-                for a in range(d):
-                    rr[b, a] = np.sqrt(max(S[b, a, a], 0.0)) / np.sqrt(max(interior[b, a, a], 1e-300))
+                        if cc == a:
+                            rr[b, a] = np.sqrt(max(v, 0.0)) / np.sqrt(max(interior[b, a, a], 1e-300))
+                        S[b, a, cc] = v - interior[b, a, cc]
             for p in range(6):
                 acc_p = 0.0
                 for b in range(nb):
@@ -208,18 +218,12 @@ def _chunk_loops(s, c, th, thd, thdd, acc, has_base, linear, M0, gamma, g, Kc, e
                         continue
                     d = dims[b]
                     q1 = 0.0
-                    q0 = 0.0
                     for a in range(d):
-                        za = rows[p, idx[b, a]]
                         s1_ = 0.0
-                        s0_ = 0.0
                         for cc in range(d):
-                            zc = rows[p, idx[b, cc]]
-                            s1_ += S[b, a, cc] * zc
-                            s0_ += interior[b, a, cc] * zc
-                        q1 += za * s1_
-                        q0 += za * s0_
-                    acc_p += (q1 - q0) * levels[b, i]
+                            s1_ += S[b, a, cc] * rows[p, idx[b, cc]]
+                        q1 += rows[p, idx[b, a]] * s1_
+                    acc_p += q1 * levels[b, i]
                 for e in range(pairs.shape[0]):
                     bj, bk = pairs[e, 0], pairs[e, 1]
                     if ti >= K[bj] and ti >= K[bk]:  # both at their interior sds: r r − 1 = 0
@@ -268,33 +272,29 @@ def _chunk_loops(s, c, th, thd, thdd, acc, has_base, linear, M0, gamma, g, Kc, e
                 Y[1, 5], Y[2, 5] = cd12 * a2 + sd12 * q2_, cd12 * a1 - sd12 * q1_
                 for p in range(3):
                     if has_base:
-                        Y[p, 6 + p] = acc[i, 0] * c[i, p] - (g + acc[i, 1]) * s[i, p]
+                        Y[p, 6 + p] = acc[i, 0] * cv[p] - (g + acc[i, 1]) * sv[p]
                     else:
-                        Y[p, 6 + p] = -g * s[i, p]
+                        Y[p, 6 + p] = -g * sv[p]
             if resolved:  # subject_part.resolved_gradients' springs and gravity columns (θ, 1 for s, c if linear)
                 for p in range(3):
                     for q in range(16):
                         R[p, q] = 0.0
                 if springs_g:  # equations.spring_parameter_derivatives_from
                     for kk in range(3):
-                        xk = (ell[kk, 0] * (th[i, 0] if linear else s[i, 0])
-                              + ell[kk, 1] * (th[i, 1] if linear else s[i, 1])) \
-                            + ell[kk, 2] * (th[i, 2] if linear else s[i, 2])
+                        xk = (ell[kk, 0] * s0 + ell[kk, 1] * s1) + ell[kk, 2] * s2
                         for p in range(3):
-                            R[p, 12 + kk] = ((2.0 * (1.0 if linear else c[i, p])) * ell[kk, p]) * xk
+                            R[p, 12 + kk] = ((2.0 * cv[p]) * ell[kk, p]) * xk
                     for kk, ll, col in ((0, 0, 6), (1, 0, 0), (2, 0, 0), (1, 1, 7), (2, 1, 1), (2, 2, 8)):
-                        sl = th[i, ll] if linear else s[i, ll]
-                        xk = (ell[kk, 0] * (th[i, 0] if linear else s[i, 0])
-                              + ell[kk, 1] * (th[i, 1] if linear else s[i, 1])) \
-                            + ell[kk, 2] * (th[i, 2] if linear else s[i, 2])
+                        sl = sv[ll]
+                        xk = (ell[kk, 0] * s0 + ell[kk, 1] * s1) + ell[kk, 2] * s2
                         for p in range(3):
                             term = ((2.0 * k[kk]) * ell[kk, p]) * sl
                             if p == ll:
                                 term += (2.0 * k[kk]) * xk
-                            R[p, col] += (1.0 if linear else c[i, p]) * term
+                            R[p, col] += cv[p] * term
                 if gravity_g:
                     for p in range(3):
-                        R[p, 15] = -gamma[p] * (th[i, p] if linear else s[i, p])
+                        R[p, 15] = -gamma[p] * sv[p]
             u0 = u1 = u2 = e01 = e02 = e12 = 0.0
             for q in range(P):  # Y's nonzero columns: row 0: 0, 3, 4, 6; row 1: 1, 3, 5, 7; row 2: 2, 4, 5, 8
                 z0 = ((Y[0, 0] * LJG[0, q] + Y[0, 3] * LJG[3, q]) + Y[0, 4] * LJG[4, q]) + Y[0, 6] * LJG[6, q]
@@ -345,7 +345,7 @@ def warm_up() -> None:
     blocks = (np.zeros((nb, 3), dtype=np.int64), np.ones(nb, dtype=np.int64), np.ones((nb, 3, 3)))
     ends = (np.ones((nb, 2, 3, 3)), np.full(nb, 2, dtype=np.int64), np.ones((nb, 3)))
     flags = np.ones(nb, dtype=np.bool_), np.zeros(0, dtype=np.bool_)
-    chunk_kernel(x, x, x, x, x, np.zeros((0, 2)), False, False, e3, ones, 9.81, e3, e3, ones, e3, True,
+    chunk_kernel(x, x, x, np.zeros((0, 2)), False, False, e3, ones, 9.81, e3, e3, ones, e3, True,
                  *factor, True, *blocks, flags[0], np.ones((nb, m)), np.zeros((0, 2), dtype=np.int64),
                  np.zeros((0, 3, 3)), flags[1], *ends, 2, 0, m, np.zeros((m, 11)), True, 1.0, np.ones((9, 2)), True,
                  True, np.ones((16, 2)), True, True, *(np.empty((m, 6)) for _ in range(4)))

@@ -49,6 +49,27 @@ class SubjectSpread:
         """(16, P) G with Var(F) = |∂F/∂resolved · G|² per output."""
         return self.jacobian @ self.factor
 
+    def frame_factors(self, subject: Subject) -> tuple[np.ndarray, np.ndarray | None, bool, bool]:
+        """What the estimate's per-frame pass needs, made once per spread (a spread is kept per subject value,
+        :func:`subject_spread`, so ``subject`` is always the one it was made for): G (:meth:`gradient_factor`),
+        LJG = ∂π/∂(resolved) G (None without a spread), the regressor's columns through the lumped parameters,
+        and whether a spread reaches the springs' and gravity's columns (then G's rows for them are used too).
+        Only the nine lumped parameters moving, LJG is the factor of their covariance, at most nine columns.
+        The arrays are shared by every estimate with this spread: never written (they stay writeable, as the
+        compiled kernel's one signature has them)."""
+        hit = self.__dict__.get("_frame_factors")
+        if hit is None:
+            G = self.gradient_factor()
+            springs = bool(any(subject.stiffness) or np.any(G[12:15]))
+            gravity = bool(np.any(G[15]))
+            LJG = eq.lumped_jacobian(subject) @ G[:12] if not self.empty else None
+            if LJG is not None and not (springs or gravity):
+                w, V = np.linalg.eigh(LJG @ LJG.T)
+                keep = w > max(float(w.max()), 0.0) * 1e-14
+                LJG = np.ascontiguousarray(V[:, keep] * np.sqrt(w[keep]))
+            hit = self.__dict__["_frame_factors"] = (G, LJG, springs, gravity)
+        return hit
+
 
 def subject_spread(subject: Subject, sd: Mapping[str, Any] | None = None) -> SubjectSpread:
     """The primaries of ``subject`` with their spread: given values with ``sd``'s sd (0 unless given),
