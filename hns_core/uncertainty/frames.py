@@ -237,7 +237,7 @@ def _chunk_loops(th, thd, thdd, acc, has_base, linear, M0, gamma, g, Kc, ell, k,
                     acc_p += 2.0 * qf * np.sqrt(levels[bj, i] * levels[bk, i])
                 var[p] += acc_p
         for p in range(6):
-            o_noise[i, p] = np.sqrt(max(var[p], 0.0))
+            o_noise[i, p] = max(var[p], 0.0)  # a variance until the last pass
         # ---- the smoothing part: |C δ| times the uniform factor
         if smoothing:
             x0 = x1 = x2 = 0.0
@@ -319,15 +319,34 @@ def _chunk_loops(th, thd, thdd, acc, has_base, linear, M0, gamma, g, Kc, ell, k,
             lt[4] = u1 + u2 + 2.0 * e12
             lt[3] = lt[4] + u0 + 2.0 * (e01 + e02)
             for p in range(6):
-                o_subj[i, p] = np.sqrt(lt[p])
-        # ---- the total: sqrt((noise² + smoothing²) + subject²)
-        for p in range(6):
-            t2 = o_noise[i, p] * o_noise[i, p]
-            if smoothing:
-                t2 = t2 + o_smooth[i, p] * o_smooth[i, p]
-            if subject:
-                t2 = t2 + o_subj[i, p] * o_subj[i, p]
-            total[i, p] = np.sqrt(t2)
+                o_subj[i, p] = lt[p]  # a variance until the last pass
+    # ---- the sds and the total sqrt((noise² + smoothing²) + subject²), over the chunk's flat arrays, a loop
+    # per combination of parts (so that the compiler vectorises the square roots)
+    vn, vs, vj, tt = o_noise.reshape(m * 6), o_smooth.reshape(m * 6), o_subj.reshape(m * 6), total.reshape(m * 6)
+    if smoothing and subject:
+        for e in range(m * 6):
+            a_ = np.sqrt(vn[e])
+            c_ = np.sqrt(vj[e])
+            vn[e] = a_
+            vj[e] = c_
+            tt[e] = np.sqrt((a_ * a_ + vs[e] * vs[e]) + c_ * c_)
+    elif smoothing:
+        for e in range(m * 6):
+            a_ = np.sqrt(vn[e])
+            vn[e] = a_
+            tt[e] = np.sqrt(a_ * a_ + vs[e] * vs[e])
+    elif subject:
+        for e in range(m * 6):
+            a_ = np.sqrt(vn[e])
+            c_ = np.sqrt(vj[e])
+            vn[e] = a_
+            vj[e] = c_
+            tt[e] = np.sqrt(a_ * a_ + c_ * c_)
+    else:
+        for e in range(m * 6):
+            a_ = np.sqrt(vn[e])
+            vn[e] = a_
+            tt[e] = np.sqrt(a_ * a_)
 
 
 #: :func:`_chunk_loops` compiled (None without numba or with ``HNS_NUMBA=0``: the numpy chunks run).
