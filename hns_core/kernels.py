@@ -14,6 +14,11 @@ The numpy code stays, and is what runs when numba is not installed or ``HNS_NUMB
 ``NUMBA_CACHE_DIR`` says where, and must be writable: the image points it at ``/tmp``), and
 :func:`hns_core.analysis.warm_up` compiles them all (by running analyses: this module, which the
 numerics import, imports none of them), which the service does before it reports ready.
+
+numba's cache keys a kernel by the content of its own source file only, so a kernel calls compiled
+functions of its own module only: one calling another module's would keep that callee's old machine
+code in the cache after the callee's module changed alone (tests/core/test_kernels.py holds every kernel
+to this).
 """
 
 from __future__ import annotations

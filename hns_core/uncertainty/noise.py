@@ -35,7 +35,7 @@ from .operators import (
     residual_profile,
     theta_operator,
 )
-from .spectra import NoiseSpectrum, _pairwise, fit_residuals, periodograms, white
+from .spectra import NoiseSpectrum, coherence_sums, fit_residuals, periodograms, white
 
 __all__ = ["Source", "NoisePart", "STATE", "noise_sources", "local_level", "with_moment_rows"]
 
@@ -137,12 +137,7 @@ def _estimate(raw: np.ndarray, smoothed: np.ndarray, ops: list[ChannelOperator],
         out.append(_Estimate(sp, r[:, j], transfer2[:, j], float(fc[j])))
     rho = np.eye(k)
     info: dict[str, Any] = {}
-    sums = None
-    if _coherence_kernel is not None:
-        # every pair's band and sums in one compiled pass (numpy's sums, bit for bit), where numpy made a
-        # dozen calls per pair
-        sums = np.empty((k * (k - 1) // 2, 4))
-        _coherence_kernel(transfer2, P, X, sums)
+    sums = coherence_sums(transfer2, P, X)  # compiled: every pair at once (None: numpy's sums below)
     pair = -1
     for a in range(k):
         for b in range(a + 1, k):
@@ -176,35 +171,6 @@ def _estimate(raw: np.ndarray, smoothed: np.ndarray, ops: list[ChannelOperator],
         d = np.sqrt(np.diag(rho))
         rho = rho / np.outer(d, d)
     return out, rho, info
-
-
-def _coherence_loops(transfer2, P, X, out):  # pragma: no cover - compiled by numba
-    """:func:`_estimate`'s coherence sums for each pair a < b of the k columns, in the pairs' order: the band
-    (both residual transfers ≥ 0.5, ω = 0 left out), its count, Σ Re X[·, a, b], Σ P[·, a] and Σ P[·, b] over
-    it, into out (pairs, 4); the sums numpy's (:func:`~.spectra._pairwise_loops` on the band's values in
-    order), bit for bit."""
-    K, k = P.shape
-    xr = np.empty(K)
-    pa = np.empty(K)
-    pb = np.empty(K)
-    row = 0
-    for a in range(k):
-        for b in range(a + 1, k):
-            m = 0
-            for i in range(1, K):
-                if transfer2[i, a] >= 0.5 and transfer2[i, b] >= 0.5:
-                    xr[m] = X[i, a, b].real
-                    pa[m] = P[i, a]
-                    pb[m] = P[i, b]
-                    m += 1
-            out[row, 0] = m
-            out[row, 1] = 0.0 + _pairwise(xr, 0, m)  # np.sum: +0 plus the pairwise sum
-            out[row, 2] = 0.0 + _pairwise(pa, 0, m)
-            out[row, 3] = 0.0 + _pairwise(pb, 0, m)
-            row += 1
-
-
-_coherence_kernel = kernels.jit(_coherence_loops)
 
 
 def local_level(residual: np.ndarray, kernel: np.ndarray, expected_white: np.ndarray,
@@ -996,10 +962,7 @@ def _expected(op: ChannelOperator, n: int, S: NoiseSpectrum, R: np.ndarray, weig
 
 
 def warm_up() -> None:
-    """Compile (or load) the coherence's sums and the local level's test (:func:`hns_core.uncertainty.warm_up` calls
-    them)."""
-    if _coherence_kernel is not None:
-        _coherence_kernel(np.ones((4, 3)), np.ones((4, 3)), np.ones((4, 3, 3), dtype=complex), np.empty((3, 4)))
+    """Compile (or load) the local level's test (:func:`hns_core.uncertainty.warm_up` calls it)."""
     if _level_test_kernel is not None:
         e = np.ones(8)
         _level_test_kernel(np.full(3, 1.0 / 3.0), e, np.zeros(0), e, e, e, 3, 2, 6, *(np.empty(8) for _ in range(4)),

@@ -388,6 +388,49 @@ def _pairwise_loops(a, lo, n):  # pragma: no cover - compiled by numba
 _pairwise = kernels.jit(_pairwise_loops)
 
 
+def coherence_sums(transfer2: np.ndarray, P: np.ndarray, X: np.ndarray) -> np.ndarray | None:
+    """(pairs, 4) for each pair a < b of the k columns of the residuals' periodograms P (K, k) and cross
+    periodograms X (K, k, k), in the pairs' order: the band's count (both residual transfers ``transfer2`` ≥ 0.5,
+    ω = 0 left out), Σ Re X[·, a, b], Σ P[·, a] and Σ P[·, b] over it; numpy's sums bit for bit, every pair in
+    one compiled pass where numpy made a dozen calls per pair. None without the compiled kernels (the caller
+    then sums with numpy)."""
+    if _coherence_kernel is None:
+        return None
+    k = P.shape[1]
+    sums = np.empty((k * (k - 1) // 2, 4))
+    _coherence_kernel(transfer2, P, X, sums)
+    return sums
+
+
+def _coherence_loops(transfer2, P, X, out):  # pragma: no cover - compiled by numba
+    """:func:`coherence_sums` (for :func:`hns_core.uncertainty.noise._estimate`'s coherence) for each pair
+    a < b of the k columns, in the pairs' order: the band (both residual transfers ≥ 0.5, ω = 0 left out), its
+    count, Σ Re X[·, a, b], Σ P[·, a] and Σ P[·, b] over it, into out (pairs, 4); the sums numpy's
+    (:func:`_pairwise_loops` on the band's values in order), bit for bit."""
+    K, k = P.shape
+    xr = np.empty(K)
+    pa = np.empty(K)
+    pb = np.empty(K)
+    row = 0
+    for a in range(k):
+        for b in range(a + 1, k):
+            m = 0
+            for i in range(1, K):
+                if transfer2[i, a] >= 0.5 and transfer2[i, b] >= 0.5:
+                    xr[m] = X[i, a, b].real
+                    pa[m] = P[i, a]
+                    pb[m] = P[i, b]
+                    m += 1
+            out[row, 0] = m
+            out[row, 1] = 0.0 + _pairwise(xr, 0, m)  # np.sum: +0 plus the pairwise sum
+            out[row, 2] = 0.0 + _pairwise(pa, 0, m)
+            out[row, 3] = 0.0 + _pairwise(pb, 0, m)
+            row += 1
+
+
+_coherence_kernel = kernels.jit(_coherence_loops)
+
+
 #: A padded bin: mean periodogram and transfer 1, no degrees of freedom, frequency π/2 (any finite shape).
 _BIN_PADS = np.array([1.0, 1.0, 0.0, np.pi / 2])[:, None, None]
 
@@ -719,7 +762,9 @@ _fit_kernel = kernels.jit(_fit_loops)
 
 
 def warm_up() -> None:
-    """Compile (or load) the bins' and fits' kernels (:func:`hns_core.uncertainty.warm_up` calls it)."""
+    """Compile (or load) the coherence's, bins' and fits' kernels (:func:`hns_core.uncertainty.warm_up` calls it)."""
+    if _coherence_kernel is not None:
+        _coherence_kernel(np.ones((4, 3)), np.ones((4, 3)), np.ones((4, 3, 3), dtype=complex), np.empty((3, 4)))
     if _bin_kernel is not None:
         edges = np.asarray([1, 3, 5])
         edges.setflags(write=False)

@@ -33,7 +33,25 @@ KERNELS = [(dynamics, "_frames_kernel"), (whittaker, "_residual_kernel"), (bandw
            (noise, "_norms_kernel"), (spectra, "_fit_kernel"),
            (operators, "_ar_forms_kernel"), (operators, "_selected_kernel"), (noise, "_level_test_kernel"),
            (operators, "_half_line_kernel"), (spectra, "_pairwise"), (spectra, "_bin_kernel"),
-           (noise, "_coherence_kernel")]
+           (spectra, "_coherence_kernel")]
+
+
+def test_no_kernel_calls_a_compiled_function_of_another_module() -> None:
+    """numba's disk cache keys a kernel by its own source file's content only: a kernel calling a compiled
+    function of another module keeps the callee's old machine code after that module changes and its own does
+    not (a stale cache: wrong numbers or a crash after an update, until the cache is cleared). So a kernel's
+    compiled callees live in its own module; this holds every kernel to that."""
+    if not kernels.ENABLED:
+        pytest.skip("numba switched off (HNS_NUMBA=0): no kernels")
+    assert len(kernels._KERNELS) >= len(KERNELS)
+    crossing = []
+    for k in kernels._KERNELS:
+        f = k.py_func
+        for name in f.__code__.co_names:
+            callee = getattr(f.__globals__.get(name), "py_func", None)
+            if callee is not None and callee.__module__ != f.__module__:
+                crossing.append(f"{f.__module__}.{f.__name__} -> {callee.__module__}.{callee.__name__}")
+    assert not crossing, crossing
 
 
 def test_numba_is_installed_and_used() -> None:
@@ -355,7 +373,7 @@ def test_pairwise_sum_is_numpys_bit_for_bit() -> None:
 
 
 def test_fit_bins_and_coherence_compiled_bit_for_bit(monkeypatch) -> None:
-    """The fits' bins (spectra._bin_kernel) and the coherence's sums (noise._coherence_kernel), compiled and
+    """The fits' bins (spectra._bin_kernel) and the coherence's sums (spectra._coherence_kernel), compiled and
     numpy, on the matrix's recordings and on one whose angles share a correlated noise (the coherence used, its
     matrix made positive semi-definite): the same spectra and echo (every float's bits), the same coherence."""
     import sys
@@ -374,7 +392,7 @@ def test_fit_bins_and_coherence_compiled_bit_for_bit(monkeypatch) -> None:
         compiled = noise.noise_sources(k)
         with monkeypatch.context() as m:
             m.setattr(spectra, "_bin_kernel", None)
-            m.setattr(noise, "_coherence_kernel", None)
+            m.setattr(spectra, "_coherence_kernel", None)
             reference = noise.noise_sources(k)
         assert repr(compiled[2]) == repr(reference[2])  # the echo: spectra, bands, bins, deviances, coherence
         for key in reference[1]:
