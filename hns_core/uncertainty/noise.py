@@ -414,7 +414,7 @@ class NoisePart:
         for s in self.sources:
             outs = [a for a in range(3) if s.op.reaches[a] and _state_index(s.channel, a) is not None]
             T = s.op.transfers(grid, n_grid)
-            on_grid[id(s)] = s.spectrum(grid)
+            on_grid[id(s)] = _spectrum_on(s.op, s.spectrum, grid)
             full = interior_covariance(T, T, on_grid[id(s)], weights)
             ends = end_covariance(s.op, n, s.spectrum)
             if len(outs) < 3:  # (fresh arrays either way: interior_covariance and end_covariance make them)
@@ -880,7 +880,7 @@ def _levels(items: list[tuple[ChannelOperator, NoiseSpectrum, NoiseSpectrum | No
             T = op.transfers(grid, n_grid)
             res = op.residual_power(grid, n_grid)
             Rw = res * (white_part.white if white_part.kind == "white" else white_part(grid))  # at every ω
-            Rc = None if coloured is None else res * coloured(grid)
+            Rc = None if coloured is None else res * _spectrum_on(op, coloured, grid)
             R.append((Rw, Rc))
             T2.append(T[2])
         # the autocovariances and the θ̈ kernels, in one transform
@@ -948,6 +948,23 @@ def _levels(items: list[tuple[ChannelOperator, NoiseSpectrum, NoiseSpectrum | No
                              autocorrelation=None if corr is None else corr[row],
                              smoothed=None if power is None else tuple(smoothed[i]))
     return out  # type: ignore[return-value]
+
+
+def _spectrum_on(op: ChannelOperator, S: NoiseSpectrum, grid: np.ndarray) -> np.ndarray:
+    """S on an integration grid, its coloured part's unit shape kept on the operator: the levels and the noise
+    part's blocks evaluate the same shape (a noise's estimated and stated parts differ in their levels only) on
+    the same grid, and an estimate's operators are its own, so the shape is made once per estimate (each cos
+    over the grid was ~20 µs). The same expressions, so the same numbers."""
+    key = S.shape_key
+    if key is None or grid.flags.writeable:
+        return S(grid)
+    cache = op.__dict__.setdefault("_shapes", {})
+    entry = cache.get((id(grid),) + key)
+    if entry is None or entry[0] is not grid:
+        shape = S.unit_shape(grid)
+        shape.setflags(write=False)
+        entry = cache[(id(grid),) + key] = (grid, shape)
+    return S(grid, shape=entry[1])
 
 
 def _expected(op: ChannelOperator, n: int, S: NoiseSpectrum, R: np.ndarray, weights: np.ndarray) -> np.ndarray:

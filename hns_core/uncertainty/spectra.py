@@ -94,11 +94,24 @@ class NoiseSpectrum:
     def variance(self) -> float:
         return self.white + self.level
 
-    def __call__(self, omega: np.ndarray) -> np.ndarray:
+    def __call__(self, omega: np.ndarray, shape: np.ndarray | None = None) -> np.ndarray:
+        """S(ω); ``shape``: the coloured part's :meth:`unit_shape` at ω where the caller has it already (the
+        same numbers: it is the array this would compute)."""
         S = np.full(np.shape(omega), self.white, dtype=float)
         if self.kind != "white" and self.level > 0:
-            S += self.level * unit_shape(self.kind, self.corner_hz / self.fs, self.damping, omega)
+            S += self.level * (self.unit_shape(omega) if shape is None else shape)
         return S
+
+    def unit_shape(self, omega: np.ndarray) -> np.ndarray:
+        """The coloured part's unit-variance shape A(ω) (:func:`unit_shape`)."""
+        return unit_shape(self.kind, self.corner_hz / self.fs, self.damping, omega)
+
+    @property
+    def shape_key(self) -> tuple | None:
+        """What A(ω) depends on (None for white noise): spectra with the same key have the same shape."""
+        if self.kind == "white" or self.level <= 0:
+            return None
+        return self.kind, self.corner_hz / self.fs, self.damping
 
     def ar_coefficients(self) -> tuple[float, float, float]:
         """(a1, a2, σ²) of the coloured part as x_t = a1 x_(t−1) + a2 x_(t−2) + σ η_t, unit variance."""

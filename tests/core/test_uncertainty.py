@@ -470,3 +470,40 @@ def test_autoregressive_end_forms_are_the_dense_quadratic_forms(spec, S) -> None
     r[np.arange(K), np.arange(K)] += 1.0
     dense_res = np.einsum("kn,nm,km->k", r, R, r)
     np.testing.assert_allclose(end_residual_variance(op, n, S), dense_res, rtol=tol, atol=tol * dense_res.max())
+
+
+def test_coloured_shape_made_once_per_estimate_and_the_same_numbers(monkeypatch) -> None:
+    """With marker (coloured) noise each angle's unit shape on the integration grid is made once per estimate:
+    the levels and the noise part's blocks share it through the angle's operator, and the spectrum on the grid
+    is the one S(ω) computes, byte for byte; a grid that is not a read-only integration grid is not kept."""
+    from hns_core.uncertainty import noise, spectra
+
+    fs, n = 100.0, 1000
+    t = np.arange(n) / fs
+    k = process(t, ms.motion("brisk", 0)(t)[0] + ms.noise("marker", t, 0))
+    calls = []
+    real = spectra.unit_shape
+
+    def counted(*a):
+        if not a[3].flags.writeable:  # the integration grid (the end rows' own grids, numpy code, are fresh)
+            calls.append(a[:3])
+        return real(*a)
+
+    monkeypatch.setattr(spectra, "unit_shape", counted)
+    sources, groups, _, _ = noise.noise_sources(k)
+    part = noise.NoisePart(sources, n, groups)
+    coloured = [s for s in sources if s.spectrum.shape_key is not None]
+    assert len(coloured) == 3  # the recording's marker noise is estimated coloured in every angle
+    assert len(calls) == len(set(calls)) == len({s.spectrum.shape_key for s in coloured})
+    for s in coloured:
+        grid, weights, n_grid = integration_grid([s.op])
+        kept = noise._spectrum_on(s.op, s.spectrum, grid)
+        assert np.array_equal(kept, s.spectrum(grid)) and kept.tobytes() == s.spectrum(grid).tobytes()
+        T = s.op.transfers(grid, n_grid)
+        b = next(b for b in part.blocks if b.source is s)
+        full = interior_covariance(T, T, s.spectrum(grid), weights)[np.ix_(b.outputs, b.outputs)]
+        assert np.array_equal(b.interior, full)
+        kept_shapes = dict(s.op.__dict__["_shapes"])
+        fresh = grid.copy()  # writeable: computed anew, never kept
+        assert np.array_equal(noise._spectrum_on(s.op, s.spectrum, fresh), s.spectrum(fresh))
+        assert s.op.__dict__["_shapes"] == kept_shapes
