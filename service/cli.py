@@ -32,6 +32,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from .interrupts import Terminated, on_sigterm
+
 __all__ = ["main", "discover", "Job", "output_formats", "Dispatcher", "DESCRIPTION"]
 
 DESCRIPTION = """\
@@ -168,15 +170,6 @@ def _worker_start(parent: int) -> None:
     from .supervisor import die_with
 
     die_with(parent)
-
-
-class Terminated(KeyboardInterrupt):
-    """SIGTERM, stopping a command (``hns batch``, ``hns stream``) as Ctrl-C does: exit 143, not 130."""
-
-
-def on_sigterm(signum: int, frame: Any) -> None:
-    """The SIGTERM handler that raises :class:`Terminated`."""
-    raise Terminated
 
 
 @dataclass

@@ -49,7 +49,7 @@ from typing import Any
 
 import numpy as np
 
-from .cli import Terminated, on_sigterm
+from .interrupts import Terminated, on_sigterm
 
 __all__ = ["add_parser", "run", "lsl_recording"]
 
