@@ -137,25 +137,16 @@ def _estimate(raw: np.ndarray, smoothed: np.ndarray, ops: list[ChannelOperator],
         out.append(_Estimate(sp, r[:, j], transfer2[:, j], float(fc[j])))
     rho = np.eye(k)
     info: dict[str, Any] = {}
-    sums = coherence_sums(transfer2, P, X)  # compiled: every pair at once (None: numpy's sums below)
+    sums = coherence_sums(transfer2, P, X)  # per pair: the band's count, Σ Re X, Σ P_a, Σ P_b
     pair = -1
     for a in range(k):
         for b in range(a + 1, k):
             pair += 1
-            if sums is not None:
-                m = int(sums[pair, 0])
-                if m < 8:
-                    continue
-                num = float(sums[pair, 1])
-                den = math.sqrt(float(sums[pair, 2] * sums[pair, 3]))
-            else:
-                band = (out[a].transfer2 >= 0.5) & (out[b].transfer2 >= 0.5)
-                band[0] = False
-                m = int(band.sum())
-                if m < 8:
-                    continue
-                num = float(X[band, a, b].real.sum())
-                den = math.sqrt(float(P[band, a].sum() * P[band, b].sum()))
+            m = int(sums[pair, 0])
+            if m < 8:
+                continue
+            num = float(sums[pair, 1])
+            den = math.sqrt(float(sums[pair, 2] * sums[pair, 3]))
             c = num / den if den > 0 else 0.0
             se = 1.0 / math.sqrt(m * dof / 2.0)
             if abs(c) > COHERENCE_Z * se:

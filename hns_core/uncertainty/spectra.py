@@ -401,17 +401,23 @@ def _pairwise_loops(a, lo, n):  # pragma: no cover - compiled by numba
 _pairwise = kernels.jit(_pairwise_loops)
 
 
-def coherence_sums(transfer2: np.ndarray, P: np.ndarray, X: np.ndarray) -> np.ndarray | None:
+def coherence_sums(transfer2: np.ndarray, P: np.ndarray, X: np.ndarray) -> np.ndarray:
     """(pairs, 4) for each pair a < b of the k columns of the residuals' periodograms P (K, k) and cross
     periodograms X (K, k, k), in the pairs' order: the band's count (both residual transfers ``transfer2`` ≥ 0.5,
-    ω = 0 left out), Σ Re X[·, a, b], Σ P[·, a] and Σ P[·, b] over it; numpy's sums bit for bit, every pair in
-    one compiled pass where numpy made a dozen calls per pair. None without the compiled kernels (the caller
-    then sums with numpy)."""
-    if _coherence_kernel is None:
-        return None
+    ω = 0 left out), Σ Re X[·, a, b], Σ P[·, a] and Σ P[·, b] over it. Every pair in one compiled pass, where
+    numpy made a dozen calls per pair; without the compiled kernels numpy's sums, the same bit for bit."""
     k = P.shape[1]
     sums = np.empty((k * (k - 1) // 2, 4))
-    _coherence_kernel(transfer2, P, X, sums)
+    if _coherence_kernel is not None:
+        _coherence_kernel(transfer2, P, X, sums)
+        return sums
+    pair = 0
+    for a in range(k):
+        for b in range(a + 1, k):
+            band = (transfer2[:, a] >= 0.5) & (transfer2[:, b] >= 0.5)
+            band[0] = False
+            sums[pair] = (band.sum(), X[band, a, b].real.sum(), P[band, a].sum(), P[band, b].sum())
+            pair += 1
     return sums
 
 
