@@ -19,6 +19,12 @@ Section ``cost``: the analysis (``hns_core.analysis.analyse``) with and without 
 the whole 1000-frame request in process (parse, analysis, JSON answer) likewise; and the memory of
 the uncertainty at 10k to 1M frames (linear in frames).
 
+Section ``floor``: where the uncertainty's time goes at 1000 frames, against its budget at 1.3× (0.3 × the
+analysis without it): ``uncertainty.estimate`` alone, the share of it spent inside the compiled kernels
+(every ``hns_core.kernels.jit`` dispatcher, timed call by call) and inside the FFTs, and the rest (Python-level
+calls and the other numpy operations). The kernels and FFTs are the method's arithmetic: what the estimate
+would still cost if every other call vanished.
+
 With ``--baseline COMMIT`` the section also times that commit's hns_core (a ``git archive`` run in a second
 process, as bench_analysis.py does) on the same 1000-frame inputs, the two processes taking turns,
 plus a noisy recording (bench_analysis.py's: slow sinusoids and 0.2° of tracking noise, whose heavy
@@ -30,6 +36,7 @@ Run from the project root::
     .venv/bin/python bench/bench_uncertainty.py --quick      # 12 realisations per case
     .venv/bin/python bench/bench_uncertainty.py --sections matrix extra
     .venv/bin/python bench/bench_uncertainty.py --sections cost --baseline c48ef2b
+    .venv/bin/python bench/bench_uncertainty.py --sections floor
 """
 
 from __future__ import annotations
@@ -182,6 +189,88 @@ def section_cost(rounds_small: int, rounds_large: int) -> None:
         print(f"| {n:,} | {peak:.0f} | {peak / (n / 1e5):.1f} |")
 
 
+def _cases_1000() -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """The 1000-frame inputs of the cost sections: brisk motion with white and with marker noise (100 Hz),
+    and bench_analysis.py's slow sinusoids with 0.2° of tracking noise."""
+    t = np.arange(1000) / 100.0
+    cases = {f"brisk motion, {noise} noise": _request(1000, 100.0, noise=noise) for noise in ("white", "marker")}
+    A, w = np.array([8.0, 25.0, 35.0]), 2 * np.pi * np.array([0.4, 0.9, 1.3])
+    cases["slow sinusoids, 0.2° noise"] = (
+        t, np.radians(A * np.sin(w * t[:, None]) + np.random.default_rng(1).normal(0, 0.2, (1000, 3))))
+    return cases
+
+
+def section_floor(rounds: int) -> None:
+    import scipy.fft
+
+    from hns_core import kernels
+    print("\n## Floor: the uncertainty's time at 1000 frames, by what spends it (thread CPU, medians)\n")
+    chain = _CHAIN
+    without = AnalysisOptions(angle_unit="rad", omit=("uncertainty",))
+    cases = _cases_1000()
+    kins = {name: process(t, th) for name, (t, th) in cases.items()}
+
+    def median_ms(f, *args, **kwargs) -> float:
+        xs = []
+        for _ in range(rounds):
+            c = time.thread_time()
+            f(*args, **kwargs)
+            xs.append(time.thread_time() - c)
+        return float(np.median(xs)) * 1e3
+
+    for t, th in cases.values():  # warm: every kernel compiled before any is wrapped
+        analyse(t, th, AnalysisOptions(angle_unit="rad"), chain=chain)
+    base = {name: median_ms(analyse, t, th, without, chain=chain) for name, (t, th) in cases.items()}
+    alone = {name: median_ms(uncertainty.estimate, k, chain.subject) for name, k in kins.items()}
+    spent = {"kernels": 0.0, "FFTs": 0.0}
+    calls = {"kernels": 0, "FFTs": 0}
+    undo = []
+
+    def timed(fn, bucket):
+        def call(*a, **kw):
+            c = time.thread_time()
+            try:
+                return fn(*a, **kw)
+            finally:
+                spent[bucket] += time.thread_time() - c
+                calls[bucket] += 1
+        return call
+
+    compiled = {id(k) for k in kernels._KERNELS}
+    for modname, mod in list(sys.modules.items()):
+        if modname.startswith("hns_core") and mod is not None:
+            for attr, v in list(vars(mod).items()):
+                if id(v) in compiled:
+                    undo.append((mod, attr, v))
+                    setattr(mod, attr, timed(v, "kernels"))
+    for mod in (scipy.fft, np.fft):
+        for attr in ("rfft", "irfft", "fft", "ifft", "dst"):
+            if hasattr(mod, attr):
+                undo.append((mod, attr, getattr(mod, attr)))
+                setattr(mod, attr, timed(getattr(mod, attr), "FFTs"))
+    print("| input | analysis without (ms) | budget at 1.3× (ms) | estimate (ms) | in kernels (ms, calls) | "
+          "in FFTs (ms, calls) | the rest (ms) | kernels + FFTs over the budget |")
+    print("|---|---:|---:|---:|---:|---:|---:|---:|")
+    try:
+        for name, k in kins.items():
+            uncertainty.estimate(k, chain.subject)
+            for key in spent:
+                spent[key], calls[key] = 0.0, 0
+            for _ in range(rounds):
+                uncertainty.estimate(k, chain.subject)
+            kern, ffts = spent["kernels"] / rounds * 1e3, spent["FFTs"] / rounds * 1e3
+            budget = 0.3 * base[name]
+            print(f"| {name} | {base[name]:.3f} | {budget:.3f} | {alone[name]:.3f} | "
+                  f"{kern:.3f} ({calls['kernels'] / rounds:.0f}) | {ffts:.3f} ({calls['FFTs'] / rounds:.0f}) | "
+                  f"{max(alone[name] - kern - ffts, 0.0):.3f} | "
+                  f"{(kern + ffts) / budget:.2f} |")
+    finally:
+        for mod, attr, v in undo:
+            setattr(mod, attr, v)
+    print("\nThe kernels' and FFTs' times are summed from timed calls (a few hundred ns each of timer and wrapper "
+          "included); the rest is the estimate alone minus both.")
+
+
 COST_WORKER = """
 import json, sys, time
 import numpy as np
@@ -301,7 +390,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true", help="12 realisations per case, fewer cost rounds")
     ap.add_argument("--sections", nargs="+", default=["matrix", "extra", "cost"],
-                    choices=["matrix", "extra", "cost"])
+                    choices=["matrix", "extra", "cost", "floor"])
     ap.add_argument("--realisations", type=int, default=None)
     ap.add_argument("--noises", nargs="+", default=None, help="only these noises of the matrix")
     ap.add_argument("--baseline", default=None, help="cost: also time this commit's hns_core, turn by turn")
@@ -317,6 +406,8 @@ def main() -> None:
             baseline_cost(args.baseline, 10 if args.quick else 30, 20)
         if not args.baseline_only:
             section_cost(200 if args.quick else 1000, 2 if args.quick else 5)
+    if "floor" in args.sections:
+        section_floor(100 if args.quick else 500)
 
 
 if __name__ == "__main__":
