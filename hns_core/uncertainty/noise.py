@@ -84,18 +84,25 @@ class Source:
         return self.spectrum.variance <= 0
 
 
-def _cutoff_of(T0: np.ndarray, omega: np.ndarray, fs: float) -> float:
-    """The −3 dB frequency (Hz) of a smoothing transfer T0 on ω; Nyquist when it never falls there."""
+def _cutoffs(T0: np.ndarray, omega: np.ndarray, fs: float) -> np.ndarray:
+    """(k,) the −3 dB frequencies (Hz) of the smoothing transfers T0 (len(ω), k) on ω, one per column; Nyquist
+    where a transfer never falls there."""
     g = np.abs(T0)
-    below = np.flatnonzero(g <= 1.0 / math.sqrt(2.0))
-    if below.size == 0:
-        return fs / 2.0
-    i = int(below[0])
-    if i == 0:
-        return 0.0
-    g0, g1 = g[i - 1], g[i]
-    w = omega[i - 1] + (omega[i] - omega[i - 1]) * (g0 - 1.0 / math.sqrt(2.0)) / (g0 - g1)
-    return float(w * fs / (2.0 * math.pi))
+    below = g <= 1.0 / math.sqrt(2.0)
+    first = below.argmax(axis=0) if below.shape[0] else np.zeros(T0.shape[1], dtype=int)
+    fc = np.empty(T0.shape[1])
+    for j in range(T0.shape[1]):
+        i = int(first[j])
+        if not below.shape[0] or not below[i, j]:
+            fc[j] = fs / 2.0
+            continue
+        if i == 0:
+            fc[j] = 0.0
+            continue
+        g0, g1 = g[i - 1, j], g[i, j]
+        w = omega[i - 1] + (omega[i] - omega[i - 1]) * (g0 - 1.0 / math.sqrt(2.0)) / (g0 - g1)
+        fc[j] = w * fs / (2.0 * math.pi)
+    return fc
 
 
 @dataclass
@@ -125,7 +132,7 @@ def _estimate(raw: np.ndarray, smoothed: np.ndarray, ops: list[ChannelOperator],
         else:
             grid, _, n_grid = integration_grid(ops)
             T0[:, j] = np.interp(omega, grid, np.abs(op.transfers(grid, n_grid)[0]))
-    fc = np.array([_cutoff_of(T0[:, j], omega, fs) for j in range(k)])
+    fc = _cutoffs(T0, omega, fs)
     transfer2 = np.abs(1.0 - T0) ** 2
     spectra = fit_residuals(P, omega, dof, transfer2, fs, fc, L)
     out = []
@@ -865,18 +872,20 @@ def _levels(items: list[tuple[ChannelOperator, NoiseSpectrum, NoiseSpectrum | No
     kernels_of: dict[int, tuple] = {}
     for n_grid, members in by_grid.items():
         grid, weights, _ = integration_grid([items[members[0]][0]])
-        R, T2 = [], []
-        for i in members:
+        R = []
+        m = len(members)
+        # the autocovariances (rows 0 .. m − 1) and the θ̈ kernels (rows m ..), in one transform
+        spectra = np.empty((2 * m, grid.size), dtype=complex)
+        for row, i in enumerate(members):
             op, white_part, coloured, _ = items[i]
-            T = op.transfers(grid, n_grid)
             res = op.residual_power(grid, n_grid)
             Rw = res * (white_part.white if white_part.kind == "white" else white_part(grid))  # at every ω
             Rc = None if coloured is None else res * _spectrum_on(op, coloured, grid)
             R.append((Rw, Rc))
-            T2.append(T[2])
-        # the autocovariances and the θ̈ kernels, in one transform
-        both = fft.irfft(np.stack([Rw if Rc is None else Rw + Rc for Rw, Rc in R] + T2), n=n_grid, axis=1)
-        autocov, k2 = both[:len(members)], both[len(members):]
+            spectra[row] = Rw if Rc is None else Rw + Rc
+            spectra[m + row] = op.transfers(grid, n_grid)[2]
+        both = fft.irfft(spectra, n=n_grid, axis=1)
+        autocov, k2 = both[:m], both[m:]
         for row, i in enumerate(members):
             op = items[i][0]
             Lk = min(op.kernel_frames(), n_grid // 2 - 1, (n - 1) // 2)
@@ -904,32 +913,38 @@ def _levels(items: list[tuple[ChannelOperator, NoiseSpectrum, NoiseSpectrum | No
         # block spans most of a short recording: 2K·(2L + 1) was ~10⁶ multiply-adds for one angle)
         Lmax = max(kernels_of[i][0].size // 2 for i in prepared)
         nf = fft.next_fast_len(n + 2 * Lmax, real=True)
-        kp = np.zeros((len(prepared), 2 * Lmax + 1))
         extra = []
         for row, i in enumerate(prepared):
-            kern = kernels_of[i][0]
-            L = kern.size // 2
-            kp[row, Lmax - L:Lmax + L + 1] = kern
+            L = kernels_of[i][0].size // 2
             K = end_block(items[i][0], n).K
             if min(n, 2 * K) * (2 * L + 1) > PROFILE_FFT_WORK * nf:
                 extra += [(row, i, q) for q in range(2) if expected[i][q] is not None]
         P = len(prepared)
-        x = np.empty((P + len(extra), n))
+        # one forward transform: the kernels (rows 0 .. P − 1, each centred in 2Lmax + 1 ≤ n frames), the squared
+        # residuals (P ..) and the profiles' deviations (2P ..); each row's transform is the one it would have
+        # alone (zero-padded to nf either way; pocketfft transforms the rows of an axis independently)
+        x = np.zeros((2 * P + len(extra), n))
         for row, i in enumerate(prepared):
-            np.multiply(items[i][3], items[i][3], out=x[row])
+            kern = kernels_of[i][0]
+            L = kern.size // 2
+            x[row, Lmax - L:Lmax + L + 1] = kern
+            np.multiply(items[i][3], items[i][3], out=x[P + row])
         for e, (_, i, q) in enumerate(extra):
             prof = expected[i][q]
-            np.subtract(prof, prof[n // 2], out=x[P + e])
-        kf = fft.rfft(kp, nf, axis=1)
+            np.subtract(prof, prof[n // 2], out=x[2 * P + e])
         spec = fft.rfft(x, nf, axis=1)
-        spec[:P] *= kf
+        kf = spec[:P]
+        spec[P:2 * P] *= kf
         if extra:
-            spec[P:] *= kf[[row for row, _, _ in extra]]
-        conv = fft.irfft(spec, nf, axis=1)[:, Lmax:Lmax + n]
+            spec[2 * P:] *= kf[[row for row, _, _ in extra]]
+        # one inverse transform: the kernels' autocorrelations (|kf|², in kf's rows) and the convolutions
+        spec[:P] = kf.real ** 2 + kf.imag ** 2
+        back = fft.irfft(spec, nf, axis=1)
+        corr = back[:P, :2 * Lmax + 1]
+        conv = back[P:, Lmax:Lmax + n]
         power = conv[:P]
         for e, (_, i, q) in enumerate(extra):
             smoothed[i][q] = conv[P + e]
-        corr = fft.irfft(kf.real ** 2 + kf.imag ** 2, nf, axis=1)[:, :2 * Lmax + 1]
     for row, i in enumerate(prepared):
         op, white_part, coloured, residual = items[i]
         kern, ac, _, _ = kernels_of[i]

@@ -37,7 +37,7 @@ extra parameters. A recording whose band above the cutoff holds fewer than
 :data:`MIN_BAND_ORDINATES` ordinates is too short to tell correlation from chance: its noise is
 taken as white (with a note).
 
-Pure numpy; one FFT per window and angle, and a few small matrix operations.
+Pure numpy; one FFT per window (all angles), and a few small matrix operations.
 """
 
 from __future__ import annotations
@@ -186,24 +186,38 @@ def _taper(L: int) -> tuple[np.ndarray, float, float]:
 
 def periodograms(r: np.ndarray, windows: list[slice]) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
     """The Tukey-tapered periodograms of the columns of r (n, k) averaged over the windows (all of
-    one length L), normalised so that white noise of variance σ² gives σ²; and the cross-periodogram
-    (complex, (K, k, k) upper part used) for the coherence. Returns ω (K,), P (K, k), the complex
-    window-summed spectra product X (K, k, k) and the degrees of freedom of each ordinate."""
+    one length L), normalised so that white noise of variance σ² gives σ²; and the real parts of the
+    cross-periodograms of the pairs a < b of columns, in the order of :func:`_pairs` (what the coherence
+    reads). Returns ω (K,), P (K, k), the window-averaged Re X_a X_b* (pairs, K) and the degrees of
+    freedom of each ordinate."""
     L = windows[0].stop - windows[0].start
     taper, s2, eff = _taper(L)
     k = r.shape[1]
     K = L // 2 + 1
+    ia, ib = _pairs(k)
     P = np.zeros((K, k))
-    C = np.zeros((K, k, k), dtype=complex)
+    C = np.zeros((ia.size, K))
     for w in windows:
         seg = r[w]
-        seg = seg - seg.mean(axis=0)
+        seg = seg - np.add.reduce(seg, axis=0) / L  # seg.mean(axis=0), without its Python-level steps
         X = np.fft.rfft(seg * taper[:, None], axis=0)
         P += X.real ** 2 + X.imag ** 2
-        C += X[:, :, None] * np.conj(X[:, None, :])
+        XT = X.T
+        # the pairs' complex products as rows (numpy's complex multiply, the same numbers as in the (K, k, k)
+        # outer product this replaced), their real parts summed
+        C += (XT[ia] * np.conj(XT[ib])).real
     P /= s2 * len(windows)
-    C /= s2 * len(windows)
+    C *= 1.0 / (s2 * len(windows))  # what numpy's complex division by the real s2·windows does to a real part
     return _frequencies(L), P, C, 2.0 * len(windows) * eff
+
+
+@lru_cache(maxsize=8)
+def _pairs(k: int) -> tuple[np.ndarray, np.ndarray]:
+    """The column pairs a < b (row-major: (0, 1), (0, 2), .., (1, 2), ..) as two index arrays (read-only)."""
+    ia, ib = np.triu_indices(k, 1)
+    ia.setflags(write=False)
+    ib.setflags(write=False)
+    return ia, ib
 
 
 @lru_cache(maxsize=16)
@@ -260,12 +274,15 @@ def fit_residuals(P: np.ndarray, omega: np.ndarray, dof: float, transfer2: np.nd
     bins = np.empty((4, k, max(widths)))
     bins[:] = _BIN_PADS
     counts = [0] * k
-    for j, (_, edges) in enumerate(cols):
+    if _bins_kernel is not None:
+        # every column in one compiled pass (numpy's sums, bit for bit), where numpy made a dozen calls per column
+        edges, offsets = _column_edges(tuple(None if e is None else (int(e[0]), int(e[-1])) for _, e in cols))
+        counts = _bins_kernel(P, transfer2, omega, edges, offsets, dof, bins).tolist()
+        cols_numpy: list = []
+    else:
+        cols_numpy = cols
+    for j, (_, edges) in enumerate(cols_numpy):
         if edges is None:
-            continue
-        if _bin_kernel is not None:
-            # in one compiled pass (numpy's sums, bit for bit), where numpy made a dozen calls per column
-            counts[j] = _bin_kernel(P, transfer2, omega, j, edges, dof, bins, j)
             continue
         k0 = int(edges[0])
         cnt = np.diff(edges).astype(float)
@@ -315,6 +332,8 @@ def fit_residuals(P: np.ndarray, omega: np.ndarray, dof: float, transfer2: np.nd
         a, b, mu = (_irls_kernel(Pb, Tb, nu, X1, s0, _IRLS) if _irls_kernel is not None else
                     _irls(Pb, Tb, nu, X1, s0))
         dev = _deviance(Pb[:, :, None], mu, nu[:, :, None])
+    best = np.argmin(dev, axis=1).tolist()  # each column's best candidate (np.argmin of its row)
+    nu_sums = nu[:, :B].sum(axis=1).tolist()  # each row's pairwise sum, as nu[i, :B].sum()
     for i, j in enumerate(live):
         basis = cols[j][0]
         n_band = basis["band_ordinates"]
@@ -324,8 +343,8 @@ def fit_residuals(P: np.ndarray, omega: np.ndarray, dof: float, transfer2: np.nd
                    "ordinates above the cutoff") if allow_colour else "white noise only"
             out[j] = NoiseSpectrum(fs, float(s0[i]), basis={**basis, "estimate": "white", "why": why})
             continue
-        c = int(np.argmin(dev[i]))
-        penalty = 2.0 * math.log(float(nu[i, :B].sum()) / 2.0)  # BIC for the coloured part's variance and shape
+        c = best[i]
+        penalty = 2.0 * math.log(nu_sums[i] / 2.0)  # BIC for the coloured part's variance and shape
         basis.update({"coloured_deviance": float(dev[i, c]), "bic_penalty": penalty})
         if d0[i] - dev[i, c] <= penalty or b[i, c] <= 0:
             out[j] = NoiseSpectrum(fs, float(s0[i]), basis={**basis, "estimate": "white",
@@ -402,10 +421,11 @@ _pairwise = kernels.jit(_pairwise_loops)
 
 
 def coherence_sums(transfer2: np.ndarray, P: np.ndarray, X: np.ndarray) -> np.ndarray:
-    """(pairs, 4) for each pair a < b of the k columns of the residuals' periodograms P (K, k) and cross
-    periodograms X (K, k, k), in the pairs' order: the band's count (both residual transfers ``transfer2`` ≥ 0.5,
-    ω = 0 left out), Σ Re X[·, a, b], Σ P[·, a] and Σ P[·, b] over it. Every pair in one compiled pass, where
-    numpy made a dozen calls per pair; without the compiled kernels numpy's sums, the same bit for bit."""
+    """(pairs, 4) for each pair a < b of the k columns of the residuals' periodograms P (K, k) and the real parts
+    of their cross periodograms X (pairs, K) (:func:`periodograms`), in the pairs' order: the band's count (both
+    residual transfers ``transfer2`` ≥ 0.5, ω = 0 left out), Σ X[pair, ·], Σ P[·, a] and Σ P[·, b] over it. Every
+    pair in one compiled pass, where numpy made a dozen calls per pair; without the compiled kernels numpy's
+    sums, the same bit for bit."""
     k = P.shape[1]
     sums = np.empty((k * (k - 1) // 2, 4))
     if _coherence_kernel is not None:
@@ -416,7 +436,7 @@ def coherence_sums(transfer2: np.ndarray, P: np.ndarray, X: np.ndarray) -> np.nd
         for b in range(a + 1, k):
             band = (transfer2[:, a] >= 0.5) & (transfer2[:, b] >= 0.5)
             band[0] = False
-            sums[pair] = (band.sum(), X[band, a, b].real.sum(), P[band, a].sum(), P[band, b].sum())
+            sums[pair] = (band.sum(), X[pair, band].sum(), P[band, a].sum(), P[band, b].sum())
             pair += 1
     return sums
 
@@ -424,8 +444,8 @@ def coherence_sums(transfer2: np.ndarray, P: np.ndarray, X: np.ndarray) -> np.nd
 def _coherence_loops(transfer2, P, X, out):  # pragma: no cover - compiled by numba
     """:func:`coherence_sums` (for :func:`hns_core.uncertainty.noise._estimate`'s coherence) for each pair
     a < b of the k columns, in the pairs' order: the band (both residual transfers ≥ 0.5, ω = 0 left out), its
-    count, Σ Re X[·, a, b], Σ P[·, a] and Σ P[·, b] over it, into out (pairs, 4); the sums numpy's
-    (:func:`_pairwise_loops` on the band's values in order), bit for bit."""
+    count, Σ X[pair, ·] (the cross periodogram's real part), Σ P[·, a] and Σ P[·, b] over it, into out (pairs, 4);
+    the sums numpy's (:func:`_pairwise_loops` on the band's values in order), bit for bit."""
     K, k = P.shape
     xr = np.empty(K)
     pa = np.empty(K)
@@ -436,7 +456,7 @@ def _coherence_loops(transfer2, P, X, out):  # pragma: no cover - compiled by nu
             m = 0
             for i in range(1, K):
                 if transfer2[i, a] >= 0.5 and transfer2[i, b] >= 0.5:
-                    xr[m] = X[i, a, b].real
+                    xr[m] = X[row, i]
                     pa[m] = P[i, a]
                     pb[m] = P[i, b]
                     m += 1
@@ -490,6 +510,34 @@ def _bin_loops(P, T, omega, col, edges, dof, out, row):  # pragma: no cover - co
 
 
 _bin_kernel = kernels.jit(_bin_loops)
+
+
+def _bins_loops(P, T, omega, edges, offsets, dof, out):  # pragma: no cover - compiled by numba
+    """:func:`_bin_loops` for every column: column j's bin edges are edges[offsets[j]:offsets[j + 1]] (none when
+    fewer than two: no bins), its bins into out[:, j]; returns each column's count of bins (k,)."""
+    k = offsets.shape[0] - 1
+    counts = np.zeros(k, np.int64)
+    for col in range(k):
+        lo = offsets[col]
+        hi = offsets[col + 1]
+        if hi - lo >= 2:
+            counts[col] = _bin_kernel(P, T, omega, col, edges[lo:hi], dof, out, col)
+    return counts
+
+
+_bins_kernel = kernels.jit(_bins_loops)
+
+
+@lru_cache(maxsize=256)
+def _column_edges(bands: tuple) -> tuple[np.ndarray, np.ndarray]:
+    """Every column's :func:`_bins` edges end to end and where each column's start (k + 1,), for ``bands``: per
+    column (first ordinate, end) or None (no bins). Read-only, kept like :func:`_bins`."""
+    parts = [np.zeros(0, dtype=np.int64) if b is None else _bins(*b) for b in bands]
+    edges = np.concatenate(parts).astype(np.int64)
+    offsets = np.concatenate([[0], np.cumsum([p.size for p in parts])]).astype(np.int64)
+    edges.setflags(write=False)
+    offsets.setflags(write=False)
+    return edges, offsets
 
 
 #: The candidates' corners' steps from f_lo to CORNER_MAX, in shares of the log range (read-only).
@@ -783,11 +831,10 @@ _fit_kernel = kernels.jit(_fit_loops)
 def warm_up() -> None:
     """Compile (or load) the coherence's, bins' and fits' kernels (:func:`hns_core.uncertainty.warm_up` calls it)."""
     if _coherence_kernel is not None:
-        _coherence_kernel(np.ones((4, 3)), np.ones((4, 3)), np.ones((4, 3, 3), dtype=complex), np.empty((3, 4)))
-    if _bin_kernel is not None:
-        edges = np.asarray([1, 3, 5])
-        edges.setflags(write=False)
-        _bin_kernel(np.ones((6, 3)), np.ones((6, 3)), _frequencies(10), 0, edges, 2.0, np.empty((4, 3, 2)), 0)
+        _coherence_kernel(np.ones((4, 3)), np.ones((4, 3)), np.ones((3, 4)), np.empty((3, 4)))
+    if _bins_kernel is not None:
+        edges, offsets = _column_edges(((1, 5), None, (1, 3)))
+        _bins_kernel(np.ones((6, 3)), np.ones((6, 3)), _frequencies(10), edges, offsets, 2.0, np.empty((4, 3, 2)))
     if _fit_kernel is not None:
         P = np.ones((1, 4))
         w = np.full((1, 4), 1.0)

@@ -33,7 +33,7 @@ KERNELS = [(dynamics, "_frames_kernel"), (whittaker, "_residual_kernel"), (bandw
            (noise, "_norms_kernel"), (spectra, "_fit_kernel"),
            (operators, "_ar_forms_kernel"), (operators, "_selected_kernel"), (noise, "_level_test_kernel"),
            (operators, "_half_line_kernel"), (spectra, "_pairwise"), (spectra, "_bin_kernel"),
-           (spectra, "_coherence_kernel")]
+           (spectra, "_bins_kernel"), (spectra, "_coherence_kernel")]
 
 
 def test_no_kernel_calls_a_compiled_function_of_another_module() -> None:
@@ -373,9 +373,10 @@ def test_pairwise_sum_is_numpys_bit_for_bit() -> None:
 
 
 def test_fit_bins_and_coherence_compiled_bit_for_bit(monkeypatch) -> None:
-    """The fits' bins (spectra._bin_kernel) and the coherence's sums (spectra._coherence_kernel), compiled and
-    numpy, on the matrix's recordings and on one whose angles share a correlated noise (the coherence used, its
-    matrix made positive semi-definite): the same spectra and echo (every float's bits), the same coherence."""
+    """The fits' bins (spectra._bins_kernel, every column's in one call) and the coherence's sums
+    (spectra._coherence_kernel), compiled and numpy, on the matrix's recordings and on one whose angles share a
+    correlated noise (the coherence used, its matrix made positive semi-definite): the same spectra and echo (every
+    float's bits), the same coherence."""
     import sys
     from pathlib import Path
 
@@ -391,7 +392,7 @@ def test_fit_bins_and_coherence_compiled_bit_for_bit(monkeypatch) -> None:
     for k in recordings:
         compiled = noise.noise_sources(k)
         with monkeypatch.context() as m:
-            m.setattr(spectra, "_bin_kernel", None)
+            m.setattr(spectra, "_bins_kernel", None)
             m.setattr(spectra, "_coherence_kernel", None)
             reference = noise.noise_sources(k)
         assert repr(compiled[2]) == repr(reference[2])  # the echo: spectra, bands, bins, deviances, coherence

@@ -507,3 +507,98 @@ def test_coloured_shape_made_once_per_estimate_and_the_same_numbers(monkeypatch)
         fresh = grid.copy()  # writeable: computed anew, never kept
         assert np.array_equal(noise._spectrum_on(s.op, s.spectrum, fresh), s.spectrum(fresh))
         assert s.op.__dict__["_shapes"] == kept_shapes
+
+
+def _periodograms_by_outer_products(r: np.ndarray, windows: list[slice]) -> tuple[np.ndarray, np.ndarray]:
+    """The periodograms as spectra.periodograms made them before it kept only the pairs' real parts: each
+    window's mean by seg.mean, the (K, k, k) outer product of the transforms, the complex division."""
+    from hns_core.uncertainty.spectra import _taper
+
+    L = windows[0].stop - windows[0].start
+    taper, s2, _ = _taper(L)
+    k = r.shape[1]
+    P = np.zeros((L // 2 + 1, k))
+    C = np.zeros((L // 2 + 1, k, k), dtype=complex)
+    for w in windows:
+        seg = r[w] - r[w].mean(axis=0)
+        X = np.fft.rfft(seg * taper[:, None], axis=0)
+        P += X.real ** 2 + X.imag ** 2
+        C += X[:, :, None] * np.conj(X[:, None, :])
+    P /= s2 * len(windows)
+    C /= s2 * len(windows)
+    return P, C
+
+
+@pytest.mark.parametrize("k", [1, 2, 3, 4])
+def test_periodograms_pairs_are_the_outer_products_real_parts(k) -> None:
+    """periodograms returns the real parts of the pairs' cross periodograms (pairs, K), the coherence's only use
+    of them: the same numbers as the real parts of the full (K, k, k) outer product it made before, and the same
+    periodograms, on residuals of very different sizes, one or several windows, and a constant column."""
+    from hns_core.uncertainty.spectra import periodograms
+
+    rng = np.random.default_rng(k)
+    for n, L in ((1000, 1000), (999, 999), (4000, 1000), (64, 64), (300, 100)):
+        r = rng.normal(0.0, 1.0, (n, k)) * 10.0 ** rng.uniform(-9, 2, k)
+        if k > 1:
+            r[:, -1] = 0.25  # constant: its transforms are zero after the mean
+        windows = [slice(s, s + L) for s in range(0, n - L + 1, max(1, (n - L) // 3 or 1))][:4]
+        omega, P, X, dof = periodograms(r, windows)
+        P0, C0 = _periodograms_by_outer_products(r, windows)
+        np.testing.assert_array_equal(P, P0)
+        ia, ib = np.triu_indices(k, 1)
+        assert X.shape == (ia.size, L // 2 + 1)
+        for pair, (a, b) in enumerate(zip(ia, ib)):
+            np.testing.assert_array_equal(X[pair], C0[:, a, b].real)
+        assert omega.shape == (L // 2 + 1,) and dof > 0
+
+
+def test_levels_transforms_over_rows_are_each_rows_own() -> None:
+    """_levels makes the kernels', squared residuals' and profiles' transforms in one rfft over the rows (short
+    rows zero-padded) and the autocorrelations and convolutions in one irfft: each row's transform is the one a
+    call of its own gives, bit for bit (pocketfft transforms the rows of an axis independently), so batching
+    moves no number."""
+    from scipy import fft
+
+    rng = np.random.default_rng(7)
+    for n, short, rows in ((1000, 307, 7), (97, 41, 3), (4000, 1201, 9)):
+        nf = fft.next_fast_len(n + short, real=True)
+        x = np.zeros((rows, n))
+        x[: rows // 2, :short] = rng.random((rows // 2, short))
+        x[rows // 2:] = rng.normal(0.0, 1.0, (rows - rows // 2, n)) ** 2
+        spec = fft.rfft(x, nf, axis=1)
+        for i in range(rows):
+            alone = fft.rfft(x[i, :short] if i < rows // 2 else x[i], nf)
+            assert np.array_equal(spec[i].view(np.int64), alone.view(np.int64))
+        spec[: rows // 2] = spec[: rows // 2].real ** 2 + spec[: rows // 2].imag ** 2
+        back = fft.irfft(spec, nf, axis=1)
+        for i in range(rows):
+            assert np.array_equal(back[i].view(np.int64), fft.irfft(spec[i], nf).view(np.int64))
+        power = spec[0].real.copy()
+        assert np.array_equal(back[0].view(np.int64), fft.irfft(power, nf).view(np.int64))  # a real spectrum
+
+
+def test_cutoffs_of_every_column_are_each_columns_own() -> None:
+    """noise._cutoffs: the −3 dB frequency of each column's smoothing transfer, as the one-column search gives it:
+    a transfer below −3 dB from its first ordinate (0 Hz), one that never falls there (Nyquist), and crossings
+    interpolated between ordinates."""
+    from hns_core.uncertainty import noise as nz
+
+    omega = np.linspace(0.0, np.pi, 501)
+    fs = 100.0
+    T0 = np.stack([1.0 / (1.0 + (omega / wc) ** 8) for wc in (0.3, 1.1, 2.9)]
+                  + [np.full(501, 0.5), np.full(501, 0.9), -1.0 / (1.0 + (omega / 0.7) ** 4)], axis=1)
+    got = nz._cutoffs(T0, omega, fs)
+    for j in range(T0.shape[1]):
+        g = np.abs(T0[:, j])
+        below = np.flatnonzero(g <= 1.0 / math.sqrt(2.0))
+        if below.size == 0:
+            want = fs / 2.0
+        elif below[0] == 0:
+            want = 0.0
+        else:
+            i = int(below[0])
+            w = omega[i - 1] + (omega[i] - omega[i - 1]) * (g[i - 1] - 1.0 / math.sqrt(2.0)) / (g[i - 1] - g[i])
+            want = float(w * fs / (2.0 * math.pi))
+        assert got[j] == want
+    assert got[3] == 0.0 and got[4] == fs / 2.0 and 0.0 < got[0] < got[1] < got[2] < fs / 2.0
+    assert nz._cutoffs(np.zeros((0, 2)), omega[:0], fs).tolist() == [fs / 2.0, fs / 2.0]
