@@ -970,21 +970,43 @@ def _selected_gram(m: int, lam: float, N: int, K: int, dt: float, fourth: bool) 
     would square its condition number. O(N m²), against a solve with K right-hand sides and the stencils
     on its (K, N) block."""
     ab = _whittaker_band(N, m, lam)
-    G, diag = _selected_kernel(ab, _dtd_band(N, m), lam, K, dt, fourth)
+    G, diag = _selected_kernel(ab, _dtd_band(N, m), lam, K, dt, fourth, True)
     G.setflags(write=False)
     diag.setflags(write=False)
     return G, diag
 
 
-def _selected_loops(ab, q, lam, K, dt, fourth):  # pragma: no cover - compiled by numba
-    """:func:`_selected_gram`'s arithmetic: ab = I + λDᵀD and q = DᵀD in LAPACK's upper banded form."""
+def _selected_loops(ab, q, lam, K, dt, fourth, fixed):  # pragma: no cover - compiled by numba
+    """:func:`_selected_gram`'s arithmetic: ab = I + λDᵀD and q = DᵀD in LAPACK's upper banded form.
+
+    With ``fixed`` (what :func:`_selected_gram` passes), order 4's rows whose whole band lies inside the matrix
+    (all but the first and last four) run loops of fixed length, which the compiler unrolls: the same
+    operations in the same order as the general loops (``fixed`` false; the two bit for bit,
+    tests/core/test_kernels.py), in about half the time. Other orders and the ends take the general loops."""
     m = ab.shape[0] - 1
     N = ab.shape[1]
     w = max(m, 4)
+    # rows first..last−1 of the factor, and rows below last of the recurrence, have their whole band inside
+    first, last = (4, N - 4) if fixed and m == 4 and N >= 8 else (N, 0)
     # A = UᵀU and dU/dλ (dA/dλ = DᵀD); U[i, d] = U(i, i + d)
     U = np.zeros((N, m + 1))
     Ud = np.zeros((N, m + 1))
     for i in range(N):
+        if first <= i < last:
+            for d in range(5):
+                j = i + d
+                acc = ab[4 - d, j]
+                accd = q[4 - d, j]
+                for k in range(j - 4, i):
+                    acc -= U[k, i - k] * U[k, j - k]
+                    accd -= Ud[k, i - k] * U[k, j - k] + U[k, i - k] * Ud[k, j - k]
+                if d == 0:
+                    U[i, 0] = np.sqrt(acc)
+                    Ud[i, 0] = accd / (2.0 * U[i, 0])
+                else:
+                    U[i, d] = acc / U[i, 0]
+                    Ud[i, d] = (accd - U[i, d] * Ud[i, 0]) / U[i, 0]
+            continue
         for d in range(m + 1):
             j = i + d
             if j >= N:
@@ -1006,6 +1028,23 @@ def _selected_loops(ab, q, lam, K, dt, fourth):  # pragma: no cover - compiled b
     for i in range(N - 1, -1, -1):
         u = U[i, 0]
         ud = Ud[i, 0]
+        if i < last:
+            for d in range(4, -1, -1):
+                acc = 0.0
+                accd = 0.0
+                for s in range(1, 5):  # k = i + s; H(k, j) for j = i + d
+                    r = i + s if s < d else i + d
+                    g = d - s if s < d else s - d
+                    hk = Hb[r, g]
+                    acc += U[i, s] * hk
+                    accd += Ud[i, s] * hk + U[i, s] * Hd[r, g]
+                if d == 0:
+                    Hb[i, 0] = (1.0 / u - acc) / u
+                    Hd[i, 0] = (-ud / (u * u) - accd) / u - Hb[i, 0] * ud / u
+                else:
+                    Hb[i, d] = -acc / u
+                    Hd[i, d] = -accd / u - Hb[i, d] * ud / u
+            continue
         for d in range(w, -1, -1):
             j = i + d
             if j >= N:
@@ -1013,10 +1052,10 @@ def _selected_loops(ab, q, lam, K, dt, fourth):  # pragma: no cover - compiled b
             acc = 0.0
             accd = 0.0
             for k in range(i + 1, min(i + m, N - 1) + 1):
-                lo = k if k < j else j
-                hk = Hb[lo, abs(k - j)]
+                r = k if k < j else j
+                hk = Hb[r, abs(k - j)]
                 acc += U[i, k - i] * hk
-                accd += Ud[i, k - i] * hk + U[i, k - i] * Hd[lo, abs(k - j)]
+                accd += Ud[i, k - i] * hk + U[i, k - i] * Hd[r, abs(k - j)]
             if d == 0:
                 Hb[i, 0] = (1.0 / u - acc) / u
                 Hd[i, 0] = (-ud / (u * u) - accd) / u - Hb[i, 0] * ud / u

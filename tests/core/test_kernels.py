@@ -520,3 +520,18 @@ def test_uncertainty_chunk_pass_levels_and_ends_compiled_within_rounding(monkeyp
         _close_to_numpy(a, b)
         if kind == "marker":  # a smoothing part (the criteria disagree for one angle here)
             assert a.parts["smoothing"]["F"].any()
+
+
+@pytest.mark.parametrize("m", [1, 3, 4])
+def test_selected_inversion_fixed_loops_are_the_general_loops_bit_for_bit(m) -> None:
+    """The selected inversion's fixed-length loops (order 4, the rows whose band lies inside the matrix) against
+    its general loops, which every order and both ends run: the factor's band, the recurrence's and the Gram
+    matrices the same numbers, signed zeros too, at short and long blocks and λ from 30 to 4·10⁹."""
+    kernel = operators._selected_kernel
+    for N in (8, 9, 12, 16, 17, 64, 301, 1000):
+        for lam in (30.0, 1.9e5, 4.6e6, 4.0e9):
+            for fourth in (True, False):
+                K = (N + 1) // 2 if N < 100 else N // 5
+                args = (operators._whittaker_band(N, m, lam), operators._dtd_band(N, m), lam, K, 0.01, fourth)
+                for u, v in zip(kernel(*args, True), kernel(*args, False)):
+                    _identical(u, v)
