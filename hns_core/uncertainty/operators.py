@@ -448,21 +448,19 @@ class EndBlock:
         unit innovation variance): (K, 3, 3) for the outputs' rows, (K,) for the residual's rows e_t − x_t,
         and the factor (the part's level times the shape's innovation variance) that scales both to S's
         part. An AR noise is e = Φ⁻¹η (Φ the recursion, η white), so rᵀe = (Φ⁻ᵀr)ᵀη: each row filtered
-        backwards by the recursion (z_u = r_u + a1 z_(u+1) + a2 z_(u+2)), continued before the first frame
-        until the poles have decayed to 1e-9 (the process's start in its stationary state), and the
-        filtered rows' inner products. Compiled, one pass per row; kept per recursion."""
+        backwards by the recursion (z_u = r_u + a1 z_(u+1) + a2 z_(u+2)) and the filtered rows' inner
+        products, including the terms before the first frame (the process's start in its stationary state),
+        where the recursion runs on alone: their sum is a quadratic form of the state (z_0, z_1), in closed
+        form (:func:`_ar_forms_loops`). Compiled, one pass per row; kept per recursion."""
         a1, a2, innovation = S.ar_coefficients()
         key = ("ar", a1, a2)
         if key not in self._transforms:
-            r = math.sqrt(max(-a2, 0.0)) if a2 != 0 else abs(a1)  # the poles' radius
-            decay = -math.log(min(max(r, 1e-300), 1.0 - 1e-12))
-            before = int(math.ceil(-math.log(AR_START) / decay)) + 2
             rows = self.rows
             zero = np.zeros((self.K, self.N))
             reach = np.array([rw is not None for rw in rows])
             cov = np.zeros((self.K, 3, 3))
             res = np.zeros(self.K)
-            _ar_forms_kernel(*[zero if rw is None else rw for rw in rows], reach, a1, a2, before, cov, res)
+            _ar_forms_kernel(*[zero if rw is None else rw for rw in rows], reach, a1, a2, cov, res)
             for a in (cov, res):
                 a.setflags(write=False)
             self._transforms[key] = (cov, res)
@@ -487,41 +485,58 @@ class EndBlock:
         return self.transforms(nf), c * S(omega) / nf, nf
 
 
-#: An autoregressive noise's rows are filtered back before the first frame until its poles decay to this.
-AR_START = 1e-9
-
-
-def _ar_forms_loops(x, d1, d2, reach, a1, a2, before, cov, res):  # pragma: no cover - compiled by numba
+def _ar_forms_loops(x, d1, d2, reach, a1, a2, cov, res):  # pragma: no cover - compiled by numba
     """:meth:`EndBlock.ar_forms`: rows x, d1, d2 (K, N) (``reach``: which are the error's; the others zero),
-    each filtered backwards by z_u = r_u + a1 z_(u+1) + a2 z_(u+2) over u = N − 1 .. −before (r_u = 0
-    before the first frame), and the residual's rows δ_t − x_t likewise; their inner products into cov
-    (K, 3, 3) and res (K,). The four recursions of a frame run side by side and the seven inner products in
-    one read of them."""
+    each filtered backwards by z_u = r_u + a1 z_(u+1) + a2 z_(u+2) over u = N − 1 .. 0, and the residual's
+    rows δ_t − x_t likewise; their inner products over u ≥ 0 and over u < 0 into cov (K, 3, 3) and res (K,).
+    The four recursions of a frame run side by side (AR(1)'s without the a2 term) and the seven inner products
+    in one read of them.
+
+    Before the first frame the rows are zero and the recursion runs on alone: the state s_u = (z_u, z_(u+1))
+    goes s_(u−1) = Φ s_u, Φ = [[a1, a2], [1, 0]], so Σ_(u<0) z_u z′_u = s_0ᵀ P s′_0 with P = Σ_(k≥1) Φᵀᵏ E Φᵏ
+    (E = e₁e₁ᵀ), the solution of the 2×2 Lyapunov equation P = Φᵀ (E + P) Φ: with c = a1² (1 + a2)/(1 − a2)
+    + a2² (< 1 for a stationary recursion), 1 + P₁₁ = 1/(1 − c), P₁₂ = a1 a2 (1 + P₁₁)/(1 − a2),
+    P₂₂ = a2² (1 + P₁₁). Each sum starts from that form; it replaces stepping on until the poles decay (the
+    same sums to rounding: tests/core/test_uncertainty.py)."""
     K, N = x.shape
-    L = N + before
-    z = np.zeros((L, 4))
+    z = np.zeros((N, 4))
+    ar1 = a2 == 0.0
+    c = a1 * a1 * (1.0 + a2) / (1.0 - a2) + a2 * a2
+    g = 1.0 / (1.0 - c)
+    p11 = c * g
+    p12 = a1 * a2 * g / (1.0 - a2)
+    p22 = a2 * a2 * g
     for t in range(K):
         p0 = p1 = p2 = p3 = 0.0  # z(u + 1)
         q0 = q1 = q2 = q3 = 0.0  # z(u + 2)
-        for u in range(N - 1, -before - 1, -1):
-            if u >= 0:
-                v0, v1, v2 = x[t, u], d1[t, u], d2[t, u]
-                v3 = (1.0 if u == t else 0.0) - v0
+        for u in range(N - 1, -1, -1):
+            v0, v1, v2 = x[t, u], d1[t, u], d2[t, u]
+            v3 = (1.0 if u == t else 0.0) - v0
+            if ar1:
+                z0 = v0 + a1 * p0
+                z1 = v1 + a1 * p1
+                z2 = v2 + a1 * p2
+                z3 = v3 + a1 * p3
             else:
-                v0 = v1 = v2 = v3 = 0.0
-            z0 = v0 + a1 * p0 + a2 * q0
-            z1 = v1 + a1 * p1 + a2 * q1
-            z2 = v2 + a1 * p2 + a2 * q2
-            z3 = v3 + a1 * p3 + a2 * q3
-            i = u + before
-            z[i, 0] = z0
-            z[i, 1] = z1
-            z[i, 2] = z2
-            z[i, 3] = z3
+                z0 = v0 + a1 * p0 + a2 * q0
+                z1 = v1 + a1 * p1 + a2 * q1
+                z2 = v2 + a1 * p2 + a2 * q2
+                z3 = v3 + a1 * p3 + a2 * q3
+            z[u, 0] = z0
+            z[u, 1] = z1
+            z[u, 2] = z2
+            z[u, 3] = z3
             q0, q1, q2, q3 = p0, p1, p2, p3
             p0, p1, p2, p3 = z0, z1, z2, z3
-        s00 = s01 = s02 = s11 = s12 = s22 = s33 = 0.0
-        for i in range(L):
+        # the terms before the first frame: s_0 = (z_0, z_1) (q, p after the last step)
+        s00 = p11 * p0 * p0 + p12 * (p0 * q0 + q0 * p0) + p22 * q0 * q0
+        s01 = p11 * p0 * p1 + p12 * (p0 * q1 + q0 * p1) + p22 * q0 * q1
+        s02 = p11 * p0 * p2 + p12 * (p0 * q2 + q0 * p2) + p22 * q0 * q2
+        s11 = p11 * p1 * p1 + p12 * (p1 * q1 + q1 * p1) + p22 * q1 * q1
+        s12 = p11 * p1 * p2 + p12 * (p1 * q2 + q1 * p2) + p22 * q1 * q2
+        s22 = p11 * p2 * p2 + p12 * (p2 * q2 + q2 * p2) + p22 * q2 * q2
+        s33 = p11 * p3 * p3 + p12 * (p3 * q3 + q3 * p3) + p22 * q3 * q3
+        for i in range(N):
             z0, z1, z2, z3 = z[i, 0], z[i, 1], z[i, 2], z[i, 3]
             s00 += z0 * z0
             s01 += z0 * z1
@@ -1112,4 +1127,4 @@ def warm_up() -> None:
         half_line_rows(4, 1e6, 4, 16)
     if _ar_forms_kernel is not None:
         rows = np.zeros((2, 8))
-        _ar_forms_kernel(rows, rows, rows, np.ones(3, dtype=bool), 0.5, 0.0, 4, np.zeros((2, 3, 3)), np.zeros(2))
+        _ar_forms_kernel(rows, rows, rows, np.ones(3, dtype=bool), 0.5, 0.0, np.zeros((2, 3, 3)), np.zeros(2))

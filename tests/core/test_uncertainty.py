@@ -472,6 +472,35 @@ def test_autoregressive_end_forms_are_the_dense_quadratic_forms(spec, S) -> None
     np.testing.assert_allclose(end_residual_variance(op, n, S), dense_res, rtol=tol, atol=tol * dense_res.max())
 
 
+@pytest.mark.skipif(not kernels.ENABLED, reason="HNS_NUMBA=0: the compiled kernels are switched off")
+@pytest.mark.parametrize("a1, a2", [(0.3, 0.0), (0.927, 0.0), (0.995, 0.0), (-0.6, 0.0),
+                                    (1.045, -0.404), (1.7, -0.81), (0.2, -0.9)])
+def test_autoregressive_start_in_closed_form_is_the_long_continuation(a1, a2) -> None:
+    """The AR forms' terms before the first frame, a quadratic form of the recursion's state (z_0, z_1) by the
+    2×2 Lyapunov equation, against filtering on through zeros until the poles have decayed to 1e-30 (scipy's
+    lfilter on the reversed rows): the rows' forms and the residual rows' to rounding, from one frame to a few
+    hundred."""
+    from scipy.signal import lfilter
+
+    from hns_core.uncertainty.operators import _ar_forms_kernel
+
+    rng = np.random.default_rng(17)
+    radius = math.sqrt(-a2) if a2 else abs(a1)
+    pad = int(math.ceil(math.log(1e-30) / math.log(radius))) + 2
+    for K, N in ((1, 1), (1, 2), (2, 3), (12, 40), (60, 300)):
+        rows = [rng.normal(size=(K, N)) * 10.0 ** rng.integers(-3, 3, (K, 1)) for _ in range(3)]
+        cov, res = np.zeros((K, 3, 3)), np.zeros(K)
+        _ar_forms_kernel(*rows, np.ones(3, dtype=bool), a1, a2, cov, res)
+        residual = -rows[0]
+        residual[np.arange(K), np.arange(K)] += 1.0
+        Z = [lfilter([1.0], [1.0, -a1, -a2], np.concatenate((r[:, ::-1], np.zeros((K, pad))), axis=1), axis=1)
+             for r in (*rows, residual)]
+        ref = np.einsum("akn,bkn->kab", np.array(Z[:3]), np.array(Z[:3]))
+        d = np.sqrt(np.einsum("kaa->ka", ref))
+        assert (np.abs(cov - ref) / (d[:, :, None] * d[:, None, :])).max() <= 1e-13, (K, N)
+        np.testing.assert_allclose(res, np.einsum("kn,kn->k", Z[3], Z[3]), rtol=1e-13, atol=0)
+
+
 def test_coloured_shape_made_once_per_estimate_and_the_same_numbers(monkeypatch) -> None:
     """With marker (coloured) noise each angle's unit shape on the integration grid is made once per estimate:
     the levels and the noise part's blocks share it through the angle's operator, and the spectrum on the grid
