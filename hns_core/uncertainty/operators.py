@@ -376,8 +376,56 @@ def _grid_of(K: int) -> tuple[np.ndarray, np.ndarray, int]:
 
 def interior_covariance(Ta: np.ndarray, Tb: np.ndarray, S: np.ndarray, weights: np.ndarray) -> np.ndarray:
     """(3, 3) Cov of the outputs of two errors whose transfers are Ta, Tb (3, K) and cross-spectrum S (K,)
-    on the grid of :func:`integration_grid`: (1/π)∫ Re(Ta Tb*) S dω."""
+    on the grid of :func:`integration_grid`: (1/π)∫ Re(Ta Tb*) S dω. Compiled where the kernels are on
+    (:func:`_interior_loops`: the einsum's terms and sums in its order, the same numbers bit for bit)."""
+    if _interior_kernel is not None and Ta.dtype == Tb.dtype == np.complex128 and S.dtype == np.float64:
+        out = np.empty((Ta.shape[0], Tb.shape[0]))
+        _interior_kernel(Ta, Tb, S, weights, Ta is Tb, out)
+        return out
     return np.einsum("ak,bk->ab", Ta * (S * weights), np.conj(Tb)).real
+
+
+def _interior_loops(Ta, Tb, S, w, symmetric, out):  # pragma: no cover - compiled by numba
+    """:func:`interior_covariance`: out[a, b] = Σ_k (Re Ta[a, k] S[k] w[k]) Re Tb[b, k] + (Im Ta[a, k] S[k] w[k])
+    Im Tb[b, k], each term the real part of numpy's (Ta · S w) conj(Tb) product (a complex times a real is the
+    real's two products) and the sum over the grid in its order, as numpy's einsum runs it: the same numbers bit
+    for bit (tests/core/test_kernels.py), without the complex temporaries. With one error's three transfers
+    (``symmetric``: Ta is Tb, the usual case) the nine sums in one pass over the grid, each transfer read once
+    (out[b, a] is summed on its own, as the einsum does: its terms round otherwise); otherwise pair by pair."""
+    A, K = Ta.shape
+    B = Tb.shape[0]
+    if symmetric and A == 3:
+        s00 = s01 = s02 = s10 = s11 = s12 = s20 = s21 = s22 = 0.0
+        for k in range(K):
+            sw = S[k] * w[k]
+            x0, x1, x2 = Ta[0, k], Ta[1, k], Ta[2, k]
+            r0, i0 = x0.real * sw, x0.imag * sw
+            r1, i1 = x1.real * sw, x1.imag * sw
+            r2, i2 = x2.real * sw, x2.imag * sw
+            s00 += r0 * x0.real + i0 * x0.imag
+            s01 += r0 * x1.real + i0 * x1.imag
+            s02 += r0 * x2.real + i0 * x2.imag
+            s10 += r1 * x0.real + i1 * x0.imag
+            s11 += r1 * x1.real + i1 * x1.imag
+            s12 += r1 * x2.real + i1 * x2.imag
+            s20 += r2 * x0.real + i2 * x0.imag
+            s21 += r2 * x1.real + i2 * x1.imag
+            s22 += r2 * x2.real + i2 * x2.imag
+        out[0, 0], out[0, 1], out[0, 2] = s00, s01, s02
+        out[1, 0], out[1, 1], out[1, 2] = s10, s11, s12
+        out[2, 0], out[2, 1], out[2, 2] = s20, s21, s22
+        return
+    for a in range(A):
+        for b in range(B):
+            acc = 0.0
+            for k in range(K):
+                sw = S[k] * w[k]
+                x, y = Ta[a, k], Tb[b, k]
+                acc += (x.real * sw) * y.real + (x.imag * sw) * y.imag
+            out[a, b] = acc
+
+
+_interior_kernel = kernels.jit(_interior_loops)
 
 
 @dataclass(eq=False)
@@ -1123,6 +1171,12 @@ def warm_up() -> None:
     enough, the autoregressive forms only where a coloured noise is found)."""
     if _selected_kernel is not None:
         _selected_gram(4, 1e6, 32, 16, 0.01, True)
+    if _interior_kernel is not None:  # as the noise part calls it: transfers and weights read-only (kept)
+        T, T2, w = np.ones((3, 4), complex), np.ones((3, 4), complex), np.ones(4)
+        for a in (T, T2, w):
+            a.setflags(write=False)
+        interior_covariance(T, T, np.ones(4), w)
+        interior_covariance(T, T2, np.ones(4), w)
     if _half_line_kernel is not None:
         half_line_rows(4, 1e6, 4, 16)
     if _ar_forms_kernel is not None:

@@ -32,8 +32,8 @@ KERNELS = [(dynamics, "_frames_kernel"), (whittaker, "_residual_kernel"), (bandw
            (operators, "_central_rows_kernel"), (frames, "chunk_kernel"),
            (noise, "_norms_kernel"), (spectra, "_fit_kernel"),
            (operators, "_ar_forms_kernel"), (operators, "_selected_kernel"), (noise, "_level_test_kernel"),
-           (operators, "_half_line_kernel"), (spectra, "_pairwise"), (spectra, "_bin_kernel"),
-           (spectra, "_bins_kernel"), (spectra, "_coherence_kernel")]
+           (operators, "_half_line_kernel"), (operators, "_interior_kernel"), (spectra, "_pairwise"),
+           (spectra, "_bin_kernel"), (spectra, "_bins_kernel"), (spectra, "_coherence_kernel")]
 
 
 def test_no_kernel_calls_a_compiled_function_of_another_module() -> None:
@@ -535,3 +535,22 @@ def test_selected_inversion_fixed_loops_are_the_general_loops_bit_for_bit(m) -> 
                 args = (operators._whittaker_band(N, m, lam), operators._dtd_band(N, m), lam, K, 0.01, fourth)
                 for u, v in zip(kernel(*args, True), kernel(*args, False)):
                     _identical(u, v)
+
+
+@pytest.mark.parametrize("spec", [ProcessingSpec(), ProcessingSpec(filter="butterworth"),
+                                  ProcessingSpec(derivative="spline")], ids=["whittaker", "butterworth", "spline"])
+def test_interior_covariance_compiled_bit_for_bit(monkeypatch, spec) -> None:
+    """The interior covariance (1/π)∫ Re(Ta Tb*) S dω on the integration grid: compiled (one pass for an error's
+    own three transfers, pair by pair for two errors') and numpy's einsum, the same numbers bit for bit, on the
+    transfers of real operators (closed form and impulse responses) under coloured and white spectra."""
+    n, fs = 1000, 100.0
+    t = np.arange(n) / fs
+    k = process(t, np.cumsum(RNG.normal(size=(n, 3)), axis=0) * 0.01, spec)
+    ops = [operators.theta_operator(j, "θ", k.applied, fs) for j in range(3)]
+    grid, w, n_grid = operators.integration_grid(ops)
+    for S in (spectra.NoiseSpectrum(fs, 1e-6, "ar1", 4e-5, 6.4)(grid),
+              spectra.NoiseSpectrum(fs, 1e-6, "ar2", 4e-5, 15.0, 0.2)(grid), np.full(grid.size, 2e-6)):
+        for Ta, Tb in [(op.transfers(grid, n_grid),) * 2 for op in ops] + [
+                (ops[0].transfers(grid, n_grid), ops[2].transfers(grid, n_grid))]:
+            a, b = _both(monkeypatch, operators, "_interior_kernel", operators.interior_covariance, Ta, Tb, S, w)
+            _identical(a, b)
