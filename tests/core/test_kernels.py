@@ -480,6 +480,43 @@ def test_uncertainty_chunk_pass_compiled_within_rounding(monkeypatch, case) -> N
         assert noise.NoisePart(sources, n, rho).cross
 
 
+@pytest.mark.parametrize("case", ["levels and cross blocks", "moving base, springs, gravity sd", "linear, 40 frames"])
+def test_uncertainty_chunk_pass_a_frames_values_do_not_depend_on_its_lane(case) -> None:
+    """The compiled chunk pass runs blocks of frames.LANES frames in lockstep, each frame's operations in their own
+    order: a frame's sds are the same bytes whichever lane and block it falls in. Chunks of 8192, 97 (blocks of 32
+    and a short last one), 33 (a block of 1 after a full one), 31 and 5 (fewer frames than lanes) and 1 put every
+    frame in other lanes and blocks (and a short block's spare lanes hold the block before's frames); the noise
+    part's end rows (the first and last frames) and its levels are in the case of the matrix recording."""
+    import sys
+    from pathlib import Path
+
+    if case.startswith("levels"):
+        sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "bench"))
+        import mocap_signals as ms
+
+        _, t, y = ms.recording("brisk", "wobble", 100.0, 0)
+        k, subject, kw = process(t, y), Subject.default(), {}
+    else:
+        n = 40 if "40" in case else 700
+        t = np.arange(n) / 100.0
+        th = np.radians(np.array([8.0, 25.0, 35.0]) * np.sin(2 * np.pi * np.array([0.4, 0.9, 1.3]) * t[:, None]))
+        th += RNG.normal(0, 0.003, th.shape)
+        base = np.column_stack([0.3 * t, 0.02 * np.sin(5 * t)]) if "base" in case else None
+        k = process(t, th) if base is None else process(t, th, base=base)
+        subject = Subject.create(stiffness=[800, 500, 300]) if "springs" in case else Subject.default()
+        kw = {"subject_sd": {"mass": 2.0, "stiffness": [50, 50, 50], "gravity": 0.05}} if "springs" in case else {}
+        kw["model"] = "linear" if "linear" in case else "nonlinear"
+    ref = uncertainty.estimate(k, subject, chunk=8192, **kw)
+    assert frames.LANES < k.n_frames
+    for chunk in (97, 33, 31, 5, 1):
+        u = uncertainty.estimate(k, subject, chunk=chunk, **kw)
+        for part in uncertainty.PARTS:
+            for key in ("F", "joint_moments"):
+                x, y = u.parts[part][key], ref.parts[part][key]
+                assert np.array_equal(x, y) and np.array_equal(np.signbit(x), np.signbit(y)), (chunk, part, key)
+        assert np.array_equal(u.F, ref.F) and np.array_equal(u.joint_moments, ref.joint_moments), chunk
+
+
 @pytest.mark.parametrize("r", [1, 6, 9, 17])
 def test_moment_norms_compiled_within_rounding(monkeypatch, r) -> None:
     """The squared norms of F's rows and of the moments' rows (their sums): the compiled loop sums each inner
