@@ -136,11 +136,12 @@ def _estimate(raw: np.ndarray, smoothed: np.ndarray, ops: list[ChannelOperator],
     transfer2 = np.abs(1.0 - T0) ** 2
     spectra = fit_residuals(P, omega, dof, transfer2, fs, fc, L)
     out = []
+    frames = int(sum(w.stop - w.start for w in wins))
     for j in range(k):
         sp = spectra[j]
         sp = NoiseSpectrum(sp.fs, sp.white, sp.kind, sp.level, sp.corner_hz, sp.damping,
                            {**sp.basis, "source": "estimated from the smoother's residual", "smoothing_cutoff_hz":
-                            float(fc[j]), "frames": int(sum(w.stop - w.start for w in wins)), "windows": len(wins)})
+                            float(fc[j]), "frames": frames, "windows": len(wins)})
         out.append(_Estimate(sp, r[:, j], transfer2[:, j], float(fc[j])))
     rho = np.eye(k)
     info: dict[str, Any] = {}
@@ -733,11 +734,12 @@ def noise_sources(kin: Any, *, theta_sd: np.ndarray | None = None, theta_dot_sd:
                                                            if k != "source"}})
         spectra.append(spectrum)
         scales.append(1.0 if theta_sd is None or e.spectrum.variance <= 0 else spectrum.variance / e.spectrum.variance)
-    levels = _levels([(ops[j], *_estimated_parts(spectra[j], scales[j]), est[j].residual) for j in range(3)], n)
+    parts = [_estimated_parts(spectra[j], scales[j]) for j in range(3)]
+    levels = _levels([(ops[j], *parts[j], est[j].residual) for j in range(3)], n)
     for j in range(3):
         e, spectrum = est[j], spectra[j]
         sources += _parts(f"measurement noise of {names[j]}", j, ops[j], spectrum, e, fs, n, scale=scales[j],
-                          level=levels[j])
+                          level=levels[j], split=parts[j] if scales[j] == 1.0 else None)
         level_info = sources[-1].echo.get("level_info", {})
         angle_echo.append({"angle": names[j], **spectrum.describe(), **level_info})
         if spectrum.basis.get("why", "").startswith("too short"):
@@ -831,12 +833,13 @@ def _estimated_parts(spectrum: NoiseSpectrum, scale: float) -> tuple[NoiseSpectr
 
 
 def _parts(name: str, channel: int, op: ChannelOperator, spectrum: NoiseSpectrum, e: _Estimate, fs: float, n: int,
-           scale: float = 1.0, level: tuple[np.ndarray | None, dict[str, Any]] | None = None) -> list[Source]:
+           scale: float = 1.0, level: tuple[np.ndarray | None, dict[str, Any]] | None = None,
+           split: tuple[NoiseSpectrum, NoiseSpectrum | None] | None = None) -> list[Source]:
     """A noise as its sources: the white part (constant level) and the coloured part (its level from
     the residual's local power), or the white noise alone (its level likewise). The level comes from
     the estimate (``scale``: the stated spectrum's variance over the estimate's), as a modulation of
-    mean 1."""
-    white_part, coloured = _split(spectrum)
+    mean 1. ``split``: :func:`_split` of ``spectrum`` where the caller made it already."""
+    white_part, coloured = _split(spectrum) if split is None else split
     if level is None:
         level = _levels([(op, *_estimated_parts(spectrum, scale), e.residual)], n)[0]
     level, info = level
@@ -863,15 +866,15 @@ def _levels(items: list[tuple[ChannelOperator, NoiseSpectrum, NoiseSpectrum | No
     made a handful of calls of its own (at 1000 frames those calls, not their arithmetic, were the cost)."""
     out: list[tuple[np.ndarray | None, dict[str, Any]] | None] = [None] * len(items)
     prepared = []
-    by_grid: dict[int, list[int]] = {}
+    by_grid: dict[int, tuple[tuple[np.ndarray, np.ndarray, int], list[int]]] = {}
     for i, (op, white_part, coloured, _) in enumerate(items):
         if white_part.variance + (0.0 if coloured is None else coloured.variance) <= 0 or n < 16:
             out[i] = (None, {"level": "constant"})
             continue
-        by_grid.setdefault(integration_grid([op])[2], []).append(i)
+        on = integration_grid([op])
+        by_grid.setdefault(on[2], (on, []))[1].append(i)
     kernels_of: dict[int, tuple] = {}
-    for n_grid, members in by_grid.items():
-        grid, weights, _ = integration_grid([items[members[0]][0]])
+    for (grid, weights, n_grid), members in by_grid.values():
         R = []
         m = len(members)
         # the autocovariances (rows 0 .. m − 1) and the θ̈ kernels (rows m ..), in one transform

@@ -197,10 +197,14 @@ def periodograms(r: np.ndarray, windows: list[slice]) -> tuple[np.ndarray, np.nd
     ia, ib = _pairs(k)
     P = np.zeros((K, k))
     C = np.zeros((ia.size, K))
+    tapered = np.empty((L, k))
     for w in windows:
         seg = r[w]
-        seg = seg - np.add.reduce(seg, axis=0) / L  # seg.mean(axis=0), without its Python-level steps
-        X = np.fft.rfft(seg * taper[:, None], axis=0)
+        if _taper_kernel is not None and k >= 2 and seg.flags.c_contiguous:
+            _taper_kernel(seg, taper, tapered)  # numpy's column means and products, bit for bit, in one pass
+        else:
+            np.multiply(seg - seg.mean(axis=0), taper[:, None], out=tapered)
+        X = np.fft.rfft(tapered, axis=0)
         P += X.real ** 2 + X.imag ** 2
         XT = X.T
         # the pairs' complex products as rows (numpy's complex multiply, the same numbers as in the (K, k, k)
@@ -209,6 +213,27 @@ def periodograms(r: np.ndarray, windows: list[slice]) -> tuple[np.ndarray, np.nd
     P /= s2 * len(windows)
     C *= 1.0 / (s2 * len(windows))  # what numpy's complex division by the real s2·windows does to a real part
     return _frequencies(L), P, C, 2.0 * len(windows) * eff
+
+
+def _taper_loops(seg, taper, out):  # pragma: no cover - compiled by numba
+    """(seg − its column means) · taper into out (L, k ≥ 2), as :func:`periodograms`' numpy code makes it: each
+    column's sum row by row in order from +0 (numpy's sum over the first axis of a C-ordered array of two or more
+    columns; a single column it sums pairwise, so :func:`periodograms` leaves k = 1 to numpy), divided by L, then
+    the difference and the product: the same numbers bit for bit (tests/core/test_kernels.py), where numpy's mean
+    over the short rows of a (L, 3) array took ~12 µs."""
+    L, k = seg.shape
+    mean = np.zeros(k)
+    for i in range(L):
+        for j in range(k):
+            mean[j] += seg[i, j]
+    for j in range(k):
+        mean[j] /= L
+    for i in range(L):
+        for j in range(k):
+            out[i, j] = (seg[i, j] - mean[j]) * taper[i]
+
+
+_taper_kernel = kernels.jit(_taper_loops)
 
 
 @lru_cache(maxsize=8)
@@ -832,6 +857,10 @@ def warm_up() -> None:
     """Compile (or load) the coherence's, bins' and fits' kernels (:func:`hns_core.uncertainty.warm_up` calls it)."""
     if _coherence_kernel is not None:
         _coherence_kernel(np.ones((4, 3)), np.ones((4, 3)), np.ones((3, 4)), np.empty((3, 4)))
+    if _taper_kernel is not None:
+        seg = np.ones((6, 3))
+        _taper_kernel(seg[1:5], _taper(4)[0], np.empty((4, 3)))
+        _taper_kernel(np.ones((4, 2))[0:4], _taper(4)[0], np.empty((4, 2)))
     if _bins_kernel is not None:
         edges, offsets = _column_edges(((1, 5), None, (1, 3)))
         _bins_kernel(np.ones((6, 3)), np.ones((6, 3)), _frequencies(10), edges, offsets, 2.0, np.empty((4, 3, 2)))

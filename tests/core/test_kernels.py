@@ -33,7 +33,8 @@ KERNELS = [(dynamics, "_frames_kernel"), (whittaker, "_residual_kernel"), (bandw
            (noise, "_norms_kernel"), (spectra, "_fit_kernel"),
            (operators, "_ar_forms_kernel"), (operators, "_selected_kernel"), (noise, "_level_test_kernel"),
            (operators, "_half_line_kernel"), (operators, "_interior_kernel"), (spectra, "_pairwise"),
-           (spectra, "_bin_kernel"), (spectra, "_bins_kernel"), (spectra, "_coherence_kernel")]
+           (spectra, "_bin_kernel"), (spectra, "_bins_kernel"), (spectra, "_coherence_kernel"),
+           (spectra, "_taper_kernel")]
 
 
 def test_no_kernel_calls_a_compiled_function_of_another_module() -> None:
@@ -370,6 +371,27 @@ def test_pairwise_sum_is_numpys_bit_for_bit() -> None:
                 seg = np.add.reduceat(x[lo:lo + n], [0])
                 _identical(np.atleast_1d(x[lo] + spectra._pairwise(x, lo + 1, n - 1)), seg)
     _identical(np.atleast_1d(np.float64(spectra._pairwise(np.array([-0.0, -0.0]), 0, 2))), np.atleast_1d(-0.0))
+
+
+def test_periodogram_taper_compiled_bit_for_bit() -> None:
+    """spectra._taper_kernel: a window's residual minus its column means, times the taper, as numpy's
+    (seg − seg.mean(axis=0)) · taper gives it, bit for bit: two to four columns (numpy then sums each column row
+    by row), windows of 1 to 20000 rows cut from a longer array, offsets and magnitudes far apart, a constant
+    column and one of signed zeros."""
+    for trial in range(400):
+        L = int(RNG.integers(1, 20001)) if trial % 4 else int(RNG.integers(1, 40))
+        k = int(RNG.integers(2, 5))
+        r = RNG.normal(0.0, 1.0, (L + 30, k)) * 10.0 ** RNG.uniform(-12, 4, k) + RNG.uniform(-5.0, 5.0, k)
+        if trial % 5 == 0:
+            r[:, 0] = 0.3
+        if trial % 7 == 0:
+            r[:, -1] = -0.0
+        lo = int(RNG.integers(0, 30))
+        seg = r[lo:lo + L]
+        taper = RNG.random(L)
+        got = np.empty((L, k))
+        spectra._taper_kernel(seg, taper, got)
+        _identical(got, (seg - seg.mean(axis=0)) * taper[:, None])
 
 
 def test_fit_bins_and_coherence_compiled_bit_for_bit(monkeypatch) -> None:
