@@ -25,14 +25,15 @@ chunk:
 
 Nothing of size (m, 3, 11) or (3m, r) is made: the frames go through in blocks of :data:`LANES`, in lockstep,
 their rows in one small work array with the lane (the frame) innermost, so that the compiler's loop vectoriser
-runs each step for 8 frames at a time (AVX-512; numba's SLP vectoriser is off). Every frame's operations are
-the ones it had alone, in the same order (no fast-math: nothing is reassociated or fused), so a frame's values
-do not depend on its block; sin and cos stay libm's, one frame at a time, and so do the end rows' terms (the
-few frames within reach of an end). The kernel is one flat function (a call per frame to a compiled helper
-taking arrays cost more than the arithmetic). Products and sums run in plain loops where numpy used BLAS or
-einsum, so the sds agree with the numpy code (what runs with ``HNS_NUMBA=0``) to rounding: ≤ 1e-13 relative
-(tests/core/test_kernels.py), the smoothing part's to 1e-13 of its peak where C δ crosses zero. When
-equations.py's formulas change, this kernel must follow.
+runs each step for several frames at once (8 with AVX-512, 4 with AVX2; numba's SLP vectoriser is off). Every
+frame's operations are the ones it had alone, in the same order (no fast-math: nothing is reassociated or
+fused), so a frame's values do not depend on its block; sin and cos stay libm's, one frame at a time, and so do
+the reads of the end rows' covariances (each frame's at its own distance to the end), whose forms then run in
+lockstep too. The kernel is one flat function (a call per frame to a compiled helper taking arrays cost more
+than the arithmetic). Products and sums run in plain loops where numpy used BLAS or einsum, so the sds agree
+with the numpy code (what runs with ``HNS_NUMBA=0``) to rounding: ≤ 1e-13 relative (tests/core/test_kernels.py),
+the smoothing part's to 1e-13 of its peak where C δ crosses zero. When equations.py's formulas change, this
+kernel must follow.
 """
 
 from __future__ import annotations
@@ -78,8 +79,10 @@ def _chunk_loops(th, thd, thdd, acc, has_base, linear, M0, gamma, g, Kc, ell, k,
     wk = np.zeros((_Y + 3, 11, LANES))
     lvb = np.ones((max(nb, 1), LANES))  # the blocks' levels
     R = np.zeros((3, 16, LANES))  # the resolved springs' and gravity's columns
-    S = np.zeros((max(nb, 1), 3, 3))
-    rr = np.ones((max(nb, 1), 3))
+    # the end rows' terms by lane: Σ(t) − Σ₀, Σ(t)'s sds over Σ₀'s, whether the block's end rows reach the frame
+    S = np.zeros((max(nb, 1), 3, 3, LANES))
+    rr = np.ones((max(nb, 1), 3, LANES))
+    act = np.zeros((max(nb, 1), LANES))
     mu01, mu02, mu12 = M0[0, 1], M0[0, 2], M0[1, 2]
     M00, M11, M22 = M0[0, 0], M0[1, 1], M0[2, 2]
     g0, g1, g2 = gamma[0], gamma[1], gamma[2]
@@ -276,53 +279,71 @@ def _chunk_loops(th, thd, thdd, acc, has_base, linear, M0, gamma, g, Kc, ell, k,
             for p in range(6):
                 for ln in range(B):
                     wk[_VAR, p, ln] += wk[_LT, p, ln]
-        if near:  # the end rows' own covariance (NoisePart._end_terms), frame by frame; a block past its end rows adds
-            # zero
-            for ln in range(L):
+        if near:  # the end rows' own covariance (NoisePart._end_terms); a block past its end rows adds nothing
+            for ln in range(B):  # each lane's rows at its own distance to the end (scattered reads: lane by lane)
                 frame = start + i0 + ln
                 ti = min(frame, n - 1 - frame)
-                if ti >= reach:
-                    continue
+                on = ln < L and ti < reach  # a spare lane never
+                wk[_LT, 9, ln] = 1.0 if on else 0.0
                 at_end = (n - 1 - frame) < frame
                 for b in range(nb):
                     d = dims[b]
-                    if ti >= K[b]:
+                    if not on or ti >= K[b]:
+                        act[b, ln] = 0.0
                         for a in range(d):
-                            rr[b, a] = 1.0
+                            rr[b, a, ln] = 1.0
+                            for cc in range(d):
+                                S[b, a, cc, ln] = 0.0
                         continue
+                    act[b, ln] = 1.0
                     for a in range(d):  # S = Σ(t) − Σ₀ (z Σ(t) z − z Σ₀ z as one form), rr Σ(t)'s sds over Σ₀'s
                         for cc in range(d):
                             v = ends[b, ti, a, cc]
                             if at_end:
                                 v = v * (flip[b, a] * flip[b, cc])
                             if cc == a:
-                                rr[b, a] = np.sqrt(max(v, 0.0)) / np.sqrt(max(interior[b, a, a], 1e-300))
-                            S[b, a, cc] = v - interior[b, a, cc]
-                for p in range(6):
-                    acc_p = 0.0
-                    for b in range(nb):
-                        if ti >= K[b]:
-                            continue
-                        d = dims[b]
-                        q1 = 0.0
-                        for a in range(d):
-                            s1_ = 0.0
-                            for cc in range(d):
-                                s1_ += S[b, a, cc] * wk[p, idx[b, cc], ln]
-                            q1 += wk[p, idx[b, a], ln] * s1_
-                        acc_p += q1 * lvb[b, ln]
-                    for e in range(pairs.shape[0]):
-                        bj, bk = pairs[e, 0], pairs[e, 1]
-                        if ti >= K[bj] and ti >= K[bk]:  # both at their interior sds: r r − 1 = 0
-                            continue
-                        qf = 0.0
-                        for a in range(dims[bj]):
-                            u = 0.0
-                            for cc in range(dims[bk]):
-                                u += X[e, a, cc] * (rr[bj, a] * rr[bk, cc] - 1.0) * wk[p, idx[bk, cc], ln]
-                            qf += wk[p, idx[bj, a], ln] * u
-                        acc_p += 2.0 * qf * np.sqrt(lvb[bj, ln] * lvb[bk, ln])
-                    wk[_VAR, p, ln] += acc_p
+                                rr[b, a, ln] = np.sqrt(max(v, 0.0)) / np.sqrt(max(interior[b, a, a], 1e-300))
+                            S[b, a, cc, ln] = v - interior[b, a, cc]
+            for p in range(6):  # the forms in lockstep, each term added only where its block's end rows reach
+                for ln in range(B):
+                    wk[_LT, 6, ln] = 0.0
+                for b in range(nb):
+                    d = dims[b]
+                    for ln in range(B):
+                        wk[_LT, 7, ln] = 0.0
+                    for a in range(d):
+                        for ln in range(B):
+                            wk[_LT, 8, ln] = 0.0
+                        for cc in range(d):
+                            rc = idx[b, cc]
+                            for ln in range(B):
+                                wk[_LT, 8, ln] += S[b, a, cc, ln] * wk[p, rc, ln]
+                        ra = idx[b, a]
+                        for ln in range(B):
+                            wk[_LT, 7, ln] += wk[p, ra, ln] * wk[_LT, 8, ln]
+                    for ln in range(B):
+                        if act[b, ln] != 0.0:
+                            wk[_LT, 6, ln] += wk[_LT, 7, ln] * lvb[b, ln]
+                for e in range(pairs.shape[0]):
+                    bj, bk = pairs[e, 0], pairs[e, 1]
+                    for ln in range(B):
+                        wk[_LT, 7, ln] = 0.0
+                    for a in range(dims[bj]):
+                        for ln in range(B):
+                            wk[_LT, 8, ln] = 0.0
+                        for cc in range(dims[bk]):
+                            x, rc = X[e, a, cc], idx[bk, cc]
+                            for ln in range(B):
+                                wk[_LT, 8, ln] += x * (rr[bj, a, ln] * rr[bk, cc, ln] - 1.0) * wk[p, rc, ln]
+                        ra = idx[bj, a]
+                        for ln in range(B):
+                            wk[_LT, 7, ln] += wk[p, ra, ln] * wk[_LT, 8, ln]
+                    for ln in range(B):  # both at their interior sds: r r − 1 = 0, not added
+                        if act[bj, ln] != 0.0 or act[bk, ln] != 0.0:
+                            wk[_LT, 6, ln] += 2.0 * wk[_LT, 7, ln] * np.sqrt(lvb[bj, ln] * lvb[bk, ln])
+                for ln in range(B):
+                    if wk[_LT, 9, ln] != 0.0:
+                        wk[_VAR, p, ln] += wk[_LT, 6, ln]
         for p in range(6):
             for ln in range(L):
                 o_noise[i0 + ln, p] = max(wk[_VAR, p, ln], 0.0)  # a variance until the last pass
