@@ -162,11 +162,13 @@ def _compiled_chunks(kin: Any, subject: Subject, noise: NoisePart, linear: bool,
     (sin θ and cos θ included), written into ``out`` and ``total``.
     Every argument has one type whatever the request (the kernel compiles once, at the warm-up)."""
     n = kin.n_frames
-    th_all = np.ascontiguousarray(kin.theta, dtype=float)
-    thd_all = np.ascontiguousarray(kin.theta_dot, dtype=float)
-    thdd_all = np.ascontiguousarray(kin.theta_ddot, dtype=float)
+    # read-only views whether the kinematics' arrays are (processed) or not (posted derivatives, a base made
+    # here): numba types a read-only array apart, and each of the kernel's signatures costs ~15 s to compile
+    th_all = _read_only(kin.theta)
+    thd_all = _read_only(kin.theta_dot)
+    thdd_all = _read_only(kin.theta_ddot)
     has_base = kin.base_ddot is not None
-    a_all = np.ascontiguousarray(kin.base_ddot, dtype=float) if has_base else np.zeros((0, 2))
+    a_all = _read_only(kin.base_ddot if has_base else np.zeros((0, 2)))
     D = len(STATE) if has_base else len(STATE) - 2
     M0, gamma, ell, k, A, Kc = _constants(subject)
     noise_arrays = noise.kernel_arrays(D)  # the factor (3 arrays), the blocks (5), then levels, the rest
@@ -184,6 +186,13 @@ def _compiled_chunks(kin: Any, subject: Subject, noise: NoisePart, linear: bool,
                             *noise_arrays[:8], noise.chunk_levels(start, m), *noise_arrays[8:], start, n,
                             delta[sl] if smoothing else no_delta, smoothing, UNIFORM_FACTOR, LJG, subj, resolved, G,
                             springs, gravity, out["noise"][sl], out["smoothing"][sl], out["subject"][sl], total[sl])
+
+
+def _read_only(x: Any) -> np.ndarray:
+    """x as a C-contiguous float array (no copy when it is one already), through a read-only view."""
+    v = np.ascontiguousarray(x, dtype=float).view()
+    v.flags.writeable = False
+    return v
 
 
 def _with_moments(dF: np.ndarray) -> np.ndarray:

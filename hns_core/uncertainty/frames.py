@@ -502,11 +502,13 @@ def warm_up() -> None:
         return
     m, nb = 4, 1
     x, e3, ones = np.full((m, 3), 0.1), np.eye(3), np.ones(3)
+    no_base = np.zeros((0, 2))
+    x.flags.writeable = no_base.flags.writeable = False  # the kinematics as _compiled_chunks passes them
     factor = (np.ones((2, 9)), np.zeros((2, 9), dtype=np.int64), np.full(2, 9, dtype=np.int64))
     blocks = (np.zeros((nb, 3), dtype=np.int64), np.ones(nb, dtype=np.int64), np.ones((nb, 3, 3)))
     ends = (np.ones((nb, 2, 3, 3)), np.full(nb, 2, dtype=np.int64), np.ones((nb, 3)))
     flags = np.ones(nb, dtype=np.bool_), np.zeros(0, dtype=np.bool_)
-    chunk_kernel(x, x, x, np.zeros((0, 2)), False, False, e3, ones, 9.81, e3, e3, ones, e3, True,
+    chunk_kernel(x, x, x, no_base, False, False, e3, ones, 9.81, e3, e3, ones, e3, True,
                  *factor, True, *blocks, flags[0], np.ones((nb, m)), np.zeros((0, 2), dtype=np.int64),
                  np.zeros((0, 3, 3)), flags[1], *ends, 2, 0, m, np.zeros((m, 11)), True, 1.0, np.ones((9, 2)), True,
                  True, np.ones((16, 2)), True, True, *(np.empty((m, 6)) for _ in range(4)))

@@ -613,3 +613,23 @@ def test_interior_covariance_compiled_bit_for_bit(monkeypatch, spec) -> None:
                 (ops[0].transfers(grid, n_grid), ops[2].transfers(grid, n_grid))]:
             a, b = _both(monkeypatch, operators, "_interior_kernel", operators.interior_covariance, Ta, Tb, S, w)
             _identical(a, b)
+
+
+@pytest.mark.skipif(not kernels.ENABLED, reason="the compiled kernels are switched off (HNS_NUMBA=0)")
+def test_the_chunk_kernel_compiles_once_whatever_the_kinematics() -> None:
+    """uncertainty._compiled_chunks hands frames.chunk_kernel every argument with one type, read-only kinematics
+    included, whether they come processed (read-only), posted with their derivatives (writable) or with a base:
+    after frames.warm_up and estimates of all three the kernel holds one signature (each one more is ~15 s of
+    compilation at a cold start; three were compiled before read-only views were passed)."""
+    frames.warm_up()
+    t = np.arange(600) / 100.0
+    th = np.radians(np.array([8.0, 25.0, 35.0]) * np.sin(2 * np.pi * np.array([0.4, 0.9, 1.3]) * t[:, None]))
+    th += RNG.normal(0, 0.003, th.shape)
+    w = 2 * np.pi * np.array([0.4, 0.9, 1.3])
+    amp = np.radians([8.0, 25.0, 35.0])
+    posted = process(t, th, theta_dot=amp * w * np.cos(w * t[:, None]),
+                     theta_ddot=-amp * w ** 2 * np.sin(w * t[:, None]))
+    based = process(t, th, base=np.column_stack([0.3 * t, 0.02 * np.sin(5 * t)]))
+    for k in (process(t, th), posted, based):
+        uncertainty.estimate(k, Subject.default())
+    assert len(frames.chunk_kernel.signatures) == 1, frames.chunk_kernel.signatures
