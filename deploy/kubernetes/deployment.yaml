@@ -90,7 +90,9 @@ spec:
               cpu: "2"
               memory: 14Gi
           # A worker listens only once its warm-up is done (uvicorn serves after the lifespan
-          # startup): until the first is warm, probes are refused; ~4 s here. Up to 2 minutes.
+          # startup): until the first is warm, probes are refused. The numba cache is in the /tmp
+          # emptyDir, empty at a pod's start: each worker compiles the kernels, ~41 s of CPU (6246e61,
+          # 2 cores for 2 workers). Up to 2 minutes.
           startupProbe:
             httpGet: {path: /livez, port: http}
             periodSeconds: 2
