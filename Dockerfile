@@ -20,6 +20,12 @@ COPY service ./service
 # A regular (non-editable) install: the venv then holds everything and is copied whole.
 RUN /opt/venv/bin/pip install . \
  && /opt/venv/bin/python -c "import service.app, hns_core.dynamics"
+# The compiled kernels' cache (numba), made once here by a worker's own warm-up (service/runtime.py),
+# outside /src so that it is keyed by the venv's files, whose times COPY --from keeps: a worker then
+# loads it instead of compiling ~40 s of CPU. numba writes where it reads its cache and the root is
+# read-only at run time, so python -m service copies it into NUMBA_CACHE_DIR (HNS_NUMBA_CACHE_SEED).
+RUN cd / && NUMBA_CACHE_DIR=/opt/numba-cache OPENBLAS_NUM_THREADS=1 /opt/venv/bin/python -c \
+    "from service.runtime import Runtime; from service.settings import Settings; Runtime(Settings()).warm_up()"
 
 # --- run: the venv and an unprivileged user, nothing else ----------------------------------
 FROM python:3.11-slim-bookworm
@@ -32,6 +38,7 @@ RUN apt-get update \
 RUN groupadd --gid 10001 hns \
  && useradd --uid 10001 --gid hns --no-create-home --home-dir /nonexistent --shell /usr/sbin/nologin hns
 COPY --from=build /opt/venv /opt/venv
+COPY --from=build /opt/numba-cache /opt/numba-cache
 ENV PATH=/opt/venv/bin:$PATH \
     PYTHONDONTWRITEBYTECODE=1 \
     PYTHONUNBUFFERED=1 \
@@ -39,7 +46,8 @@ ENV PATH=/opt/venv/bin:$PATH \
     HNS_PORT=8000 \
     HNS_WORKERS=2 \
     HNS_GRACEFUL_SHUTDOWN_SECONDS=60 \
-    NUMBA_CACHE_DIR=/tmp/numba-cache
+    NUMBA_CACHE_DIR=/tmp/numba-cache \
+    HNS_NUMBA_CACHE_SEED=/opt/numba-cache
 USER 10001:10001
 WORKDIR /tmp
 EXPOSE 8000

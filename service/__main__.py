@@ -7,14 +7,16 @@ options override them.
 from __future__ import annotations
 
 import argparse
+import logging
 import os
+import shutil
 import sys
 from pathlib import Path
 
 import uvicorn
 from uvicorn.config import STARTUP_FAILURE
 
-from .observability import log_config, multiprocess_dir
+from .observability import configure_logging, log_config, multiprocess_dir
 from .settings import Settings
 from .supervisor import ServerConfig, Supervisor
 
@@ -33,6 +35,7 @@ def main(argv: list[str] | None = None) -> None:
     os.environ.update(HNS_HOST=args.host, HNS_PORT=str(args.port), HNS_WORKERS=str(args.workers),
                       HNS_LOG_LEVEL=args.log_level)
     _open_files_limit(env)
+    _seed_kernel_cache(env, args.log_level)
     # http: uvicorn's httptools protocol with the request head bounded (service/protocol.py: its time,
     # bytes and fields, pending connections per client, HNS_MAX_CONNECTIONS requests in progress); the
     # request body's own read timeout is BodyLimitMiddleware's (service/limits.py).
@@ -72,6 +75,33 @@ def serve(config: uvicorn.Config, metrics_dir: Path) -> None:
         pass
     if not server.started:
         sys.exit(STARTUP_FAILURE)
+
+
+def _seed_kernel_cache(env: Settings, log_level: str) -> None:
+    """HNS_NUMBA_CACHE_SEED's files copied into NUMBA_CACHE_DIR where they are missing there, before any
+    worker starts: the image builds the kernels' cache once (Dockerfile) where the root filesystem is
+    read-only at run time, while numba must be able to write where it reads its cache. A file already in
+    NUMBA_CACHE_DIR is kept (a restarted container's /tmp, or a cache the workers wrote). Nothing to copy,
+    or a copy that fails, only costs the compilation: a warning says so, and the workers compile."""
+    seed, cache = env.numba_cache_seed, os.environ.get("NUMBA_CACHE_DIR", "")
+    if not seed:
+        return
+    configure_logging(log_level)  # a JSON line like every other (before uvicorn configures its own)
+    log = logging.getLogger("hns.start")
+    if not cache:
+        log.warning("HNS_NUMBA_CACHE_SEED=%s is ignored: NUMBA_CACHE_DIR is not set", seed)
+        return
+    if not Path(seed).is_dir():
+        log.warning("HNS_NUMBA_CACHE_SEED=%s is not a directory: the workers compile the kernels", seed)
+        return
+
+    def copy_if_missing(src: str, dst: str) -> str:
+        return dst if os.path.exists(dst) else shutil.copy2(src, dst)  # keeps the files' times
+
+    try:
+        shutil.copytree(seed, cache, dirs_exist_ok=True, copy_function=copy_if_missing)
+    except OSError as e:
+        log.warning("could not copy the kernel cache %s into %s (%s): the workers compile the kernels", seed, cache, e)
 
 
 def _open_files_limit(env: Settings) -> None:

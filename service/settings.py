@@ -29,6 +29,7 @@
 | HNS_STREAM_MAX_UNSENT_BYTES | 4194304   | answers a client has not read (4 MiB); more closes it (1013) |
 | HNS_STREAM_MAX_MESSAGE_BYTES | 1048576  | largest message a stream may send (uvicorn's ws_max_size) |
 | HNS_STREAM_PATH          | direct       | data messages: `direct` (protocol to stream, service/ws.py) or `asgi` |
+| HNS_NUMBA_CACHE_SEED     | (none)       | a prebuilt kernel cache copied into NUMBA_CACHE_DIR at start (the image's) |
 """
 
 from __future__ import annotations
@@ -79,6 +80,7 @@ class Settings:
     stream_max_unsent_bytes: int = 4 * 1024 * 1024
     stream_max_message_bytes: int = 1024 * 1024
     stream_path: str = "direct"
+    numba_cache_seed: str = ""  # empty: none (the workers compile the kernels, or load NUMBA_CACHE_DIR's)
 
     def __post_init__(self) -> None:
         if self.stream_path not in ("direct", "asgi"):

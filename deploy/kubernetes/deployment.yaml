@@ -90,9 +90,10 @@ spec:
               cpu: "2"
               memory: 14Gi
           # A worker listens only once its warm-up is done (uvicorn serves after the lifespan
-          # startup): until the first is warm, probes are refused. The numba cache is in the /tmp
-          # emptyDir, empty at a pod's start: each worker compiles the kernels, ~41 s of CPU (6246e61,
-          # 2 cores for 2 workers). Up to 2 minutes.
+          # startup): until the first is warm, probes are refused. The image's prebuilt kernel cache
+          # is copied into the /tmp emptyDir at start (HNS_NUMBA_CACHE_SEED), so a worker loads its
+          # kernels: /livez ~8 s after start here; compiling them instead (another CPU model than the
+          # image was built on) is ~41 s of CPU per worker. Up to 2 minutes.
           startupProbe:
             httpGet: {path: /livez, port: http}
             periodSeconds: 2

@@ -209,6 +209,32 @@ def test_it_runs_unprivileged_with_only_its_volumes_writable(podman: pm.Podman,
 
 
 @pytest.mark.image
+def test_its_workers_load_the_kernels_the_image_built(podman: pm.Podman, container: tuple[str, str]) -> None:
+    """The Dockerfile builds numba's cache once (HNS_NUMBA_CACHE_SEED) and python -m service copies it into
+    NUMBA_CACHE_DIR, the emptyDir /tmp, before the workers start: once they are warm the cache holds exactly
+    the seed's files with their times, so no worker compiled a kernel (a compilation writes its index anew)."""
+    cid, url = container
+    assert httpx.get(url + "/readyz", timeout=5).status_code == 200  # every worker has warmed up
+    code = (
+        "import json, os, sys\n"
+        "def tree(root):\n"
+        "    out = {}\n"
+        "    for d, _, files in os.walk(root):\n"
+        "        for f in files:\n"
+        "            st = os.stat(os.path.join(d, f))\n"
+        "            out[os.path.relpath(os.path.join(d, f), root)] = [st.st_size, st.st_mtime_ns]\n"
+        "    return out\n"
+        "print(json.dumps({'seed': tree(os.environ['HNS_NUMBA_CACHE_SEED']),"
+        " 'cache': tree(os.environ['NUMBA_CACHE_DIR'])}))\n"
+    )
+    seen = json.loads(podman("exec", cid, "python", "-c", code).stdout)
+    assert any(name.endswith(".nbi") for name in seen["seed"]), sorted(seen["seed"])[:5]
+    cache, seed = seen["cache"], seen["seed"]
+    differ = sorted(k for k in cache.keys() | seed.keys() if cache.get(k) != seed.get(k))
+    assert not differ, differ
+
+
+@pytest.mark.image
 def test_every_log_line_is_json(podman: pm.Podman, container: tuple[str, str]) -> None:
     cid, url = container
     httpx.get(url + "/livez", timeout=5)
