@@ -298,29 +298,27 @@ def fit_residuals(P: np.ndarray, omega: np.ndarray, dof: float, transfer2: np.nd
     widths = [0 if edges is None else edges.size - 1 for _, edges in cols]
     bins = np.empty((4, k, max(widths)))
     bins[:] = _BIN_PADS
-    counts = [0] * k
     if _bins_kernel is not None:
         # every column in one compiled pass (numpy's sums, bit for bit), where numpy made a dozen calls per column
         edges, offsets = _column_edges(tuple(None if e is None else (int(e[0]), int(e[-1])) for _, e in cols))
         counts = _bins_kernel(P, transfer2, omega, edges, offsets, dof, bins).tolist()
-        cols_numpy: list = []
     else:
-        cols_numpy = cols
-    for j, (_, edges) in enumerate(cols_numpy):
-        if edges is None:
-            continue
-        k0 = int(edges[0])
-        cnt = np.diff(edges).astype(float)
-        starts = edges[:-1] - k0
-        T = transfer2[k0:k1, j]
-        Pb = np.add.reduceat(P[k0:k1, j], starts) / cnt
-        Tsum = np.add.reduceat(T, starts)
-        Tb = Tsum / cnt
-        wb = np.add.reduceat(T * omega[k0:k1], starts) / np.maximum(Tsum, np.finfo(float).tiny)
-        ok = (Tb > 0) & (Pb > 0)
-        m = int(ok.sum())
-        bins[0, j, :m], bins[1, j, :m], bins[2, j, :m], bins[3, j, :m] = Pb[ok], Tb[ok], cnt[ok] * dof, wb[ok]
-        counts[j] = m
+        counts = [0] * k
+        for j, (_, edges) in enumerate(cols):
+            if edges is None:
+                continue
+            k0 = int(edges[0])
+            cnt = np.diff(edges).astype(float)
+            starts = edges[:-1] - k0
+            T = transfer2[k0:k1, j]
+            Pb = np.add.reduceat(P[k0:k1, j], starts) / cnt
+            Tsum = np.add.reduceat(T, starts)
+            Tb = Tsum / cnt
+            wb = np.add.reduceat(T * omega[k0:k1], starts) / np.maximum(Tsum, np.finfo(float).tiny)
+            ok = (Tb > 0) & (Pb > 0)
+            m = int(ok.sum())
+            bins[0, j, :m], bins[1, j, :m], bins[2, j, :m], bins[3, j, :m] = Pb[ok], Tb[ok], cnt[ok] * dof, wb[ok]
+            counts[j] = m
     out: list[NoiseSpectrum | None] = [None] * k
     live = [j for j in range(k) if counts[j]]
     for j in range(k):
