@@ -698,7 +698,7 @@ class FrameDynamics:
 
         sub = self.subject
         spread = subject_spread(sub, sd)
-        self.spread = spread
+        self.subject_sd = sd  # the band's echo is made from these each time (subject_echo), not kept
         self.subject_slow = False
         self.subject_factor: np.ndarray | None = None
         self._spread_G: np.ndarray | None = None
@@ -1648,7 +1648,7 @@ class StreamProcessor:
         model = self.model
         fd = self.dynamics
         spread = fd.subject_factor is not None
-        from .uncertainty import _copied
+        from .uncertainty.subject_part import subject_echo
 
         return {"columns": ["F1_sd_Nm", "F2_sd_Nm", "F3_sd_Nm"] + [f"moment_{j}_sd_Nm" for j in
                                                                   ("lumbosacral", "cervicothoracic", "craniocervical")],
@@ -1658,7 +1658,7 @@ class StreamProcessor:
                 "includes": list(BAND_INCLUDES) + ([BAND_SUBJECT] if spread else []),
                 "excludes": list(BAND_EXCLUDES) + ([] if spread else [
                     "the subject's values: none have a spread here (every value was given, with sd 0)"]),
-                "subject": _copied(fd.spread.echo) if spread else None,
+                "subject": subject_echo(fd.subject, fd.subject_sd) if spread else None,
                 "learnt": "with the smoothing, at every learning step (the smoothing messages carry each one)",
                 "current": None if model is None or model.band is None else model.band.echo}
 

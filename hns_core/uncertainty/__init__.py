@@ -35,7 +35,7 @@ from ..subject import Subject
 from . import frames, noise, operators, spectra
 from .noise import STATE, NoisePart, _norms_with_moments, noise_sources
 from .smoothing import UNIFORM_FACTOR, smoothing_alternatives, smoothing_differences
-from .subject_part import check_sd, resolved_gradients, subject_spread
+from .subject_part import check_sd, resolved_gradients, subject_echo, subject_spread
 
 __all__ = ["Uncertainty", "estimate", "PARTS", "INCLUDES", "EXCLUDES", "check_sd", "warm_up"]
 
@@ -205,15 +205,6 @@ def _with_moments(dF: np.ndarray) -> np.ndarray:
     return out
 
 
-def _copied(x: Any) -> Any:
-    """A copy of a JSON-like echo (dicts and lists; the rest is immutable)."""
-    if isinstance(x, dict):
-        return {k: _copied(v) for k, v in x.items()}
-    if isinstance(x, list):
-        return [_copied(v) for v in x]
-    return x
-
-
 def estimate(kin: Any, subject: Subject, *, model: str = "nonlinear", theta_sd: np.ndarray | None = None,
              theta_dot_sd: np.ndarray | None = None, theta_ddot_sd: np.ndarray | None = None,
              subject_sd: Mapping[str, Any] | None = None, correlation: np.ndarray | None = None,
@@ -236,7 +227,8 @@ def estimate(kin: Any, subject: Subject, *, model: str = "nonlinear", theta_sd: 
     noise = NoisePart(sources, n, rho)
     alts, smooth_echo = smoothing_alternatives(kin.applied, fs)
     delta = smoothing_differences(kin, alts)
-    spread = subject_spread(subject, subject.sd if subject_sd is None else subject_sd)
+    sd = subject.sd if subject_sd is None else subject_sd
+    spread = subject_spread(subject, sd)
     # the subject part's gradient factor through the lumped parameters (the regressor's columns), plus the
     # springs' and gravity's columns when a spread reaches them (made once per spread)
     G, LJG, springs, gravity = spread.frame_factors(subject)
@@ -258,7 +250,7 @@ def estimate(kin: Any, subject: Subject, *, model: str = "nonlinear", theta_sd: 
                   "dynamics linearised per frame: dF = M(θ) dθ̈ + ∂F/∂θ dθ + ∂F/∂θ̇ dθ̇ (+ ∂F/∂a da)",
                   "end_frames": int(noise.reach)},
         "smoothing": smooth_echo,
-        "subject": _copied(spread.echo),
+        "subject": subject_echo(subject, sd),
         "units": "N·m",
     }
     notes.append("each force's standard uncertainty per frame (F1_sd..F3_sd, joint_moments_sd) is the root-sum-"

@@ -19,10 +19,10 @@ from typing import Any
 import numpy as np
 
 from .. import equations as eq
-from ..subject import DEFAULTS, Segment, Subject, check_sd
+from ..subject import DEFAULTS, Subject, check_sd
 from . import population as pop
 
-__all__ = ["SubjectSpread", "subject_spread", "check_sd"]
+__all__ = ["SubjectSpread", "subject_spread", "subject_echo", "check_sd"]
 
 _INERTIA_FACTOR = {"rod": 1.0 / 12.0, "sphere": 1.0 / 10.0}
 # the resolved values: 12 segment values (eq.RESOLVED_NAMES), then k1..k3, then g
@@ -34,12 +34,12 @@ _RG = 15
 @dataclass(frozen=True, eq=False)
 class SubjectSpread:
     """The primaries with a spread: their names, the Jacobian of the 16 resolved values in them
-    (16, P), the factor of their covariance (P, P) (Σ = F Fᵀ), and the echo."""
+    (16, P) and the factor of their covariance (P, P) (Σ = F Fᵀ). Numbers only: the echo is made per
+    request (:func:`subject_echo`)."""
 
     names: tuple[str, ...]
     jacobian: np.ndarray
     factor: np.ndarray
-    echo: dict[str, Any]
 
     @property
     def empty(self) -> bool:
@@ -92,12 +92,23 @@ _SPREADS: dict[tuple, SubjectSpread] = {}
 
 
 def _subject_spread(subject: Subject, sd: dict[str, Any]) -> SubjectSpread:
+    """The primaries with a spread (sd > 0), their Jacobian and the factor of their covariance: the
+    population's correlations among the correlated defaults, the rest independent."""
     chain = _Resolved(subject)
-    p = _Primaries()
-    _body_primaries(p, chain, subject, sd)
-    for i, s in enumerate(subject.segments):
-        _segment_primaries(p, chain, subject, sd, i, s)
-    return p.spread()
+    spread = [(n, s) for n, (s, _) in _parameters(subject, sd).items() if s > 0]
+    names = [n for n, _ in spread]
+    P = len(names)
+    J = np.stack([_column(n, subject, chain) for n in names], axis=1) if P else np.zeros((16, 0))
+    R = np.eye(P)
+    for a in range(P):
+        for b in range(P):
+            if a != b and names[a] in pop.CORRELATED and names[b] in pop.CORRELATED:
+                R[a, b] = pop.CORRELATION[pop.CORRELATED.index(names[a]), pop.CORRELATED.index(names[b])]
+    sds = np.asarray([s for _, s in spread])
+    cov = R * np.outer(sds, sds)
+    w, V = np.linalg.eigh(cov) if P else (np.zeros(0), np.zeros((0, 0)))
+    factor = V * np.sqrt(np.maximum(w, 0.0)) if P else np.zeros((0, 0))
+    return SubjectSpread(tuple(names), J, factor)
 
 
 def _d_of(*pairs: tuple[int, float]) -> np.ndarray:
@@ -141,114 +152,82 @@ class _Resolved:
         return _d_of((_R[f"{name}.mass"], dm), (_R[f"{name}.inertia"], self.deps[name]["dJ_dm"] * dm))
 
 
-class _Primaries:
-    """The primaries found so far: each with its column of the Jacobian, its sd and the name it has in the
-    population's correlations; every one echoed, those of sd 0 left out of the spread."""
-
-    def __init__(self) -> None:
-        self.cols: list[np.ndarray] = []
-        self.names: list[str] = []
-        self.sds: list[float] = []
-        self.echo: dict[str, Any] = {}
-        self.corr_names: list[str] = []
-
-    def add(self, name: str, column: np.ndarray, s: float, source: str, key: str | None = None) -> None:
-        self.echo[name] = {"sd": s, "source": source}
-        if s > 0:
-            self.cols.append(column)
-            self.names.append(name)
-            self.sds.append(s)
-            self.corr_names.append(key or name)
-
-    def spread(self) -> SubjectSpread:
-        """The Jacobian (16, P), the factor of the covariance: the population's correlations among the
-        correlated defaults, the rest independent."""
-        names, corr_names = self.names, self.corr_names
-        P = len(names)
-        J = np.stack(self.cols, axis=1) if P else np.zeros((16, 0))
-        R = np.eye(P)
-        for a in range(P):
-            for b in range(P):
-                if a != b and corr_names[a] in pop.CORRELATED and corr_names[b] in pop.CORRELATED:
-                    R[a, b] = pop.CORRELATION[pop.CORRELATED.index(corr_names[a]),
-                                              pop.CORRELATED.index(corr_names[b])]
-        s = np.asarray(self.sds)
-        cov = R * np.outer(s, s)
-        w, V = np.linalg.eigh(cov) if P else (np.zeros(0), np.zeros((0, 0)))
-        factor = V * np.sqrt(np.maximum(w, 0.0)) if P else np.zeros((0, 0))
-        used_corr = sorted({n for n in corr_names if n in pop.CORRELATED})
-        return SubjectSpread(tuple(names), J, factor, {"parameters": self.echo,
-                                                        "correlated": used_corr if len(used_corr) > 1 else [],
-                                                        "correlation_source": "ANSUR II men (height, mass and the "
-                                                        "length fractions); the rest independent"})
-
-
-def _body_primaries(p: _Primaries, chain: _Resolved, subject: Subject, sd: dict[str, Any]) -> None:
-    """Body height and mass (through every default that follows them), gravity, the springs."""
+def _parameters(subject: Subject, sd: dict[str, Any]) -> dict[str, tuple[float, str]]:
+    """Every primary of ``subject``, in the echo's order, with its sd and where that came from: ``sd``'s
+    value where it gives one, 0 for a given value (taken as measured), else the population's sd of the
+    default's ratio (:mod:`.population`). Which primary a value is decides its column too (:func:`_column`)."""
     src = subject.sources
-    dL_dH = np.zeros(16)
-    dm_dM = np.zeros(16)
-    for i, s in enumerate(subject.segments):
-        d = DEFAULTS["segments"][s.name]
-        if src.get(f"{s.name}.length") != "given":
-            dL_dH += chain.through_length(i, d["length_fraction"])
-        if src.get(f"{s.name}.mass") != "given":
-            dm_dM += chain.through_mass(i, d["mass_fraction"])
-    for key, col, default_sd, unit in (("height", dL_dH, pop.HEIGHT_SD_M, "m"), ("mass", dm_dM, pop.MASS_SD_KG, "kg")):
+    out: dict[str, tuple[float, str]] = {}
+    for key, default_sd, unit in (("height", pop.HEIGHT_SD_M, "m"), ("mass", pop.MASS_SD_KG, "kg")):
         if key in sd:
-            p.add(key, col, sd[key], f"subject.sd.{key} given")
+            out[key] = (sd[key], f"subject.sd.{key} given")
         elif src.get(key) == "given":
-            p.add(key, col, 0.0, f"given: taken as measured ({unit})")
+            out[key] = (0.0, f"given: taken as measured ({unit})")
         else:
-            p.add(key, col, default_sd, pop.SOURCES[key])
-    p.add("gravity", _d_of((_RG, 1.0)), sd.get("gravity", 0.0),
-          "subject.sd.gravity given" if "gravity" in sd else "a constant (sd 0 unless subject.sd gives one)")
+            out[key] = (default_sd, pop.SOURCES[key])
+    out["gravity"] = (sd.get("gravity", 0.0), "subject.sd.gravity given" if "gravity" in sd
+                      else "a constant (sd 0 unless subject.sd gives one)")
     k_sd = sd.get("stiffness", [0.0, 0.0, 0.0])
     for j in range(3):
-        p.add(f"stiffness[{j}]", _d_of((_RK + j, 1.0)), k_sd[j],
-              "subject.sd.stiffness given" if "stiffness" in sd else
-              ("given: taken as measured" if src.get("stiffness") == "given" else "no springs by default"))
+        out[f"stiffness[{j}]"] = (k_sd[j], "subject.sd.stiffness given" if "stiffness" in sd else
+                                  ("given: taken as measured" if src.get("stiffness") == "given" else
+                                   "no springs by default"))
+    for s in subject.segments:
+        name = s.name
+        d = DEFAULTS["segments"][name]
+        seg_sd = sd.get(name, {})
+        defaults = {"length": (pop.LENGTH_FRACTION_SD[name], "length_fraction", "m"),
+                    "mass": (pop.MASS_FRACTION_RELATIVE_SD[name] * d["mass_fraction"], "mass_fraction", "kg"),
+                    "com": (pop.COM_FRACTION_SD[name], "com_fraction", "m"),
+                    "inertia": (pop.INERTIA_RELATIVE_SD[name] * _INERTIA_FACTOR[d["inertia_model"]],
+                                "inertia_factor", "kg·m²")}
+        for value, (default_sd, ratio, unit) in defaults.items():
+            if value in seg_sd:
+                out[f"{name}.{value}"] = (seg_sd[value], f"subject.sd.{name}.{value} given")
+            elif src.get(f"{name}.{value}") == "given":
+                out[f"{name}.{value}"] = (0.0, f"given: taken as measured ({unit})")
+            else:
+                out[f"{name}.{ratio}"] = (default_sd, pop.SOURCES[ratio])
+    return out
 
 
-def _segment_primaries(p: _Primaries, chain: _Resolved, subject: Subject, sd: dict[str, Any], i: int,
-                       s: Segment) -> None:
-    """Segment i's length, mass, CG distance and inertia: its own sd if given, none when given without one,
-    else the population's sd of its ratio (∂L/∂f = H, ∂m/∂f = M, ...)."""
-    src = subject.sources
-    H, M = subject.height, subject.mass
-    name = s.name
-    d = DEFAULTS["segments"][name]
-    seg_sd = sd.get(name, {})
-    if "length" in seg_sd:
-        p.add(f"{name}.length", chain.through_length(i, 1.0), seg_sd["length"], f"subject.sd.{name}.length given")
-    elif src.get(f"{name}.length") == "given":
-        p.add(f"{name}.length", chain.through_length(i, 1.0), 0.0, "given: taken as measured (m)")
-    else:
-        p.add(f"{name}.length_fraction", chain.through_length(i, H), pop.LENGTH_FRACTION_SD[name],
-              pop.SOURCES["length_fraction"])
-    if "mass" in seg_sd:
-        p.add(f"{name}.mass", chain.through_mass(i, 1.0), seg_sd["mass"], f"subject.sd.{name}.mass given")
-    elif src.get(f"{name}.mass") == "given":
-        p.add(f"{name}.mass", chain.through_mass(i, 1.0), 0.0, "given: taken as measured (kg)")
-    else:
-        p.add(f"{name}.mass_fraction", chain.through_mass(i, M),
-              pop.MASS_FRACTION_RELATIVE_SD[name] * d["mass_fraction"], pop.SOURCES["mass_fraction"])
-    if "com" in seg_sd:
-        p.add(f"{name}.com", _d_of((_R[f"{name}.com"], 1.0)), seg_sd["com"], f"subject.sd.{name}.com given")
-    elif src.get(f"{name}.com") == "given":
-        p.add(f"{name}.com", _d_of((_R[f"{name}.com"], 1.0)), 0.0, "given: taken as measured (m)")
-    else:
-        p.add(f"{name}.com_fraction", _d_of((_R[f"{name}.com"], s.length)), pop.COM_FRACTION_SD[name],
-              pop.SOURCES["com_fraction"])
-    if "inertia" in seg_sd:
-        p.add(f"{name}.inertia", _d_of((_R[f"{name}.inertia"], 1.0)), seg_sd["inertia"],
-              f"subject.sd.{name}.inertia given")
-    elif src.get(f"{name}.inertia") == "given":
-        p.add(f"{name}.inertia", _d_of((_R[f"{name}.inertia"], 1.0)), 0.0, "given: taken as measured (kg·m²)")
-    else:
-        kappa = chain.deps[name]["kappa"]
-        p.add(f"{name}.inertia_factor", _d_of((_R[f"{name}.inertia"], s.mass * s.length ** 2)),
-              pop.INERTIA_RELATIVE_SD[name] * kappa, pop.SOURCES["inertia_factor"])
+def _column(name: str, subject: Subject, chain: _Resolved) -> np.ndarray:
+    """(16,) how the resolved values move with the primary ``name`` (one of :func:`_parameters`' names):
+    a given value is itself, a default's ratio moves it by the values the ratio multiplies (∂L/∂f = H,
+    ∂m/∂f = M, ∂a/∂f = L, ∂J/∂κ = m L²), height and mass every default that follows them."""
+    if name in ("height", "mass"):
+        col = np.zeros(16)
+        for i, s in enumerate(subject.segments):
+            d = DEFAULTS["segments"][s.name]
+            if name == "height" and subject.sources.get(f"{s.name}.length") != "given":
+                col += chain.through_length(i, d["length_fraction"])
+            if name == "mass" and subject.sources.get(f"{s.name}.mass") != "given":
+                col += chain.through_mass(i, d["mass_fraction"])
+        return col
+    if name == "gravity":
+        return _d_of((_RG, 1.0))
+    if name.startswith("stiffness["):
+        return _d_of((_RK + int(name[10]), 1.0))
+    seg, value = name.split(".")
+    i = [s.name for s in subject.segments].index(seg)
+    s = subject.segments[i]
+    if value in ("length", "length_fraction"):
+        return chain.through_length(i, 1.0 if value == "length" else subject.height)
+    if value in ("mass", "mass_fraction"):
+        return chain.through_mass(i, 1.0 if value == "mass" else subject.mass)
+    if value in ("com", "com_fraction"):
+        return _d_of((_R[f"{seg}.com"], 1.0 if value == "com" else s.length))
+    return _d_of((_R[f"{seg}.inertia"], 1.0 if value == "inertia" else s.mass * s.length ** 2))
+
+
+def subject_echo(subject: Subject, sd: Mapping[str, Any] | None = None) -> dict[str, Any]:
+    """The subject part's echo, made from this request's subject and sd each time (never the kept spread's):
+    every primary with its sd and source, and which of those with a spread the population correlates."""
+    params = _parameters(subject, check_sd(sd))
+    used = sorted(n for n, (s, _) in params.items() if s > 0 and n in pop.CORRELATED)
+    return {"parameters": {n: {"sd": s, "source": source} for n, (s, source) in params.items()},
+            "correlated": used if len(used) > 1 else [],
+            "correlation_source": "ANSUR II men (height, mass and the length fractions); the rest independent"}
 
 
 def resolved_gradients(subject: Subject, s: np.ndarray, c: np.ndarray, Y: np.ndarray, linear: bool,

@@ -259,21 +259,46 @@ def _primary_value(subject: Subject, name: str) -> float:
 def test_subject_spread_follows_the_sources() -> None:
     """Defaults carry the population's sd (height, mass, each ratio, with ANSUR II's correlations);
     a given value is measured (sd 0) unless subject.sd gives one."""
-    d = uncertainty.subject_part.subject_spread(Subject.default())
-    e = d.echo["parameters"]
+    sp = uncertainty.subject_part
+    d = sp.subject_spread(Subject.default())
+    de = sp.subject_echo(Subject.default())
+    e = de["parameters"]
     assert e["height"]["sd"] == pop.HEIGHT_SD_M and e["mass"]["sd"] == pop.MASS_SD_KG
     assert e["trunk.length_fraction"]["sd"] == pop.LENGTH_FRACTION_SD["trunk"]
     assert math.isclose(e["trunk.mass_fraction"]["sd"], 0.497 * 4.56 / 43.46)
-    assert d.echo["correlated"] == sorted(pop.CORRELATED)
-    g = uncertainty.subject_part.subject_spread(Subject.create(height=1.8, mass=80.0, trunk={"mass": 40.0}))
+    assert de["correlated"] == sorted(pop.CORRELATED)
+    g_subject = Subject.create(height=1.8, mass=80.0, trunk={"mass": 40.0})
+    g = sp.subject_spread(g_subject)
     assert "height" not in g.names and "mass" not in g.names and "trunk.mass" not in g.names
     assert "trunk.mass_fraction" not in g.names
-    assert g.echo["parameters"]["height"]["sd"] == 0.0
-    s = uncertainty.subject_part.subject_spread(Subject.create(height=1.8), {"height": 0.01, "trunk": {"mass": 2.0}})
-    assert s.echo["parameters"]["height"] == {"sd": 0.01, "source": "subject.sd.height given"}
+    assert sp.subject_echo(g_subject)["parameters"]["height"] == {"sd": 0.0, "source": "given: taken as measured (m)"}
+    s_subject, s_sd = Subject.create(height=1.8), {"height": 0.01, "trunk": {"mass": 2.0}}
+    s = sp.subject_spread(s_subject, s_sd)
+    assert sp.subject_echo(s_subject, s_sd)["parameters"]["height"] == {"sd": 0.01, "source": "subject.sd.height given"}
     assert "trunk.mass" in s.names and "trunk.mass_fraction" not in s.names
+    # the spread's primaries are exactly the echo's with an sd, in its order
+    for subject, sd, spread in ((Subject.default(), None, d), (g_subject, None, g), (s_subject, s_sd, s)):
+        echoed = sp.subject_echo(subject, sd)["parameters"]
+        assert spread.names == tuple(n for n, v in echoed.items() if v["sd"] > 0)
+        assert [v["sd"] for v in echoed.values() if v["sd"] > 0] == pytest.approx(
+            np.sqrt(np.diag(spread.factor @ spread.factor.T)), rel=1e-12)
     w = np.linalg.eigvalsh(pop.CORRELATION)
     assert w.min() > 0
+
+
+def test_subject_echo_is_made_for_each_answer() -> None:
+    """The subject part's echo is made from the request each time, never read from the spread kept per subject:
+    an answer's echo written to by its receiver leaves the next answer's as it should be."""
+    mv, t, y = _recording(200, noise="white")
+    k = process(t, y)
+    subject = Subject.default()
+    first = uncertainty.estimate(k, subject)
+    first.applied["subject"]["parameters"]["height"]["sd"] = -1.0
+    first.applied["subject"]["correlated"].clear()
+    second = uncertainty.estimate(k, subject)
+    assert second.applied["subject"] == uncertainty.subject_part.subject_echo(subject)
+    assert second.applied["subject"]["parameters"]["height"]["sd"] == pop.HEIGHT_SD_M
+    assert second.applied["subject"]["correlated"] == sorted(pop.CORRELATED)
 
 
 @pytest.mark.parametrize("sd, path", [
