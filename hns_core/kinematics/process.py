@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from functools import lru_cache
 from typing import Any
 
 import numpy as np
@@ -145,7 +144,7 @@ def process(
     """
     notes: list[str] = []
     t, th, given = _check_input(time, theta, theta_dot, theta_ddot, base, base_ddot)
-    record, changed = _spec_record(spec)
+    record, changed = spec.as_dict(), spec.changed()  # made for this request: the echo is never a kept one
     ignored = ignored_fields(spec, given["theta_ddot"], changed)
     for name in ignored:
         notes.append(f"{name} = {getattr(spec, name)!r} has no effect with filter {spec.filter!r} "
@@ -302,13 +301,6 @@ def _check_input(time: Any, theta: Any, theta_dot: Any, theta_ddot: Any, base: A
                                   expected="at least some measured values")
     given = {"theta_dot": arrays[1] is not None, "theta_ddot": arrays[2] is not None}
     return t, arrays, given
-
-
-@lru_cache(maxsize=256)
-def _spec_record(spec: ProcessingSpec) -> tuple[dict[str, Any], tuple[str, ...]]:
-    """``spec.as_dict()`` and ``spec.changed()``, once per spec value (a frozen value: the same
-    for every request that asks for the same processing; the record is copied into each answer)."""
-    return spec.as_dict(), tuple(spec.changed())
 
 
 def _jsonable(x: Any) -> Any:
