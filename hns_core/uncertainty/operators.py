@@ -58,6 +58,9 @@ SELECTED_REACH = 2
 #: ... for these orders: at order 2 the band's θ̈ entries lose about three digits more than the rows do
 #: (1e-6 relative against 1e-9, tests/core/test_uncertainty_selected.py), so order 2 keeps the rows.
 SELECTED_ORDERS = (1, 3, 4)
+#: Rows of an end block filtered and summed in lockstep by the autoregressive forms' kernel
+#: (:func:`_ar_forms_loops`): the lanes of its work array, the row innermost.
+AR_LANES = 16
 
 Block = tuple[np.ndarray | None, np.ndarray | None, np.ndarray | None]
 
@@ -499,7 +502,7 @@ class EndBlock:
         backwards by the recursion (z_u = r_u + a1 z_(u+1) + a2 z_(u+2)) and the filtered rows' inner
         products, including the terms before the first frame (the process's start in its stationary state),
         where the recursion runs on alone: their sum is a quadratic form of the state (z_0, z_1), in closed
-        form (:func:`_ar_forms_loops`). Compiled, one pass per row; kept per recursion."""
+        form (:func:`_ar_forms_loops`). Compiled, the rows in blocks in lockstep; kept per recursion."""
         a1, a2, innovation = S.ar_coefficients()
         key = ("ar", a1, a2)
         if key not in self._transforms:
@@ -537,8 +540,15 @@ def _ar_forms_loops(x, d1, d2, reach, a1, a2, cov, res):  # pragma: no cover - c
     """:meth:`EndBlock.ar_forms`: rows x, d1, d2 (K, N) (``reach``: which are the error's; the others zero),
     each filtered backwards by z_u = r_u + a1 z_(u+1) + a2 z_(u+2) over u = N − 1 .. 0, and the residual's
     rows δ_t − x_t likewise; their inner products over u ≥ 0 and over u < 0 into cov (K, 3, 3) and res (K,).
-    The four recursions of a frame run side by side (AR(1)'s without the a2 term) and the seven inner products
-    in one read of them.
+
+    The rows go through in blocks of :data:`AR_LANES`, in lockstep: a block's four recursions per row are
+    written into one work array with the row (the lane) innermost, wk[u, r, l] (AR(1)'s without the a2 term;
+    rows N and N + 1 stay zero, the recursion's start), and the seven inner products are summed over u for all
+    the block's rows at once, which the compiler's loop vectoriser runs for several rows per instruction. Each
+    row's operations are its own, in the order of one row filtered and summed alone (no fast-math): a row's
+    numbers do not depend on the block it falls in (tests/core/test_kernels.py holds them to the one-row loops
+    bit for bit). The lane count is a run-time value (a constant one is unrolled before the vectoriser sees
+    the loop) and the work array's trailing strides are constants (AR_LANES wide whatever the block).
 
     Before the first frame the rows are zero and the recursion runs on alone: the state s_u = (z_u, z_(u+1))
     goes s_(u−1) = Φ s_u, Φ = [[a1, a2], [1, 0]], so Σ_(u<0) z_u z′_u = s_0ᵀ P s′_0 with P = Σ_(k≥1) Φᵀᵏ E Φᵏ
@@ -547,59 +557,63 @@ def _ar_forms_loops(x, d1, d2, reach, a1, a2, cov, res):  # pragma: no cover - c
     P₂₂ = a2² (1 + P₁₁). Each sum starts from that form; it replaces stepping on until the poles decay (the
     same sums to rounding: tests/core/test_uncertainty.py)."""
     K, N = x.shape
-    z = np.zeros((N, 4))
     ar1 = a2 == 0.0
     c = a1 * a1 * (1.0 + a2) / (1.0 - a2) + a2 * a2
     g = 1.0 / (1.0 - c)
     p11 = c * g
     p12 = a1 * a2 * g / (1.0 - a2)
     p22 = a2 * a2 * g
-    for t in range(K):
-        p0 = p1 = p2 = p3 = 0.0  # z(u + 1)
-        q0 = q1 = q2 = q3 = 0.0  # z(u + 2)
-        for u in range(N - 1, -1, -1):
-            v0, v1, v2 = x[t, u], d1[t, u], d2[t, u]
-            v3 = (1.0 if u == t else 0.0) - v0
-            if ar1:
-                z0 = v0 + a1 * p0
-                z1 = v1 + a1 * p1
-                z2 = v2 + a1 * p2
-                z3 = v3 + a1 * p3
-            else:
-                z0 = v0 + a1 * p0 + a2 * q0
-                z1 = v1 + a1 * p1 + a2 * q1
-                z2 = v2 + a1 * p2 + a2 * q2
-                z3 = v3 + a1 * p3 + a2 * q3
-            z[u, 0] = z0
-            z[u, 1] = z1
-            z[u, 2] = z2
-            z[u, 3] = z3
-            q0, q1, q2, q3 = p0, p1, p2, p3
-            p0, p1, p2, p3 = z0, z1, z2, z3
-        # the terms before the first frame: s_0 = (z_0, z_1) (q, p after the last step)
-        s00 = p11 * p0 * p0 + p12 * (p0 * q0 + q0 * p0) + p22 * q0 * q0
-        s01 = p11 * p0 * p1 + p12 * (p0 * q1 + q0 * p1) + p22 * q0 * q1
-        s02 = p11 * p0 * p2 + p12 * (p0 * q2 + q0 * p2) + p22 * q0 * q2
-        s11 = p11 * p1 * p1 + p12 * (p1 * q1 + q1 * p1) + p22 * q1 * q1
-        s12 = p11 * p1 * p2 + p12 * (p1 * q2 + q1 * p2) + p22 * q1 * q2
-        s22 = p11 * p2 * p2 + p12 * (p2 * q2 + q2 * p2) + p22 * q2 * q2
-        s33 = p11 * p3 * p3 + p12 * (p3 * q3 + q3 * p3) + p22 * q3 * q3
+    wk = np.zeros((N + 2, 4, AR_LANES))  # z_u of x, d1, d2 and the residual's row, by lane; z_N = z_(N+1) = 0
+    sm = np.zeros((7, AR_LANES))  # the seven inner products, by lane
+    for t0 in range(0, K, AR_LANES):
+        B = min(AR_LANES, K - t0)
+        if ar1:
+            for u in range(N - 1, -1, -1):
+                for lane in range(B):
+                    v0 = x[t0 + lane, u]
+                    wk[u, 0, lane] = v0 + a1 * wk[u + 1, 0, lane]
+                    wk[u, 1, lane] = d1[t0 + lane, u] + a1 * wk[u + 1, 1, lane]
+                    wk[u, 2, lane] = d2[t0 + lane, u] + a1 * wk[u + 1, 2, lane]
+                    wk[u, 3, lane] = ((1.0 if u == t0 + lane else 0.0) - v0) + a1 * wk[u + 1, 3, lane]
+        else:
+            for u in range(N - 1, -1, -1):
+                for lane in range(B):
+                    v0 = x[t0 + lane, u]
+                    wk[u, 0, lane] = v0 + a1 * wk[u + 1, 0, lane] + a2 * wk[u + 2, 0, lane]
+                    wk[u, 1, lane] = d1[t0 + lane, u] + a1 * wk[u + 1, 1, lane] + a2 * wk[u + 2, 1, lane]
+                    wk[u, 2, lane] = d2[t0 + lane, u] + a1 * wk[u + 1, 2, lane] + a2 * wk[u + 2, 2, lane]
+                    wk[u, 3, lane] = (((1.0 if u == t0 + lane else 0.0) - v0) + a1 * wk[u + 1, 3, lane]
+                                      + a2 * wk[u + 2, 3, lane])
+        # the terms before the first frame: s_0 = (z_0, z_1)
+        for lane in range(B):
+            p0, p1, p2, p3 = wk[0, 0, lane], wk[0, 1, lane], wk[0, 2, lane], wk[0, 3, lane]
+            q0, q1, q2, q3 = wk[1, 0, lane], wk[1, 1, lane], wk[1, 2, lane], wk[1, 3, lane]
+            sm[0, lane] = p11 * p0 * p0 + p12 * (p0 * q0 + q0 * p0) + p22 * q0 * q0
+            sm[1, lane] = p11 * p0 * p1 + p12 * (p0 * q1 + q0 * p1) + p22 * q0 * q1
+            sm[2, lane] = p11 * p0 * p2 + p12 * (p0 * q2 + q0 * p2) + p22 * q0 * q2
+            sm[3, lane] = p11 * p1 * p1 + p12 * (p1 * q1 + q1 * p1) + p22 * q1 * q1
+            sm[4, lane] = p11 * p1 * p2 + p12 * (p1 * q2 + q1 * p2) + p22 * q1 * q2
+            sm[5, lane] = p11 * p2 * p2 + p12 * (p2 * q2 + q2 * p2) + p22 * q2 * q2
+            sm[6, lane] = p11 * p3 * p3 + p12 * (p3 * q3 + q3 * p3) + p22 * q3 * q3
         for i in range(N):
-            z0, z1, z2, z3 = z[i, 0], z[i, 1], z[i, 2], z[i, 3]
-            s00 += z0 * z0
-            s01 += z0 * z1
-            s02 += z0 * z2
-            s11 += z1 * z1
-            s12 += z1 * z2
-            s22 += z2 * z2
-            s33 += z3 * z3
-        cov[t, 0, 0] = s00
-        cov[t, 0, 1] = cov[t, 1, 0] = s01
-        cov[t, 0, 2] = cov[t, 2, 0] = s02
-        cov[t, 1, 1] = s11
-        cov[t, 1, 2] = cov[t, 2, 1] = s12
-        cov[t, 2, 2] = s22
-        res[t] = s33
+            for lane in range(B):
+                z0, z1, z2, z3 = wk[i, 0, lane], wk[i, 1, lane], wk[i, 2, lane], wk[i, 3, lane]
+                sm[0, lane] += z0 * z0
+                sm[1, lane] += z0 * z1
+                sm[2, lane] += z0 * z2
+                sm[3, lane] += z1 * z1
+                sm[4, lane] += z1 * z2
+                sm[5, lane] += z2 * z2
+                sm[6, lane] += z3 * z3
+        for lane in range(B):
+            t = t0 + lane
+            cov[t, 0, 0] = sm[0, lane]
+            cov[t, 0, 1] = cov[t, 1, 0] = sm[1, lane]
+            cov[t, 0, 2] = cov[t, 2, 0] = sm[2, lane]
+            cov[t, 1, 1] = sm[3, lane]
+            cov[t, 1, 2] = cov[t, 2, 1] = sm[4, lane]
+            cov[t, 2, 2] = sm[5, lane]
+            res[t] = sm[6, lane]
     for a in range(3):  # an output the error does not reach: zero (its rows were zero)
         if not reach[a]:
             for t in range(K):

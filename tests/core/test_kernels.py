@@ -596,6 +596,116 @@ def test_selected_inversion_fixed_loops_are_the_general_loops_bit_for_bit(m) -> 
                     _identical(u, v)
 
 
+def _ar_forms_one_row_at_a_time(x, d1, d2, reach, a1, a2, cov, res):
+    """The autoregressive forms' kernel as it was before its rows went through in lockstep (dd36e58): one row
+    at a time, its four recursions side by side and its seven inner products in one read of them. The
+    reference of test_ar_forms_rows_in_lockstep_are_each_rows_own_bit_for_bit (compiled there)."""
+    K, N = x.shape
+    z = np.zeros((N, 4))
+    ar1 = a2 == 0.0
+    c = a1 * a1 * (1.0 + a2) / (1.0 - a2) + a2 * a2
+    g = 1.0 / (1.0 - c)
+    p11 = c * g
+    p12 = a1 * a2 * g / (1.0 - a2)
+    p22 = a2 * a2 * g
+    for t in range(K):
+        p0 = p1 = p2 = p3 = 0.0
+        q0 = q1 = q2 = q3 = 0.0
+        for u in range(N - 1, -1, -1):
+            v0, v1, v2 = x[t, u], d1[t, u], d2[t, u]
+            v3 = (1.0 if u == t else 0.0) - v0
+            if ar1:
+                z0 = v0 + a1 * p0
+                z1 = v1 + a1 * p1
+                z2 = v2 + a1 * p2
+                z3 = v3 + a1 * p3
+            else:
+                z0 = v0 + a1 * p0 + a2 * q0
+                z1 = v1 + a1 * p1 + a2 * q1
+                z2 = v2 + a1 * p2 + a2 * q2
+                z3 = v3 + a1 * p3 + a2 * q3
+            z[u, 0] = z0
+            z[u, 1] = z1
+            z[u, 2] = z2
+            z[u, 3] = z3
+            q0, q1, q2, q3 = p0, p1, p2, p3
+            p0, p1, p2, p3 = z0, z1, z2, z3
+        s00 = p11 * p0 * p0 + p12 * (p0 * q0 + q0 * p0) + p22 * q0 * q0
+        s01 = p11 * p0 * p1 + p12 * (p0 * q1 + q0 * p1) + p22 * q0 * q1
+        s02 = p11 * p0 * p2 + p12 * (p0 * q2 + q0 * p2) + p22 * q0 * q2
+        s11 = p11 * p1 * p1 + p12 * (p1 * q1 + q1 * p1) + p22 * q1 * q1
+        s12 = p11 * p1 * p2 + p12 * (p1 * q2 + q1 * p2) + p22 * q1 * q2
+        s22 = p11 * p2 * p2 + p12 * (p2 * q2 + q2 * p2) + p22 * q2 * q2
+        s33 = p11 * p3 * p3 + p12 * (p3 * q3 + q3 * p3) + p22 * q3 * q3
+        for i in range(N):
+            z0, z1, z2, z3 = z[i, 0], z[i, 1], z[i, 2], z[i, 3]
+            s00 += z0 * z0
+            s01 += z0 * z1
+            s02 += z0 * z2
+            s11 += z1 * z1
+            s12 += z1 * z2
+            s22 += z2 * z2
+            s33 += z3 * z3
+        cov[t, 0, 0] = s00
+        cov[t, 0, 1] = cov[t, 1, 0] = s01
+        cov[t, 0, 2] = cov[t, 2, 0] = s02
+        cov[t, 1, 1] = s11
+        cov[t, 1, 2] = cov[t, 2, 1] = s12
+        cov[t, 2, 2] = s22
+        res[t] = s33
+    for a in range(3):
+        if not reach[a]:
+            for t in range(K):
+                for b in range(3):
+                    cov[t, a, b] = 0.0
+                    cov[t, b, a] = 0.0
+
+
+@pytest.mark.parametrize("a1, a2", [(0.591, 0.0), (-0.6, 0.0), (0.995, 0.0), (1.045, -0.404), (1.7, -0.81)],
+                         ids=["ar1", "ar1-negative", "ar1-slow", "ar2", "ar2-slow"])
+def test_ar_forms_rows_in_lockstep_are_each_rows_own_bit_for_bit(a1, a2) -> None:
+    """The autoregressive forms' kernel, its rows in blocks of operators.AR_LANES in lockstep, against the same
+    recursions and sums one row at a time (the kernel before, kept above): every form and residual form the
+    same numbers, signed zeros too, whether a row falls in a full block or the tail (K = 1 .. 3 blocks and a
+    part, K > N included), on real end blocks' rows (Whittaker orders 2, 3 and 4, Butterworth) and on random
+    rows of mixed magnitudes with zero rows, signed zeros and outputs the error does not reach."""
+    import numba
+
+    reference = numba.njit(error_model="numpy")(_ar_forms_one_row_at_a_time)
+    kernel = operators._ar_forms_kernel
+    L = operators.AR_LANES
+
+    def check(rows, reach):
+        K = rows[0].shape[0]
+        out = [(np.full((K, 3, 3), 7.0), np.full(K, 7.0)) for _ in range(2)]
+        for f, (cov, res) in zip((kernel, reference), out):
+            f(*rows, reach, a1, a2, cov, res)
+        for u, v in zip(out[0], out[1]):
+            _identical(u, v)
+
+    n, fs = 1000, 100.0
+    t = np.arange(n) / fs
+    th = np.cumsum(RNG.normal(size=(n, 3)), axis=0) * 0.01
+    for spec in (ProcessingSpec(whittaker_order=2), ProcessingSpec(whittaker_order=3),
+                 ProcessingSpec(whittaker_order=4), ProcessingSpec(filter="butterworth")):
+        k = process(t, th, spec)
+        for j in range(3):
+            blk = operators.end_block(operators.theta_operator(j, "θ", k.applied, fs), n)
+            rows = [np.zeros((blk.K, blk.N)) if r is None else r for r in blk.rows]
+            reach = np.array([r is not None for r in blk.rows])
+            for K in sorted({blk.K, blk.K - 1, L + 1, L, 3}):
+                check([np.ascontiguousarray(r[:K]) for r in rows], reach)
+    for K, N in ((1, 1), (1, 2), (2, 3), (L - 1, 40), (L, L), (L + 1, 7), (2 * L + 5, 206), (3 * L, 152), (60, 300)):
+        rows = [RNG.normal(size=(K, N)) * 10.0 ** RNG.integers(-6, 4, (K, 1)) for _ in range(3)]
+        rows[1][K // 2] = 0.0
+        rows[2][:, N // 2] = -0.0
+        rows[0][K - 1, :] = -0.0
+        for reach in (np.ones(3, dtype=bool), np.array([True, False, True])):
+            if not reach[1]:
+                rows[1] = np.zeros((K, N))
+            check(rows, reach)
+
+
 @pytest.mark.parametrize("spec", [ProcessingSpec(), ProcessingSpec(filter="butterworth"),
                                   ProcessingSpec(derivative="spline")], ids=["whittaker", "butterworth", "spline"])
 def test_interior_covariance_compiled_bit_for_bit(monkeypatch, spec) -> None:
