@@ -382,12 +382,46 @@ def fit_residuals(P: np.ndarray, omega: np.ndarray, dof: float, transfer2: np.nd
     return out  # type: ignore[return-value]
 
 
+def _pairwise_run_loops(a, b, m):  # pragma: no cover - compiled by numba
+    """a[b] + ... + a[b + m − 1] for m ≤ 128 as numpy's pairwise summation adds such a run (the leaves of
+    :func:`_pairwise_loops`): −0 plus each in turn below 8 values, else eight partial sums."""
+    if m < 8:
+        res = -0.0
+        for i in range(b, b + m):
+            res += a[i]
+        return res
+    r0, r1, r2, r3 = a[b], a[b + 1], a[b + 2], a[b + 3]
+    r4, r5, r6, r7 = a[b + 4], a[b + 5], a[b + 6], a[b + 7]
+    i = 8
+    while i < m - (m % 8):
+        r0 += a[b + i]
+        r1 += a[b + i + 1]
+        r2 += a[b + i + 2]
+        r3 += a[b + i + 3]
+        r4 += a[b + i + 4]
+        r5 += a[b + i + 5]
+        r6 += a[b + i + 6]
+        r7 += a[b + i + 7]
+        i += 8
+    res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+    while i < m:
+        res += a[b + i]
+        i += 1
+    return res
+
+
+_pairwise_run = kernels.jit(_pairwise_run_loops)
+
+
 def _pairwise_loops(a, lo, n):  # pragma: no cover - compiled by numba
     """a[lo] + ... + a[lo + n − 1] as numpy's pairwise summation adds a run of values (−0 plus each in turn
     below 8 values, eight partial sums up to 128, beyond that the sum of the two halves' sums, the first half a
     multiple of 8 long), so the same number bit for bit (tests/core/test_kernels.py): np.sum is +0 plus it,
-    np.add.reduceat's sum of a segment its first value plus the rest's. The halving by an explicit stack (a
-    recursive kernel cannot be cached)."""
+    np.add.reduceat's sum of a segment its first value plus the rest's. A run of up to 128 values (a fit's bins)
+    directly (:func:`_pairwise_run_loops`); a longer one's halving by an explicit stack (a recursive kernel
+    cannot be cached), made only then."""
+    if n <= 128:
+        return _pairwise_run(a, lo, n)
     los = np.empty(64, np.int64)
     ns = np.empty(64, np.int64)
     stage = np.zeros(64, np.int64)
@@ -398,29 +432,7 @@ def _pairwise_loops(a, lo, n):  # pragma: no cover - compiled by numba
     while sp >= 0:
         b, m = los[sp], ns[sp]
         if m <= 128:
-            if m < 8:
-                res = -0.0
-                for i in range(b, b + m):
-                    res += a[i]
-            else:
-                r0, r1, r2, r3 = a[b], a[b + 1], a[b + 2], a[b + 3]
-                r4, r5, r6, r7 = a[b + 4], a[b + 5], a[b + 6], a[b + 7]
-                i = 8
-                while i < m - (m % 8):
-                    r0 += a[b + i]
-                    r1 += a[b + i + 1]
-                    r2 += a[b + i + 2]
-                    r3 += a[b + i + 3]
-                    r4 += a[b + i + 4]
-                    r5 += a[b + i + 5]
-                    r6 += a[b + i + 6]
-                    r7 += a[b + i + 7]
-                    i += 8
-                res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
-                while i < m:
-                    res += a[b + i]
-                    i += 1
-            ret = res
+            ret = _pairwise_run(a, b, m)
             sp -= 1
             continue
         half = m // 2

@@ -34,7 +34,7 @@ KERNELS = [(dynamics, "_frames_kernel"), (whittaker, "_residual_kernel"), (bandw
            (operators, "_ar_forms_kernel"), (operators, "_selected_kernel"), (noise, "_level_test_kernel"),
            (operators, "_half_line_kernel"), (operators, "_interior_kernel"), (spectra, "_pairwise"),
            (spectra, "_bin_kernel"), (spectra, "_bins_kernel"), (spectra, "_coherence_kernel"),
-           (spectra, "_taper_kernel")]
+           (spectra, "_taper_kernel"), (spectra, "_pairwise_run")]
 
 
 def test_no_kernel_calls_a_compiled_function_of_another_module() -> None:
@@ -359,8 +359,9 @@ def test_fits_with_the_candidates_side_by_side_are_each_candidates_own_bit_for_b
 
 def test_pairwise_sum_is_numpys_bit_for_bit() -> None:
     """spectra._pairwise: numpy's pairwise summation of a run of values, bit for bit, for runs short and long
-    (the halving beyond 128 values, several levels deep), at any offset, signed zeros included: np.sum is +0
-    plus it, np.add.reduceat's sum of a segment its first value plus the rest's."""
+    (up to 128 values summed directly by spectra._pairwise_run, the halving beyond, several levels deep), at any
+    offset, signed zeros included: np.sum is +0 plus it, np.add.reduceat's sum of a segment its first value plus
+    the rest's."""
     for n in list(range(0, 140)) + [255, 256, 257, 1000, 4099, 20001]:
         for _ in range(8):
             x = RNG.normal(size=n + 5) * 10.0 ** RNG.integers(-8, 8, n + 5)
