@@ -735,10 +735,15 @@ def _fit_loops(Pb, Tb, nu, wb, B, w0, w2, dampings, steps, s0, d0, a, b, dev):  
     formulas: AR(1) of corner w0, the damped oscillators of natural frequency w2 and each damping), its IRLS
     (:func:`_irls_steps_loops`' steps and expressions) and deviance; into s0, d0 (k,) and a, b, dev (k, C).
     The candidates run side by side (the innermost loop is over them, which the compiler vectorises: the IRLS
-    is mostly one division per bin and candidate), each one's sums still over the bins in their order, so each
-    candidate's numbers are :func:`_irls_steps_loops`' bit for bit (tests/core/test_kernels.py). The
-    transcendental functions are the compiler's, which may round a last bit otherwise than numpy's vectorised
-    ones (≤ 1e-15 relative, tests/core/test_kernels.py). Pb, Tb, nu, wb (k, ≥ B): the first B bins are read."""
+    is mostly one division per bin and candidate; the refit's choices are selects, so that loop vectorises
+    too), each one's sums still over the bins in their order, so each candidate's numbers are
+    :func:`_irls_steps_loops`' bit for bit (tests/core/test_kernels.py). What is the same for every candidate
+    is made once: the first step's weights (every candidate starts from the white fit's means), and the
+    logarithms of a column of fitted means that an earlier candidate has already (the candidates refitted as
+    white noise alone mostly end with the same means; the same numbers, so the same deviance). Each step's
+    means are made where its sums read them. The transcendental functions are the compiler's, which may round
+    a last bit otherwise than numpy's vectorised ones (≤ 1e-15 relative, tests/core/test_kernels.py).
+    Pb, Tb, nu, wb (k, ≥ B): the first B bins are read."""
     k = Pb.shape[0]
     C1 = w0.shape[1]
     nd = dampings.shape[0]
@@ -746,6 +751,8 @@ def _fit_loops(Pb, Tb, nu, wb, B, w0, w2, dampings, steps, s0, d0, a, b, dev):  
     tiny = np.finfo(np.float64).tiny
     X = np.empty((B, C))
     mu = np.empty((B, C))
+    lg = np.zeros((B, C))
+    dup = np.empty(C, np.bool_)
     c1 = np.empty(B)
     c2 = np.empty(B)
     ai = np.empty(C)
@@ -801,59 +808,118 @@ def _fit_loops(Pb, Tb, nu, wb, B, w0, w2, dampings, steps, s0, d0, a, b, dev):  
         for c in range(C):
             ai[c] = s
             bi[c] = 0.0
+        for step in range(steps):
+            if step == 0:
+                # from the white fit: every candidate's mean s·T, its weights, g00 and h0 the same for all
+                q00 = 0.0
+                r0 = 0.0
+                for c in range(C):
+                    g01[c] = 0.0
+                    g11[c] = 0.0
+                    h1[c] = 0.0
+                for j in range(B):
+                    t = Tb[i, j]
+                    p = Pb[i, j]
+                    m = s * t
+                    wt = nu[i, j] / (m * m)
+                    q00 += wt * (t * t)
+                    r0 += wt * t * p
+                    wtt = wt * t
+                    for c in range(C):
+                        x = X[j, c]
+                        wx = wt * x
+                        g01[c] += wtt * x
+                        g11[c] += wx * x
+                        h1[c] += wx * p
+                for c in range(C):
+                    g00[c] = q00
+                    h0[c] = r0
+            else:
+                for c in range(C):
+                    g00[c] = 0.0
+                    g01[c] = 0.0
+                    g11[c] = 0.0
+                    h0[c] = 0.0
+                    h1[c] = 0.0
+                for j in range(B):
+                    t = Tb[i, j]
+                    p = Pb[i, j]
+                    n = nu[i, j]
+                    tt = t * t
+                    for c in range(C):
+                        x = X[j, c]
+                        v = ai[c] * t + bi[c] * x
+                        m = tiny if tiny > v else v
+                        wt = n / (m * m)
+                        g00[c] += wt * tt
+                        g01[c] += wt * t * x
+                        g11[c] += wt * x * x
+                        h0[c] += wt * t * p
+                        h1[c] += wt * x * p
+            for c in range(C):
+                q00 = g00[c]
+                q01 = g01[c]
+                q11 = g11[c]
+                r0 = h0[c]
+                r1 = h1[c]
+                det = q00 * q11 - q01 * q01
+                pos = det > 0
+                aw = r0 / q00
+                aa = (q11 * r0 - q01 * r1) / det
+                bb = (q00 * r1 - q01 * r0) / det
+                aa = aa if pos else aw
+                bb = bb if pos else 0.0
+                white = not (bb > 0)
+                aa = aw if white else aa
+                bb = 0.0 if white else bb
+                gm = tiny if tiny > q11 else q11
+                bn = r1 / gm
+                bn = 0.0 if 0.0 > bn else bn
+                neg = aa < 0
+                ai[c] = 0.0 if neg else aa
+                bi[c] = bn if neg else bb
         for j in range(B):
             t = Tb[i, j]
-            for c in range(C):
-                mu[j, c] = s * t
-        for _ in range(steps):
-            for c in range(C):
-                g00[c] = 0.0
-                g01[c] = 0.0
-                g11[c] = 0.0
-                h0[c] = 0.0
-                h1[c] = 0.0
-            for j in range(B):
-                t = Tb[i, j]
-                p = Pb[i, j]
-                n = nu[i, j]
-                tt = t * t
+            if steps == 0:
                 for c in range(C):
-                    m = mu[j, c]
-                    wt = n / (m * m)
-                    x = X[j, c]
-                    g00[c] += wt * tt
-                    g01[c] += wt * t * x
-                    g11[c] += wt * x * x
-                    h0[c] += wt * t * p
-                    h1[c] += wt * x * p
-            for c in range(C):
-                det = g00[c] * g11[c] - g01[c] * g01[c]
-                if det > 0:
-                    aa = (g11[c] * h0[c] - g01[c] * h1[c]) / det
-                    bb = (g00[c] * h1[c] - g01[c] * h0[c]) / det
+                    mu[j, c] = s * t
+            else:
+                for c in range(C):
+                    v = ai[c] * t + bi[c] * X[j, c]
+                    mu[j, c] = tiny if tiny > v else v
+        # each candidate's deviance, its sum over the bins in their order; the candidates refitted as white noise
+        # alone mostly end with the same means: a candidate whose means are the first such one's (rep) takes that
+        # one's logarithms (the same numbers), so each distinct column's logarithms are taken once
+        rep = -1
+        for c in range(C):
+            dup[c] = False
+            if bi[c] == 0.0:
+                if rep < 0:
+                    rep = c
                 else:
-                    aa = h0[c] / g00[c]
-                    bb = 0.0
-                if not (bb > 0):
-                    aa = h0[c] / g00[c]
-                    bb = 0.0
-                if aa < 0:
-                    aa = 0.0
-                    bb = max(h1[c] / max(g11[c], tiny), 0.0)
-                ai[c] = aa
-                bi[c] = bb
-            for j in range(B):
-                t = Tb[i, j]
-                for c in range(C):
-                    mu[j, c] = max(ai[c] * t + bi[c] * X[j, c], tiny)
+                    same = True
+                    for j in range(B):
+                        if not (mu[j, c] == mu[j, rep]):
+                            same = False
+                            break
+                    dup[c] = same
+        for j in range(B):  # mu becomes P / mu, the ratio x
+            p = Pb[i, j]
+            for c in range(C):
+                mu[j, c] = p / mu[j, c]
+        for c in range(C):
+            if not dup[c]:
+                for j in range(B):
+                    lg[j, c] = np.log(mu[j, c])
         for c in range(C):
             dv[c] = 0.0
         for j in range(B):
-            p = Pb[i, j]
             n = nu[i, j]
             for c in range(C):
-                x = p / mu[j, c]
-                dv[c] += n * (x - np.log(x) - 1.0)
+                dv[c] += n * (mu[j, c] - lg[j, c] - 1.0)
+        for c in range(C):
+            if dup[c]:
+                dv[c] = dv[rep]
         for c in range(C):
             a[i, c] = ai[c]
             b[i, c] = bi[c]

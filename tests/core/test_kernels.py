@@ -307,6 +307,131 @@ def _scalar_fit_loops(Pb, Tb, nu, wb, B, w0, w2, dampings, steps, s0, d0, a, b, 
             dev[i, c] = dv
 
 
+def _batched_fit_loops(Pb, Tb, nu, wb, B, w0, w2, dampings, steps, s0, d0, a, b, dev):  # pragma: no cover
+    """spectra._fit_loops as it was at dd36e58 (the candidates side by side; every step's means stored, then read;
+    the refit's choices as branches; every candidate's logarithms taken): the reference for its bit-for-bit
+    successor."""
+    k = Pb.shape[0]
+    C1 = w0.shape[1]
+    nd = dampings.shape[0]
+    C = C1 * (1 + nd)
+    tiny = np.finfo(np.float64).tiny
+    X = np.empty((B, C))
+    mu = np.empty((B, C))
+    c1 = np.empty(B)
+    c2 = np.empty(B)
+    ai = np.empty(C)
+    bi = np.empty(C)
+    g00 = np.empty(C)
+    g01 = np.empty(C)
+    g11 = np.empty(C)
+    h0 = np.empty(C)
+    h1 = np.empty(C)
+    dv = np.empty(C)
+    for i in range(k):
+        n0 = 0.0
+        d = 0.0
+        for j in range(B):
+            n0 += nu[i, j] * Pb[i, j] * Tb[i, j]
+            d += nu[i, j] * Tb[i, j] * Tb[i, j]
+        s = n0 / d
+        for _ in range(3):
+            n0 = 0.0
+            d = 0.0
+            for j in range(B):
+                m = s * Tb[i, j]
+                wt = nu[i, j] / (m * m)
+                n0 += wt * Tb[i, j] * Pb[i, j]
+                d += wt * Tb[i, j] * Tb[i, j]
+            s = n0 / d
+        s0[i] = s
+        dv0 = 0.0
+        for j in range(B):
+            x = Pb[i, j] / (s * Tb[i, j])
+            dv0 += nu[i, j] * (x - np.log(x) - 1.0)
+        d0[i] = dv0
+        for j in range(B):
+            c1[j] = np.cos(wb[i, j])
+            c2[j] = np.cos(2.0 * wb[i, j])
+        # every candidate's shape times the transfer, X[j, c]
+        for c in range(C):
+            if c < C1:
+                phi = np.exp(-w0[i, c])
+                for j in range(B):
+                    X[j, c] = (1.0 - phi * phi) / (1.0 - 2.0 * phi * c1[j] + phi * phi) * Tb[i, j]
+            else:
+                z = dampings[c // C1 - 1]
+                w = w2[i, c % C1]
+                r = np.exp(-z * w)
+                a1 = 2.0 * r * np.cos(w * np.sqrt(1.0 - z * z))
+                a2 = -r * r
+                g = (1.0 + a2) * ((1.0 - a2) ** 2 - a1 * a1) / (1.0 - a2)
+                for j in range(B):
+                    den = 1.0 + a1 * a1 + a2 * a2 - 2.0 * a1 * (1.0 - a2) * c1[j] - 2.0 * a2 * c2[j]
+                    X[j, c] = g / den * Tb[i, j]
+        # the IRLS of every candidate from the white fit (_irls_steps_loops, candidate by candidate)
+        for c in range(C):
+            ai[c] = s
+            bi[c] = 0.0
+        for j in range(B):
+            t = Tb[i, j]
+            for c in range(C):
+                mu[j, c] = s * t
+        for _ in range(steps):
+            for c in range(C):
+                g00[c] = 0.0
+                g01[c] = 0.0
+                g11[c] = 0.0
+                h0[c] = 0.0
+                h1[c] = 0.0
+            for j in range(B):
+                t = Tb[i, j]
+                p = Pb[i, j]
+                n = nu[i, j]
+                tt = t * t
+                for c in range(C):
+                    m = mu[j, c]
+                    wt = n / (m * m)
+                    x = X[j, c]
+                    g00[c] += wt * tt
+                    g01[c] += wt * t * x
+                    g11[c] += wt * x * x
+                    h0[c] += wt * t * p
+                    h1[c] += wt * x * p
+            for c in range(C):
+                det = g00[c] * g11[c] - g01[c] * g01[c]
+                if det > 0:
+                    aa = (g11[c] * h0[c] - g01[c] * h1[c]) / det
+                    bb = (g00[c] * h1[c] - g01[c] * h0[c]) / det
+                else:
+                    aa = h0[c] / g00[c]
+                    bb = 0.0
+                if not (bb > 0):
+                    aa = h0[c] / g00[c]
+                    bb = 0.0
+                if aa < 0:
+                    aa = 0.0
+                    bb = max(h1[c] / max(g11[c], tiny), 0.0)
+                ai[c] = aa
+                bi[c] = bb
+            for j in range(B):
+                t = Tb[i, j]
+                for c in range(C):
+                    mu[j, c] = max(ai[c] * t + bi[c] * X[j, c], tiny)
+        for c in range(C):
+            dv[c] = 0.0
+        for j in range(B):
+            p = Pb[i, j]
+            n = nu[i, j]
+            for c in range(C):
+                x = p / mu[j, c]
+                dv[c] += n * (x - np.log(x) - 1.0)
+        for c in range(C):
+            a[i, c] = ai[c]
+            b[i, c] = bi[c]
+            dev[i, c] = dv[c]
+
+
 def _matrix_recordings():
     import sys
     from pathlib import Path
@@ -321,14 +446,32 @@ def _matrix_recordings():
                 yield process(t, y)
 
 
+def _brisk_1000():
+    """The cost section's 1000-frame inputs (bench/bench_uncertainty.py): brisk motion at 100 Hz with white, wobble
+    and marker noise."""
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "bench"))
+    import mocap_signals as ms
+
+    t = np.arange(1000) / 100.0
+    for kind in ("white", "wobble", "marker"):
+        yield process(t, ms.motion("brisk", 0)(t)[0] + ms.noise(kind, t, 0))
+
+
 def test_fits_with_the_candidates_side_by_side_are_each_candidates_own_bit_for_bit(monkeypatch) -> None:
     """The fused fit's kernel runs the 80 candidates' IRLS side by side (the innermost loop over them): every
-    part, deviance and white fit equal to the candidate-by-candidate kernel's, bit for bit, on the inputs of the
-    matrix's recordings and on edge cases (a padded bin of ν = 0, arrays wider than the B bins read, zero and one
-    IRLS steps)."""
+    part, deviance and white fit equal to the candidate-by-candidate kernel's and to the batched kernel's of
+    dd36e58 (whose first step's weights, refit choices and logarithms it now makes otherwise), bit for bit, on the
+    inputs of the matrix's recordings and of the cost section's 1000-frame ones, and on edge cases: a padded bin
+    of ν = 0, arrays wider than the B bins read, a single bin, zero to three IRLS steps, and perturbed
+    periodograms whose candidates fail (refitted as white noise alone, or with no white part), some of them
+    refitted as white noise alone with means of their own, not the first such candidate's."""
     import numba
 
-    reference = numba.njit(error_model="numpy")(_scalar_fit_loops)
+    references = (numba.njit(error_model="numpy")(_scalar_fit_loops),
+                  numba.njit(error_model="numpy")(_batched_fit_loops))
     seen = []
     fused = spectra._fit_kernel
 
@@ -340,21 +483,40 @@ def test_fits_with_the_candidates_side_by_side_are_each_candidates_own_bit_for_b
     for k in _matrix_recordings():
         noise.noise_sources(k)
     assert len(seen) == 18
+    for k in _brisk_1000():
+        noise.noise_sources(k)
+    assert len(seen) == 21
     padded = list(seen[0])
     padded[2] = padded[2].copy()
     padded[2][:, -1] = 0.0
     wider = [np.pad(x, ((0, 0), (0, 5)), constant_values=v) for x, v in zip(seen[2][:4], (1.0, 1.0, 0.0, 2.0))]
-    cases = (seen + [tuple(padded), (*wider, *seen[2][4:])]
-             + [(*seen[1][:8], steps, *seen[1][9:]) for steps in (0, 1)])
+    rng = np.random.default_rng(5)
+    perturbed = []
+    for steps in (2, 6):
+        for _ in range(5):
+            args = list(seen[20])  # marker noise, 1000 frames
+            args[0] = args[0] * np.exp(rng.normal(0.0, 1.0, args[0].shape))
+            args[8] = steps
+            perturbed.append(tuple(args))
+    cases = (seen + [tuple(padded), (*wider, *seen[2][4:]), (*seen[19][:4], 1, *seen[19][5:])] + perturbed
+             + [(*seen[i][:8], steps, *seen[i][9:]) for i in (1, 18, 20) for steps in (0, 1, 2, 3)])
+    own_white_means = no_white_part = refitted = 0
     for args in cases:
         outs = []
-        for kernel in (fused, reference):
+        for kernel in (fused, *references):
             k, C = args[11].shape
             out = (np.empty(k), np.empty(k), np.empty((k, C)), np.empty((k, C)), np.empty((k, C)))
             kernel(*args[:9], *out)
             outs.append(out)
-        for u, v in zip(*outs):
-            _identical(u, v)
+        for other in outs[1:]:
+            for u, v in zip(outs[0], other):
+                _identical(u, v)
+        a, b = outs[0][2], outs[0][3]
+        for i in range(a.shape[0]):
+            refitted += int((b[i] == 0).sum())
+            no_white_part += int((a[i] == 0).sum())
+            own_white_means += len(set(a[i][b[i] == 0].tolist())) > 1
+    assert refitted and no_white_part and own_white_means  # the edge cases are reached
 
 
 def test_pairwise_sum_is_numpys_bit_for_bit() -> None:
