@@ -168,7 +168,7 @@ def _compiled_chunks(kin: Any, subject: Subject, noise: NoisePart, linear: bool,
     thd_all = _read_only(kin.theta_dot)
     thdd_all = _read_only(kin.theta_ddot)
     has_base = kin.base_ddot is not None
-    a_all = _read_only(kin.base_ddot if has_base else np.zeros((0, 2)))
+    a_all = _read_only(kin.base_ddot) if has_base else _NO_BASE
     D = len(STATE) if has_base else len(STATE) - 2
     M0, gamma, ell, k, A, Kc = _constants(subject)
     noise_arrays = noise.kernel_arrays(D)  # the factor (3 arrays), the blocks (5), then levels, the rest
@@ -189,10 +189,17 @@ def _compiled_chunks(kin: Any, subject: Subject, noise: NoisePart, linear: bool,
 
 
 def _read_only(x: Any) -> np.ndarray:
-    """x as a C-contiguous float array (no copy when it is one already), through a read-only view."""
+    """x as a C-contiguous float array (no copy when it is one already), through a read-only view (x itself
+    when it is one: the processed kinematics' arrays are)."""
+    if type(x) is np.ndarray and x.dtype == np.float64 and x.flags.c_contiguous and not x.flags.writeable:
+        return x
     v = np.ascontiguousarray(x, dtype=float).view()
     v.flags.writeable = False
     return v
+
+
+#: The kernel's base accelerations when there is no base: none, read-only like the base's own would be.
+_NO_BASE = _read_only(np.zeros((0, 2)))
 
 
 def _with_moments(dF: np.ndarray) -> np.ndarray:

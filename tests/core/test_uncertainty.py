@@ -656,3 +656,22 @@ def test_cutoffs_of_every_column_are_each_columns_own() -> None:
         assert got[j] == want
     assert got[3] == 0.0 and got[4] == fs / 2.0 and 0.0 < got[0] < got[1] < got[2] < fs / 2.0
     assert nz._cutoffs(np.zeros((0, 2)), omega[:0], fs).tolist() == [fs / 2.0, fs / 2.0]
+
+
+def test_read_only_passes_read_only_arrays_as_they_are() -> None:
+    """What the chunk kernel is given of the kinematics: a C-contiguous read-only float64 array itself (the processed
+    θ, θ̇, θ̈ are), anything else as a read-only C-contiguous float64 view or copy, never writeable, the values the
+    same; without a base, one read-only (0, 2) array."""
+    from hns_core.uncertainty import _NO_BASE, _read_only
+
+    _, t, y = _recording(200, noise="white")
+    k = process(t, y)
+    for x in (k.theta, k.theta_dot, k.theta_ddot):
+        assert not x.flags.writeable and _read_only(x) is x
+    w = np.arange(12.0).reshape(4, 3)
+    for x in (w, w[:, :2], w.astype(np.float32), w.tolist()):
+        v = _read_only(x)
+        assert v.dtype == np.float64 and v.flags.c_contiguous and not v.flags.writeable
+        assert np.array_equal(v, np.asarray(x, dtype=float))
+    assert w.flags.writeable  # a view of it is read-only, it is not
+    assert _NO_BASE.shape == (0, 2) and not _NO_BASE.flags.writeable and _NO_BASE.dtype == np.float64
