@@ -12,6 +12,7 @@ moments' the same with the rows of T⁻ᵀC.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 from typing import Any
@@ -214,9 +215,9 @@ def local_level(residual: np.ndarray, kernel: np.ndarray, expected_white: np.nda
     compiled = _level_test_kernel is not None and power is not None and autocorrelation is not None
     if compiled:
         # the test in one compiled pass: the kernel's mass, the smoothed profiles, V0 and the observed variance
-        mass, e_w, e_c, e_all = (np.empty(n) for _ in range(4))
-        conv_w, conv_c = (np.zeros(0) if x is None else x for x in (smoothed or (None, None)))
-        V0, V_obs = _level_test_kernel(kernel, expected_white, np.zeros(0) if expected_coloured is None else
+        mass, e_w, e_c, e_all = np.empty((4, n))  # its outputs: rows of one array (each C-contiguous)
+        conv_w, conv_c = (_NONE if x is None else x for x in (smoothed or (None, None)))
+        V0, V_obs = _level_test_kernel(kernel, expected_white, _NONE if expected_coloured is None else
                                        expected_coloured, autocov, autocorrelation, power, lags, inner.start,
                                        inner.stop, mass, e_w, e_c, e_all, conv_w, conv_c)
     else:
@@ -340,6 +341,9 @@ def _level_test_loops(kernel, e_w_in, e_c_in, autocov, aq, power, lags, i0, i1, 
 
 
 _level_test_kernel = kernels.jit(_level_test_loops)
+#: The level test's "none" for an absent profile or convolution: an empty array (nothing is ever written into it;
+#: writeable, as the compiled test's one signature takes it).
+_NONE = np.zeros(0)
 
 
 def _smooth_profile(e: np.ndarray, kernel: np.ndarray, mass: np.ndarray, conv: np.ndarray | None = None
@@ -396,6 +400,29 @@ class _Block:
         return out
 
 
+@functools.lru_cache(maxsize=64)
+def _layout(channel: int, reaches: tuple[bool, bool, bool]) -> tuple[tuple[int, ...], tuple[int, ...], np.ndarray]:
+    """A channel's block layout (a constant of the channel and what its error reaches): the outputs (x, ẋ, ẍ) it
+    has in the state, their state indices and the signs of their rows mirrored at the last end (θ̇'s flips;
+    read-only, shared by every block of that layout)."""
+    outs = tuple(a for a in range(3) if reaches[a] and _state_index(channel, a) is not None)
+    flip = np.array([(1.0, -1.0, 1.0)[a] for a in outs])
+    flip.setflags(write=False)
+    return outs, tuple(_state_index(channel, a) for a in outs), flip  # type: ignore[misc]
+
+
+def _index(idx: list[int]) -> tuple[Any, Any]:
+    """A block's state indices as (rows, columns) of Σ, ``S[rows, columns]`` the block: slices where they are evenly
+    spaced (an angle's θ, θ̇, θ̈ are 3 apart; a basic index costs a third of a fancy one), else index arrays. Each
+    index appears once, so ``+=`` adds the same terms onto the same entries either way."""
+    step = idx[1] - idx[0] if len(idx) > 1 else 1
+    if idx and step > 0 and all(q - p == step for p, q in zip(idx, idx[1:])):
+        sl = slice(idx[0], idx[-1] + 1, step)
+        return sl, sl
+    ix = np.array(idx)
+    return ix[:, None], ix
+
+
 class NoisePart:
     """Σ(t) for every frame as a sum of the sources' blocks, each with its level, and the cross blocks
     of angles whose noise is correlated.
@@ -411,16 +438,15 @@ class NoisePart:
         self.blocks: list[_Block] = []
         on_grid: dict[int, np.ndarray] = {}  # each source's spectrum on the grid, made once (the cross blocks too)
         for s in self.sources:
-            outs = [a for a in range(3) if s.op.reaches[a] and _state_index(s.channel, a) is not None]
+            outs, idx, flip = _layout(s.channel, tuple(s.op.reaches))
             T = s.op.transfers(grid, n_grid)
             on_grid[id(s)] = _spectrum_on(s.op, s.spectrum, grid)
             full = interior_covariance(T, T, on_grid[id(s)], weights)
             ends = end_covariance(s.op, n, s.spectrum)
             if len(outs) < 3:  # (fresh arrays either way: interior_covariance and end_covariance make them)
-                sel = np.ix_(outs, outs)
+                sel = np.ix_(list(outs), list(outs))
                 full, ends = full[sel], ends[(slice(None),) + sel]
-            self.blocks.append(_Block(s, [_state_index(s.channel, a) for a in outs], outs, T, full, ends,
-                                      np.array([(1.0, -1.0, 1.0)[a] for a in outs])))
+            self.blocks.append(_Block(s, list(idx), list(outs), T, full, ends, flip))
         # angles whose noises are correlated (a constant coherence ρ: S_jk = ρ √(S_j S_k)), per group of
         # sources: the estimated noises' white parts with each other and their coloured parts likewise, or
         # each kind of stated noise (θ, θ̇, θ̈) with its own kind
@@ -446,13 +472,13 @@ class NoisePart:
         S = np.zeros((D, D))
         for b in self.blocks:
             if b.level is None:
-                ix = np.array(b.idx)
-                S[ix[:, None], ix] += b.interior
+                rows, cols = _index(b.idx)
+                S[rows, cols] += b.interior
         for bj, bk, X in self.cross:
             if bj.level is None and bk.level is None:
-                ij, ik = np.array(bj.idx), np.array(bk.idx)
-                S[ij[:, None], ik] += X
-                S[ik[:, None], ij] += X.T
+                (rj, cj), (rk, ck) = _index(bj.idx), _index(bk.idx)
+                S[rj, ck] += X
+                S[rk, cj] += X.T
         w, V = np.linalg.eigh(S)
         keep = w > max(float(w.max()), 0.0) * 1e-13 if w.size else np.zeros(0, dtype=bool)
         return np.ascontiguousarray(V[:, keep] * np.sqrt(w[keep]))
@@ -536,22 +562,27 @@ class NoisePart:
     def _end_packed(self) -> tuple[np.ndarray, ...]:
         """The blocks and cross blocks as padded arrays for :data:`.frames.chunk_kernel` (made once)."""
         if "_packed" not in self.__dict__:
-            nb = len(self.blocks)
-            kmax = max((b.ends.shape[0] for b in self.blocks), default=1)
-            idx = np.zeros((nb, 3), dtype=np.int64)
-            dims = np.zeros(nb, dtype=np.int64)
-            interior = np.zeros((nb, 3, 3))
+            blocks = self.blocks
+            nb = len(blocks)
+            kmax = max((b.ends.shape[0] for b in blocks), default=1)
+            dims_, K_ = [len(b.idx) for b in blocks], [b.ends.shape[0] for b in blocks]
+            # the small per-block rows as one array each, from lists (zero / one padded)
+            idx = np.array([b.idx + [0] * (3 - d) for b, d in zip(blocks, dims_)], dtype=np.int64).reshape(nb, 3)
+            dims = np.array(dims_, dtype=np.int64)
+            K = np.array(K_, dtype=np.int64)
+            flip = np.array([b.flip.tolist() + [1.0] * (3 - d) for b, d in zip(blocks, dims_)]).reshape(nb, 3)
             ends = np.zeros((nb, max(kmax, 1), 3, 3))
-            K = np.zeros(nb, dtype=np.int64)
-            flip = np.ones((nb, 3))
-            where = {id(b): i for i, b in enumerate(self.blocks)}
-            for i, b in enumerate(self.blocks):
-                d = len(b.idx)
-                dims[i], K[i] = d, b.ends.shape[0]
-                idx[i, :d] = b.idx
-                interior[i, :d, :d] = b.interior
-                ends[i, :K[i], :d, :d] = b.ends
-                flip[i, :d] = b.flip
+            if all(d == 3 for d in dims_):
+                interior = np.array([b.interior for b in blocks]).reshape(nb, 3, 3)
+                for i, b in enumerate(blocks):
+                    ends[i, :K_[i]] = b.ends
+            else:
+                interior = np.zeros((nb, 3, 3))
+                for i, b in enumerate(blocks):
+                    d = dims_[i]
+                    interior[i, :d, :d] = b.interior
+                    ends[i, :K_[i], :d, :d] = b.ends
+            where = {id(b): i for i, b in enumerate(blocks)}
             pairs = np.array([(where[id(bj)], where[id(bk)]) for bj, bk, _ in self.cross],
                              dtype=np.int64).reshape(-1, 2)
             X = np.zeros((len(self.cross), 3, 3))

@@ -900,14 +900,14 @@ def residual_profile(op: ChannelOperator, n: int) -> np.ndarray:
     if n in cache:
         return cache[n]
     blk = end_block(op, n)
-    ends = end_residual_variance(op, n, NoiseSpectrum(op.fs, 1.0))
-    grid, weights, n_grid = integration_grid([op])
+    ends = blk.white_residual()  # end_residual_variance under white noise of unit variance
+    grid, weights, n_grid = _grid_of(_grid_frames(op))  # integration_grid([op])
     inner = float((op.residual_power(grid, n_grid) * weights).sum())
     out = np.ones(n)
     if inner > 0:
-        out[:blk.K] = ends / inner
+        np.divide(ends, inner, out=out[:blk.K])
         out[n - blk.K:] = out[:blk.K][::-1]
-    out = np.maximum(out, 1e-12)
+    np.maximum(out, 1e-12, out=out)
     cache[n] = out
     return out
 

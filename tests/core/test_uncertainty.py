@@ -675,3 +675,87 @@ def test_read_only_passes_read_only_arrays_as_they_are() -> None:
         assert np.array_equal(v, np.asarray(x, dtype=float))
     assert w.flags.writeable  # a view of it is read-only, it is not
     assert _NO_BASE.shape == (0, 2) and not _NO_BASE.flags.writeable and _NO_BASE.dtype == np.float64
+
+
+def _packed_by_fancy_indexing(part) -> tuple:
+    """NoisePart's stationary Σ and packed blocks as they were made before the slices and the layout table:
+    each block's entries added through np.ix_-style index arrays, the packed arrays zeroed and filled block by
+    block, the mirrored signs and state indices by list comprehension per source."""
+    from hns_core.uncertainty.noise import STATE, _state_index
+
+    D = len(STATE)
+    S = np.zeros((D, D))
+    for b in part.blocks:
+        if b.level is None:
+            ix = np.array(b.idx)
+            S[ix[:, None], ix] += b.interior
+    for bj, bk, X in part.cross:
+        if bj.level is None and bk.level is None:
+            ij, ik = np.array(bj.idx), np.array(bk.idx)
+            S[ij[:, None], ik] += X
+            S[ik[:, None], ij] += X.T
+    nb = len(part.blocks)
+    kmax = max((b.ends.shape[0] for b in part.blocks), default=1)
+    idx = np.zeros((nb, 3), dtype=np.int64)
+    dims = np.zeros(nb, dtype=np.int64)
+    interior = np.zeros((nb, 3, 3))
+    ends = np.zeros((nb, max(kmax, 1), 3, 3))
+    K = np.zeros(nb, dtype=np.int64)
+    flip = np.ones((nb, 3))
+    for i, b in enumerate(part.blocks):
+        outs = [a for a in range(3) if b.source.op.reaches[a] and _state_index(b.source.channel, a) is not None]
+        assert b.outputs == outs and b.idx == [_state_index(b.source.channel, a) for a in outs]
+        assert b.flip.tolist() == [(1.0, -1.0, 1.0)[a] for a in outs]
+        d = len(b.idx)
+        dims[i], K[i] = d, b.ends.shape[0]
+        idx[i, :d] = b.idx
+        interior[i, :d, :d] = b.interior
+        ends[i, :K[i], :d, :d] = b.ends
+        flip[i, :d] = b.flip
+    return S, (idx, dims, interior, ends, K, flip)
+
+
+@pytest.mark.parametrize("case", ["marker", "wobble", "given-derivatives", "base", "stated-correlated"])
+def test_noise_part_packed_blocks_are_the_fancy_indexed_ones(case) -> None:
+    """The stationary factor's Σ (blocks added through slices where a block's state indices are evenly spaced)
+    and the blocks packed for the chunk kernel (from lists in one array each) are, byte for byte, what adding
+    through index arrays and filling zeroed arrays block by block made: for estimated coloured noise (six blocks
+    of three), wobble with a coherence (cross blocks, levels), given derivatives with their sds (blocks of two
+    and of one), a moving base (the base's blocks: one output, state index 9 or 10), and stated sds with a
+    correlation."""
+    from hns_core.uncertainty import noise
+
+    fs, n = 100.0, 1000
+    t = np.arange(n) / fs
+    kw: dict = {}
+    if case in ("marker", "wobble", "stated-correlated"):
+        k = process(t, ms.motion("brisk", 0)(t)[0] + ms.noise("marker" if case != "wobble" else "wobble", t, 0))
+        if case == "stated-correlated":
+            kw = {"theta_sd": np.array([0.01, 0.02, 0.015]),
+                  "correlation": np.array([[1.0, 0.3, 0.1], [0.3, 1.0, -0.2], [0.1, -0.2, 1.0]])}
+    elif case == "given-derivatives":
+        th, thd, thdd = ms.motion("brisk", 0)(t)
+        k = process(t, th + ms.noise("white", t, 0), theta_dot=thd)
+        kw = {"theta_dot_sd": np.array([0.05, 0.1, 0.2])}
+    else:
+        base = np.column_stack([0.05 * np.sin(2 * np.pi * 0.7 * t), 0.02 * np.cos(2 * np.pi * 1.1 * t)])
+        base = base + 1e-4 * np.random.default_rng(3).normal(size=base.shape)
+        k = process(t, ms.motion("brisk", 0)(t)[0] + ms.noise("white", t, 0), base=base)
+    sources, groups, _, _ = noise.noise_sources(k, **kw)
+    part = noise.NoisePart(sources, n, groups)
+    dims = {len(b.idx) for b in part.blocks}
+    S, packed = _packed_by_fancy_indexing(part)
+    w, V = np.linalg.eigh(S)
+    keep = w > max(float(w.max()), 0.0) * 1e-13
+    assert part.factor.tobytes() == np.ascontiguousarray(V[:, keep] * np.sqrt(w[keep])).tobytes()
+    got = part._end_packed()[:6]
+    for a, b in zip(got, packed):
+        assert a.dtype == b.dtype and a.shape == b.shape and a.flags.c_contiguous and a.tobytes() == b.tobytes()
+    if case == "wobble":
+        assert part.cross and any(b.level is not None for b in part.blocks)
+    if case == "given-derivatives":
+        assert dims == {2, 3} or 2 in dims
+    if case == "base":
+        assert 1 in dims and any(b.idx in ([9], [10]) for b in part.blocks)
+    if case == "stated-correlated":
+        assert part.cross
