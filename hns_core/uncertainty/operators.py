@@ -184,7 +184,7 @@ def _whittaker_decay(lam: float, m: int) -> float:
     of 1/(1 + λ (2 sin(ω/2))^(2m)) lie where 2 sin(ω/2) = λ^(−1/2m) e^(iπ(2k+1)/2m)."""
     z = lam ** (-1.0 / (2 * m)) * _unit_roots(m)  # 2 sin(ω/2), upper half
     w = 2.0 * np.arcsin(z / 2.0)
-    return float(np.min(np.abs(w.imag)))
+    return min(abs(v) for v in w.imag.tolist())  # m values: Python's min and abs, exact as numpy's (~3 µs less)
 
 
 @lru_cache(maxsize=8)

@@ -759,3 +759,26 @@ def test_noise_part_packed_blocks_are_the_fancy_indexed_ones(case) -> None:
         assert 1 in dims and any(b.idx in ([9], [10]) for b in part.blocks)
     if case == "stated-correlated":
         assert part.cross
+
+
+def test_whittaker_decay_is_the_slowest_poles_rate_as_numpy_takes_it() -> None:
+    """_whittaker_decay's min over the m poles' |Im ω| (Python's min and abs on the m values) is numpy's
+    np.min(np.abs(...)) of the same values exactly, over orders 1-6 and λ from 1e-3 to 1e13 (and the extremes),
+    and it is the rate at which the smoother's impulse response decays: h(τ) falls by e^(−decay) per frame far out."""
+    from hns_core.uncertainty.operators import _unit_roots, _whittaker_decay
+
+    rng = np.random.default_rng(0)
+    for m in range(1, 7):
+        for lam in [*(10 ** rng.uniform(-3, 13, 300)).tolist(), 1e-300, 1.0, 1e300]:
+            w = 2.0 * np.arcsin(lam ** (-1.0 / (2 * m)) * _unit_roots(m) / 2.0)
+            got = _whittaker_decay(lam, m)
+            assert type(got) is float and got == float(np.min(np.abs(w.imag)))
+    m, lam = 4, 1e6
+    n = 1 << 14
+    om = 2.0 * np.pi * np.arange(n // 2 + 1) / n
+    h = np.abs(np.fft.irfft(1.0 / (1.0 + lam * (2.0 * np.sin(om / 2.0)) ** (2 * m)), n))
+    # far out, the slowest poles' envelope: the peaks of |h| over windows of 40 frames, their log's slope
+    tau = np.arange(100, 420, 40)
+    peaks = np.log([h[a:a + 40].max() for a in tau])
+    rate = -np.polyfit(tau, peaks, 1)[0]
+    assert abs(rate - _whittaker_decay(lam, m)) < 0.05 * _whittaker_decay(lam, m)
