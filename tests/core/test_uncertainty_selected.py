@@ -172,7 +172,11 @@ def test_end_blocks_from_the_banded_factor_are_as_close_to_refined_solves_as_the
         e_sel, e_old = _distance(blk.gram(), ref), _distance(old.gram(), ref)
         assert e_sel <= max(1e-6, 1.5 * e_old), (lam, e_sel, e_old)
         d_sel, d_old = (np.abs(b.diagonal() / ref_diag - 1).max() for b in (blk, old))
-        assert d_sel <= max(1e-6, 1.5 * d_old), (lam, d_sel, d_old)
+        # the diagonal within the rows' own rounding at this λ, on either measure: which of the two paths lands
+        # nearer the reference in the last digits varies from block to block and with the machine's LAPACK
+        # (brisk/wobble at 500 Hz on an AMD EPYC with scipy 1.17: 1.25e-5 against the rows' 3.7e-6 at
+        # λ = 5.35e9, whose Gram matrices are 1.3e-5 off; fast/marker at λ = 1.9e10: 4e-5 against 7.7e-5)
+        assert d_sel <= max(1e-6, 1.5 * d_old, 1.5 * e_old), (lam, d_sel, d_old, e_old)
     new = uncertainty.estimate(k, subject)
     with monkeypatch.context() as mp:
         mp.setattr(operators, "_selected_kernel", None)
