@@ -59,8 +59,8 @@ SELECTED_REACH = 2
 #: (1e-6 relative against 1e-9, tests/core/test_uncertainty_selected.py), so order 2 keeps the rows.
 SELECTED_ORDERS = (1, 3, 4)
 #: Rows of an end block filtered and summed in lockstep by the autoregressive forms' kernel
-#: (:func:`_ar_forms_loops`): the lanes of its work array, the row innermost.
-AR_LANES = 16
+#: (:func:`_ar_forms_loops`): the lanes of its work array, the row innermost (even: the rows go in pairs).
+AR_LANES = 8
 
 Block = tuple[np.ndarray | None, np.ndarray | None, np.ndarray | None]
 
@@ -541,14 +541,15 @@ def _ar_forms_loops(x, d1, d2, reach, a1, a2, cov, res):  # pragma: no cover - c
     each filtered backwards by z_u = r_u + a1 z_(u+1) + a2 z_(u+2) over u = N − 1 .. 0, and the residual's
     rows δ_t − x_t likewise; their inner products over u ≥ 0 and over u < 0 into cov (K, 3, 3) and res (K,).
 
-    The rows go through in blocks of :data:`AR_LANES`, in lockstep: a block's four recursions per row are
-    written into one work array with the row (the lane) innermost, wk[u, r, l] (AR(1)'s without the a2 term;
-    rows N and N + 1 stay zero, the recursion's start), and the seven inner products are summed over u for all
-    the block's rows at once, which the compiler's loop vectoriser runs for several rows per instruction. Each
-    row's operations are its own, in the order of one row filtered and summed alone (no fast-math): a row's
-    numbers do not depend on the block it falls in (tests/core/test_kernels.py holds them to the one-row loops
-    bit for bit). The lane count is a run-time value (a constant one is unrolled before the vectoriser sees
-    the loop) and the work array's trailing strides are constants (AR_LANES wide whatever the block).
+    The rows go through in blocks of :data:`AR_LANES`. Two rows at a time step through u side by side (their
+    eight recursions' chains of a multiply and an add overlap; AR(1)'s without the a2 term), each z_u written
+    into one work array with the row (the lane) innermost, wk[u, r, l]; then the seven inner products are summed
+    over u for all the block's rows at once, which the compiler's loop vectoriser runs for several rows per
+    instruction. Each row's operations are its own, in the order of one row filtered and summed alone (no
+    fast-math): a row's numbers do not depend on the block or the pair it falls in (tests/core/test_kernels.py
+    holds them to the one-row loops bit for bit). The lane count is a run-time value (a constant one is unrolled
+    before the vectoriser sees the loop) and the work array's trailing strides are constants (AR_LANES wide
+    whatever the block).
 
     Before the first frame the rows are zero and the recursion runs on alone: the state s_u = (z_u, z_(u+1))
     goes s_(u−1) = Φ s_u, Φ = [[a1, a2], [1, 0]], so Σ_(u<0) z_u z′_u = s_0ᵀ P s′_0 with P = Σ_(k≥1) Φᵀᵏ E Φᵏ
@@ -563,27 +564,48 @@ def _ar_forms_loops(x, d1, d2, reach, a1, a2, cov, res):  # pragma: no cover - c
     p11 = c * g
     p12 = a1 * a2 * g / (1.0 - a2)
     p22 = a2 * a2 * g
-    wk = np.zeros((N + 2, 4, AR_LANES))  # z_u of x, d1, d2 and the residual's row, by lane; z_N = z_(N+1) = 0
+    wk = np.zeros((N + 2, 4, AR_LANES))  # z_u of x, d1, d2 and the residual's row, by lane
     sm = np.zeros((7, AR_LANES))  # the seven inner products, by lane
     for t0 in range(0, K, AR_LANES):
         B = min(AR_LANES, K - t0)
-        if ar1:
+        for lane in range(0, B, 2):  # two rows at a time, their eight recursions side by side
+            ta = t0 + lane
+            tb = min(ta + 1, K - 1)  # a tail's odd row runs beside a copy of itself, in a lane not read
+            pa0 = pa1 = pa2 = pa3 = pb0 = pb1 = pb2 = pb3 = 0.0  # z(u + 1)
+            qa0 = qa1 = qa2 = qa3 = qb0 = qb1 = qb2 = qb3 = 0.0  # z(u + 2)
             for u in range(N - 1, -1, -1):
-                for lane in range(B):
-                    v0 = x[t0 + lane, u]
-                    wk[u, 0, lane] = v0 + a1 * wk[u + 1, 0, lane]
-                    wk[u, 1, lane] = d1[t0 + lane, u] + a1 * wk[u + 1, 1, lane]
-                    wk[u, 2, lane] = d2[t0 + lane, u] + a1 * wk[u + 1, 2, lane]
-                    wk[u, 3, lane] = ((1.0 if u == t0 + lane else 0.0) - v0) + a1 * wk[u + 1, 3, lane]
-        else:
-            for u in range(N - 1, -1, -1):
-                for lane in range(B):
-                    v0 = x[t0 + lane, u]
-                    wk[u, 0, lane] = v0 + a1 * wk[u + 1, 0, lane] + a2 * wk[u + 2, 0, lane]
-                    wk[u, 1, lane] = d1[t0 + lane, u] + a1 * wk[u + 1, 1, lane] + a2 * wk[u + 2, 1, lane]
-                    wk[u, 2, lane] = d2[t0 + lane, u] + a1 * wk[u + 1, 2, lane] + a2 * wk[u + 2, 2, lane]
-                    wk[u, 3, lane] = (((1.0 if u == t0 + lane else 0.0) - v0) + a1 * wk[u + 1, 3, lane]
-                                      + a2 * wk[u + 2, 3, lane])
+                va0, va1, va2 = x[ta, u], d1[ta, u], d2[ta, u]
+                vb0, vb1, vb2 = x[tb, u], d1[tb, u], d2[tb, u]
+                va3 = (1.0 if u == ta else 0.0) - va0
+                vb3 = (1.0 if u == tb else 0.0) - vb0
+                if ar1:
+                    za0 = va0 + a1 * pa0
+                    za1 = va1 + a1 * pa1
+                    za2 = va2 + a1 * pa2
+                    za3 = va3 + a1 * pa3
+                    zb0 = vb0 + a1 * pb0
+                    zb1 = vb1 + a1 * pb1
+                    zb2 = vb2 + a1 * pb2
+                    zb3 = vb3 + a1 * pb3
+                else:
+                    za0 = va0 + a1 * pa0 + a2 * qa0
+                    za1 = va1 + a1 * pa1 + a2 * qa1
+                    za2 = va2 + a1 * pa2 + a2 * qa2
+                    za3 = va3 + a1 * pa3 + a2 * qa3
+                    zb0 = vb0 + a1 * pb0 + a2 * qb0
+                    zb1 = vb1 + a1 * pb1 + a2 * qb1
+                    zb2 = vb2 + a1 * pb2 + a2 * qb2
+                    zb3 = vb3 + a1 * pb3 + a2 * qb3
+                wk[u, 0, lane] = za0
+                wk[u, 1, lane] = za1
+                wk[u, 2, lane] = za2
+                wk[u, 3, lane] = za3
+                wk[u, 0, lane + 1] = zb0
+                wk[u, 1, lane + 1] = zb1
+                wk[u, 2, lane + 1] = zb2
+                wk[u, 3, lane + 1] = zb3
+                qa0, qa1, qa2, qa3, qb0, qb1, qb2, qb3 = pa0, pa1, pa2, pa3, pb0, pb1, pb2, pb3
+                pa0, pa1, pa2, pa3, pb0, pb1, pb2, pb3 = za0, za1, za2, za3, zb0, zb1, zb2, zb3
         # the terms before the first frame: s_0 = (z_0, z_1)
         for lane in range(B):
             p0, p1, p2, p3 = wk[0, 0, lane], wk[0, 1, lane], wk[0, 2, lane], wk[0, 3, lane]

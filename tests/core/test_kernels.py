@@ -827,7 +827,7 @@ def _ar_forms_one_row_at_a_time(x, d1, d2, reach, a1, a2, cov, res):
 @pytest.mark.parametrize("a1, a2", [(0.591, 0.0), (-0.6, 0.0), (0.995, 0.0), (1.045, -0.404), (1.7, -0.81)],
                          ids=["ar1", "ar1-negative", "ar1-slow", "ar2", "ar2-slow"])
 def test_ar_forms_rows_in_lockstep_are_each_rows_own_bit_for_bit(a1, a2) -> None:
-    """The autoregressive forms' kernel, its rows in blocks of operators.AR_LANES in lockstep, against the same
+    """The autoregressive forms' kernel, its rows in blocks of operators.AR_LANES (two at a time), against the same
     recursions and sums one row at a time (the kernel before, kept above): every form and residual form the
     same numbers, signed zeros too, whether a row falls in a full block or the tail (K = 1 .. 3 blocks and a
     part, K > N included), on real end blocks' rows (Whittaker orders 2, 3 and 4, Butterworth) and on random
