@@ -26,11 +26,31 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
+_kernels_compiled = False
+
+
+def compile_kernels_once() -> None:
+    """Run a worker's own warm-up (service.runtime.Runtime.warm_up: the default chain and every compiled
+    kernel's signatures) once in this process, so that numba's cache (the package's ``__pycache__``) holds
+    the kernels before a server starts and its workers load them. On a fresh clone each worker would
+    otherwise compile them itself, ~40 s of CPU each with two on two cores: a server took 62 s to be
+    ready on a quiet 2-core machine, past the 60 s its start is given."""
+    global _kernels_compiled
+    if not _kernels_compiled:
+        from service.runtime import Runtime
+        from service.settings import Settings
+
+        Runtime(Settings()).warm_up()
+        _kernels_compiled = True
+
+
 @contextmanager
 def running_server(log_path: Path, **settings: str) -> Iterator[tuple[str, subprocess.Popen]]:
     """A real `python -m service` on a free loopback port (2 workers unless HNS_WORKERS is given),
     with HNS_* settings; its output goes to ``log_path``. Yields (url, process). Its drain is 5 s unless
-    HNS_GRACEFUL_SHUTDOWN_SECONDS is given, so that stopping it never waits long."""
+    HNS_GRACEFUL_SHUTDOWN_SECONDS is given, so that stopping it never waits long. The kernels are
+    compiled into numba's cache first (compile_kernels_once), so its 60 s to be ready are the start's."""
+    compile_kernels_once()
     port = free_port()
     env = {**os.environ, "HNS_HOST": "127.0.0.1", "HNS_PORT": str(port), "HNS_WORKERS": "2",
            "HNS_LOG_LEVEL": "warning", "HNS_GRACEFUL_SHUTDOWN_SECONDS": "5", **settings}

@@ -24,7 +24,7 @@ import numpy as np
 import pytest
 from prometheus_client.parser import text_string_to_metric_families
 
-from tests.conftest import ROOT, free_port
+from tests.conftest import ROOT, compile_kernels_once, free_port
 
 pytestmark = pytest.mark.server
 
@@ -37,6 +37,7 @@ FILES = "/v1/inverse-dynamics/files"
 
 class Server:
     def __init__(self, tmp: Path) -> None:
+        compile_kernels_once()
         self.port = free_port()
         self.url = f"http://127.0.0.1:{self.port}"
         self.metrics_dir = tmp / "metrics"
