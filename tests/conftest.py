@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import os
 import socket
 import subprocess
@@ -26,22 +27,17 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-_kernels_compiled = False
-
-
+@functools.cache
 def compile_kernels_once() -> None:
     """Run a worker's own warm-up (service.runtime.Runtime.warm_up: the default chain and every compiled
     kernel's signatures) once in this process, so that numba's cache (the package's ``__pycache__``) holds
     the kernels before a server starts and its workers load them. On a fresh clone each worker would
     otherwise compile them itself, ~40 s of CPU each with two on two cores: a server took 62 s to be
     ready on a quiet 2-core machine, past the 60 s its start is given."""
-    global _kernels_compiled
-    if not _kernels_compiled:
-        from service.runtime import Runtime
-        from service.settings import Settings
+    from service.runtime import Runtime
+    from service.settings import Settings
 
-        Runtime(Settings()).warm_up()
-        _kernels_compiled = True
+    Runtime(Settings()).warm_up()
 
 
 @contextmanager

@@ -923,7 +923,7 @@ def residual_profile(op: ChannelOperator, n: int) -> np.ndarray:
         return cache[n]
     blk = end_block(op, n)
     ends = blk.white_residual()  # end_residual_variance under white noise of unit variance
-    grid, weights, n_grid = _grid_of(_grid_frames(op))  # integration_grid([op])
+    grid, weights, n_grid = integration_grid([op])
     inner = float((op.residual_power(grid, n_grid) * weights).sum())
     out = np.ones(n)
     if inner > 0:

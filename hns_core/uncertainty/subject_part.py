@@ -136,8 +136,7 @@ class _Resolved:
             # resolved a_i and J_i as functions of L_i and m_i when they are defaults
             self.deps[name] = {"da_dL": d["com_fraction"] if com_default else 0.0,
                                "dJ_dL": 2.0 * kappa * s.mass * s.length if J_default else 0.0,
-                               "dJ_dm": kappa * s.length ** 2 if J_default else 0.0,
-                               "kappa": kappa}
+                               "dJ_dm": kappa * s.length ** 2 if J_default else 0.0}
 
     def through_length(self, i: int, dL: float) -> np.ndarray:
         """The resolved values moved by a change dL of segment i's length."""
