@@ -111,6 +111,10 @@ _CHUNK = 4096
 _TIME_TOL_SHARE = 0.4  # "auto" snap tolerance: 0.4 frame, the offline default's cap
 _IMPULSE_TOL = 1e-9
 _MIN_SEGMENT = 2 * 4 + 2  # the order-4 smoother needs this many frames
+#: Times are refused beyond this many frames from 0 (|t| · sample_rate_hz): there a float64 time still resolves
+#: 1/512 frame, so the grid t₀ + k / rate is exact within any tolerance; far beyond it (t = 1e307 s) the grid
+#: index overflowed and the stream failed. Wall-clock (Unix) times pass up to 5 kHz.
+MAX_TIME_FRAMES = 2.0 ** 43
 BASE_MOTIONS = ("fixed", "channels")
 
 #: The processing fields a stream honours (the others must keep their defaults: see :func:`check_spec`).
@@ -1114,6 +1118,7 @@ class StreamProcessor:
         self.warmup = max(int(round(config.warmup_s * self.fs)), 4 * max(8, self.lag))
         self.learn_cap = int(min(spec.auto_max_frames, max(round(LEARN_WINDOW_S * self.fs), self.warmup)))
         self.learn_inline = learn_inline
+        self.max_t = MAX_TIME_FRAMES / self.fs
         self.to_rad = math.pi / 180.0 if config.options.array_unit == "deg" else 1.0
         self.relative = config.options.convention == "relative"
         self.dynamics = FrameDynamics(config.options)
@@ -1205,7 +1210,7 @@ class StreamProcessor:
         self.frames_in += 1
         x = self._convert(v[None])[0]
         limit_t, limit_b = MAX_ABS_VALUES["theta"], MAX_ABS_VALUES["base"]
-        good = math.isfinite(t)
+        good = abs(t) <= self.max_t  # (False for NaN)
         for j, value in enumerate(x.tolist()):
             if not (math.isfinite(value) and abs(value) <= (limit_t if j < 3 else limit_b)):
                 good = False
@@ -1274,7 +1279,8 @@ class StreamProcessor:
 
     def _valid(self, t: np.ndarray, x: np.ndarray, first: int, events: list[Event]) -> np.ndarray:
         """Which frames can be used; the others become refusals (their field and why)."""
-        ok = np.isfinite(t) & np.isfinite(x).all(axis=1)
+        with np.errstate(invalid="ignore"):
+            ok = (np.abs(t) <= self.max_t) & np.isfinite(x).all(axis=1)  # (False for a NaN time)
         limits = np.array([MAX_ABS_VALUES["theta"]] * 3 + [MAX_ABS_VALUES["base"]] * (self.C - 3))
         with np.errstate(invalid="ignore"):
             big = (np.abs(x) > limits).any(axis=1)
@@ -1286,6 +1292,11 @@ class StreamProcessor:
             if not math.isfinite(t[i]):
                 events.append(self._refuse(frame, ("t", int(i)), f"t is {float(t[i])!r} at frame {frame}: a finite "
                                            "time in s is required"))
+                continue
+            if abs(t[i]) > self.max_t:
+                events.append(self._refuse(frame, ("t", int(i)), f"t = {float(t[i]):.6g} s at frame {frame} is "
+                                           f"beyond ±{self.max_t:.4g} s (2^43 frames at {self.fs:g} Hz), where a "
+                                           "time no longer resolves a frame; are the times in s?"))
                 continue
             bad = np.flatnonzero(~np.isfinite(x[i]))
             j = int(bad[0]) if bad.size else int(np.flatnonzero(np.abs(x[i]) > limits)[0])

@@ -274,6 +274,29 @@ def test_a_refused_value_is_named_in_plain_words():
     assert "np." not in refusals[0].detail + refusals[1].detail
 
 
+@pytest.mark.parametrize("per", [1, 7])
+def test_a_time_too_far_to_resolve_a_frame_is_refused_not_a_crash(per):
+    """A finite but absurd time (1e307 s: the grid index (t − t₀)·rate overflowed to inf, and the stream ended
+    with an OverflowError) is refused with its field like a NaN time; the stream goes on and every other frame
+    is answered. Wall-clock times (a Unix epoch) still stream."""
+    fs = 200.0
+    t, y = _signal(800, fs)
+    bad = t.copy()
+    bad[300], bad[301], bad[302] = 1e307, -1e300, 5e10  # 5e10 s · 200 Hz > 2^43 frames
+    proc = StreamProcessor(StreamConfig.create(sample_rate_hz=fs, options=AnalysisOptions(angle_unit="rad")))
+    events = _run(proc, bad, y, per=per)
+    refusals = [e for e in events if isinstance(e, Refusal)]
+    assert [(r.frame, r.path[0]) for r in refusals] == [(300, "t"), (301, "t"), (302, "t")]
+    assert "1e+307 s at frame 300" in refusals[0].detail and "are the times in s?" in refusals[0].detail
+    s = proc.summary()
+    assert s["refused"] == 3 and s["restarts"] == 0 and s["frames_out"] == 800  # the 3 frames interpolated
+    epoch = 1.7e9 + t
+    proc = StreamProcessor(StreamConfig.create(sample_rate_hz=fs, options=AnalysisOptions(angle_unit="rad")))
+    frames = _frames(_run(proc, epoch, y, per=per))
+    assert proc.summary()["refused"] == 0 and proc.summary()["restarts"] == 0
+    np.testing.assert_allclose(_cat(frames, "time"), epoch, rtol=0, atol=1e-6)
+
+
 def test_every_frame_is_answered_once_in_order_with_units_and_conventions():
     fs = 120.0
     t, y = _signal(1500, fs)
