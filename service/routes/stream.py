@@ -42,6 +42,7 @@ from hns_core.results import UNITS
 from hns_core.streaming import Frames, Notice, Refusal, StreamConfig, StreamProcessor, record_layout
 
 from .. import __version__, learning_process
+from ..jsonkeys import duplicate_key
 from ..locations import body_pointer, json_pointer
 from ..origins import origin_refusal
 from ..problems import PROBLEM_JSON, PROBLEM_TYPES
@@ -385,8 +386,17 @@ class _Session:
         if not isinstance(obj, dict) or not isinstance(obj.get("type"), str):
             raise self._violation(POLICY, "every text message is a JSON object with a \"type\"")
         t = obj["type"]
+        if t != "start" and self.proc is not None:
+            # a key given twice: orjson keeps the last ({"type": "frames", ..., "type": "stop"} was a stop, its
+            # frames dropped without a word); a legal message holds each key once and no other string than
+            # "frames", so counting the quoted keys finds it at memchr speed (the start is checked whole)
+            for key in obj:
+                if text.count(f'"{key}"') > 1:
+                    self._message_error(f"the key {key!r} appears more than once in a {t!r} message (which was meant "
+                                        "cannot be told)", f"/{key}", self.proc.frames_in)
+                    return None
         if t == "frames":
-            self._json_frames(obj, arrived)
+            self._json_frames(obj, arrived, "true" in text or "false" in text)
         elif t == "start":
             self._start(text)
         elif t == "stop":
@@ -407,6 +417,11 @@ class _Session:
     def _start(self, text: str) -> None:
         if self.proc is not None:
             raise self._violation(POLICY, "a second start message: one stream per connection")
+        dup = duplicate_key(text.encode("utf-8", "surrogatepass"))
+        if dup is not None:  # refused as in the HTTP bodies and the options form field: which was meant is unknown
+            self.json({"type": "error", "detail": str(dup), "field": dup.pointer + json_pointer((dup.key,)),
+                       "expected": "each key once in an object"})
+            raise _Close(POLICY, "the start message was refused (see the error messages)")
         try:
             body = StreamStart.model_validate_json(text)
             options = AnalysisOptions.create(**body.core_values())
@@ -496,7 +511,9 @@ class _Session:
         rec = np.frombuffer(data, dtype="<f8").reshape(-1, self.record)
         self._push(rec[:, 0], rec[:, 1:], arrived)
 
-    def _json_frames(self, obj: dict[str, Any], arrived: float) -> None:
+    def _json_frames(self, obj: dict[str, Any], arrived: float, literals: bool = False) -> None:
+        """A frames message; ``literals``: its text holds ``true`` or ``false`` (no legal frames message does: its
+        only strings are its keys and "frames"), so that its arrays are checked value by value."""
         if self.proc is None:
             raise self._violation(POLICY, "frames before start")
         if self.binary is True:
@@ -521,29 +538,34 @@ class _Session:
         elif base is not None:
             return self._message_error("base is given but base_motion is \"fixed\" (set it in the start message)",
                                        "/base", first)
-        values = self._array(theta, 3, "/theta", first)
+        values = self._array(theta, 3, "/theta", first, literals)
         if values is None:
             return None
-        times = self._array(t, 0, "/t", first)
+        times = self._array(t, 0, "/t", first, literals)
         if times is None:
             return None
         if base is not None:
-            b = self._array(base, 2, "/base", first)
+            b = self._array(base, 2, "/base", first, literals)
             if b is None:
                 return None
             values = np.column_stack([values, b])
         self._push(times, values, arrived)
         return None
 
-    def _array(self, rows: list[Any], width: int, field: str, first: int) -> np.ndarray | None:
+    def _array(self, rows: list[Any], width: int, field: str, first: int, careful: bool = False
+               ) -> np.ndarray | None:
         """A list of numbers (width 0) or of [width numbers] as floats; null becomes NaN (refused per frame
-        by the core, with its field); anything else is an error for the whole message, with its place."""
-        try:
-            a = np.array(rows, dtype=float)
-            if (width and a.shape == (len(rows), width)) or (not width and a.shape == (len(rows),)):
-                return a
-        except (TypeError, ValueError):
-            pass
+        by the core, with its field); anything else (a string, true or false, a list) is an error for the whole
+        message, with its place. Numbers only are taken at once: an array numpy makes of them is of integers or
+        floats (strings make one of strings, null one of objects); ``careful`` (the message holds true or false,
+        which numpy would take as 1 and 0 beside numbers) checks every value."""
+        if not careful:
+            try:
+                a = np.array(rows)
+                if a.dtype.kind in "fi" and a.shape == ((len(rows), width) if width else (len(rows),)):
+                    return a.astype(float, copy=False)
+            except (TypeError, ValueError):
+                pass
         for i, row in enumerate(rows):
             cells = [row] if not width else row
             if width and (not isinstance(row, list) or len(row) != width):

@@ -256,6 +256,53 @@ def test_bad_frames_are_refused_with_field_and_frame_and_the_stream_goes_on(ws_s
     assert summary["type"] == "summary" and summary["refused"] == 1 and summary["frames_out"] == 600
 
 
+@pytest.mark.parametrize("message, field, words", [
+    ('{"type": "frames", "t": ["3.0"], "theta": [[0.1, 0.2, 0.3]]}', "/t/0", "'3.0' is not a number"),
+    ('{"type": "frames", "t": [3.0], "theta": [["0.1", 0.2, 0.3]]}', "/theta/0/0", "'0.1' is not a number"),
+    ('{"type": "frames", "t": [3.0], "theta": [[true, 0.2, 0.3]]}', "/theta/0/0", "True is not a number"),
+    ('{"type": "frames", "t": [3.0, 3.01], "theta": [[0.1, 0.2, 0.3], [0.1, false, 0.3]]}', "/theta/1/1",
+     "False is not a number"),
+    ('{"type": "frames", "t": [3.0], "theta": [[9, 9, 9]], "theta": [[0.1, 0.2, 0.3]]}', "/theta", "more than once"),
+    # the last "type" won: a stop, and the message's frame was dropped without a word
+    ('{"type": "frames", "t": [3.0], "theta": [[0.1, 0.2, 0.3]], "type": "stop"}', "/type", "more than once"),
+])
+def test_a_frames_message_with_strings_booleans_or_a_repeated_key_is_refused_whole(ws_server, message, field, words):
+    """numpy took "3.0" and true as numbers (3.0, 1.0) and orjson keeps a repeated key's last value: such a
+    message was used as if it were right. It is refused whole, with its field, and the stream goes on."""
+    t = np.arange(300) / 100.0
+    th = np.column_stack([0.1 * np.sin(t), 0.2 * np.sin(1.3 * t), 0.3 * np.sin(0.7 * t)])
+
+    async def go():
+        async with connect(_ws(ws_server)) as ws:
+            await ws.send(json.dumps({"type": "start", "sample_rate_hz": 100, "angle_unit": "rad"}))
+            await ws.recv()
+            reader = asyncio.create_task(_collect(ws))
+            await ws.send(json.dumps({"type": "frames", "t": t.tolist(), "theta": th.tolist()}))
+            await ws.send(message)
+            await ws.send(json.dumps({"type": "stop"}))
+            return await reader
+
+    msgs, code, _ = _run(go())
+    errors = [m for m in msgs if m["type"] == "error"]
+    assert code == 1000 and len(errors) == 1, errors
+    row = int(field.split("/")[2]) if field.count("/") > 1 else 0  # the frame is the faulty row's
+    assert errors[0]["field"] == field and errors[0]["frame"] == 300 + row and words in errors[0]["detail"]
+    summary = msgs[-1]
+    assert summary["type"] == "summary" and summary["frames_in"] == summary["frames_out"] == 300
+
+
+@pytest.mark.parametrize("start, field", [
+    ('{"type": "start", "sample_rate_hz": 100, "angle_unit": "deg", "angle_unit": "rad"}', "/angle_unit"),
+    ('{"type": "start", "sample_rate_hz": 100, "subject": {"mass": 70, "mass": 700}}', "/subject/mass"),
+])
+def test_a_start_with_a_repeated_key_is_refused_with_its_field(ws_server, start, field):
+    """As the HTTP bodies and the options form field: which value was meant cannot be told (the last one was
+    applied without a word)."""
+    msgs, code, _ = _run(_expect_close(ws_server, [start]))
+    assert code == 1008 and msgs[0]["type"] == "error", msgs
+    assert msgs[0]["field"] == field and "appears twice" in msgs[0]["detail"]
+
+
 def test_streams_over_the_budget_get_503_and_retry_after_and_metrics_count_them(ws_server):
     async def go():
         opened = []
