@@ -601,7 +601,7 @@ def _array(x: Any, name: str, ndim: int, n: int | None = None, *, allow_missing:
     bad = np.isinf(a) if allow_missing else ~np.isfinite(a)
     if bad.any():
         idx = np.argwhere(bad)
-        faults = [Fault(f"{name}{list(map(int, i))} is {a[tuple(i)]!r}", path=(name, *map(int, i)),
+        faults = [Fault(f"{name}{list(map(int, i))} is {float(a[tuple(i)])!r}", path=(name, *map(int, i)),
                         expected="a finite number") for i in idx[:20]]
         more = f" (and {len(idx) - 20} more)" if len(idx) > 20 else ""
         raise TrajectoryError(f"{name} has {len(idx)} non-finite value(s), first at {list(map(int, idx[0]))}{more}",

@@ -109,3 +109,18 @@ def test_theta_sd_of_a_file_is_in_the_unit_its_columns_state() -> None:
     as_rad = analyse_path(path, AnalysisOptions.create(mapping=mapping, theta_sd=[0.5 * np.pi / 180] * 3,
                                                        angle_unit="deg"))
     assert not np.allclose(as_rad.uncertainty.parts["noise"]["F"], stated.uncertainty.parts["noise"]["F"])
+
+
+def test_an_infinite_cell_is_named_in_plain_words() -> None:
+    """A file cell of "inf" is refused at its line and column with "is inf", not numpy's repr
+    ("np.float64(inf)"), which reached the problem document's errors[].detail."""
+    path = EXAMPLES / "trial_angles.csv"
+    text = path.read_text().splitlines()
+    cells = text[10].split(",")
+    text[10] = ",".join([cells[0], '"inf"', *cells[2:]])
+    with pytest.raises(InputError) as e:
+        analyse_file(("\n".join(text) + "\n").encode(), path.name,
+                     AnalysisOptions.create(angle_unit="deg", mapping={"columns": COLUMNS}))
+    details = [f.detail for f in e.value.faults]
+    assert details == ["theta[9, 0] is inf"], details
+    assert e.value.faults[0].path == ("theta", 9, 0)
