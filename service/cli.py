@@ -103,14 +103,17 @@ def discover(inputs: Sequence[str], out: Path, fmt: str) -> tuple[list[Job], lis
     for raw in inputs:
         path = Path(raw)
         if path.is_dir():
-            found = sorted(p for p in path.rglob("*") if p.is_file() and p.suffix.lower() in extensions
+            named = sorted(p for p in path.rglob("*") if p.suffix.lower() in extensions and not p.is_dir()
                            and not any(part.startswith(".") for part in p.relative_to(path).parts)
                            and out_resolved not in p.resolve().parents)
-            pairs = [(p, out / p.relative_to(path).with_suffix(suffix)) for p in found]
+            # a broken link or a pipe named like a recording was left out without a word (and the batch said
+            # every file had its output): it is said, as a file that cannot be read is
+            errors += [f"{p}: {_not_a_file(p)} (it is not analysed)" for p in named if not p.is_file()]
+            pairs = [(p, out / p.relative_to(path).with_suffix(suffix)) for p in named if p.is_file()]
         elif path.is_file():
             pairs = [(path, out / path.with_suffix(suffix).name)]
         else:
-            errors.append(f"{raw}: no such file or folder")
+            errors.append(f"{raw}: {_not_a_file(path) if os.path.lexists(path) else 'no such file or folder'}")
             continue
         for source, output in pairs:
             job, src = Job(source, output), source.resolve()
@@ -130,6 +133,19 @@ def discover(inputs: Sequence[str], out: Path, fmt: str) -> tuple[list[Job], lis
     return jobs, errors
 
 
+def _not_a_file(path: Path) -> str:
+    if path.is_symlink() and not path.exists():
+        return f"a broken symbolic link (to {os.readlink(path)})"
+    return "not a regular file (a pipe, a socket or a device)"
+
+
+def _unreadable(name: str, e: OSError) -> bytes:
+    """The problem of an input that cannot be read (no permission, removed since it was found, an I/O error):
+    the input's, not a crash of the tool's."""
+    detail = f"{name}: the file cannot be read: {e.strerror or e}"
+    return json.dumps({"title": "Unreadable file", "detail": detail, "file": name}).encode()
+
+
 # --- the work: here (in worker processes) or on servers ------------------------------------------
 
 def _local(source: str, options_json: str | None, fmt: str) -> tuple[bool, bytes]:
@@ -144,7 +160,10 @@ def _local(source: str, options_json: str | None, fmt: str) -> tuple[bool, bytes
     from service.routes.files import _options  # the options field's own parsing and refusals
 
     name = Path(source).name
-    data = Path(source).read_bytes()
+    try:
+        data = Path(source).read_bytes()
+    except OSError as e:
+        return False, _unreadable(name, e)
     opts = _options(options_json)
     try:  # as the file endpoint does (routes/files.py _outcome): the file's own settings honoured
         options = AnalysisOptions.create(**opts.core_values())
@@ -276,7 +295,10 @@ def _remote(job: Job, dispatcher: Dispatcher, options_json: str | None, fmt: str
     import orjson
 
     name = job.source.name
-    data = job.source.read_bytes()
+    try:
+        data = job.source.read_bytes()
+    except OSError as e:
+        return False, _unreadable(name, e)
     form = {"options": options_json} if options_json else {}
     deadline = time.monotonic() + timeout
     failures: list[str] = []
@@ -421,7 +443,7 @@ def main(argv: list[str] | None = None) -> int:
         if pool is not None:
             _terminate(pool)
     bar.close()
-    _summary(args, tally, skipped, len(todo), interrupted)
+    _summary(args, tally, skipped, len(todo), interrupted, len(errors))
     if interrupted:
         return 143 if interrupted == "SIGTERM" else 130
     return 1 if tally.failures or errors else 0
@@ -501,12 +523,14 @@ def _record(job: Job, outcome: tuple[bool, bytes] | None, tally: _Tally) -> None
         tally.failures.append((job, _reason(payload)))
 
 
-def _summary(args: argparse.Namespace, tally: _Tally, skipped: int, total: int, interrupted: str | None) -> None:
+def _summary(args: argparse.Namespace, tally: _Tally, skipped: int, total: int, interrupted: str | None,
+             refused: int = 0) -> None:
     undone = total - tally.done - len(tally.failures)
     head = f"hns batch: interrupted ({interrupted}): " if interrupted else "hns batch: "
     tail = f", {undone} not done (nothing more was sent or computed)" if interrupted else ""
+    inputs = f", {refused} input(s) not analysed (said above)" if refused else ""
     print(f"{head}{tally.done} written, {skipped} skipped (output exists; --overwrite to redo), "
-          f"{len(tally.failures)} failed{tail}, in {args.out}", file=sys.stderr)
+          f"{len(tally.failures)} failed{tail}{inputs}, in {args.out}", file=sys.stderr)
     for job, why in tally.failures:
         print(f"  FAILED {job.source}: {why}  (see {job.problem_path})", file=sys.stderr)
 

@@ -280,6 +280,40 @@ def test_two_inputs_never_write_one_path(tmp_path) -> None:
     assert "x.csv: its problem file" in p.stderr and "would overwrite the output of" in p.stderr, p.stderr
 
 
+def test_a_broken_link_or_a_pipe_named_like_a_recording_is_said_not_skipped(tmp_path) -> None:
+    """A folder's broken symbolic link (a moved data drive) or pipe with a recording's name was left out without
+    a word: "1 written, 0 failed", exit 0, as if every recording had its output. Each is now named, counted in
+    the summary, and the exit status is 1."""
+    root = tmp_path / "in"
+    root.mkdir()
+    (root / "good.csv").write_bytes(generic_csv())
+    (root / "moved.csv").symlink_to(tmp_path / "elsewhere" / "moved.csv")
+    os.mkfifo(root / "pipe.csv")
+    p = subprocess.run([HNS, "batch", str(root), "--out", str(tmp_path / "out"), "--options",
+                        '{"angle_unit": "deg"}', "--no-progress"], capture_output=True, text=True, timeout=300)
+    assert p.returncode == 1, p.stderr
+    assert f"{root / 'moved.csv'}: a broken symbolic link (to {tmp_path / 'elsewhere' / 'moved.csv'})" in p.stderr
+    assert f"{root / 'pipe.csv'}: not a regular file" in p.stderr
+    assert "1 written, 0 skipped (output exists; --overwrite to redo), 0 failed, 2 input(s) not analysed" in p.stderr
+    assert (tmp_path / "out" / "good.csv").exists()
+    named = subprocess.run([HNS, "batch", str(root / "moved.csv"), "--out", str(tmp_path / "out2"), "--no-progress"],
+                           capture_output=True, text=True, timeout=300)
+    assert named.returncode == 2 and "moved.csv: a broken symbolic link" in named.stderr, named.stderr
+
+
+def test_an_input_that_cannot_be_read_is_its_own_problem_not_an_internal_error(tmp_path) -> None:
+    """A file that cannot be read (no permission, removed since it was found: here a folder) was reported as
+    "Internal error: PermissionError(13, ...)", a crash of the tool; it is the input's problem, said plainly."""
+    from service.cli import _local
+
+    gone = tmp_path / "gone.csv"
+    gone.mkdir()
+    ok, payload = _local(str(gone), None, "csv")
+    problem = json.loads(payload)
+    assert not ok and problem["title"] == "Unreadable file" and problem["file"] == "gone.csv"
+    assert problem["detail"] == "gone.csv: the file cannot be read: Is a directory"
+
+
 def test_the_help_is_plain_text() -> None:
     p = subprocess.run([HNS, "batch", "--help"], capture_output=True, text=True, timeout=60)
     assert p.returncode == 0 and "``" not in p.stdout and "::" not in p.stdout
