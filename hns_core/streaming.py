@@ -1181,7 +1181,7 @@ class StreamProcessor:
         start, n = 0, t.shape[0]
         while start < n:  # in pieces the ring can hold until they are answered
             size = self._room(min(_CHUNK, n - start), events)
-            self._push(t[start:start + size], v[start:start + size], events)
+            self._push(t[start:start + size], v[start:start + size], events, start)
             start += size
         return events
 
@@ -1249,12 +1249,13 @@ class StreamProcessor:
         self._one(t, x, frame, events)
         self._after_input(events)
 
-    def _push(self, t: np.ndarray, v: np.ndarray, events: list[Event]) -> None:
+    def _push(self, t: np.ndarray, v: np.ndarray, events: list[Event], row: int = 0) -> None:
+        """Frames of a piece of a message whose first is the message's row ``row`` (for the refusals' paths)."""
         n = t.shape[0]
         first = self.frames_in
         self.frames_in += n
         x = self._convert(v)
-        ok = self._valid(t, x, first, events)
+        ok = self._valid(t, x, first, events, row)
         if ok.all() and self.t0 is not None:
             k = np.rint((t - self.t0) * self.fs)
             dev = np.abs(t - self.t0 - k * self.dt)
@@ -1277,8 +1278,9 @@ class StreamProcessor:
             x[:, :3] = absolute_from_relative(x[:, :3])
         return x
 
-    def _valid(self, t: np.ndarray, x: np.ndarray, first: int, events: list[Event]) -> np.ndarray:
-        """Which frames can be used; the others become refusals (their field and why)."""
+    def _valid(self, t: np.ndarray, x: np.ndarray, first: int, events: list[Event], row: int = 0) -> np.ndarray:
+        """Which frames can be used; the others become refusals (their field and why: ``row`` is the message's row
+        of the first frame)."""
         with np.errstate(invalid="ignore"):
             ok = (np.abs(t) <= self.max_t) & np.isfinite(x).all(axis=1)  # (False for a NaN time)
         limits = np.array([MAX_ABS_VALUES["theta"]] * 3 + [MAX_ABS_VALUES["base"]] * (self.C - 3))
@@ -1290,8 +1292,8 @@ class StreamProcessor:
         for i in np.flatnonzero(~ok):
             frame = first + int(i)
             if not math.isfinite(t[i]):
-                events.append(self._refuse(frame, ("t", int(i)), f"t is {float(t[i])!r} at frame {frame}: a finite "
-                                           "time in s is required"))
+                events.append(self._refuse(frame, ("t", row + int(i)), f"t is {float(t[i])!r} at frame {frame}: a "
+                                           "finite time in s is required"))
                 continue
             if abs(t[i]) > self.max_t:
                 events.append(self._refuse(frame, ("t", int(i)), f"t = {float(t[i]):.6g} s at frame {frame} is "
@@ -1306,7 +1308,7 @@ class StreamProcessor:
                        "(send no frame for a missing sample: a short gap is interpolated)")
             else:
                 why = f"{self.names[j]} = {x[i, j]:.6g} at frame {frame} is not of a human movement; is the unit right?"
-            events.append(self._refuse(frame, (what, int(i), col), why))
+            events.append(self._refuse(frame, (what, row + int(i), col), why))
         return ok
 
     def _refuse(self, frame: int, path: tuple[Any, ...], detail: str) -> Refusal:

@@ -297,6 +297,23 @@ def test_a_time_too_far_to_resolve_a_frame_is_refused_not_a_crash(per):
     np.testing.assert_allclose(_cat(frames, "time"), epoch, rtol=0, atol=1e-6)
 
 
+@pytest.mark.parametrize("inline", [True, False])
+def test_a_refusal_in_a_long_message_points_at_its_own_row(inline):
+    """A message is taken in pieces (up to the warm-up's learning step, then _CHUNK frames): a refused frame's path
+    was its row in the piece, so the error's field named another frame of the message (/theta/0/1 for row 300)."""
+    fs = 100.0
+    t, y = _signal(9000, fs)
+    rows = [(300, 1), (5000, 0), (8999, 2)]
+    for i, j in rows:
+        y[i, j] = np.nan
+    t[7000] = np.inf
+    proc = StreamProcessor(StreamConfig.create(sample_rate_hz=fs, options=AnalysisOptions(angle_unit="rad")),
+                           learn_inline=inline)
+    refusals = [e for e in proc.push(t, y) if isinstance(e, Refusal)]
+    assert [(r.frame, r.path) for r in refusals] == [(300, ("theta", 300, 1)), (5000, ("theta", 5000, 0)),
+                                                     (7000, ("t", 7000)), (8999, ("theta", 8999, 2))]
+
+
 def test_every_frame_is_answered_once_in_order_with_units_and_conventions():
     fs = 120.0
     t, y = _signal(1500, fs)
