@@ -115,6 +115,24 @@ _MIN_SEGMENT = 2 * 4 + 2  # the order-4 smoother needs this many frames
 #: 1/512 frame, so the grid t₀ + k / rate is exact within any tolerance; far beyond it (t = 1e307 s) the grid
 #: index overflowed and the stream failed. Wall-clock (Unix) times pass up to 5 kHz.
 MAX_TIME_FRAMES = 2.0 ** 43
+#: What one message (one :meth:`StreamProcessor.push`) may make of the time base's events: gaps, repeats dropped and
+#: refused frames (each its own notice or error to send), and restarts. From the frame that would make one more on,
+#: the message's frames are refused, with one error. A frame on the grid costs about 5 µs; a gap about 100 µs and a
+#: message of its own; a restart ends a segment by the finite smoother and, with a learning step pending, runs it in
+#: place (2 to 50 ms), all while the worker's event loop waits. A 1 MiB message whose times jumped every 10 frames
+#: held the loop 4.5 s; one with every other frame missing 5 s, and its 16,000 notices then closed the stream 1013
+#: as if the client did not read. A 1 MiB message of frames on the grid takes about 0.2 s: these bounds cost at most
+#: about that much again. A live client sending its frames as they come never meets them.
+MAX_EVENTS_PER_MESSAGE = 256
+MAX_RESTARTS_PER_MESSAGE = 8
+
+
+class _Cut(Exception):
+    """A frame would make an event beyond the message's budget (raised before anything was changed)."""
+
+    def __init__(self, what: str) -> None:
+        super().__init__(what)
+        self.what = what
 BASE_MOTIONS = ("fixed", "channels")
 
 #: The processing fields a stream honours (the others must keep their defaults: see :func:`check_spec`).
@@ -1146,6 +1164,8 @@ class StreamProcessor:
         self.notes: list[str] = []
         self.max_deviation = 0.0
         self.unanswered = 0
+        self._events_left = MAX_EVENTS_PER_MESSAGE  # of the message being pushed
+        self._restarts_left = MAX_RESTARTS_PER_MESSAGE
         self._new_segment()
 
     # --- segments -------------------------------------------------------------------------------
@@ -1173,6 +1193,7 @@ class StreamProcessor:
         if v.shape != (t.shape[0], self.C):
             raise ValueError(f"values of shape {v.shape} for {t.shape[0]} times and {self.C} channels")
         events: list[Event] = []
+        self._events_left, self._restarts_left = MAX_EVENTS_PER_MESSAGE, MAX_RESTARTS_PER_MESSAGE
         if t.shape[0] == 1:
             if self.model is None and self.pending is not None:
                 self._room(1, events)
@@ -1181,7 +1202,16 @@ class StreamProcessor:
         start, n = 0, t.shape[0]
         while start < n:  # in pieces the ring can hold until they are answered
             size = self._room(min(_CHUNK, n - start), events)
-            self._push(t[start:start + size], v[start:start + size], events, start)
+            used, unused, what = self._push(t[start:start + size], v[start:start + size], events, start)
+            if what:  # the message made its events: the rest of it is refused, in one error
+                first = self.frames_in - size + used
+                self.frames_in += n - start - size  # the pieces not taken were received all the same
+                self.refused += unused + n - start - size
+                events.append(Refusal(first, ("t", start + used), (
+                    f"frames {first} to {self.frames_in - 1} (the message's from t[{start + used}] on) were not used: "
+                    f"the message would make more than {what} (each costs a notice or error and far more work than a "
+                    "frame); send these frames in messages of their own, or check their times and values")))
+                break
             start += size
         return events
 
@@ -1249,13 +1279,29 @@ class StreamProcessor:
         self._one(t, x, frame, events)
         self._after_input(events)
 
-    def _push(self, t: np.ndarray, v: np.ndarray, events: list[Event], row: int = 0) -> None:
-        """Frames of a piece of a message whose first is the message's row ``row`` (for the refusals' paths)."""
+    def _push(self, t: np.ndarray, v: np.ndarray, events: list[Event], row: int = 0) -> tuple[int, int, str]:
+        """Frames of a piece of a message whose first is the message's row ``row`` (for the refusals' paths). Returns
+        how many of them were taken (all, unless the message made its events), how many of those not taken were not
+        refused already, and which budget stopped it ("" if none)."""
         n = t.shape[0]
         first = self.frames_in
         self.frames_in += n
         x = self._convert(v)
-        ok = self._valid(t, x, first, events, row)
+        ok = self._usable(t, x)
+        bad = np.flatnonzero(~ok)
+        if bad.size > self._events_left:  # refusals beyond the budget: the frames from the first of them on
+            cut = int(bad[self._events_left])
+            self._valid(t[:cut], x[:cut], first, events, row)
+            for i in range(cut):
+                if ok[i]:
+                    try:
+                        self._one(float(t[i]), x[i], first + i, events)
+                    except _Cut as c:
+                        self._after_input(events)
+                        return i, int(ok[i:cut].sum()) + n - cut, c.what
+            self._after_input(events)
+            return cut, n - cut, f"{MAX_EVENTS_PER_MESSAGE} gaps, repeats and refused frames"
+        self._valid(t, x, first, events, row)
         if ok.all() and self.t0 is not None:
             k = np.rint((t - self.t0) * self.fs)
             dev = np.abs(t - self.t0 - k * self.dt)
@@ -1264,11 +1310,16 @@ class StreamProcessor:
                 self._append(x, np.zeros(n, dtype=bool))
                 self.k_last += n
                 self._after_input(events)
-                return
+                return n, 0, ""
         for i in range(n):  # the careful path, frame by frame
             if ok[i]:
-                self._one(float(t[i]), x[i], first + i, events)
+                try:
+                    self._one(float(t[i]), x[i], first + i, events)
+                except _Cut as c:
+                    self._after_input(events)
+                    return i, int(ok[i:].sum()), c.what
         self._after_input(events)
+        return n, 0, ""
 
     def _convert(self, v: np.ndarray) -> np.ndarray:
         x = v.copy()
@@ -1278,15 +1329,17 @@ class StreamProcessor:
             x[:, :3] = absolute_from_relative(x[:, :3])
         return x
 
+    def _usable(self, t: np.ndarray, x: np.ndarray) -> np.ndarray:
+        """Which frames can be used (the others are refused by :meth:`_valid`)."""
+        limits = np.array([MAX_ABS_VALUES["theta"]] * 3 + [MAX_ABS_VALUES["base"]] * (self.C - 3))
+        with np.errstate(invalid="ignore"):  # (False for a NaN)
+            return (np.abs(t) <= self.max_t) & (np.abs(x) <= limits).all(axis=1)
+
     def _valid(self, t: np.ndarray, x: np.ndarray, first: int, events: list[Event], row: int = 0) -> np.ndarray:
         """Which frames can be used; the others become refusals (their field and why: ``row`` is the message's row
         of the first frame)."""
-        with np.errstate(invalid="ignore"):
-            ok = (np.abs(t) <= self.max_t) & np.isfinite(x).all(axis=1)  # (False for a NaN time)
         limits = np.array([MAX_ABS_VALUES["theta"]] * 3 + [MAX_ABS_VALUES["base"]] * (self.C - 3))
-        with np.errstate(invalid="ignore"):
-            big = (np.abs(x) > limits).any(axis=1)
-        ok &= ~big
+        ok = self._usable(t, x)
         if ok.all():
             return ok
         for i in np.flatnonzero(~ok):
@@ -1313,7 +1366,17 @@ class StreamProcessor:
 
     def _refuse(self, frame: int, path: tuple[Any, ...], detail: str) -> Refusal:
         self.refused += 1
+        self._events_left -= 1
         return Refusal(frame, path, detail)
+
+    def _spend(self, restart: bool = False) -> None:
+        """One event of the message's budget (:data:`MAX_EVENTS_PER_MESSAGE`), before anything is changed."""
+        if restart and self._restarts_left <= 0:
+            raise _Cut(f"{MAX_RESTARTS_PER_MESSAGE} restarts")
+        if self._events_left <= 0:
+            raise _Cut(f"{MAX_EVENTS_PER_MESSAGE} gaps, repeats, refused frames and restarts")
+        self._events_left -= 1
+        self._restarts_left -= restart
 
     def _one(self, t: float, x: np.ndarray, frame: int, events: list[Event]) -> None:
         if self.t0 is None:
@@ -1333,6 +1396,7 @@ class StreamProcessor:
             return
         if step <= 0:
             if step == 0 and self.seg_frames and np.array_equal(self.ring.last(1)[:self.C, 0], x):
+                self._spend()
                 self.duplicates += 1
                 events.append(Notice("duplicate", f"frame {frame} repeats the previous frame (t = {t:.9g} s, same "
                                      "values): dropped", frame, t))
@@ -1345,6 +1409,7 @@ class StreamProcessor:
             self._restart(t, x, frame, events, f"{missing} frames ({missing / self.fs:.3g} s) are missing before "
                           f"t = {t:.9g} s, more than max_gap_s = {float(self.spec.max_gap_s):g} s")
             return
+        self._spend()
         fill = self._fill(x, missing)
         flags = np.ones(missing + 1, dtype=bool)
         flags[-1] = False
@@ -1383,6 +1448,7 @@ class StreamProcessor:
 
     def _restart(self, t: float, x: np.ndarray, frame: int, events: list[Event], why: str) -> None:
         """End the segment (its pending frames answered as at a stop), then start a new one at this frame."""
+        self._spend(restart=True)
         self._flush(events)
         self.restart_count += 1
         info = {"frame": frame, "t": t, "reason": why}

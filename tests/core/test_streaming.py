@@ -16,6 +16,8 @@ from hns_core.kinematics import ProcessingSpec, process
 from hns_core.kinematics.whittaker import lambda_for
 from hns_core.streaming import (
     DYNAMICS_COLUMNS,
+    MAX_EVENTS_PER_MESSAGE,
+    MAX_RESTARTS_PER_MESSAGE,
     FrameDynamics,
     Frames,
     Notice,
@@ -312,6 +314,48 @@ def test_a_refusal_in_a_long_message_points_at_its_own_row(inline):
     refusals = [e for e in proc.push(t, y) if isinstance(e, Refusal)]
     assert [(r.frame, r.path) for r in refusals] == [(300, ("theta", 300, 1)), (5000, ("theta", 5000, 0)),
                                                      (7000, ("t", 7000)), (8999, ("theta", 8999, 2))]
+
+
+@pytest.mark.parametrize("flood", ["restarts", "gaps", "refusals", "repeats"])
+def test_a_message_makes_a_bounded_number_of_events_and_the_rest_is_refused_in_one_error(flood):
+    """Each gap, repeat, refused frame and above all restart costs far more than a frame on the grid, and each is a
+    message to send: a 1 MiB message whose times jumped every 10 frames (3,199 restarts) held the worker's event
+    loop 4.5 s; one with every other frame missing 5 s, and its 16,000 notices closed the stream 1013. A message
+    makes at most MAX_EVENTS_PER_MESSAGE of them (MAX_RESTARTS_PER_MESSAGE restarts); its frames from the next
+    one on are refused in one error naming them, counted, and the next message is taken as usual."""
+    fs, n = 100.0, 32000
+    t, y = _signal(n + 400, fs)
+    t = t.copy()
+    if flood == "restarts":
+        t[:n] += (np.arange(n) // 10) * 10.0  # a jump of 10 s every 10 frames
+    elif flood == "gaps":
+        t[:n] = 2 * np.arange(n) / fs  # every other frame missing
+    elif flood == "refusals":
+        y[1:n:2, 0] = np.nan
+    else:
+        t[:n], y[:n] = np.repeat(t[:n // 2], 2), np.repeat(y[:n // 2], 2, axis=0)
+    t[n:] = t[n - 1] + 60.0 + np.arange(400) / fs  # the next message: a new segment, 4 s on the grid
+    proc = StreamProcessor(StreamConfig.create(sample_rate_hz=fs, options=AnalysisOptions(angle_unit="rad")),
+                           learn_inline=False)
+    events = proc.push(t[:n], y[:n])
+    cut = [e for e in events if isinstance(e, Refusal) and "were not used" in e.detail]
+    assert len(cut) == 1, [e for e in events if isinstance(e, Refusal)][-2:]
+    counted = [e for e in events if isinstance(e, Notice) and e.kind in ("gap", "duplicate", "restart")]
+    counted += [e for e in events if isinstance(e, Refusal) and e is not cut[0]]
+    assert len(counted) <= MAX_EVENTS_PER_MESSAGE
+    restarts = proc.summary()["restarts"]
+    assert restarts <= MAX_RESTARTS_PER_MESSAGE and (flood != "restarts" or restarts == MAX_RESTARTS_PER_MESSAGE)
+    first, row = cut[0].frame, cut[0].path[1]
+    assert cut[0].path[0] == "t" and first == row and f"frames {first} to {n - 1} " in cut[0].detail
+    events += proc.push(t[n:], y[n:]) + proc.stop()
+    s = proc.summary()
+    assert s["frames_in"] == n + 400
+    assert s["frames_out"] + s["refused"] + s["duplicates_dropped"] + s["unanswered"] - s["interpolated_frames"] \
+        == s["frames_in"]
+    times = np.round(_cat(_frames(events), "time") * fs).astype(int)
+    assert set(np.round(t[n:] * fs).astype(int)) <= set(times)  # the next message answered whole
+    refused = set(np.round(t[row:n] * fs).astype(int)) - set(np.round(t[:row] * fs).astype(int))
+    assert refused and not refused & set(times)  # nothing from the cut on was answered
 
 
 def test_every_frame_is_answered_once_in_order_with_units_and_conventions():

@@ -303,6 +303,36 @@ def test_a_start_with_a_repeated_key_is_refused_with_its_field(ws_server, start,
     assert msgs[0]["field"] == field and "appears twice" in msgs[0]["detail"]
 
 
+def test_a_message_of_many_gaps_is_cut_at_its_event_budget_not_closed_as_an_unread_client(ws_server):
+    """32,000 binary frames with every other frame missing (legal: each gap is interpolated) made 16,000 gap
+    notices in one go, 5 s of the worker's event loop, and the stream was closed 1013 "the client is not reading"
+    though it read. The message's frames from its 257th event on are refused in one error; the stream goes on."""
+    n = 32000
+    k = np.arange(n, dtype=float)
+    frames = np.column_stack([2 * k / 100, 0.1 * np.sin(k / 10), 0.2 * np.sin(k / 7), 0.3 * np.sin(k / 5)])
+
+    async def go():
+        async with connect(_ws(ws_server), max_size=None) as ws:
+            await ws.send(json.dumps({"type": "start", "sample_rate_hz": 100, "angle_unit": "rad",
+                                      "omit": ["components", "kinematics"]}))
+            await ws.recv()
+            reader = asyncio.create_task(_collect(ws))
+            await ws.send(frames.astype("<f8").tobytes())
+            await ws.send(json.dumps({"type": "stop"}))
+            return await reader
+
+    msgs, code, reason = _run(go())
+    assert code == 1000, reason
+    errors = [m for m in msgs if isinstance(m, dict) and m["type"] == "error"]
+    gaps = [m for m in msgs if isinstance(m, dict) and m["type"] == "notice" and m["kind"] == "gap"]
+    assert len(errors) == 1 and len(gaps) == 256
+    row = int(errors[0]["field"].split("/")[2])
+    assert errors[0]["field"] == f"/t/{row}" and errors[0]["frame"] == row == 257
+    assert f"frames 257 to {n - 1} " in errors[0]["detail"]
+    summary = msgs[-1]
+    assert summary["refused"] == n - 257 and summary["frames_out"] == 2 * 257 - 1  # the taken ones and their gaps
+
+
 def test_streams_over_the_budget_get_503_and_retry_after_and_metrics_count_them(ws_server):
     async def go():
         opened = []
