@@ -1133,8 +1133,12 @@ class StreamProcessor:
         self.tol = (_TIME_TOL_SHARE * self.dt if spec.snap_tolerance_s == "auto"
                     else min(float(spec.snap_tolerance_s), 0.5 * self.dt))
         self.max_gap = int(math.floor(float(spec.max_gap_s) * self.fs + 1e-9))
-        self.warmup = max(int(round(config.warmup_s * self.fs)), 4 * max(8, self.lag))
-        self.learn_cap = int(min(spec.auto_max_frames, max(round(LEARN_WINDOW_S * self.fs), self.warmup)))
+        warmup = max(int(round(config.warmup_s * self.fs)), 4 * max(8, self.lag))
+        self.learn_cap = int(min(spec.auto_max_frames, max(round(LEARN_WINDOW_S * self.fs), warmup)))
+        # the warm-up's frames wait in the ring until the first model answers them: no more of them than it holds
+        # before a model (a longer warm-up, 20 s at 1 kHz or 1 s of lag at 10 kHz, lost its first frames, said
+        # "unanswered"); the learning step sees at most learn_cap frames whatever the warm-up
+        self.warmup = min(warmup, max(self.learn_cap, self.lag + 8))
         self.learn_inline = learn_inline
         self.max_t = MAX_TIME_FRAMES / self.fs
         self.to_rad = math.pi / 180.0 if config.options.array_unit == "deg" else 1.0
@@ -1703,6 +1707,7 @@ class StreamProcessor:
                          "first differences (Burg), learnt from the stream",
             "sample_rate_hz": self.fs, "lag_s": self.lag / self.fs, "lag_frames": self.lag,
             "lag_s_given": self.config.lag_s, "warmup_s": self.warmup / self.fs, "warmup_frames": self.warmup,
+            "warmup_s_given": self.config.warmup_s,
             "forecast_span_s": FORECAST_SPAN_S, "learn_window_frames": self.learn_cap,
             "relearn": f"after a further {RELEARN_SHARE:g} of the segment's length so far (at least "
                        f"{RELEARN_MIN_S:g} s, at most {RELEARN_EVERY_S:g} s), on its last {self.learn_cap} frames",

@@ -358,6 +358,32 @@ def test_a_message_makes_a_bounded_number_of_events_and_the_rest_is_refused_in_o
     assert refused and not refused & set(times)  # nothing from the cut on was answered
 
 
+@pytest.mark.parametrize("warmup_s, lag_s, amf", [(20.0, 0.1, 2000), (2.0, 5.0, 2000)])
+def test_a_warm_up_longer_than_the_ring_loses_no_frame(warmup_s, lag_s, amf):
+    """The warm-up's frames wait in the ring until the first model answers them. A warm-up of more frames than the
+    ring holds before a model (learn_cap, or the lag's frames) lost its first frames: 20 s at 200 Hz with
+    auto_max_frames 2000 (as 20 s at 1 kHz with the default 20,000), or 4 lags of 5 s, left 2000 of 9000 frames
+    unanswered. The warm-up is now what the ring holds, echoed beside the one given."""
+    fs = 200.0
+    t, y = _signal(9000, fs)
+    options = AnalysisOptions.create(angle_unit="rad", processing={"auto_max_frames": amf})
+    proc = StreamProcessor(StreamConfig.create(sample_rate_hz=fs, warmup_s=warmup_s, lag_s=lag_s, options=options),
+                           learn_inline=False)
+    events = []
+    for i in range(0, 9000, 50):
+        events += proc.push(t[i:i + 50], y[i:i + 50])
+        if proc.pending is not None:  # a learning step on a thread, done by the next message
+            job = proc.pending
+            events += proc.adopt(job, job.run())
+    events += proc.stop()
+    s = proc.summary()
+    assert s["unanswered"] == 0 and s["frames_out"] == 9000
+    np.testing.assert_allclose(_cat(_frames(events), "time"), t, rtol=0, atol=1e-9)
+    applied = proc.applied()
+    assert applied["warmup_s_given"] == warmup_s and applied["warmup_frames"] <= proc.ring.cap
+    assert applied["warmup_s"] == applied["warmup_frames"] / fs < max(warmup_s, 4 * lag_s)
+
+
 def test_every_frame_is_answered_once_in_order_with_units_and_conventions():
     fs = 120.0
     t, y = _signal(1500, fs)
