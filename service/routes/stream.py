@@ -203,6 +203,7 @@ class _Session:
         self.idle_hit = False
         self.flushed = perf_counter()
         self.out_now = 0  # frames answered by the message being handled
+        self.burst = 0  # bytes put for the message (or learning step, or stop) being handled
 
     # --- the outbox -------------------------------------------------------------------------------
 
@@ -228,18 +229,22 @@ class _Session:
     def put(self, payload: bytes, text: bool) -> None:
         """One message out: on the direct path written to the transport at once when nothing is queued before
         it, else queued for the sender task (ASGI's send). Over the bound on unsent bytes (the transport's
-        buffer on the direct path, the outbox otherwise): 1013."""
+        buffer on the direct path, the outbox otherwise) that the client had before the answers of the message
+        being handled (:attr:`burst`): 1013. The answers to one message are written before the client can read any
+        of them, and a 1 MiB message of frames is answered with up to 16 MiB: counted with them, a client reading
+        as fast as it could was closed as one that does not read."""
         fast = self.fast
+        self.burst += len(payload)
         if fast is not None and not self.outbox and not self.sending:
             if self.closing is None:
                 unsent = fast.send_direct(payload, text)
-                if unsent > self.settings.stream_max_unsent_bytes:
+                if unsent - self.burst > self.settings.stream_max_unsent_bytes:
                     self._overflow(unsent)
             return
         self.outbox.append((payload, text))
         self.unsent += len(payload)
         self.wake.set()
-        if self.unsent > self.settings.stream_max_unsent_bytes and self.closing is None:
+        if self.unsent - self.burst > self.settings.stream_max_unsent_bytes and self.closing is None:
             self._overflow(self.unsent)
 
     def _overflow(self, unsent: int) -> None:
@@ -376,6 +381,7 @@ class _Session:
     def _message(self, text: str | None, data: bytes | None, arrived: float) -> tuple[int, str] | None:
         """One data message (text or binary), from either path; returns (code, reason) if it ends the stream,
         raises _Close for a protocol violation."""
+        self.burst = 0
         if data is not None:
             self._binary(data, arrived)
             return None
@@ -602,7 +608,7 @@ class _Session:
         proc = self.proc
         self.learning = None
         if proc is not None and self.closing is None:
-            self.out_now = 0
+            self.out_now = self.burst = 0
             self._emit(proc.adopt(job, model))
             self._count(0, self.out_now, 0.0)
             if proc.pending is not None:
@@ -655,7 +661,7 @@ class _Session:
         if self.learning is not None:
             self.learning.cancel()
             self.learning = None
-        self.out_now = 0
+        self.out_now = self.burst = 0
         self._emit(proc.stop())
         self._count(0, self.out_now, 0.0, force=True)
         took = np.array(self.answer_s) if self.answer_s else np.zeros(1)

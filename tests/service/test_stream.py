@@ -387,6 +387,47 @@ def test_an_idle_stream_is_answered_to_its_end_and_closed(ws_server):
     assert msgs[-1]["type"] == "summary" and msgs[-1]["frames_out"] == 100
 
 
+def test_a_reading_client_is_not_closed_for_the_answers_of_one_large_message(ws_server):
+    """One 1 MiB binary message (32,000 frames) is answered with 14 MB of records (448 bytes a frame), written
+    before the client can read any of them: counted against HNS_STREAM_MAX_UNSENT_BYTES (2 MB here) with them,
+    a client reading as fast as it could was closed 1013 "not reading its answers". The bound is on what the
+    client had not read when the message came (so the client reads one message's answers before its next one);
+    every frame is answered."""
+    n = 32000
+    k = np.arange(2 * n, dtype=float)
+    frames = np.column_stack([k / 200, 0.1 * np.sin(k / 50), 0.2 * np.sin(k / 37), 0.3 * np.sin(k / 25)])
+
+    async def go():
+        async with connect(_ws(ws_server), max_size=None) as ws:
+            await ws.send(json.dumps({"type": "start", "sample_rate_hz": 200, "angle_unit": "rad"}))
+            started = json.loads(await ws.recv())
+            got: list[Any] = []
+
+            async def read():
+                try:
+                    async for m in ws:
+                        got.append(m if isinstance(m, bytes) else json.loads(m))
+                except ConnectionClosed:
+                    pass
+
+            reader = asyncio.create_task(read())
+            for i in (0, n):
+                await ws.send(frames[i:i + n].astype("<f8").tobytes())
+                while (sum(len(m) for m in got if isinstance(m, bytes)) < (i + n - 20) * started["record_bytes"]
+                       and not reader.done()):  # its answers but the last lag's (20 frames)
+                    await asyncio.sleep(0.01)
+            await ws.send(json.dumps({"type": "stop"}))
+            await reader
+            return started, (got, ws.close_code, ws.close_reason)
+
+    started, (msgs, code, reason) = _run(go())
+    assert code == 1000, reason
+    records = b"".join(m for m in msgs if isinstance(m, bytes))
+    assert len(records) == 2 * n * started["record_bytes"] > 5 * 2_000_000
+    t = np.frombuffer(records, dtype="<f8").reshape(2 * n, -1)[:, 0]
+    np.testing.assert_allclose(t, frames[:, 0], rtol=0, atol=1e-9)
+
+
 @pytest.mark.parametrize("path", ["direct", "asgi"])
 def test_a_client_that_stops_reading_is_closed_with_1013(tmp_path, path):
     """A client that reads its answers much more slowly than it sends frames (one message per 0.2 s,
