@@ -134,13 +134,14 @@ class InputError(HnsError):
         column_name: str | None = None,
         expected: str | None = None,
         faults: list[Fault] | None = None,
+        line_kind: str | None = None,
     ) -> None:
         super().__init__(detail)
         self.detail = detail
         if faults:
             self.faults: list[Fault] = list(faults)
         else:
-            self.faults = [Fault(detail, tuple(path), file, line, column, column_name, expected)]
+            self.faults = [Fault(detail, tuple(path), file, line, column, column_name, expected, line_kind)]
 
     @property
     def fault(self) -> Fault:
@@ -166,7 +167,7 @@ class InputError(HnsError):
         if f.file is not None:
             where.append(f.file)
         if f.line is not None:
-            where.append(f"line {f.line}")
+            where.append(f"{f.line_kind or 'line'} {f.line}")
         if f.column is not None:
             where.append(f"column {f.column}" + (f" ({f.column_name!r})" if f.column_name else ""))
         elif f.column_name is not None:

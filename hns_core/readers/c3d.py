@@ -406,7 +406,7 @@ def _layout(data: bytes, filename: str, *, check_bytes: bool = True) -> _Layout:
         raise fail(filename, f"the file is truncated: it declares {frames.count} frames ({frames.how}) of "
                    f"{frame_bytes} bytes from block {h.data_start}, but holds only {available} whole frame(s); "
                    f"frame {available + 1} is incomplete or missing", line=available + 1, column="data",
-                   expected=f"{frames.count} complete frames")
+                   expected=f"{frames.count} complete frames", line_kind="frame")
     # ezc3d reads to the end of the file when its count goes past it (a long trial's, or a short export's)
     iterations = available + 1 if (frames.reads_to_end or short) else frames.count
     read_bytes = _check_sizes(ps, points, iterations, analog, len(data))
@@ -856,13 +856,13 @@ def _decode(data: bytes, filename: str, lay: _Layout, *, rotations: bool = False
             got = rot.shape[3] if rot.ndim == 4 else 0
             raise fail(filename, f"the C3D library read {got} rotation sub-frame(s); the file declares {want} of "
                        f"{lay.rotation_used} segments", line=min(got // lay.rotation_ratio, lay.frames) + 1,
-                       column="ROTATION", expected="a consistent C3D file")
+                       column="ROTATION", expected="a consistent C3D file", line_kind="frame")
         return rot[:, :, :, : want : lay.rotation_ratio], np.empty(0)
     if pts.ndim != 3 or pts.shape[0] < 3 or pts.shape[1] != lay.points or pts.shape[2] < lay.frames:
         got = pts.shape[2] if pts.ndim == 3 else 0
         raise fail(filename, f"the C3D library read {got} frame(s) of {pts.shape[1] if pts.ndim == 3 else 0} points; "
                    f"the header declares {lay.frames} of {lay.points}", line=min(got, lay.frames) + 1, column="data",
-                   expected="a consistent C3D file")
+                   expected="a consistent C3D file", line_kind="frame")
     xyz = pts[:3, :, : lay.frames]
     if res.shape == (1, lay.points, pts.shape[2]):
         residual = res[0, :, : lay.frames]

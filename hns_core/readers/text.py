@@ -85,6 +85,7 @@ def fail(
     expected: str | None = None,
     path: Path = (),
     unsupported: bool = False,
+    line_kind: str | None = None,
 ) -> ReaderError:
     """Build the error to raise for a file that cannot be read.
 
@@ -103,9 +104,11 @@ def fail(
         the service makes it a JSON pointer.
     unsupported:
         True for a recognised format that hns does not read (an :class:`UnsupportedFormatError`).
+    line_kind:
+        What ``line`` counts when it is not a line of text: "frame" (a C3D's), "row" (a spreadsheet's).
     """
     cls = UnsupportedFormatError if unsupported else ReaderError
-    return cls(detail, file=file, line=line, column=column, expected=expected, path=path)
+    return cls(detail, file=file, line=line, column=column, expected=expected, path=path, line_kind=line_kind)
 
 
 @dataclass(frozen=True)

@@ -130,6 +130,8 @@ def test_truncated_file_names_the_frame(cut: int) -> None:
     f = e.value.fault
     assert f.file == "trial.c3d" and f.column == "data"
     assert f.line == (4800 - cut) // 48 + 1  # the first incomplete frame, 1-based
+    # said as a frame, not a line of text (a binary file has none): "trial.c3d, frame 100, column data: ..."
+    assert f.line_kind == "frame" and str(e.value).startswith(f"trial.c3d, frame {f.line}, column data: ")
 
 
 def test_short_and_foreign_files() -> None:

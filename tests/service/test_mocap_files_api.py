@@ -134,8 +134,9 @@ def test_bad_mocap_input_is_a_problem_with_file_location_and_field(client) -> No
     # a truncated C3D: the frame where the data stop
     whole = fx.c3d_bytes(MOV, analog=False)
     p = _problem(client, "cut.c3d", whole[: len(whole) - 5000], {})
-    frame = p["errors"][0]["line"]  # for a binary file the line is the frame
+    frame = p["errors"][0]["line"]  # for a binary file the line is the frame, and said so
     assert p["status"] == 422 and 0 < frame < MOV.time.size and f"frame {frame} is incomplete" in p["detail"]
+    assert p["errors"][0]["line_kind"] == "frame" and p["detail"].startswith(f"cut.c3d, frame {frame}, column data")
     # a TRC whose marker count disagrees with its columns
     trc = fx.trc_bytes(MOV).decode().splitlines()
     trc[2] = trc[2].replace("\t10\tmm", "\t11\tmm")
