@@ -61,6 +61,7 @@ __all__ = [
     "TAPER_ALPHA",
     "block_frames",
     "difference_spectrum",
+    "spectrum_period",
     "block_cv_curve",
     "minimise_curve",
     "choose",
@@ -103,6 +104,12 @@ def block_frames(block_s: float, fs: float, window_frames: int) -> tuple[int, bo
     return (h, False) if h <= h_max else (h_max, True)
 
 
+def spectrum_period(window_frames: int, m: int) -> int:
+    """nf, the period (frames) of the grid :func:`difference_spectrum` works on for windows of
+    ``window_frames`` frames: the first fast FFT length ≥ the window's m-th differences."""
+    return fft.next_fast_len(window_frames - m, real=True)
+
+
 @lru_cache(maxsize=16)
 def _taper(L: int) -> np.ndarray:
     w = _sig_windows.tukey(L, TAPER_ALPHA)[:, None]
@@ -115,7 +122,7 @@ def difference_spectrum(x: np.ndarray, m: int, windows: list[slice]) -> tuple[np
     one length L + m): ω_j = 2πj / nf, j = 0..nf//2, nf = the first fast FFT length ≥ L.
     Returns (ω, P) with P (nf//2 + 1, k)."""
     L = windows[0].stop - windows[0].start - m
-    nf = fft.next_fast_len(L, real=True)
+    nf = spectrum_period(L + m, m)
     taper = _taper(L)
     P = np.zeros((nf // 2 + 1, x.shape[1]))
     for w in windows:
@@ -349,7 +356,12 @@ def choose(x: np.ndarray, fs: float, m: int, grid: np.ndarray, windows: list[sli
     names = names or tuple(f"angle {j + 1}" for j in range(k))
     window_frames = windows[0].stop - windows[0].start
     h, shortened = block_frames(block_s, fs, window_frames)
-    h2 = 2 * h if h else 1
+    # The curves see the smoother as periodic over nf frames, so a block is shorter than nf:
+    # 2h + 1 = nf makes I − H_BB singular (heavy smoothing passes the mean alone, 1/nf in every
+    # entry of H_BB) and a longer block wraps round onto itself. Only the doubled block, a
+    # diagnostic, reaches that (on clips of 2m + 2 .. 2m + 3 frames): it is kept to ±(nf − 2)/2
+    # frames at most (the block itself, at most ±max(1, (window − 1)/16) frames, always is).
+    h2 = min(2 * h if h else 1, (spectrum_period(window_frames, m) - 2) // 2)
     spectrum = _Spectrum(*difference_spectrum(x, m, windows), m, h2)
     gcv_lambda = np.asarray(gcv_lambda, dtype=float)
     # Block CV can only add smoothing to GCV's choice, so it is searched from one step below the

@@ -319,6 +319,23 @@ def test_short_clips_shorten_the_block_and_say_so():
     assert any("shortened" in n for n in k.notes)
 
 
+@pytest.mark.parametrize("m", [2, 3, 4])
+def test_the_shortest_clips_of_each_order_keep_both_blocks_within_the_spectrum_period(m):
+    """From the shortest clip an order takes (2m + 2 frames) up, both blocks are shorter than the
+    period nf of the spectrum's grid: a block of nf frames made I − H_BB singular (a 500 at 7
+    frames, order 2) and a longer one wrapped round onto itself. The choice is then finite and the
+    block criterion's smoothing is the larger λ, as on long clips."""
+    for n in range(2 * m + 2, 2 * m + 10):
+        t = np.arange(n) / 100.0
+        k = process(t, _sines(t, 2.0) + np.random.default_rng(n).normal(0, 0.2 * DEG, (n, 3)),
+                    ProcessingSpec(whittaker_order=m))
+        f, b = k.applied["filter"], k.applied["filter"]["block_cv"]
+        nf = bandwidth.spectrum_period(b["frames_used"], m)
+        assert 2 * b["doubled_block_frames_each_side"] + 1 < nf and 2 * b["block_frames_each_side"] + 1 < nf
+        assert np.all(np.isfinite(b["block_cv_lambda"])) and np.all(np.isfinite(k.theta_ddot))
+        np.testing.assert_allclose(f["lambda"], np.maximum(b["gcv_lambda"], b["block_cv_lambda"]))
+
+
 def test_cv_block_s_is_validated_echoed_and_reported_when_unused():
     with pytest.raises(ProcessingError) as err:
         ProcessingSpec(cv_block_s=-0.01)
