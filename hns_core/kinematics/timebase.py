@@ -280,6 +280,13 @@ def _resample(t: np.ndarray, rows: np.ndarray, arrays: list[np.ndarray | None], 
                                       "1.75 median steps counts as several)")
     info.update({"sample_rate_hz": fs, "dt_s": dt})
     n_grid = math.floor((span + tol) / dt + 1e-9) + 1  # the last point at most tol beyond the data
+    if n_grid < MIN_FRAMES:  # a given rate far below the data's: the recording's span holds few of its frames
+        given = spec.sample_rate_hz != "auto"
+        raise ProcessingError(
+            f"the uniform {fs:.6g} Hz grid over these {span:.6g} s has {n_grid} frame(s); at least {MIN_FRAMES} "
+            "are needed", path=("processing", "sample_rate_hz") if given else ("time",),
+            expected=f"a sample rate of at least {(MIN_FRAMES - 1) / span:.6g} Hz for this recording" if given
+            else f"at least {MIN_FRAMES} frames")
     _check_budget(n_grid, max_frames, fs, t.shape[0])
     gaps: list[dict[str, Any]] = []
     for ai, a in enumerate(arrays):

@@ -28,6 +28,7 @@ from hns_core.kinematics import (
 from hns_core.kinematics.auto import spectral_trace
 from hns_core.kinematics.derivatives import reinsch_gain, spline_lambda_for
 from hns_core.kinematics.methods import FILTERS
+from hns_core.kinematics.timebase import MIN_FRAMES
 
 
 def _load_bench():
@@ -376,6 +377,23 @@ def test_given_sample_rate_is_used_for_the_grid():
     k = process(t, three(np.sin(t)), ProcessingSpec(sample_rate_hz=30.0))
     assert k.sample_rate_hz == 30.0 and k.applied["time"]["sample_rate_source"] == "given"
     assert k.applied["time"]["method"] == "snapped"
+
+
+@pytest.mark.parametrize("spec", [{}, {"filter": "none"}, {"filter": "butterworth"},
+                                  {"filter": "none", "derivative": "spline"}])
+def test_a_given_sample_rate_whose_grid_has_too_few_frames_is_refused_there(spec):
+    """3 s of 100 Hz samples at a given 1 Hz: a grid of 3 frames, fewer than the MIN_FRAMES any
+    stage needs. Refused at sample_rate_hz (the differentiation and Butterworth's residual
+    analysis raised IndexError and ValueError, and the spline answered on 3 frames); the rate
+    the message asks for gives the frames it needs."""
+    t = uniform(300, 100.0)
+    with pytest.raises(ProcessingError) as err:
+        process(t, three(np.sin(t)), ProcessingSpec(sample_rate_hz=1.0, **spec))
+    assert err.value.fault.path == ("processing", "sample_rate_hz")
+    assert "3 frame(s)" in str(err.value)
+    least = float(err.value.fault.expected.split("at least ")[1].split(" Hz")[0])
+    k = process(t, three(np.sin(t)), ProcessingSpec(sample_rate_hz=least * 1.001, **{**spec, "filter": "none"}))
+    assert k.n_frames == MIN_FRAMES
 
 
 def test_angles_missing_at_the_ends_are_trimmed():
