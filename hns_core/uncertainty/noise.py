@@ -765,7 +765,7 @@ def noise_sources(kin: Any, *, theta_sd: np.ndarray | None = None, theta_dot_sd:
                                                            if k != "source"}})
         spectra.append(spectrum)
         scales.append(1.0 if theta_sd is None or e.spectrum.variance <= 0 else spectrum.variance / e.spectrum.variance)
-    parts = [_estimated_parts(spectra[j], scales[j]) for j in range(3)]
+    parts = [_estimated_parts(spectra[j], scales[j], est[j].spectrum) for j in range(3)]
     levels = _levels([(ops[j], *parts[j], est[j].residual) for j in range(3)], n)
     for j in range(3):
         e, spectrum = est[j], spectra[j]
@@ -857,10 +857,16 @@ def _split(spectrum: NoiseSpectrum) -> tuple[NoiseSpectrum, NoiseSpectrum | None
                                      spectrum.damping, spectrum.basis)
 
 
-def _estimated_parts(spectrum: NoiseSpectrum, scale: float) -> tuple[NoiseSpectrum, NoiseSpectrum | None]:
-    """The white and coloured parts of the noise as estimated (``scale``: the stated spectrum's variance over
-    the estimate's), from which its level is found."""
-    return _split(spectrum.scaled(1.0 / scale)) if scale != 1.0 else _split(spectrum)
+def _estimated_parts(spectrum: NoiseSpectrum, scale: float, estimated: NoiseSpectrum
+                     ) -> tuple[NoiseSpectrum, NoiseSpectrum | None]:
+    """The white and coloured parts of the noise as estimated, from which its level is found: the stated
+    ``spectrum`` with its ``scale`` (its variance over the estimate's) undone, or, where the scale cannot be
+    undone (a stated sd of 0, or one whose square is 0 or subnormal in float64), the ``estimated`` spectrum
+    itself."""
+    if scale == 1.0:
+        return _split(spectrum)
+    inverse = 1.0 / scale if scale > 0.0 else math.inf
+    return _split(spectrum.scaled(inverse)) if math.isfinite(inverse) else _split(estimated)
 
 
 def _parts(name: str, channel: int, op: ChannelOperator, spectrum: NoiseSpectrum, e: _Estimate, fs: float, n: int,
@@ -872,7 +878,7 @@ def _parts(name: str, channel: int, op: ChannelOperator, spectrum: NoiseSpectrum
     mean 1. ``split``: :func:`_split` of ``spectrum`` where the caller made it already."""
     white_part, coloured = _split(spectrum) if split is None else split
     if level is None:
-        level = _levels([(op, *_estimated_parts(spectrum, scale), e.residual)], n)[0]
+        level = _levels([(op, *_estimated_parts(spectrum, scale, e.spectrum), e.residual)], n)[0]
     level, info = level
     if coloured is None:
         return [Source(name, channel, op, white_part, level, echo={"estimated": True, "part": "white",

@@ -348,6 +348,27 @@ def test_stated_theta_sd_sets_the_level() -> None:
     assert np.all((ratio > 1.7) & (ratio < 2.3))  # the estimate is about 0.3°
 
 
+def test_a_stated_theta_sd_of_zero_is_the_limit_of_small_ones() -> None:
+    """theta_sd 0 for an angle (or one whose square underflows: 5e-324, 1e-170) says that angle has no
+    noise: the noise part is that of the other angles alone, continuous with a tiny positive sd (it
+    raised ZeroDivisionError, undoing the stated level to find the estimate's). The noise part scales
+    with the one sd left, and is zero with all three 0."""
+    _, t, y = _recording(800, noise="white")
+    k = process(t, y)
+
+    def noise(sd):
+        return uncertainty.estimate(k, Subject.default(), theta_sd=np.asarray(sd, dtype=float)).parts["noise"]["F"]
+
+    s = 0.6 * DEG
+    alone = noise([0.0, s, 0.0])
+    assert np.all(np.isfinite(alone)) and np.all(alone > 0)
+    np.testing.assert_allclose(noise([1e-9 * s, s, 1e-9 * s]), alone, rtol=1e-6)
+    for tiny in (5e-324, 1e-170):
+        np.testing.assert_array_equal(noise([tiny, s, 0.0]), alone)
+    np.testing.assert_allclose(noise([0.0, 2 * s, 0.0]), 2 * alone, rtol=1e-9)
+    assert np.all(noise([0.0, 0.0, 0.0]) == 0.0)
+
+
 def test_short_recording_gets_white_noise_with_a_note() -> None:
     mv = ms.motion("brisk", 0)
     t = np.arange(60) / 30.0
