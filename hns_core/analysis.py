@@ -34,7 +34,7 @@ from .chain import T_INV, absolute_from_relative
 from .dynamics import DEFAULT_CG_MARGIN_DEG, MODELS, Chain, InverseDynamics, chain_for
 from .errors import Fault, InputError, LimitError, ProcessingError, TrajectoryError
 from .fields import DefaultWord, is_default, option, validate
-from .kinematics import Kinematics, ProcessingSpec, process
+from .kinematics import MAX_ABS_VALUES, Kinematics, ProcessingSpec, process
 from .mapping import AngleSelection, Mapping, angle_unit_notes, select
 from .normalisation import normalisation
 from .readers import read_file
@@ -340,6 +340,7 @@ def analyse(
     if options.convention == "relative":
         all_notes.append("relative joint angles converted to absolute segment angles: θ1 = φ1, θ2 = φ1 + φ2, "
                          "θ3 = φ1 + φ2 + φ3 (the same for the derivatives)")
+    sds = None if "uncertainty" in options.omit else _noise_sds(options, to_rad, derivs)  # refused before the work
     started = perf_counter()
     kin = process(t, absolute(th), options.processing, theta_dot=absolute(derivs[0]),
                   theta_ddot=absolute(derivs[1]), base=bases[0], base_ddot=bases[1], max_frames=max_frames)
@@ -352,8 +353,8 @@ def analyse(
     timings = {"process": processed - started, "dynamics": done - processed}
     all_notes += kin.notes
     unc = None
-    if "uncertainty" not in options.omit:
-        unc = estimate_uncertainty(kin, options.subject, model=options.model, **_noise_sds(options, to_rad, derivs))
+    if sds is not None:
+        unc = estimate_uncertainty(kin, options.subject, model=options.model, **sds)
         timings["uncertainty"] = perf_counter() - done
     all_notes += _force_notes(options, dyn)
     moving = "positions" if bases[0] is not None else "accelerations" if bases[1] is not None else "fixed"
@@ -399,7 +400,9 @@ def _arrays(time: Any, theta: Any, theta_dot: Any, theta_ddot: Any, base: Any, b
 
 def _noise_sds(options: AnalysisOptions, to_rad: float, derivs: list[np.ndarray | None]) -> dict[str, Any]:
     """The stated noise sds in rad (absolute angles; relative ones give correlated absolute ones, θ = T⁻¹φ),
-    refused where the derivative they belong to was not given."""
+    refused where the derivative they belong to was not given, and beyond the largest value of a human
+    movement (:data:`~hns_core.kinematics.MAX_ABS_VALUES`, as the values themselves are: a unit error;
+    the squares of larger ones overflow)."""
     for name, d in (("theta_dot_sd", derivs[0]), ("theta_ddot_sd", derivs[1])):
         if getattr(options, name) is not None and d is None:
             what = name[:-3]
@@ -412,6 +415,13 @@ def _noise_sds(options: AnalysisOptions, to_rad: float, derivs: list[np.ndarray 
         if value is None:
             continue
         sd = np.asarray(value, dtype=float) * to_rad
+        what = name[:-3]
+        unit = {"theta": "rad", "theta_dot": "rad/s", "theta_ddot": "rad/s²"}[what]
+        cap = MAX_ABS_VALUES[what]
+        for j in np.flatnonzero(sd > cap).tolist()[:1]:
+            raise ProcessingError(f"{name}[{j}] = {sd[j]:.6g} {unit} is more noise than any {what} of a human "
+                                  f"movement (more than {cap:.3g} {unit}); is the unit right?", path=(name, j),
+                                  expected=f"{name} ≤ {cap:.3g} {unit}")
         if options.convention == "relative":
             V = T_INV @ np.diag(sd * sd) @ T_INV.T  # θ = T⁻¹φ
             sd = np.sqrt(np.diag(V))

@@ -122,6 +122,31 @@ def test_bad_uncertainty_input_is_a_422_naming_the_field(client, extra, pointer)
     assert any(p is not None and p.startswith(pointer) for p in pointers), problem
 
 
+def test_sds_beyond_a_human_movement_are_refused_and_the_largest_answer_finite(client) -> None:
+    """A stated sd is capped as the values are (MAX_ABS_VALUES: 200π rad, 1e5 rad/s, 1e9 rad/s²): theta_sd
+    1e300° answered 200 with every F_sd null (its square is infinite) and no note, theta_dot_sd 1e300 was a
+    500 (OverflowError). At the caps the band is finite; beyond them a 422 at the sd, for files too."""
+    cap = {"theta_sd": [200 * np.pi] * 3, "theta_dot_sd": [1e5] * 3, "theta_ddot_sd": [1e9] * 3}
+    body = body_with_derivatives(trajectory(), "rad")
+    for extra in ({"theta_sd": cap["theta_sd"]}, cap):
+        for given in (noisy_body(120) | {"angle_unit": "rad"}, body):
+            if given is not body and "theta_dot_sd" in extra:
+                continue
+            r = client.post("/v1/inverse-dynamics", json={**given, **extra})
+            assert r.status_code == 200, r.text
+            out = r.json()
+            sd = np.asarray([out[f"F{j}_sd"] for j in (1, 2, 3)], dtype=float)  # a null would be NaN
+            assert np.all(np.isfinite(sd)) and np.all(sd > 0)
+    for name, rest in (("theta_sd", noisy_body(120)), ("theta_dot_sd", body), ("theta_ddot_sd", body)):
+        r = client.post("/v1/inverse-dynamics", json={**rest, name: [0.1, 1e300, 0.1]})
+        assert r.status_code == 422, r.text
+        assert r.headers["content-type"].startswith(PROBLEM)
+        assert f"/{name}/1" in [e.get("pointer") for e in r.json()["errors"]], r.text
+    r = upload(client, [("a.csv", generic_csv())], {"theta_sd": [1e300, 0.1, 0.1]})
+    assert r.status_code == 422, r.text
+    assert "theta_sd" in r.text
+
+
 def test_files_refuse_derivative_sds(client) -> None:
     r = upload(client, [("a.csv", generic_csv())], {"theta_dot_sd": [1.0, 1.0, 1.0]})
     assert r.status_code == 422, r.text
