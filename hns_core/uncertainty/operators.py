@@ -58,6 +58,9 @@ SELECTED_REACH = 2
 #: ... for these orders: at order 2 the band's θ̈ entries lose about three digits more than the rows do
 #: (1e-6 relative against 1e-9, tests/core/test_uncertainty_selected.py), so order 2 keeps the rows.
 SELECTED_ORDERS = (1, 3, 4)
+#: An end block has at least this many columns: the central derivative's one-sided second difference at an
+#: end reads 4 frames, beyond the kernel of the second-order stencil alone (1 frame) with no filter before it.
+END_BLOCK_MIN_COLUMNS = 4
 #: Rows of an end block filtered and summed in lockstep by the autoregressive forms' kernel
 #: (:func:`_ar_forms_loops`): the lanes of its work array, the row innermost (even: the rows go in pairs).
 AR_LANES = 8
@@ -653,9 +656,9 @@ def _is_white(S: NoiseSpectrum) -> bool:
 
 def end_block(op: ChannelOperator, n: int) -> EndBlock:
     """The rows for the first K frames of a recording of n frames. K covers the reach of the end
-    effects; N adds the kernel's length, so that the rows equal the whole operator's to FAR_TOLERANCE
-    (tested); a recording shorter than both ends' needs is computed whole. Kept on the operator,
-    which every part of one estimate shares."""
+    effects; N adds the kernel's length (at least END_BLOCK_MIN_COLUMNS in all), so that the rows equal
+    the whole operator's to FAR_TOLERANCE (tested); a recording shorter than both ends' needs is
+    computed whole. Kept on the operator, which every part of one estimate shares."""
     cache = op.__dict__.setdefault("_blocks", {})
     if n not in cache:
         cache[n] = _end_block(op, n)
@@ -674,7 +677,7 @@ def end_rows(op: ChannelOperator, n: int) -> tuple[np.ndarray, int]:
 
 def _end_block(op: ChannelOperator, n: int) -> EndBlock:
     K = op.edge_frames()
-    N = K + op.kernel_frames()
+    N = max(K + op.kernel_frames(), END_BLOCK_MIN_COLUMNS)
     whole = 2 * N >= n
     if whole:
         N, K = n, (n + 1) // 2

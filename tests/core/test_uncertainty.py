@@ -59,12 +59,14 @@ def _autocov(S: NoiseSpectrum, n: int) -> np.ndarray:
 
 @pytest.mark.parametrize("spec", [ProcessingSpec(), ProcessingSpec(filter="butterworth"),
                                   ProcessingSpec(derivative="spline"), ProcessingSpec(filter="none"),
-                                  ProcessingSpec(whittaker_order=3, whittaker_lambda=2e4)],
-                         ids=["default", "butterworth", "spline", "none", "order3"])
+                                  ProcessingSpec(whittaker_order=3, whittaker_lambda=2e4),
+                                  ProcessingSpec(filter="none", central_accuracy=2)],
+                         ids=["default", "butterworth", "spline", "none", "order3", "none-central2"])
 def test_end_rows_are_the_whole_operators(spec: ProcessingSpec) -> None:
     """The rows computed on the truncated problem equal the whole operator's; their covariances under
     coloured noise equal the dense quadratic forms; far from the ends the rows' covariance is the
-    interior one (the spectral integral)."""
+    interior one (the spectral integral). (No filter and the second-order central stencil: a block of
+    K + 1 = 3 columns, too few for the one-sided second difference at the end, raised IndexError.)"""
     _, t, y = _recording()
     n = t.size
     k = process(t, y, spec)
@@ -94,7 +96,7 @@ def test_end_rows_are_the_whole_operators(spec: ProcessingSpec) -> None:
             assert (np.abs(C - rc) / (d[:, :, None] * d[:, None, :])).max() <= 1e-6
         else:
             assert np.allclose(C, rc, rtol=1e-9, atol=1e-12 * np.abs(C).max())
-        for i in (0, 1, 2, K // 3, K - 1):
+        for i in sorted({0, 1, 2, K // 3, K - 1} & set(range(K))):  # K is 2 for the bare second-order stencil
             dense = np.array([[full[a, i] @ R @ full[b, i] for b in range(3)] for a in range(3)])
             assert np.abs(C[i] - dense).max() <= 3 * FAR_TOLERANCE * np.abs(dense).max()
         mid = n // 2
