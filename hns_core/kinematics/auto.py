@@ -22,8 +22,8 @@ except ImportError:  # numpy 1.26
 
 from ..errors import ProcessingError
 
-__all__ = ["AUTO_F_MIN", "AUTO_F_MAX", "CONDITION_MAX", "GCV_STEP_LOG10", "windows", "lambda_grid",
-           "gcv_choose", "spectral_trace", "stacked_solve", "coarse_indices"]
+__all__ = ["AUTO_F_MIN", "AUTO_F_MAX", "CONDITION_MAX", "GIVEN_CONDITION_MAX", "GCV_STEP_LOG10", "windows",
+           "lambda_grid", "gcv_choose", "spectral_trace", "stacked_solve", "coarse_indices"]
 
 # Search ranges for the automatic choices, as fractions of the sample rate.
 AUTO_F_MIN = 1.0 / 500.0
@@ -36,6 +36,11 @@ GCV_STEP_LOG10 = 0.25
 #: reach at about 0.0068·fs for m = 4 (1.6 Hz at 240 fps) and 0.0019·fs for m = 3; "most smoothing"
 #: in applied.filter.gcv.at_search_bound says when it was reached.
 CONDITION_MAX = 1e13
+#: A given λ may go further, up to λ·4^m = 1e16: beyond about 3e16 (order 3) and 6e16 (order 4) the
+#: Cholesky factor of I + λDᵀD that the uncertainty's end rows come from loses positive definiteness in
+#: float64 (its rows turned NaN, and the noise estimate "zero" on noisy data; a banded solve raised on
+#: short clips), as the smoother's own θ̈ is already off by 5 % at λ = 1e15, order 4.
+GIVEN_CONDITION_MAX = 1e16
 _GCV_COARSE = 4  # the coarse pass of the GCV search takes every 4th λ (1 decade apart)
 _AUTO_WINDOWS = 4
 

@@ -93,7 +93,9 @@ class ProcessingSpec:
         "\"block_cv\" (default): the larger λ (more smoothing) of generalized cross-validation's and block "
         "cross-validation's, robust to noise correlated over less than cv_block_s (motion-capture artifacts); "
         "\"gcv\": generalized cross-validation alone, which assumes white noise (right for video tracking noise, "
-        "fooled by correlated artifacts at 100 Hz and above).", gt=0, le=1e15, auto=("block_cv", "gcv"),
+        "fooled by correlated artifacts at 100 Hz and above). A given λ: at most 1e16 / 4^order (6.25e14 at "
+        "order 2, 1.5625e14 at order 3, 3.90625e13 at order 4), beyond which float64 cannot hold the smoother's "
+        "system.", gt=0, le=1e15, auto=("block_cv", "gcv"),
         example="block_cv")
     # 0.05 s: longer than the correlation time of motion-capture artifacts (marker noise about 25 ms,
     # wobble decaying in about 60 ms but losing coherence within a few of its own periods, 40–80 ms at

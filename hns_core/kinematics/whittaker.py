@@ -46,7 +46,16 @@ from scipy import fft
 from .. import kernels
 from ..errors import ProcessingError
 from . import bandwidth
-from .auto import AUTO_F_MAX, CONDITION_MAX, GCV_STEP_LOG10, gcv_choose, lambda_grid, stacked_solve, windows
+from .auto import (
+    AUTO_F_MAX,
+    CONDITION_MAX,
+    GCV_STEP_LOG10,
+    GIVEN_CONDITION_MAX,
+    gcv_choose,
+    lambda_grid,
+    stacked_solve,
+    windows,
+)
 from .names import ANGLE_NAMES
 
 if TYPE_CHECKING:
@@ -319,8 +328,15 @@ def whittaker_stage(x: np.ndarray, fs: float, spec: ProcessingSpec, notes: list[
                             "penalty": "λ·Σ(Δ^m θ)² per angle, m its order: the discrete counterpart of a "
                                        "degree-(2m − 1) smoothing spline with natural ends", "zero_lag": True}
     if spec.whittaker_lambda not in ("gcv", "block_cv"):
+        lam_given = float(spec.whittaker_lambda)
+        if lam_given * 4.0 ** m > GIVEN_CONDITION_MAX:
+            most = GIVEN_CONDITION_MAX / 4.0 ** m
+            raise ProcessingError(
+                f"whittaker_lambda = {lam_given:.6g} is more than float64 can smooth with at order {m}: λ·4^{m} = "
+                f"{lam_given * 4.0 ** m:.3g}, above {GIVEN_CONDITION_MAX:.0e}", path=("processing", "whittaker_lambda"),
+                expected=f"at most {most:.6g} at order {m}" + (" (or a lower whittaker_order)" if m > 2 else ""))
         info["lambda_source"] = "given"
-        return _apply(x, fs, np.full(k, float(spec.whittaker_lambda)), info, notes, what, names)
+        return _apply(x, fs, np.full(k, lam_given), info, notes, what, names)
     wins = windows(n, spec.auto_max_frames)
     main = _search(x, fs, m, spec, wins, names, what)
     info.update(main["info"])

@@ -371,6 +371,30 @@ def test_a_stated_theta_sd_of_zero_is_the_limit_of_small_ones() -> None:
     assert np.all(noise([0.0, 0.0, 0.0]) == 0.0)
 
 
+@pytest.mark.parametrize("m", [3, 4])
+def test_a_given_lambda_is_refused_where_float64_cannot_hold_the_smoothers_system(m) -> None:
+    """A given λ up to 1e16 / 4^m (GIVEN_CONDITION_MAX) gets a band with its noise part, estimated above zero
+    on noisy angles; beyond it a ProcessingError at whittaker_lambda. At λ = 1e15 (allowed by the option's
+    range) the end rows' Cholesky factor was not positive definite: the rows were NaN, the noise estimate
+    "zero: the residual is zero" on 0.3° of noise, and on 10 frames a LinAlgError."""
+    from hns_core.errors import ProcessingError
+    from hns_core.kinematics.auto import GIVEN_CONDITION_MAX
+
+    most = GIVEN_CONDITION_MAX / 4.0 ** m
+    for n in (12, 300, 3000):
+        t = np.arange(n) / 100.0
+        y = np.column_stack([np.sin(t), 0.5 * np.sin(2 * t), 0.3 * np.cos(t)])
+        y = y + np.random.default_rng(n).normal(0, 0.3 * DEG, y.shape)
+        k = process(t, y, ProcessingSpec(whittaker_order=m, whittaker_lambda=most))
+        u = uncertainty.estimate(k, Subject.default())
+        assert all(a["sd_rad"] > 0.1 * DEG for a in u.applied["noise"]["angles"])
+        assert np.all(np.isfinite(u.F)) and np.all(u.parts["noise"]["F"] > 0)
+        for lam in (most * 1.01, 1e15):
+            with pytest.raises(ProcessingError) as err:
+                process(t, y, ProcessingSpec(whittaker_order=m, whittaker_lambda=lam))
+            assert err.value.fault.path == ("processing", "whittaker_lambda")
+
+
 def test_short_recording_gets_white_noise_with_a_note() -> None:
     mv = ms.motion("brisk", 0)
     t = np.arange(60) / 30.0
