@@ -778,6 +778,12 @@ def noise_sources(kin: Any, *, theta_sd: np.ndarray | None = None, theta_dot_sd:
                          f"band assumes white noise there ({spectrum.basis['band_ordinates']} periodogram "
                          f"ordinates above the {e.cutoff_hz:.3g} Hz cutoff, {spectrum.basis['ordinate_dof']:.3g} "
                          "degrees of freedom each)")
+    unseen = [j for j in range(3) if theta_sd is None and est[j].spectrum.basis.get("estimate", "").startswith("none")]
+    if unseen:
+        notes.append(f"the noise in {', '.join(names[j] for j in unseen)} cannot be estimated from the data: the "
+                     f"smoothing's cutoff ({', '.join(f'{est[j].cutoff_hz:.3g} Hz' for j in unseen)}) leaves no "
+                     f"periodogram ordinate below the Nyquist frequency ({fs / 2:.3g} Hz), so no residual shows it; "
+                     "the band has no noise part there (give theta_sd to state the noise, or smooth)")
     echo["angles"] = angle_echo
     if coh:
         echo["coherence"] = coh

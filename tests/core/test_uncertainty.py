@@ -395,6 +395,24 @@ def test_a_given_lambda_is_refused_where_float64_cannot_hold_the_smoothers_syste
             assert err.value.fault.path == ("processing", "whittaker_lambda")
 
 
+@pytest.mark.parametrize("spec", [ProcessingSpec(filter="none"), ProcessingSpec(whittaker_lambda=1e-10)],
+                         ids=["no filter", "tiny lambda"])
+def test_noise_the_smoothing_leaves_no_residual_of_is_said_to_be_unestimated(spec) -> None:
+    """With no smoothing below the Nyquist frequency the residual holds nothing of the noise: the estimate is
+    "none", the band has no noise part, and a note says so for every such angle (the answer said nothing,
+    with 0.3° of noise on the angles). A stated theta_sd gives the band its noise part, without the note."""
+    _, t, y = _recording(300, noise="white")
+    k = process(t, y, spec)
+    u = uncertainty.estimate(k, Subject.default())
+    assert all(a["estimate"].startswith("none") for a in u.applied["noise"]["angles"])
+    assert np.all(u.parts["noise"]["F"] == 0)
+    note = [n for n in u.notes if "cannot be estimated from the data" in n]
+    assert len(note) == 1 and all(name in note[0] for name in ("θ1 (trunk)", "θ2 (neck)", "θ3 (head)"))
+    stated = uncertainty.estimate(k, Subject.default(), theta_sd=np.full(3, 0.3 * DEG))
+    assert np.all(stated.parts["noise"]["F"] > 0)
+    assert not any("cannot be estimated from the data" in n for n in stated.notes)
+
+
 def test_short_recording_gets_white_noise_with_a_note() -> None:
     mv = ms.motion("brisk", 0)
     t = np.arange(60) / 30.0
