@@ -800,6 +800,13 @@ def noise_sources(kin: Any, *, theta_sd: np.ndarray | None = None, theta_dot_sd:
                          "derivative")
     if kin.base_raw is not None and "base" in applied and applied["base"].get("given") == "positions":
         echo["base"] = _base_sources(kin, fs, amf, sources)
+        unseen_base = [b for b in echo["base"] if str(b.get("estimate", "")).startswith("none")]
+        if unseen_base:
+            cutoffs = ", ".join(f"{b['smoothing_cutoff_hz']:.3g} Hz" for b in unseen_base)
+            notes.append(f"the noise in the {' and '.join(b['coordinate'] for b in unseen_base)} cannot be estimated "
+                         f"from the data: the smoothing's cutoff ({cutoffs}) leaves no "
+                         f"periodogram ordinate below the Nyquist frequency ({fs / 2:.3g} Hz), so no residual shows "
+                         "it; the band has no noise part from the base's positions (smooth them to have one)")
     elif kin.base_ddot is not None:
         notes.append("the base's accelerations were given: the band has no noise part from them")
     groups = {"white": rho, "coloured": rho}

@@ -413,6 +413,18 @@ def test_noise_the_smoothing_leaves_no_residual_of_is_said_to_be_unestimated(spe
     assert not any("cannot be estimated from the data" in n for n in stated.notes)
 
 
+def test_base_noise_the_smoothing_leaves_no_residual_of_is_said_to_be_unestimated() -> None:
+    """The base's measured positions likewise: unsmoothed, their noise is "none" and a note says so; smoothed
+    (the default), it is estimated above zero and no such note is made."""
+    _, t, y = _recording(300, noise="white")
+    base = np.column_stack([0.5 * t, 0.02 * np.sin(t)]) + np.random.default_rng(2).normal(0, 0.002, (t.size, 2))
+    for spec, seen in ((ProcessingSpec(filter="none"), False), (ProcessingSpec(), True)):
+        u = uncertainty.estimate(process(t, y, spec, base=base), Subject.default())
+        sds = [b["sd_m"] for b in u.applied["noise"]["base"]]
+        notes = [n for n in u.notes if n.startswith("the noise in the base x and base y cannot be estimated")]
+        assert (all(sd > 0.001 for sd in sds) and not notes) if seen else (sds == [0.0, 0.0] and len(notes) == 1)
+
+
 def test_short_recording_gets_white_noise_with_a_note() -> None:
     mv = ms.motion("brisk", 0)
     t = np.arange(60) / 30.0
