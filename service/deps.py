@@ -149,7 +149,9 @@ def known_form_fields(*names: str, required: tuple[str, ...] = ("files",)) -> ob
 
 def negotiate(request: Request, offers: tuple[str, ...]) -> str:
     """The best of ``offers`` for the Accept header (q-values honoured, */* and type/* wildcards);
-    406 when none is acceptable. No Accept header means the first offer."""
+    406 when none is acceptable. No Accept header means the first offer. An offer's quality is that of
+    the most specific range that names it (RFC 9110 §12.5.1): ``application/json;q=0, */*`` refuses JSON
+    and accepts the rest."""
     header = request.headers.get("accept")
     if not header:
         return offers[0]
@@ -158,7 +160,7 @@ def negotiate(request: Request, offers: tuple[str, ...]) -> str:
         fields = [f.strip() for f in part.split(";")]
         mt, q = fields[0].lower(), 1.0
         for f in fields[1:]:
-            if f.startswith("q="):
+            if f[:2].lower() == "q=":
                 try:
                     q = float(f[2:])
                 except ValueError:
@@ -168,7 +170,12 @@ def negotiate(request: Request, offers: tuple[str, ...]) -> str:
     best: tuple[float, int, str] | None = None
     for pos, offer in enumerate(offers):
         main = offer.split("/")[0]
-        quality = max((q for q, _, mt in ranges if mt in (offer, f"{main}/*", "*/*")), default=0.0)
+        quality = 0.0
+        for named in (offer, f"{main}/*", "*/*"):  # the exact type, then its type's range, then any
+            qs = [q for q, _, mt in ranges if mt == named]
+            if qs:
+                quality = max(qs)
+                break
         if quality > 0 and (best is None or quality > best[0]):
             best = (quality, pos, offer)
     if best is None:

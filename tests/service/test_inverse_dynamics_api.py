@@ -271,3 +271,25 @@ def test_omitted_parts_leave_the_csv_too(client) -> None:
                   {**opts, "per_file": [None, {"omit": []}]}).json()
     assert [("kinematics" in f["result"], f["result"]["omitted"]) for f in body["files"]] == [
         (False, ["cg_forces", "kinematics"]), (True, [])]
+
+
+@pytest.mark.parametrize("accept, answered", [
+    ("application/json;q=0, */*", "text/csv"),  # the most specific range decides (RFC 9110 §12.5.1)
+    ("text/csv;q=0.1, text/*;q=0.9, application/json;q=0.5", "application/json"),
+    ("application/*;q=0, text/csv;q=0.2", "text/csv"),
+    ("application/json;Q=0, text/csv;q=0.2", "text/csv"),  # parameter names are case-insensitive
+    ("*/*;q=0.1, application/vnd.opensim.sto", "application/vnd.opensim.sto"),
+])
+def test_accept_honours_the_most_specific_range(client, accept, answered) -> None:
+    """A client that refuses JSON outright (q=0) and takes anything else is not answered JSON: an offer's
+    quality was the largest q of every range naming it, so */* overrode application/json;q=0."""
+    tr = trajectory(60)
+    r = client.post("/v1/inverse-dynamics", json={"time": tr["t"].tolist(), "angle_unit": "rad",
+                                                   **{f"theta{j + 1}": tr["theta"][:, j].tolist() for j in range(3)}},
+                    headers={"accept": accept})
+    assert r.status_code == 200, r.text
+    assert r.headers["content-type"].split(";")[0] == answered
+    r = client.post("/v1/inverse-dynamics", json={"time": tr["t"].tolist(), "angle_unit": "rad",
+                                                   **{f"theta{j + 1}": tr["theta"][:, j].tolist() for j in range(3)}},
+                    headers={"accept": "application/json;q=0, text/*;q=0, application/vnd.opensim.sto;q=0, */*"})
+    assert r.status_code == 406 and r.headers["content-type"] == "application/problem+json"
