@@ -371,8 +371,10 @@ def _force_notes(options: AnalysisOptions, dyn: InverseDynamics) -> list[str]:
     notes = []
     singular = int(dyn.cg_force_singular.any(axis=1).sum())
     if singular:
-        notes.append(f"{singular} frame(s) have a segment within {options.cg_margin_deg:g}° of horizontal: the "
-                     "CG forces that depend on it are null there (Jx is singular)")
+        where = (f"within {options.cg_margin_deg:g}° of horizontal" if options.cg_margin_deg > 0 else
+                 "horizontal (to float64's precision of the angle)")
+        notes.append(f"{singular} frame(s) have a segment {where}: the CG forces that depend on it are null there "
+                     "(Jx is singular)")
     notes += _strength_notes(options.subject, "joint_moments" in options.omit)
     if options.normalise != "none":
         norm = normalisation(options.normalise, options.subject)

@@ -52,6 +52,11 @@ __all__ = ["Chain", "InverseDynamics", "ModelVariant", "MODELS", "DEFAULT_CG_MAR
 
 #: Equivalent CG forces are not computed within this many degrees of a horizontal segment.
 DEFAULT_CG_MARGIN_DEG = 5.0
+#: |cos θ| below this is a horizontal segment whatever the margin: for |θ| up to 200π rad (the largest
+#: angle analysed) the float64 angle is itself uncertain by up to 5.7e-14 rad, so a cosine below 2^-42
+#: (2.3e-13) cannot be told from 0. θ = 90° in float64 has cos θ = 6.1e-17, not 0: with cg_margin_deg 0 its
+#: CG forces came out as 1e18 N instead of null.
+HORIZONTAL_COS = 2.0 ** -42
 
 
 @dataclass(frozen=True, eq=False)
@@ -303,7 +308,7 @@ def _nonlinear_compiled(chain: Chain, ws: _Workspace, sl: slice, o: dict[str, np
     _frames_kernel(sin, cos, ws.thd[sl], ws.thdd[sl], ws.rigid[sl], rigid_base, ws.rigid_base is not None,
                    chain.total_mass * chain.subject.gravity, base, has_base, chain.M0,
                    -chain.subject.gravity * gamma, gamma, L, a, k, bool(k[0] or k[1] or k[2]),
-                   float(np.sin(np.radians(ws.margin_deg))), M, ws.M is not None,
+                   _cos_margin(ws.margin_deg), M, ws.M is not None,
                    o["inertial"], o["gravity"], o["base"], o["coriolis"], o["spring"], o["F"], o["cg"],
                    o["singular"], o["moments"], o["base_force"])
 
@@ -415,6 +420,11 @@ def _linear_frames(chain: Chain, ws: _Workspace, sl: slice) -> None:
     _finish(chain, ws, sl, o, np.ones_like(t))  # the linearised relation Q = Jx(0)ᵀ F_cg
 
 
+def _cos_margin(margin_deg: float) -> float:
+    """|cos θ| below which a segment counts as horizontal: sin(margin), and never less than HORIZONTAL_COS."""
+    return max(float(np.sin(np.radians(margin_deg))), HORIZONTAL_COS)
+
+
 def _finish(chain: Chain, ws: _Workspace, sl: slice, o: dict[str, np.ndarray], jx_cos: np.ndarray) -> None:
     """F as the sum of its parts, the CG forces and the joint moments."""
     F = o["F"]
@@ -422,7 +432,7 @@ def _finish(chain: Chain, ws: _Workspace, sl: slice, o: dict[str, np.ndarray], j
     F += o["gravity"]
     F += o["base"]
     F += o["spring"]
-    bad = np.abs(jx_cos) < np.sin(np.radians(ws.margin_deg))
+    bad = np.abs(jx_cos) < _cos_margin(ws.margin_deg)
     bad |= jx_cos == 0  # exactly horizontal, even with a zero margin
     cg = eq.cg_forces_from(chain.subject, F, jx_cos)
     singular = np.stack([bad.any(axis=1), bad[:, 1] | bad[:, 2], bad[:, 2]], axis=1)

@@ -312,6 +312,26 @@ def test_cg_forces_solve_the_transposed_jacobian_and_flag_horizontal_segments() 
     assert np.isfinite(r.cg_force[ok]).all()
 
 
+@pytest.mark.parametrize("model", ["nonlinear", "linear"])
+def test_a_zero_margin_still_flags_segments_horizontal_to_float64_precision(model) -> None:
+    """cg_margin_deg = 0: a segment at 90° (cos θ = 6.1e-17 in float64, not 0), 270° or 90° + 100 turns is
+    horizontal, its CG forces null (they were 1e17-1e18 N); one 1e-9 rad off is not, and its (large) CG
+    forces are the reference solve's."""
+    subject = SUBJECTS[2]
+    p = ref.Params.of(subject)
+    th, thd, thdd = random_states(RNG, 8)
+    th[:3, 2] = [np.radians(90.0), np.radians(270.0), np.radians(90.0) + 200 * np.pi]
+    th[3, 2] = np.pi / 2 + 1e-9
+    r = Chain(subject).inverse_dynamics(th, thd, thdd, model=model, cg_margin_deg=0.0)
+    if model == "linear":  # the linearised relation has no horizontal segment
+        assert not r.cg_force_singular.any() and np.isfinite(r.cg_force).all()
+        return
+    assert r.cg_force_singular[:3].all() and np.isnan(r.cg_force[:3]).all()
+    assert not r.cg_force_singular[3:].any()
+    np.testing.assert_allclose(r.cg_force[3], ref.cg_forces(p, th[3], r.F[3]), rtol=1e-6)
+    assert np.abs(r.cg_force[3]).max() > 1e6
+
+
 def test_relative_angles_convert_exactly() -> None:
     th = RNG.normal(size=(10, 3))
     phi = relative_from_absolute(th)
