@@ -61,7 +61,7 @@ from scipy import fft, signal
 
 from .analysis import AnalysisOptions
 from .chain import absolute_from_relative
-from .dynamics import MODELS
+from .dynamics import HORIZONTAL_COS, MODELS
 from .equations import mass_matrix_upright, mass_moments
 from .equations import pair_trig as eq_pair_trig
 from .errors import ProcessingError
@@ -574,7 +574,7 @@ class FrameDynamics:
         self.springs = any(self.k)
         self.K_s = tuple(tuple(float(v) for v in row) for row in spring_stiffness(sub))
         self.K_g = tuple(float(gravity_stiffness(sub)[i, i]) for i in range(3))
-        self.margin = math.sin(math.radians(options.cg_margin_deg))
+        self.margin = max(math.sin(math.radians(options.cg_margin_deg)), HORIZONTAL_COS)  # as the offline answer's
         self.subject = sub
         self._subject_part(options.subject.sd)
         ell = np.array([[self.a[0], 0.0, 0.0], [self.L[0], self.a[1], 0.0], [self.L[0], self.L[1], self.a[2]]])

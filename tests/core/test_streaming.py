@@ -68,6 +68,23 @@ def test_frame_dynamics_equal_the_rnea(model, moving):
         assert np.isnan(got[5, 21]) and np.isnan(got[5, 22]) and not np.isnan(got[5, 23])
 
 
+def test_frame_dynamics_flag_a_float64_horizontal_segment_with_a_zero_margin():
+    """cg_margin_deg 0 and a head at 90° (cos θ = 6.1e-17, not 0): the stream's CG forces are null there, as
+    the offline answer's are (both were about 1e18 N), and equal the RNEA's elsewhere."""
+    subject = Subject.create(height=1.8, mass=80)
+    opts = AnalysisOptions(subject=subject, cg_margin_deg=0.0)
+    fd = FrameDynamics(opts)
+    th = RNG.normal(0, 0.6, (6, 3))
+    th[0, 2] = math.radians(90.0)
+    thd, thdd = RNG.normal(0, 2, (6, 3)), RNG.normal(0, 20, (6, 3))
+    d = Chain(subject).inverse_dynamics(th, thd, thdd, cg_margin_deg=0.0)
+    assert np.isnan(d.cg_force[0]).all() and np.isfinite(d.cg_force[1:]).all()
+    got = fd.many(th, thd, thdd, None)
+    one = np.array(fd.one(th[0], thd[0], thdd[0]))
+    assert np.isnan(got[0, 21:24]).all() and np.isnan(one[21:24]).all()
+    np.testing.assert_allclose(got[1:, 21:24], d.cg_force[1:], rtol=1e-11)
+
+
 def _taps(fs=100.0, fc=4.0, m=4):
     lam = float(lambda_for(fc, fs, m))
     return lam, output_filters(smoother_impulse(lam, m), fs)
