@@ -420,6 +420,11 @@ def _fit_grid(t: np.ndarray, rate: float | str, snap_tolerance: float | str) -> 
         origin = float(t.mean() - dt_fitted * k.mean())
         dt = dt_fitted
         source = f"detected: least-squares fit of the times to a uniform grid ({t.shape[0]} frames)"
+        if not (dt_fitted > 0 and math.isfinite(1.0 / dt_fitted)):
+            # steps of a few subnormal seconds fit a dt of 0, or one whose inverse is infinite (quoting it,
+            # round(fs), raised OverflowError): no rate, and no recording's times
+            raise TrajectoryError(f"the times step by {float(np.median(steps)):.3g} s: not a recording", path=("time",),
+                                  expected="times of a recording, in seconds")
     if snap_tolerance == "auto":
         # Rounding moves a time by at most half the resolution from the true grid; the fitted grid
         # is itself off by a little, hence the 20 % margin.

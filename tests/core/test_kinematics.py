@@ -396,6 +396,23 @@ def test_a_given_sample_rate_whose_grid_has_too_few_frames_is_refused_there(spec
     assert k.n_frames == MIN_FRAMES
 
 
+@pytest.mark.parametrize("step", [5e-324, 1e-310])
+def test_times_that_step_by_subnormal_seconds_are_refused_not_quoted(step):
+    """Times 0, 5e-324, 1e-323, ... (increasing, finite): the fitted dt is 0 or its inverse infinite, and
+    quoting that rate raised OverflowError (a 500, in /v1/inspect's estimate_rate too). Refused at the
+    time; a step of 1e-300 s, whose rate is finite, is refused as out of range as before."""
+    from hns_core.kinematics import estimate_rate
+
+    t = step * np.arange(200)
+    for call in (lambda: process(t, np.zeros((200, 3))), lambda: estimate_rate(t)):
+        with pytest.raises(TrajectoryError) as err:
+            call()
+        assert err.value.fault.path == ("time",) and "not a recording" in str(err.value)
+    with pytest.raises(TrajectoryError, match=r"outside 0\.01"):
+        process(1e-300 * np.arange(200), np.zeros((200, 3)))
+    assert estimate_rate(1e-300 * np.arange(200)).sample_rate_hz == pytest.approx(1e300)
+
+
 def test_angles_missing_at_the_ends_are_trimmed():
     t = uniform(100, 30.0)
     x = three(np.sin(t))
