@@ -43,6 +43,7 @@ from .subject import Subject
 from .uncertainty import Uncertainty
 from .uncertainty import estimate as estimate_uncertainty
 from .uncertainty import warm_up as warm_up_uncertainty
+from .uncertainty.operators import BandBudgetError
 
 __all__ = ["AnalysisOptions", "Analysis", "InputEcho", "analyse", "analyse_recording", "analyse_file", "analyse_path",
            "warm_up", "OMITTABLE", "ANGLE_UNITS", "CONVENTIONS"]
@@ -354,7 +355,10 @@ def analyse(
     all_notes += kin.notes
     unc = None
     if sds is not None:
-        unc = estimate_uncertainty(kin, options.subject, model=options.model, **sds)
+        try:
+            unc = estimate_uncertainty(kin, options.subject, model=options.model, **sds)
+        except BandBudgetError as e:  # checked before the rows' work: the answer is given, without the band
+            all_notes.append(str(e))
         timings["uncertainty"] = perf_counter() - done
     all_notes += _force_notes(options, dyn)
     moving = "positions" if bases[0] is not None else "accelerations" if bases[1] is not None else "fixed"

@@ -39,6 +39,7 @@ from ..kinematics.whittaker import Whittaker, difference_stencil, equivalent_cut
 from .spectra import NoiseSpectrum
 
 __all__ = ["ChannelOperator", "IDENTITY", "theta_operator", "derivative_operator", "base_operator",
+           "BandBudgetError", "APPLY_MAX_FRAMES", "ROWS_MAX_ENTRIES",
            "integration_grid", "interior_covariance", "end_rows", "end_block", "end_covariance",
            "end_residual_variance", "residual_profile", "row_covariance",
            "EDGE_TOLERANCE",
@@ -61,6 +62,30 @@ SELECTED_ORDERS = (1, 3, 4)
 #: An end block has at least this many columns: the central derivative's one-sided second difference at an
 #: end reads 4 frames, beyond the kernel of the second-order stencil alone (1 frame) with no filter before it.
 END_BLOCK_MIN_COLUMNS = 4
+#: The end blocks' budget, checked before their rows are made: an operator whose end effects reach far (a heavy
+#: smoothing: a spline of large λ, a Butterworth cutoff far below the motion's, a Whittaker order 2 at a large λ)
+#: has rows of that reach at each end, and making them cost O(reach²) time and memory (3000 frames of a spline
+#: at λ 1e6: 16 s and 1.5 GB; 12,000 frames: out of memory). The processing itself, run on N unit impulses
+#: (N² samples through it; ~0.4–1.8 µs each): at most this many frames ...
+APPLY_MAX_FRAMES = 2048
+#: ... and a Whittaker block's c × N rows (c ≈ K, N = K + the kernel's reach; its transforms take ~2× more): at
+#: most this many values (64 MiB per output).
+ROWS_MAX_ENTRIES = 1 << 23
+
+
+class BandBudgetError(Exception):
+    """The noise part's end rows of an operator would exceed :data:`APPLY_MAX_FRAMES` or
+    :data:`ROWS_MAX_ENTRIES`: raised before they are made (:func:`hns_core.uncertainty.estimate` answers
+    without the band, with this as its note)."""
+
+    def __init__(self, op: ChannelOperator, needed: str, budget: str) -> None:
+        super().__init__(
+            f"no uncertainty band (F1_sd.., joint_moments_sd): the smoothing of {op.name} reaches "
+            f"{op.edge_frames() + op.kernel_frames()} frames ({(op.edge_frames() + op.kernel_frames()) / op.fs:.3g} s) "
+            f"from each end, and the band's exact rows there would take {needed}, beyond its budget of {budget}; "
+            "a lighter smoothing (a higher cutoff or a smaller λ) or the default processing gives it")
+
+
 #: Rows of an end block filtered and summed in lockstep by the autoregressive forms' kernel
 #: (:func:`_ar_forms_loops`): the lanes of its work array, the row innermost (even: the rows go in pairs).
 AR_LANES = 8
@@ -681,6 +706,13 @@ def _end_block(op: ChannelOperator, n: int) -> EndBlock:
     whole = 2 * N >= n
     if whole:
         N, K = n, (n + 1) // 2
+    if op.symmetric and not op.identity:
+        c = min(N, K + op.stencil + 1)
+        if c * N > ROWS_MAX_ENTRIES:
+            raise BandBudgetError(op, f"{c} × {N} values", f"{ROWS_MAX_ENTRIES} values")
+    elif not op.identity and N > APPLY_MAX_FRAMES:
+        raise BandBudgetError(op, f"the processing run on {N} unit impulses of {N} frames",
+                              f"{APPLY_MAX_FRAMES} frames")
     if op.identity:
         rows: list[np.ndarray | None] = []
         for a in range(3):

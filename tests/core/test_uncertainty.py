@@ -20,6 +20,7 @@ from hns_core.subject import DEFAULTS, Subject
 from hns_core.uncertainty import population as pop
 from hns_core.uncertainty.operators import (
     FAR_TOLERANCE,
+    ROWS_MAX_ENTRIES,
     central_rows,
     end_block,
     end_covariance,
@@ -859,3 +860,57 @@ def test_whittaker_decay_is_the_slowest_poles_rate_as_numpy_takes_it() -> None:
     peaks = np.log([h[a:a + 40].max() for a in tau])
     rate = -np.polyfit(tau, peaks, 1)[0]
     assert abs(rate - _whittaker_decay(lam, m)) < 0.05 * _whittaker_decay(lam, m)
+
+
+# --- the end blocks' budget -------------------------------------------------------------------------
+
+def _slow_sines(n: int, fs: float = 100.0) -> tuple[np.ndarray, np.ndarray]:
+    t = np.arange(n) / fs
+    th = np.radians(np.c_[10 * np.sin(2 * np.pi * 0.5 * t), 20 * np.sin(2 * np.pi * 0.7 * t),
+                          30 * np.sin(2 * np.pi * 0.9 * t)] + np.random.default_rng(0).normal(0, 0.3, (n, 3)))
+    return t, th
+
+
+@pytest.mark.parametrize("processing, n, path", [
+    ({"derivative": "spline", "spline_lambda": 1e6}, 3000, "apply"),  # was 16 s and 1.5 GB; 12k frames: MemoryError
+    ({"filter": "butterworth", "cutoff_hz": 0.05}, 3000, "apply"),  # 10k frames: > 5 GB, then MemoryError
+    ({"whittaker_order": 2, "whittaker_lambda": 1e14}, 20000, "rows"),  # 100k frames asked for 37 GB
+])
+def test_a_band_beyond_the_end_blocks_budget_is_refused_before_the_work_and_said(monkeypatch, processing, n, path):
+    """An operator whose end effects reach far has rows of that reach at each end; beyond APPLY_MAX_FRAMES (the
+    processing run on unit impulses) or ROWS_MAX_ENTRIES (a Whittaker block's rows) the answer has the forces and
+    no band, with a note that says why, and the rows are never made."""
+    from hns_core.analysis import AnalysisOptions, analyse
+    from hns_core.uncertainty import operators as ops
+
+    made = []
+    for name in ("half_line_rows", "_whittaker_band", "_time_derivatives"):  # the rows' work, were it reached
+        monkeypatch.setattr(ops, name, lambda *a, _n=name: made.append(_n))
+    t, th = _slow_sines(n)
+    a = analyse(t, th, AnalysisOptions.create(angle_unit="rad", processing=processing))
+    assert a.uncertainty is None and not made
+    note = [x for x in a.notes if x.startswith("no uncertainty band")]
+    assert len(note) == 1
+    assert (f"{ops.APPLY_MAX_FRAMES} frames" if path == "apply" else f"{ops.ROWS_MAX_ENTRIES} values") in note[0]
+    assert np.isfinite(a.dynamics.F).all()
+    # the same request without the band has the same forces
+    b = analyse(t, th, AnalysisOptions.create(angle_unit="rad", processing=processing, omit=["uncertainty"]))
+    np.testing.assert_array_equal(a.dynamics.F, b.dynamics.F)
+
+
+def test_the_budget_leaves_every_benchmark_recording_its_band():
+    """The matrix's and the extra noises' recordings (30 to 1000 Hz, the default processing) are far inside the
+    end blocks' budget: the band is never lost where the method was calibrated."""
+    worst = 0.0
+    for fs in (30.0, 500.0, 1000.0):
+        for noise in ("white", "marker"):
+            _, t, th = ms.recording("brisk", noise, fs, 0)
+            k = process(t, th)
+            for j in range(3):
+                op = theta_operator(j, "x", k.applied, fs, through_derivatives=True)
+                K = op.edge_frames()
+                N = K + op.kernel_frames()
+                if 2 * N >= k.n_frames:
+                    N, K = k.n_frames, (k.n_frames + 1) // 2
+                worst = max(worst, min(N, K + op.stencil + 1) * N / ROWS_MAX_ENTRIES)
+    assert worst < 0.5
