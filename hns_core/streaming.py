@@ -76,7 +76,8 @@ __all__ = ["StreamConfig", "StreamProcessor", "StreamModel", "ChannelModel", "Fr
            "BAND_INCLUDES", "BAND_EXCLUDES", "BAND_SUBJECT", "fixed_lag_gains", "burg", "smoother_impulse",
            "output_filters",
            "forecast", "backcast", "FrameDynamics", "DYNAMICS_COLUMNS",
-           "DEFAULT_LAG_S", "WARMUP_S", "FORECAST_SPAN_S", "LEARN_WINDOW_S", "MIN_LAG_FRAMES", "MAX_LAG_S",
+           "DEFAULT_LAG_S", "WARMUP_S", "FORECAST_SPAN_S", "LEARN_WINDOW_S", "MAX_LEARN_FRAMES", "MIN_LAG_FRAMES",
+           "MAX_LAG_S",
            "HONOURED_PROCESSING", "BASE_MOTIONS"]
 
 DEFAULT_LAG_S = 0.1
@@ -104,6 +105,10 @@ RELEARN_SHARE = 0.5
 RELEARN_MIN_S = 1.0
 RELEARN_EVERY_S = 10.0
 LEARN_WINDOW_S = 20.0
+#: ... and at most this many frames (20 s up to 6.5 kHz): the ring holds two learning windows of every channel, so
+#: its memory is bounded per stream whatever the rate and warm-up (100 kHz with warmup_s 60 was 384 MB a stream,
+#: times HNS_MAX_STREAMS = 64; now at most 12.6 MB), and a learning step's work with it.
+MAX_LEARN_FRAMES = 1 << 17
 #: Gaps and restarts remembered for the summary (each is also said when it happens).
 MAX_RECORDED_EVENTS = 100
 #: Frames processed per call of the vectorised path (a long message is taken in pieces of this size).
@@ -1134,7 +1139,7 @@ class StreamProcessor:
                     else min(float(spec.snap_tolerance_s), 0.5 * self.dt))
         self.max_gap = int(math.floor(float(spec.max_gap_s) * self.fs + 1e-9))
         warmup = max(int(round(config.warmup_s * self.fs)), 4 * max(8, self.lag))
-        self.learn_cap = int(min(spec.auto_max_frames, max(round(LEARN_WINDOW_S * self.fs), warmup)))
+        self.learn_cap = int(min(spec.auto_max_frames, MAX_LEARN_FRAMES, max(round(LEARN_WINDOW_S * self.fs), warmup)))
         # the warm-up's frames wait in the ring until the first model answers them: no more of them than it holds
         # before a model (a longer warm-up, 20 s at 1 kHz or 1 s of lag at 10 kHz, lost its first frames, said
         # "unanswered"); the learning step sees at most learn_cap frames whatever the warm-up

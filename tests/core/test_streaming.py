@@ -731,3 +731,21 @@ def test_a_subject_with_springs_streams_its_band_by_the_vectorised_path():
         proc.dynamics.subject_variances(th, thd, thdd, None)
     np.testing.assert_allclose(sd ** 2, sub + noise[:, :3], rtol=1e-9)
     assert (sub > 0).all() and (noise > 0).all()
+
+
+@pytest.mark.parametrize("fs, warmup_s", [(100_000.0, 60.0), (20_000.0, 2.0)])
+def test_a_streams_memory_is_bounded_whatever_its_rate_and_warm_up(fs, warmup_s):
+    """The ring holds two learning windows of every channel: 100 kHz with warmup_s 60 and auto_max_frames 10M (all
+    legal) kept 6M frames, 384 MB a stream (times HNS_MAX_STREAMS). The learning window is at most
+    MAX_LEARN_FRAMES, and the warm-up at most that (the ring's own bound), echoed."""
+    from hns_core.streaming import MAX_LEARN_FRAMES
+
+    options = AnalysisOptions.create(angle_unit="rad", processing={"auto_max_frames": 10_000_000})
+    proc = StreamProcessor(StreamConfig.create(sample_rate_hz=fs, warmup_s=warmup_s, options=options))
+    assert proc.learn_cap == MAX_LEARN_FRAMES < 20.0 * fs
+    assert proc.ring.buf.nbytes <= 2 * (MAX_LEARN_FRAMES + 1000) * 4 * 8 <= 13 * 2 ** 20
+    applied = proc.applied()
+    assert applied["warmup_frames"] <= MAX_LEARN_FRAMES and applied["warmup_s_given"] == warmup_s
+    # a stream below the cap keeps its 20 s
+    low = StreamProcessor(StreamConfig.create(sample_rate_hz=1000.0, options=options))
+    assert low.learn_cap == 20_000
