@@ -86,7 +86,8 @@ class ProcessingSpec:
     whittaker_order: int | str = option(
         "auto", doc="Order m of the difference the Whittaker smoother penalises (2 cubic, 3 quintic, 4 septic "
         "spline equivalent); \"auto\": 4, and 3 for an angle whose λ search at order 4 ends at its floor, which "
-        "float64 accuracy sets (6.8 Hz at 1000 Hz, 3.4 Hz at 500 Hz; order 3 reaches 0.002 × the sample rate).",
+        "float64 accuracy sets (6.8 Hz at 1000 Hz, 3.4 Hz at 500 Hz; order 3 reaches 0.002 × the sample rate); on a "
+        "clip of 6 to 9 frames (order m needs 2m + 2), the highest order it holds.",
         kind=int, choices=(2, 3, 4), auto="auto", example="auto")
     whittaker_lambda: float | str = option(
         "block_cv", doc="Whittaker smoothing λ (dimensionless, per frame), or chosen per angle from the data: "

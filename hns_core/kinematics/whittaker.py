@@ -320,6 +320,13 @@ def whittaker_stage(x: np.ndarray, fs: float, spec: ProcessingSpec, notes: list[
     n = x.shape[0]
     auto = spec.whittaker_order == "auto"
     m = DEFAULT_ORDER if auto else int(spec.whittaker_order)
+    if auto and n < 2 * m + 2 and n >= 2 * 2 + 2:
+        # a clip too short for order 4 (6 to 9 frames, the recording's minimum up): "auto" takes the highest order
+        # it holds, for every column (no lower order is tried below it)
+        m = (n - 2) // 2
+        notes.append(f"the clip has {n} frames, fewer than order {DEFAULT_ORDER}'s {2 * DEFAULT_ORDER + 2}: "
+                     f"whittaker_order \"auto\" used order {m} in {what} (the highest these frames hold)")
+        auto = False
     if n < 2 * m + 2:
         raise ProcessingError(f"the Whittaker smoother of order {m} needs at least {2 * m + 2} frames, got {n}",
                               path=("processing", "whittaker_order"), expected="a longer clip or a lower order")

@@ -371,3 +371,25 @@ def test_theta_ddot_difference_is_zero_for_the_same_smoothing_and_one_for_all_re
     lam = np.full(3, 1e4)
     np.testing.assert_allclose(sp.theta_ddot_difference(lam, lam), 0.0, atol=1e-15)
     np.testing.assert_allclose(sp.theta_ddot_difference(lam, np.full(3, 1e30)), 1.0, rtol=1e-6)
+
+
+def test_auto_order_takes_the_highest_a_short_clip_holds_and_says_so():
+    """A clip of 6 to 9 frames (the recording's minimum up; 0.3 s of a 30 fps video) is too short for order 4 (10
+    frames): whittaker_order "auto" uses the highest order it holds, (n − 2) // 2, and a note says so, where it
+    was refused at /processing/whittaker_order. An order the caller gives is still refused."""
+    from hns_core.analysis import AnalysisOptions, analyse
+
+    for n in range(6, 10):
+        t = np.arange(n) / 30.0
+        x = _sines(t, 2.0) + np.random.default_rng(n).normal(0, 0.2 * DEG, (n, 3))
+        a = analyse(t, x, AnalysisOptions.create(angle_unit="rad"))
+        m = (n - 2) // 2
+        assert a.kinematics.applied["filter"]["order"] == [m] * 3
+        assert any(note.startswith(f"the clip has {n} frames") and f"used order {m}" in note for note in a.notes)
+        assert np.isfinite(a.dynamics.F).all() and np.isfinite(a.uncertainty.F).all()
+        # the same as asking for that order, apart from the note
+        b = analyse(t, x, AnalysisOptions.create(angle_unit="rad", processing={"whittaker_order": m}))
+        np.testing.assert_array_equal(a.dynamics.F, b.dynamics.F)
+        with pytest.raises(ProcessingError) as err:
+            process(t, x, ProcessingSpec(whittaker_order=4))
+        assert err.value.fault.path == ("processing", "whittaker_order")
