@@ -276,6 +276,9 @@ def test_a_malformed_file_is_explained_and_the_rest_of_the_batch_still_computes(
     assert [short_card.get_by_label(f"θ{i} ").input_value() for i in (1, 2, 3)] == ["2", "3", "4"]
     map_angle_columns(page, "angles.csv")
     short_card.get_by_label("Angle unit").select_option("deg")
+    # whittaker_order "auto" smooths a clip of 6 frames at order 2; order 4, given, needs 10 and refuses it
+    page.locator("details.disclosure summary").filter(has_text="Advanced processing").click()
+    page.get_by_label("Whittaker difference order").select_option("4")
     compute(page)
     screenshot(page, "batch_with_errors")
 
