@@ -48,7 +48,7 @@ from .errors import TrajectoryError
 from .subject import Subject
 
 __all__ = ["Chain", "InverseDynamics", "ModelVariant", "MODELS", "DEFAULT_CG_MARGIN_DEG", "chain_for", "subject_key",
-           "CHAIN_CACHE_SIZE"]
+           "CHAIN_CACHE_SIZE", "HORIZONTAL_COS", "horizontal_cos"]
 
 #: Equivalent CG forces are not computed within this many degrees of a horizontal segment.
 DEFAULT_CG_MARGIN_DEG = 5.0
@@ -308,7 +308,7 @@ def _nonlinear_compiled(chain: Chain, ws: _Workspace, sl: slice, o: dict[str, np
     _frames_kernel(sin, cos, ws.thd[sl], ws.thdd[sl], ws.rigid[sl], rigid_base, ws.rigid_base is not None,
                    chain.total_mass * chain.subject.gravity, base, has_base, chain.M0,
                    -chain.subject.gravity * gamma, gamma, L, a, k, bool(k[0] or k[1] or k[2]),
-                   _cos_margin(ws.margin_deg), M, ws.M is not None,
+                   horizontal_cos(ws.margin_deg), M, ws.M is not None,
                    o["inertial"], o["gravity"], o["base"], o["coriolis"], o["spring"], o["F"], o["cg"],
                    o["singular"], o["moments"], o["base_force"])
 
@@ -420,7 +420,7 @@ def _linear_frames(chain: Chain, ws: _Workspace, sl: slice) -> None:
     _finish(chain, ws, sl, o, np.ones_like(t))  # the linearised relation Q = Jx(0)ᵀ F_cg
 
 
-def _cos_margin(margin_deg: float) -> float:
+def horizontal_cos(margin_deg: float) -> float:
     """|cos θ| below which a segment counts as horizontal: sin(margin), and never less than HORIZONTAL_COS."""
     return max(float(np.sin(np.radians(margin_deg))), HORIZONTAL_COS)
 
@@ -432,7 +432,7 @@ def _finish(chain: Chain, ws: _Workspace, sl: slice, o: dict[str, np.ndarray], j
     F += o["gravity"]
     F += o["base"]
     F += o["spring"]
-    bad = np.abs(jx_cos) < _cos_margin(ws.margin_deg)
+    bad = np.abs(jx_cos) < horizontal_cos(ws.margin_deg)
     bad |= jx_cos == 0  # exactly horizontal, even with a zero margin
     cg = eq.cg_forces_from(chain.subject, F, jx_cos)
     singular = np.stack([bad.any(axis=1), bad[:, 1] | bad[:, 2], bad[:, 2]], axis=1)

@@ -61,7 +61,7 @@ from scipy import fft, signal
 
 from .analysis import AnalysisOptions
 from .chain import absolute_from_relative
-from .dynamics import HORIZONTAL_COS, MODELS
+from .dynamics import MODELS, horizontal_cos
 from .equations import mass_matrix_upright, mass_moments
 from .equations import pair_trig as eq_pair_trig
 from .errors import ProcessingError
@@ -579,7 +579,7 @@ class FrameDynamics:
         self.springs = any(self.k)
         self.K_s = tuple(tuple(float(v) for v in row) for row in spring_stiffness(sub))
         self.K_g = tuple(float(gravity_stiffness(sub)[i, i]) for i in range(3))
-        self.margin = max(math.sin(math.radians(options.cg_margin_deg)), HORIZONTAL_COS)  # as the offline answer's
+        self.margin = horizontal_cos(options.cg_margin_deg)  # as the offline answer's
         self.subject = sub
         self._subject_part(options.subject.sd)
         ell = np.array([[self.a[0], 0.0, 0.0], [self.L[0], self.a[1], 0.0], [self.L[0], self.L[1], self.a[2]]])
@@ -1132,6 +1132,8 @@ class StreamProcessor:
         self.dt = 1.0 / self.fs
         self.lag = config.lag_frames
         self.C = config.channels
+        #: each channel's largest value of a human movement (MAX_ABS_VALUES): beyond it a frame is refused
+        self._limits = np.array([MAX_ABS_VALUES["theta"]] * 3 + [MAX_ABS_VALUES["base"]] * (self.C - 3))
         self.names = ANGLE_NAMES + (("base x", "base y") if config.base else ())
         spec = config.spec
         self.spec = spec
@@ -1248,10 +1250,9 @@ class StreamProcessor:
         frame = self.frames_in
         self.frames_in += 1
         x = self._convert(v[None])[0]
-        limit_t, limit_b = MAX_ABS_VALUES["theta"], MAX_ABS_VALUES["base"]
         good = abs(t) <= self.max_t  # (False for NaN)
-        for j, value in enumerate(x.tolist()):
-            if not (math.isfinite(value) and abs(value) <= (limit_t if j < 3 else limit_b)):
+        for value, limit in zip(x.tolist(), self._limits.tolist()):
+            if not (math.isfinite(value) and abs(value) <= limit):
                 good = False
         if not good:
             self._valid(np.array([t]), x[None], frame, events)
@@ -1300,7 +1301,7 @@ class StreamProcessor:
         bad = np.flatnonzero(~ok)
         if bad.size > self._events_left:  # refusals beyond the budget: the frames from the first of them on
             cut = int(bad[self._events_left])
-            self._valid(t[:cut], x[:cut], first, events, row)
+            self._valid(t[:cut], x[:cut], first, events, row, ok[:cut])
             for i in range(cut):
                 if ok[i]:
                     try:
@@ -1310,7 +1311,7 @@ class StreamProcessor:
                         return i, int(ok[i:cut].sum()) + n - cut, c.what
             self._after_input(events)
             return cut, n - cut, f"{MAX_EVENTS_PER_MESSAGE} gaps, repeats and refused frames"
-        self._valid(t, x, first, events, row)
+        self._valid(t, x, first, events, row, ok)
         if ok.all() and self.t0 is not None:
             k = np.rint((t - self.t0) * self.fs)
             dev = np.abs(t - self.t0 - k * self.dt)
@@ -1340,15 +1341,14 @@ class StreamProcessor:
 
     def _usable(self, t: np.ndarray, x: np.ndarray) -> np.ndarray:
         """Which frames can be used (the others are refused by :meth:`_valid`)."""
-        limits = np.array([MAX_ABS_VALUES["theta"]] * 3 + [MAX_ABS_VALUES["base"]] * (self.C - 3))
         with np.errstate(invalid="ignore"):  # (False for a NaN)
-            return (np.abs(t) <= self.max_t) & (np.abs(x) <= limits).all(axis=1)
+            return (np.abs(t) <= self.max_t) & (np.abs(x) <= self._limits).all(axis=1)
 
-    def _valid(self, t: np.ndarray, x: np.ndarray, first: int, events: list[Event], row: int = 0) -> np.ndarray:
-        """Which frames can be used; the others become refusals (their field and why: ``row`` is the message's row
-        of the first frame)."""
-        limits = np.array([MAX_ABS_VALUES["theta"]] * 3 + [MAX_ABS_VALUES["base"]] * (self.C - 3))
-        ok = self._usable(t, x)
+    def _valid(self, t: np.ndarray, x: np.ndarray, first: int, events: list[Event], row: int = 0,
+               ok: np.ndarray | None = None) -> np.ndarray:
+        """Which frames can be used (``ok``: :meth:`_usable`'s mask, when the caller made it); the others become
+        refusals (their field and why: ``row`` is the message's row of the first frame)."""
+        ok = self._usable(t, x) if ok is None else ok
         if ok.all():
             return ok
         for i in np.flatnonzero(~ok):
@@ -1363,7 +1363,7 @@ class StreamProcessor:
                                            "time no longer resolves a frame; are the times in s?"))
                 continue
             bad = np.flatnonzero(~np.isfinite(x[i]))
-            j = int(bad[0]) if bad.size else int(np.flatnonzero(np.abs(x[i]) > limits)[0])
+            j = int(bad[0]) if bad.size else int(np.flatnonzero(np.abs(x[i]) > self._limits)[0])
             what, col = ("theta", j) if j < 3 else ("base", j - 3)
             if bad.size:
                 why = (f"{self.names[j]} is {float(x[i, j])!r} at frame {frame}: every value of a frame is required "

@@ -780,10 +780,8 @@ def noise_sources(kin: Any, *, theta_sd: np.ndarray | None = None, theta_dot_sd:
                          "degrees of freedom each)")
     unseen = [j for j in range(3) if theta_sd is None and est[j].spectrum.basis.get("estimate", "").startswith("none")]
     if unseen:
-        notes.append(f"the noise in {', '.join(names[j] for j in unseen)} cannot be estimated from the data: the "
-                     f"smoothing's cutoff ({', '.join(f'{est[j].cutoff_hz:.3g} Hz' for j in unseen)}) leaves no "
-                     f"periodogram ordinate below the Nyquist frequency ({fs / 2:.3g} Hz), so no residual shows it; "
-                     "the band has no noise part there (give theta_sd to state the noise, or smooth)")
+        notes.append(_unseen_note(", ".join(names[j] for j in unseen), [est[j].cutoff_hz for j in unseen], fs,
+                                  "the band has no noise part there (give theta_sd to state the noise, or smooth)"))
     echo["angles"] = angle_echo
     if coh:
         echo["coherence"] = coh
@@ -802,11 +800,9 @@ def noise_sources(kin: Any, *, theta_sd: np.ndarray | None = None, theta_dot_sd:
         echo["base"] = _base_sources(kin, fs, amf, sources)
         unseen_base = [b for b in echo["base"] if str(b.get("estimate", "")).startswith("none")]
         if unseen_base:
-            cutoffs = ", ".join(f"{b['smoothing_cutoff_hz']:.3g} Hz" for b in unseen_base)
-            notes.append(f"the noise in the {' and '.join(b['coordinate'] for b in unseen_base)} cannot be estimated "
-                         f"from the data: the smoothing's cutoff ({cutoffs}) leaves no "
-                         f"periodogram ordinate below the Nyquist frequency ({fs / 2:.3g} Hz), so no residual shows "
-                         "it; the band has no noise part from the base's positions (smooth them to have one)")
+            notes.append(_unseen_note("the " + " and ".join(b["coordinate"] for b in unseen_base),
+                                      [b["smoothing_cutoff_hz"] for b in unseen_base], fs,
+                                      "the band has no noise part from the base's positions (smooth them to have one)"))
     elif kin.base_ddot is not None:
         notes.append("the base's accelerations were given: the band has no noise part from them")
     groups = {"white": rho, "coloured": rho}
@@ -817,6 +813,13 @@ def noise_sources(kin: Any, *, theta_sd: np.ndarray | None = None, theta_dot_sd:
     if correlation is not None and theta_dot_sd is not None:
         groups["theta_dot"] = correlation
     return sources, groups, echo, notes
+
+
+def _unseen_note(where: str, cutoffs: list[float], fs: float, remedy: str) -> str:
+    """The note for channels whose noise no residual shows (their smoothing's cutoff at or above Nyquist)."""
+    return (f"the noise in {where} cannot be estimated from the data: the smoothing's cutoff "
+            f"({', '.join(f'{c:.3g} Hz' for c in cutoffs)}) leaves no periodogram ordinate below the Nyquist "
+            f"frequency ({fs / 2:.3g} Hz), so no residual shows it; {remedy}")
 
 
 def _given_sources(fs: float, theta_sd: np.ndarray | None, theta_dot_sd: np.ndarray | None,

@@ -725,8 +725,7 @@ def _end_block(op: ChannelOperator, n: int) -> EndBlock:
     elif op.symmetric:
         # H = (I + λDᵀD)⁻¹ is symmetric: its first rows are its first columns; the stencils need a few
         # rows beyond K. A whole (short) recording by one banded solve; otherwise the half-line closed form
-        c = min(N, K + op.stencil + 1)
-        m, lam = op.describe["order"], op.describe["lambda"]
+        m, lam = op.describe["order"], op.describe["lambda"]  # c: the rows made, from the budget's check
 
         def whittaker_rows() -> list[np.ndarray | None]:
             if whole:
