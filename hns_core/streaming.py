@@ -1358,7 +1358,7 @@ class StreamProcessor:
                                            "finite time in s is required"))
                 continue
             if abs(t[i]) > self.max_t:
-                events.append(self._refuse(frame, ("t", int(i)), f"t = {float(t[i]):.6g} s at frame {frame} is "
+                events.append(self._refuse(frame, ("t", row + int(i)), f"t = {float(t[i]):.6g} s at frame {frame} is "
                                            f"beyond ±{self.max_t:.4g} s (2^43 frames at {self.fs:g} Hz), where a "
                                            "time no longer resolves a frame; are the times in s?"))
                 continue

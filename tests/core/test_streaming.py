@@ -325,12 +325,14 @@ def test_a_refusal_in_a_long_message_points_at_its_own_row(inline):
     rows = [(300, 1), (5000, 0), (8999, 2)]
     for i, j in rows:
         y[i, j] = np.nan
+    t[6000] = 1e300  # a finite time too far from 0 to resolve a frame
     t[7000] = np.inf
     proc = StreamProcessor(StreamConfig.create(sample_rate_hz=fs, options=AnalysisOptions(angle_unit="rad")),
                            learn_inline=inline)
     refusals = [e for e in proc.push(t, y) if isinstance(e, Refusal)]
     assert [(r.frame, r.path) for r in refusals] == [(300, ("theta", 300, 1)), (5000, ("theta", 5000, 0)),
-                                                     (7000, ("t", 7000)), (8999, ("theta", 8999, 2))]
+                                                     (6000, ("t", 6000)), (7000, ("t", 7000)),
+                                                     (8999, ("theta", 8999, 2))]
 
 
 @pytest.mark.parametrize("flood", ["restarts", "gaps", "refusals", "repeats"])
