@@ -23,7 +23,7 @@ a long one.
 from __future__ import annotations
 
 import threading
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from typing import TypeVar
 
@@ -38,8 +38,8 @@ from hns_core.readers import Preflight
 
 from .problems import Problem
 
-__all__ = ["BYTES_PER_FRAME", "SERIAL_FRAMES", "Admission", "file_ticket", "frames_estimate", "read_ticket",
-           "work_frames"]
+__all__ = ["BYTES_PER_FRAME", "SERIAL_FRAMES", "Admission", "BatchTicket", "file_ticket", "frames_estimate",
+           "read_ticket", "work_frames"]
 
 BYTES_PER_FRAME = 1_800
 """Memory per frame of work while a request is computed and encoded (docs/deploy.md): what the
@@ -150,3 +150,40 @@ class Admission:
             yield
         finally:
             self.release(taken)
+
+
+class BatchTicket:
+    """The tickets of a batch's files, admitted as one: their sum is taken at once, before any file is
+    read, so a busy worker refuses the batch before its work and a batch alone on its worker may go over
+    the budget, as one request may. :meth:`resize` makes one file's share the frames it will be computed
+    on, counting only other requests as others; :meth:`release` gives back what is held, once (a late
+    resize after it, from a thread still running when the request was cancelled, changes nothing).
+
+    Raises
+    ------
+    Problem
+        The 503 ``busy`` problem, from the constructor (:meth:`Admission.acquire`) or a :meth:`resize`
+        that grows the batch while other requests hold the budget.
+    """
+
+    def __init__(self, admission: Admission, shares: Mapping[int, int]) -> None:
+        self._admission = admission
+        self._lock = threading.Lock()
+        self._released = False
+        self.shares = {key: max(int(frames), 1) for key, frames in shares.items()}
+        self.held = admission.acquire(sum(self.shares.values())) if self.shares else 0
+
+    def resize(self, key: int, frames: int) -> None:
+        """File ``key``'s share made ``frames`` (at least 1)."""
+        frames = max(int(frames), 1)
+        with self._lock:
+            if self._released:
+                return
+            self.held = self._admission.resize(self.held, self.held - self.shares[key] + frames)
+            self.shares[key] = frames
+
+    def release(self) -> None:
+        with self._lock:
+            if not self._released:
+                self._released = True
+                self._admission.release(self.held)

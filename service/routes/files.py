@@ -20,9 +20,9 @@ from starlette.background import BackgroundTask
 from hns_core.analysis import Analysis, AnalysisOptions, analyse_recording
 from hns_core.errors import InputError
 from hns_core.inspection import inspect_recording
-from hns_core.readers import MEDIA_TYPES, SUPPORTED_FORMATS, identify
+from hns_core.readers import MEDIA_TYPES, SUPPORTED_FORMATS, Upload, identify
 
-from ..admission import Admission, file_ticket, frames_estimate, read_ticket
+from ..admission import Admission, BatchTicket, file_ticket, frames_estimate, read_ticket
 from ..deps import known_form_fields, negotiate, require_media_type
 from ..encoders import (
     JSON,
@@ -151,33 +151,56 @@ def _check_entries(opts: FileOptions, n_files: int) -> None:
                                "pointer": "/per_file"}])
 
 
-def _outcome(name: str, data: bytes, opts: FileOptions, index: int, request: Request, tickets: list[int]
-             ) -> Outcome:
-    """One file: its options; admitted (the frames and memory its header says the read will take,
-    against the worker's budget), read, its ticket resized to the frames it will be computed on (the
-    ticket is kept in ``tickets`` until the batch has been answered); analysed."""
+@dataclass(eq=False)
+class _Pending:
+    """A file whose options and preflight passed: what it needs to be read, and its ticket (the frames
+    and memory its header says the read will take)."""
+
+    upload: Upload | None  # dropped once read
+    own: FileOptions
+    given: set[str]
+    options: AnalysisOptions
+    ticket: int
+
+
+def _failed(e: InputError, name: str, index: int, given: set[str]) -> Outcome:
+    errors = file_errors(e, name, entry=index if given else None, entry_fields=given)
+    return Outcome(name, problem={**problem_body(e, summary(e, errors), errors), "file": name})
+
+
+def _preflight(name: str, data: bytes, opts: FileOptions, index: int, request: Request) -> _Pending | Outcome:
+    """One file before any file is read: its options, its reader and its ticket, from its header alone;
+    or its own problem (then it takes no ticket)."""
     settings = request.app.state.settings
     own, given = opts.for_file(index)
-    entry = index if given else None
-    timings = timings_of(request)
-    admission = request.app.state.admission
     try:
         options = AnalysisOptions.create(**own.core_values())
-        with timings.stage("read"):
+        with timings_of(request).stage("read"):
             upload = identify(data, name)
-            # the budgets are taken from the header, before the reader allocates anything
-            tickets.append(admission.acquire(file_ticket(upload.preflight(), options.processing,
-                                                         settings.max_frames, name)))
-            recording = upload.read(time_unit=options.mapping.time_unit)
-            recording, options = with_file_settings(recording, own, options,
-                                                    prefix=f"/per_file/{index}" if given else "")
-        tickets[-1] = admission.resize(tickets[-1], frames_estimate(recording.time, options.processing,
-                                                                    settings.max_frames))
+            ticket = file_ticket(upload.preflight(), options.processing, settings.max_frames, name)
+    except InputError as e:
+        return _failed(e, name, index, given)
+    return _Pending(upload, own, given, options, ticket)
+
+
+def _outcome(name: str, pending: _Pending, index: int, request: Request, batch: BatchTicket) -> Outcome:
+    """One admitted file: read, its share of the batch's ticket made the frames it will be computed on
+    (kept until the batch has been answered), analysed."""
+    settings = request.app.state.settings
+    timings = timings_of(request)
+    upload, pending.upload = pending.upload, None  # its decoded text and caches go with the read
+    assert upload is not None
+    try:
+        with timings.stage("read"):
+            recording = upload.read(time_unit=pending.options.mapping.time_unit)
+            del upload
+            recording, options = with_file_settings(recording, pending.own, pending.options,
+                                                    prefix=f"/per_file/{index}" if pending.given else "")
+        batch.resize(index, frames_estimate(recording.time, options.processing, settings.max_frames))
         analysis = analyse_recording(recording, options, chain=request.app.state.runtime.chain(options.subject),
                                      threads=settings.rnea_threads, max_frames=settings.max_frames)
     except InputError as e:
-        errors = file_errors(e, name, entry=entry, entry_fields=given)
-        return Outcome(name, problem={**problem_body(e, summary(e, errors), errors), "file": name})
+        return _failed(e, name, index, pending.given)
     except FileSettingsProblem as p:
         return Outcome(name, problem=p.problem)
     timings.merge(analysis.timings)
@@ -214,19 +237,24 @@ async def inverse_dynamics_files(
                       "ask for application/zip", errors=[{"detail": "one table per file", "parameter": "Accept",
                                                           "in": "header", "expected": "application/zip"}])
     _check_entries(opts, len(uploads))
-    admission = request.app.state.admission
-    tickets: list[int] = []
+    # every file's ticket from its header, then the batch admitted as one, before any file is read
+    checked = [await run_in_threadpool(_preflight, name, data, opts, i, request)
+               for i, (name, data) in enumerate(uploads)]
+    names = [name for name, _ in uploads]
+    del uploads  # the bytes of every file: each pending upload holds its own
+    batch = BatchTicket(request.app.state.admission, {i: c.ticket for i, c in enumerate(checked)
+                                                       if isinstance(c, _Pending)})
     try:
-        outcomes = [await run_in_threadpool(_outcome, name, data, opts, i, request, tickets)
-                    for i, (name, data) in enumerate(uploads)]
-        del uploads  # the bytes of every file: not needed once read
+        outcomes = [c if isinstance(c, Outcome) else await run_in_threadpool(_outcome, names[i], c, i, request, batch)
+                    for i, c in enumerate(checked)]
+        del checked
         request.state.frames = sum(o.analysis.input.frames for o in outcomes if o.analysis is not None)
         response = await run_in_threadpool(_answer, request, accept, outcomes, opts.table_format)
     except BaseException:
-        admission.release(sum(tickets))
+        batch.release()
         raise
     response.headers[HEADER] = timings_of(request).header()
-    response.background = BackgroundTask(admission.release, sum(tickets))  # once the answer has been sent
+    response.background = BackgroundTask(batch.release)  # once the answer has been sent
     return response
 
 

@@ -86,3 +86,91 @@ def test_row_2_a_read_larger_than_the_free_budget_is_a_503_before_the_read(decod
     assert alone.status_code == 422, alone.text  # read, then refused for its landmarks (all at one point)
     assert decodes == ["m.c3d"]  # read once: when the budget allowed it
     assert app.state.admission.in_flight == 0
+
+
+@pytest.fixture
+def analysed(monkeypatch: pytest.MonkeyPatch) -> list[str]:
+    """The recordings the file endpoint analyses (watched: the analysis still runs)."""
+    import service.routes.files as route
+
+    seen: list[str] = []
+    analyse = route.analyse_recording
+
+    def watched(recording, *args, **kwargs):
+        seen.append(recording.filename)
+        return analyse(recording, *args, **kwargs)
+
+    monkeypatch.setattr(route, "analyse_recording", watched)
+    return seen
+
+
+def _csv_ticket(data: bytes, name: str) -> int:
+    from hns_core.kinematics import ProcessingSpec
+    from hns_core.readers import identify
+
+    return file_ticket(identify(data, name).preflight(), ProcessingSpec(), Settings().max_frames, name)
+
+
+def test_a_batch_that_does_not_fit_a_busy_worker_is_a_503_before_any_file_is_analysed(analysed) -> None:
+    """The batch is admitted as one, before its first file is read: with another request holding the
+    budget, a batch whose first file would fit but not the two together is refused at once."""
+    from tests.service.test_files_api import generic_csv
+
+    files = [("a.csv", generic_csv()), ("b.csv", generic_csv())]
+    one = _csv_ticket(files[0][1], "a.csv")
+    app = create_app(Settings(max_frames_in_flight=10_000 + one + one // 2))
+    with TestClient(app) as c:
+        app.state.admission.acquire(10_000)  # another request in flight
+        r = upload(c, files, {})
+        assert app.state.admission.in_flight == 10_000  # the batch took nothing, or gave it all back
+        app.state.admission.release(10_000)
+        again = upload(c, files, {})
+    assert r.status_code == 503 and r.headers["retry-after"] == "1", r.text
+    assert r.json()["type"] == "urn:hns:problem:busy"
+    assert analysed == ["a.csv", "b.csv"]  # only the retry's: the refused batch analysed nothing
+    assert again.status_code == 200 and again.json()["ok"] == 2
+    assert app.state.admission.in_flight == 0
+
+
+def test_a_batch_over_the_budget_runs_alone_on_an_idle_worker(analysed) -> None:
+    """Each file fits the budget, the batch does not: alone on its worker it is computed, as a single
+    request over the budget is (its own files are not other requests, when admitted or resized)."""
+    from tests.service.test_files_api import generic_csv
+
+    files = [("a.csv", generic_csv()), ("b.csv", generic_csv()), ("c.csv", generic_csv())]
+    one = _csv_ticket(files[0][1], "a.csv")
+    app = create_app(Settings(max_frames_in_flight=one + one // 2))
+    with TestClient(app) as c:
+        r = upload(c, files, {})
+        assert app.state.admission.in_flight == 0  # released once the answer was sent
+    assert r.status_code == 200, r.text
+    assert r.json()["ok"] == 3 and analysed == ["a.csv", "b.csv", "c.csv"]
+
+
+def test_a_batch_with_unreadable_files_answers_the_others_and_releases_every_ticket(analysed) -> None:
+    """Files refused at their preflight (a damaged zip, an empty file: no ticket) and files that fail in
+    their read (after admission) are their own problems; the others are computed; nothing stays held."""
+    from tests.service.test_files_api import generic_csv
+
+    broken = b"time,trunk,neck,head\n0,1,2,3\n0.1,1,abc,3\n"
+    files = [("a.csv", generic_csv()), ("damaged.xlsx", b"PK\x03\x04garbage"), ("empty.csv", b""),
+             ("c.bin", bytes(range(256))), ("broken.csv", broken), ("d.csv", generic_csv())]
+    app = create_app(Settings(max_frames_in_flight=_csv_ticket(generic_csv(), "a.csv")))
+    with TestClient(app) as c:
+        app.state.admission.acquire(1)  # another request, so the batch is not alone on the worker
+        r = upload(c, files, {})
+        assert app.state.admission.in_flight == 1
+        app.state.admission.release(1)
+        alone = upload(c, files, {})
+        assert app.state.admission.in_flight == 0
+    assert r.status_code == 503, r.text  # the good files' tickets do not fit beside it
+    assert alone.status_code == 200 and alone.headers["hns-files-failed"] == "4", alone.text
+    body = alone.json()
+    assert [f["status"] for f in body["files"]] == ["ok", "error", "error", "error", "error", "ok"]
+    damaged, empty, binary, bad = (f["problem"] for f in body["files"][1:5])
+    assert damaged["type"] == "urn:hns:problem:unreadable-file" and damaged["file"] == "damaged.xlsx"
+    assert "the zip archive is damaged" in damaged["detail"] and damaged["status"] == 422
+    assert "the file is empty" in empty["detail"] and empty["errors"][0]["file"] == "empty.csv"
+    assert "binary file" in binary["detail"]
+    assert (bad["errors"][0]["line"], bad["errors"][0]["column"]) == (3, 3)
+    assert analysed == ["a.csv", "d.csv"]

@@ -252,3 +252,28 @@ def test_a_streamed_answer_is_the_same_bytes(client, monkeypatch) -> None:
     csv_streamed = client.post("/v1/inverse-dynamics", json=b, headers={"accept": "text/csv"})
     assert "content-length" not in streamed.headers  # sent in pieces
     assert streamed.content == whole.content and csv_streamed.content == csv_whole.content
+
+
+def test_a_batch_ticket_is_admitted_as_one_and_released_once() -> None:
+    from service.admission import BatchTicket
+
+    adm = Admission(1000)
+    alone = BatchTicket(adm, {0: 600, 2: 600})  # over the budget, but alone on the worker: admitted
+    alone.resize(0, 700)  # its own other file is not another request
+    assert adm.in_flight == 1300 and alone.shares == {0: 700, 2: 600}
+    alone.release()
+    other = adm.acquire(1)
+    with pytest.raises(Problem):
+        BatchTicket(adm, {0: 600, 2: 600})
+    assert adm.in_flight == 1
+    batch = BatchTicket(adm, {0: 300, 2: 300})
+    batch.resize(0, 350)
+    with pytest.raises(Problem) as busy:  # growing past the budget while another request holds some of it
+        batch.resize(2, 700)
+    assert busy.value.type.status == 503 and adm.in_flight == 651 and batch.shares == {0: 350, 2: 300}
+    batch.resize(2, 10)
+    assert adm.in_flight == 361
+    batch.release()
+    batch.release()
+    batch.resize(0, 5000)  # late, from a thread still running after a cancelled request: nothing
+    assert adm.in_flight == other == 1 and BatchTicket(adm, {}).held == 0
