@@ -20,9 +20,9 @@ from starlette.background import BackgroundTask
 from hns_core.analysis import Analysis, AnalysisOptions, analyse_recording
 from hns_core.errors import InputError
 from hns_core.inspection import inspect_recording
-from hns_core.readers import MEDIA_TYPES, SUPPORTED_FORMATS, Upload, identify
+from hns_core.readers import MEDIA_TYPES, SUPPORTED_FORMATS, Preflight, Upload, identify
 
-from ..admission import Admission, BatchTicket, file_ticket, frames_estimate, read_ticket
+from ..admission import BatchTicket, file_ticket, frames_estimate, read_ticket
 from ..deps import known_form_fields, negotiate, require_media_type
 from ..encoders import (
     JSON,
@@ -333,21 +333,44 @@ async def inspect(
                                           pattern=TIME_UNIT_PATTERN, examples=["ms"])] = None,
 ) -> JSONBytes:
     uploads = await _read(files, request)
-    out = []
-    for name, data in uploads:
-        out.append(await run_in_threadpool(_inspect_one, name, data, time_unit or None, request.app.state.admission))
+    # every file's read cost from its header, then all of them admitted as one, before any file is read
+    checked = [await run_in_threadpool(_inspect_preflight, name, data) for name, data in uploads]
+    names = [name for name, _ in uploads]
+    del uploads
+    out = [c if isinstance(c, dict) else {} for c in checked]
+    pending = {i: c[0] for i, c in enumerate(checked) if isinstance(c, tuple)}
+    batch = BatchTicket(request.app.state.admission, {i: read_ticket(c[1]) for i, c in enumerate(checked)
+                                                       if isinstance(c, tuple)})
+    del checked
+    try:
+        for i in list(pending):  # each upload (its bytes, its caches) dropped with its read
+            out[i] = await run_in_threadpool(_inspect_one, names[i], pending.pop(i), time_unit or None)
+            batch.resize(i, 1)  # the read's memory given back: the file's summary is small
+    finally:
+        batch.release()
     return JSONBytes({"files": out})
 
 
-def _inspect_one(name: str, data: bytes, time_unit: str | None, admission: Admission) -> dict[str, Any]:
+def _inspect_failed(e: InputError, name: str) -> dict[str, Any]:
+    errors = file_errors(e, name)
+    return {"filename": name, "status": "error",
+            "problem": {**problem_body(e, summary(e, errors), errors), "file": name}}
+
+
+def _inspect_preflight(name: str, data: bytes) -> tuple[Upload, Preflight] | dict[str, Any]:
+    """One file's reader and read cost, from its header; or its own problem."""
     try:
         upload = identify(data, name)
-        with admission.ticket(read_ticket(upload.preflight())):  # the read's memory, before it is read
-            ins = inspect_recording(upload.read(time_unit=time_unit))
+        return upload, upload.preflight()
     except InputError as e:
-        errors = file_errors(e, name)
-        return {"filename": name, "status": "error",
-                "problem": {**problem_body(e, summary(e, errors), errors), "file": name}}
+        return _inspect_failed(e, name)
+
+
+def _inspect_one(name: str, upload: Upload, time_unit: str | None) -> dict[str, Any]:
+    try:
+        ins = inspect_recording(upload.read(time_unit=time_unit))
+    except InputError as e:
+        return _inspect_failed(e, name)
     rec = ins.recording
     return {
         "filename": rec.filename, "status": "ok", "format": rec.format, "format_name": rec.format_name,

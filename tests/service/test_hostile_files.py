@@ -174,3 +174,29 @@ def test_a_batch_with_unreadable_files_answers_the_others_and_releases_every_tic
     assert "binary file" in binary["detail"]
     assert (bad["errors"][0]["line"], bad["errors"][0]["column"]) == (3, 3)
     assert analysed == ["a.csv", "d.csv"]
+
+
+def test_inspect_admits_its_files_before_reading_any(monkeypatch) -> None:
+    """/v1/inspect takes every file's read memory from its header first: a busy worker refuses the
+    request before any file is read, and an idle one inspects them all."""
+    import service.routes.files as route
+    from hns_core.readers import identify
+    from service.admission import read_ticket
+    from tests.service.test_files_api import generic_csv
+
+    seen: list[str] = []
+    inspect_recording = route.inspect_recording
+    monkeypatch.setattr(route, "inspect_recording", lambda rec: seen.append(rec.filename) or inspect_recording(rec))
+    files = [("files", ("a.csv", generic_csv())), ("files", ("b.csv", generic_csv()))]
+    read = read_ticket(identify(generic_csv(), "a.csv").preflight())
+    app = create_app(Settings(max_frames_in_flight=1000 + read + read // 2))
+    with TestClient(app) as c:
+        app.state.admission.acquire(1000)
+        busy = c.post("/v1/inspect", files=files)
+        assert app.state.admission.in_flight == 1000
+        app.state.admission.release(1000)
+        idle = c.post("/v1/inspect", files=files)
+        assert app.state.admission.in_flight == 0
+    assert busy.status_code == 503 and busy.headers["retry-after"] == "1", busy.text
+    assert idle.status_code == 200 and [f["status"] for f in idle.json()["files"]] == ["ok", "ok"]
+    assert seen == ["a.csv", "b.csv"]
