@@ -7,6 +7,9 @@ frames of work at a time. A request that would go over waits for nothing: it is 
 request larger than the whole budget (it is still within ``max_frames``) is admitted when the
 worker is otherwise idle, so no legal request is refused forever.
 
+A batch of files is one request (:class:`BatchTicket`): every file's ticket is taken from its header,
+and the sum admitted at once, before any file is read.
+
 The work runs on the thread pool, so the counter is guarded by a lock; a ticket is released
 when its request's answer has been built.
 

@@ -1,9 +1,10 @@
 """File uploads: POST /v1/inverse-dynamics/files (forces per file) and POST /v1/inspect (what was found).
 
 Every uploaded file is accounted for, in upload order, with its result or its own problem;
-one bad file never hides the others. File names are echoed, never used as paths. Each file
-is: options for that file (shared, with its ``per_file`` entry) -> ``hns_core.analysis.analyse_file``
--> encoded.
+one bad file never hides the others. File names are echoed, never used as paths. First every
+file's options (shared, with its ``per_file`` entry), reader and cost from its header; then the batch
+admitted as one (``service/admission.py``: a 503 before any file is read); then each file read,
+analysed (``hns_core.analysis.analyse_recording``) and encoded.
 """
 
 from __future__ import annotations
