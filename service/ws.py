@@ -16,6 +16,11 @@ a ``/v1/stream`` connection through its route and validated the start message th
   the stream attached or after it detached) is given as it came to uvicorn's own parser and handlers,
   which do what they always do; a frame the parser would refuse (reserved bits, unmasked, too big, a
   bad control frame or opcode) hands everything from there on to it, so it answers exactly as before;
+* once the application sets :attr:`events` (the stream does when it starts), a data message over
+  ``ws_max_size`` sent as one frame, and a text message that is not UTF-8, are not closed here (1009, 1007:
+  uvicorn's close, before the application could answer what it owed) but queued for the application in
+  order as a TOO_BIG or NOT_UTF8 event; it answers, then closes with that code. The too-big payload is
+  dropped as it arrives (never held), and the frames after it parsed as usual;
 * :meth:`send_direct` writes an answer as the unmasked, unfragmented frame websockets would build,
   straight to the transport, and says how many bytes the transport still holds, so the stream
   enforces its bound on unsent answers on the transport's own buffer (1013, as before).
@@ -36,10 +41,15 @@ from uvicorn.protocols.websockets.websockets_sansio_impl import WebSocketsSansIO
 from websockets.frames import apply_mask
 from websockets.protocol import State
 
-__all__ = ["DIRECT", "StreamProtocol"]
+__all__ = ["DIRECT", "NOT_UTF8", "StreamProtocol", "TOO_BIG"]
 
 #: The key of ``scope["extensions"]`` under which the application finds the connection's protocol.
 DIRECT = "hns.stream.direct"
+#: The events queued for an application that set :attr:`StreamProtocol.events`, in place of uvicorn's own close:
+#: ``{"type": TOO_BIG, "size": n, "max": m}`` for a message over ``ws_max_size``, ``{"type": NOT_UTF8, "detail":
+#: ...}`` for a text message that is not UTF-8. The application answers what it owes, then closes (1009, 1007).
+TOO_BIG = "hns.stream.too_big"
+NOT_UTF8 = "hns.stream.not_utf8"
 
 _OPEN = State.OPEN
 _OPCODES = frozenset({0x0, 0x1, 0x2, 0x8, 0x9, 0xA})
@@ -56,6 +66,8 @@ class StreamProtocol(WebSocketsSansIOProtocol):
     def __init__(self, *args: Any, **kwargs: Any) -> None:
         super().__init__(*args, **kwargs)
         self.direct: DirectHandler | None = None
+        self.events = False  # the application takes TOO_BIG and NOT_UTF8 events and closes itself
+        self._discard = 0  # bytes still to drop of a message over ws_max_size (its mask and payload)
         self._split: bool | None = None  # None: the handshake request not yet seen; False: uvicorn's parser only
         self._rest = bytearray()  # an incomplete frame's first bytes
         self._need = 0  # how many bytes _rest must hold before the frame it starts can be split
@@ -69,6 +81,12 @@ class StreamProtocol(WebSocketsSansIOProtocol):
 
     def data_received(self, data: bytes) -> None:
         if self._split:
+            if self._discard:
+                n = min(self._discard, len(data))
+                self._discard -= n
+                if n == len(data):
+                    return
+                data = data[n:]
             if self._rest:
                 # appended, and split only once the frame is whole: a large frame dripped in small pieces costs
                 # its length in copies, not its length squared
@@ -102,6 +120,18 @@ class StreamProtocol(WebSocketsSansIOProtocol):
                     break
                 length, at = int.from_bytes(data[off + 2:off + 10], "big"), off + 10
             op = b0 & 0x0F
+            if (length > self._max and self.events and 0x1 <= op <= 0x2 and not b0 & 0x70 and b1 & 0x80
+                    and not self._fragmented and not self.close_sent and self.conn.state is _OPEN):
+                # a message over ws_max_size: the application is told, in order after the messages before it, and
+                # closes 1009 once it has answered them; its payload is dropped as it comes, never held, and the
+                # frames after it (the client's close) are parsed as usual
+                self.queue.put_nowait({"type": TOO_BIG, "size": length, "max": self._max})
+                skip = at + 4 + length
+                if skip >= size:
+                    self._discard = skip - size
+                    return
+                off = skip
+                continue
             if (b0 & 0x70 or not b1 & 0x80 or length > self._max or op not in _OPCODES
                     or (op >= 0x8 and (length > 125 or not b0 & 0x80))):
                 # what uvicorn's parser refuses: it sees everything from here on and answers as it always has
@@ -139,6 +169,23 @@ class StreamProtocol(WebSocketsSansIOProtocol):
         if off < size:
             self._rest = bytearray(data[off:])
             self._need = need
+
+    def send_receive_event_to_app(self) -> None:
+        """uvicorn's, but a text message that is not UTF-8 is queued as a NOT_UTF8 event for an application that
+        takes it (uvicorn closes 1007 at once, before the application can answer what it owes)."""
+        if not self.events or self.curr_msg_data_type != "text" or self.close_sent:
+            super().send_receive_event_to_app()
+            return
+        data = self.frames[0] if len(self.frames) == 1 else b"".join(self.frames)
+        self.frames = []
+        try:
+            event: dict[str, Any] = {"type": "websocket.receive", "text": data.decode()}
+        except UnicodeDecodeError as e:
+            event = {"type": NOT_UTF8, "detail": str(e)}
+        self.queue.put_nowait(event)  # type: ignore[arg-type]
+        if not self.read_paused:
+            self.read_paused = True
+            self.transport.pause_reading()
 
     def send_direct(self, payload: bytes, text: bool) -> int:
         """Write one data message as websockets would frame it (FIN, unmasked); returns the bytes the

@@ -12,8 +12,11 @@ Bounded and observable: at most HNS_MAX_STREAMS per worker (the handshake over i
 with Retry-After); the Origin check of the HTTP routes applies to the handshake (403); a client
 whose unsent answers exceed HNS_STREAM_MAX_UNSENT_BYTES is closed with 1013 and a reason; a stream
 silent for HNS_STREAM_IDLE_SECONDS is answered to its end and closed (1001); protocol violations
-close with 1007 (a message that cannot be decoded) or 1008 (one that breaks the protocol). Learning
-the smoothing runs on a thread, so one stream's relearning never holds the others' frames.
+close with 1007 (a message that cannot be decoded), 1008 (one that breaks the protocol) or 1009 (one over
+HNS_STREAM_MAX_MESSAGE_BYTES, told by service/ws.py, as a text message not UTF-8 is), after the ``error``
+and, once a start was taken, the answers to every frame accepted and the summary (its ``reason`` names the
+error, its ``close`` the code). Learning the smoothing runs on a thread, so one stream's relearning never
+holds the others' frames.
 """
 
 from __future__ import annotations
@@ -52,7 +55,12 @@ router = APIRouter(tags=["live streams"])
 log = logging.getLogger("hns.service")
 
 #: Close codes (RFC 6455 §7.4.1).
-NORMAL, GOING_AWAY, INVALID_DATA, POLICY, TRY_AGAIN = 1000, 1001, 1007, 1008, 1013
+NORMAL, GOING_AWAY, INVALID_DATA, POLICY, TOO_BIG, TRY_AGAIN = 1000, 1001, 1007, 1008, 1009, 1013
+#: The protocol closes after which the frames accepted are still answered and summarised (the summary's
+#: ``reason`` starts with the name): the client broke the protocol but reads its answers.
+PROTOCOL_CLOSES = {INVALID_DATA: "invalid data", POLICY: "protocol error", TOO_BIG: "too big"}
+#: service/ws.py's events (its TOO_BIG and NOT_UTF8), named here: the app's import does not need websockets.
+TOO_BIG_EVENT, NOT_UTF8_EVENT = "hns.stream.too_big", "hns.stream.not_utf8"
 
 
 #: The share of a worker's time its streams' relearning steps may take: after each step the next one waits
@@ -187,6 +195,7 @@ class _Session:
         self.unsent = 0
         self.sending = False  # the sender task holds a message it has not yet handed to the transport
         self.fast: Any = None  # service/ws.py's protocol once the stream takes its data messages directly
+        self.proto: Any = None  # service/ws.py's protocol, if the connection has it
         self.ended: tuple[int, str] | None = None  # how a stream ended by a directly handed message closes
         self.wake = asyncio.Event()
         self.closing: _Close | None = None
@@ -201,6 +210,7 @@ class _Session:
         self.pending_in = self.pending_out = self.messages = self.direct_n = 0
         self.last = perf_counter()
         self.idle_hit = False
+        self.finishing = False  # the stream's task is past its receive loop: nothing interrupts it any more
         self.flushed = perf_counter()
         self.out_now = 0  # frames answered by the message being handled
         self.burst = 0  # bytes put for the message (or learning step, or stop) being handled
@@ -255,7 +265,8 @@ class _Session:
 
     def _interrupt(self) -> None:
         """Cancel the stream's task, once (it then closes as ``closing``, ``ended`` or the idle timer say)."""
-        if self.task is not None and not self.task.done() and not self.task.cancelling():
+        if (self.task is not None and not self.finishing and not self.task.done()
+                and not self.task.cancelling()):
             self.task.cancel()
 
     def _detach(self) -> None:
@@ -302,6 +313,11 @@ class _Session:
     # --- the stream -------------------------------------------------------------------------------
 
     async def run(self) -> int:
+        from .. import ws as hns_ws  # here, not at import: service.ws needs websockets, the app's import does not
+
+        self.proto = self.ws.scope.get("extensions", {}).get(hns_ws.DIRECT)
+        if self.proto is not None:  # a message too big or not UTF-8 is ours to close (1009, 1007), after its answers
+            self.proto.events = True
         self.sender = asyncio.create_task(self._send_loop())
         self.task = asyncio.current_task()
         self.watchdog = asyncio.create_task(self._watchdog(float(self.settings.stream_idle_seconds)))
@@ -316,6 +332,7 @@ class _Session:
                 raise
             assert self.task is not None
             self.task.uncancel()
+            self.finishing = True
             if self.closing is not None:
                 code, reason = self.closing.code, self.closing.reason
             elif self.ended is not None:
@@ -323,7 +340,7 @@ class _Session:
             else:
                 idle = float(self.settings.stream_idle_seconds)
                 if self.proc is not None:
-                    self._stop(f"idle: no message for {idle:g} s")
+                    self._stop(f"idle: no message for {idle:g} s", GOING_AWAY)
                     code, reason = GOING_AWAY, f"idle for {idle:g} s"
                 else:
                     code, reason = GOING_AWAY, f"idle: no start message for {idle:g} s"
@@ -331,8 +348,18 @@ class _Session:
             log.exception("stream failed")
             code, reason = 1011, "internal error"
             self.json({"type": "error", "detail": "internal error: the server logged it"})
+        self.finishing = True
         self._detach()
-        if code in (NORMAL, GOING_AWAY, INVALID_DATA, POLICY) or code == 1011:
+        if code in PROTOCOL_CLOSES and self.proc is not None and self.closing is None:
+            # the client broke the protocol after frames it was owed answers for: those are answered (only the
+            # work stop does for them) and summarised, after the error that says what was wrong, then the close
+            try:
+                self._stop(f"{PROTOCOL_CLOSES[code]}: {reason}", code)
+            except Exception:  # a bug: the client is told, the worker goes on
+                log.exception("stream failed")
+                code, reason = 1011, "internal error"
+                self.json({"type": "error", "detail": "internal error: the server logged it"})
+        if code in (NORMAL, GOING_AWAY, INVALID_DATA, POLICY, TOO_BIG) or code == 1011:
             await self._drain()
         if self.learning is not None:
             self.learning.cancel()
@@ -352,10 +379,16 @@ class _Session:
                 raise self.closing
             msg = await receive()
             arrived = self.last = perf_counter()
-            if msg["type"] == "websocket.disconnect":
+            kind = msg["type"]
+            if kind == "websocket.disconnect":
                 if self.proc is not None:  # the client closed: what is computed is not sent (nobody reads)
                     self.proc.stop()
                 return int(msg.get("code") or NORMAL), ""
+            if kind == TOO_BIG_EVENT:
+                raise self._violation(TOO_BIG, f"a message of {msg['size']} bytes: at most {msg['max']} "
+                                               "(HNS_STREAM_MAX_MESSAGE_BYTES)")
+            if kind == NOT_UTF8_EVENT:
+                raise self._violation(INVALID_DATA, f"a text message that is not UTF-8: {msg['detail']}")
             end = self._message(msg.get("text"), msg.get("bytes"), arrived)
             if end is not None:
                 return end
@@ -460,9 +493,7 @@ class _Session:
                    "model": options.model, "subject": options.subject.as_dict(),
                    "processing": self.proc.applied(), "units": UNITS, "hns_version": __version__})
         self.started = perf_counter()
-        from ..ws import DIRECT  # here, not at import: service.ws needs websockets, the app's import does not
-
-        fast = self.ws.scope.get("extensions", {}).get(DIRECT)
+        fast = self.proto
         if fast is not None and self.settings.stream_path == "direct":
             fast.direct = self._direct  # from the next message on (service/ws.py)
             self.fast = fast
@@ -655,7 +686,9 @@ class _Session:
                 msg.setdefault(path[0], {})[path[1]] = value
         return orjson.dumps(msg)
 
-    def _stop(self, why: str) -> None:
+    def _stop(self, why: str, close: int = NORMAL) -> None:
+        """Answer every frame still owed (``proc.stop``), then the summary: ``reason`` why the stream ends,
+        ``close`` the close code that follows it."""
         proc = self.proc
         assert proc is not None
         if self.learning is not None:
@@ -665,7 +698,7 @@ class _Session:
         self._emit(proc.stop())
         self._count(0, self.out_now, 0.0, force=True)
         took = np.array(self.answer_s) if self.answer_s else np.zeros(1)
-        self.json({"type": "summary", "reason": why, **proc.summary(), "processing": proc.applied(),
+        self.json({"type": "summary", "reason": why, "close": close, **proc.summary(), "processing": proc.applied(),
                    "model": self.options.model, "subject": self.options.subject.as_dict(),
                    "input": {"angle_unit": self.options.array_unit, "convention": self.options.convention,
                              "frames": proc.frames_in, "form": "binary" if self.binary else "json",

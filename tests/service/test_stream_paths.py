@@ -128,7 +128,10 @@ def test_the_direct_path_answers_byte_for_byte_as_the_asgi_path(servers, script)
     assert _comparable(a) == _comparable(b)
     kinds = [json.loads(m)["type"] if isinstance(m, str) else "binary" for m in a]
     if script is _violation_script:
-        assert code_a == 1007 and kinds[-1] == "error"
+        # the error, then the 30 frames before it answered and the summary (tests/service/test_stream_closes.py)
+        assert code_a == 1007 and kinds[-1] == "summary" and "error" in kinds
+        summary = json.loads(a[-1])
+        assert summary["close"] == 1007 and summary["frames_out"] == 30
         return
     assert code_a == 1000 and kinds[-1] == "summary"
     summary = json.loads(a[-1])
