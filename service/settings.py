@@ -26,7 +26,8 @@
 | HNS_GRACEFUL_SHUTDOWN_SECONDS | 60      | on SIGTERM, how long in-flight requests may finish (the drain) |
 | HNS_MAX_STREAMS          | 64           | open /v1/stream WebSockets per worker; more: 503 at the handshake |
 | HNS_STREAM_IDLE_SECONDS  | 30           | a stream silent this long is answered to its end and closed |
-| HNS_STREAM_MAX_UNSENT_BYTES | 4194304   | answers a client has not read (4 MiB); more closes it (1013) |
+| HNS_STREAM_MAX_UNSENT_BYTES | 4194304   | answers a client has not read (4 MiB); over it its next message waits |
+| HNS_STREAM_STALL_SECONDS | 10           | a stream so paused whose answers do not drain this long is closed (1013) |
 | HNS_STREAM_MAX_MESSAGE_BYTES | 1048576  | largest message a stream may send (uvicorn's ws_max_size) |
 | HNS_STREAM_PATH          | direct       | data messages: `direct` (protocol to stream, service/ws.py) or `asgi` |
 | HNS_NUMBA_CACHE_SEED     | (none)       | a prebuilt kernel cache copied into NUMBA_CACHE_DIR at start (the image's) |
@@ -78,6 +79,7 @@ class Settings:
     max_streams: int = 64
     stream_idle_seconds: int = 30
     stream_max_unsent_bytes: int = 4 * 1024 * 1024
+    stream_stall_seconds: int = 10  # under uvicorn's ping timeout (20 s): the client's pong waits while paused
     stream_max_message_bytes: int = 1024 * 1024
     stream_path: str = "direct"
     numba_cache_seed: str = ""  # empty: none (the workers compile the kernels, or load NUMBA_CACHE_DIR's)

@@ -22,8 +22,12 @@ a ``/v1/stream`` connection through its route and validated the start message th
   order as a TOO_BIG or NOT_UTF8 event; it answers, then closes with that code. The too-big payload is
   dropped as it arrives (never held), and the frames after it parsed as usual;
 * :meth:`send_direct` writes an answer as the unmasked, unfragmented frame websockets would build,
-  straight to the transport, and says how many bytes the transport still holds, so the stream
-  enforces its bound on unsent answers on the transport's own buffer (1013, as before).
+  straight to the transport; :meth:`unsent` says how many bytes the transport still holds, so the
+  stream's bound on unsent answers counts the transport's own buffer;
+* :meth:`hold` and :meth:`release` are the stream's backpressure: while held, no frame is handed on
+  and the socket is not read (what was read meanwhile, at most two reads, is kept and handled on
+  release); :meth:`close_now` writes the close frame behind what the transport holds (1013: uvicorn's
+  send would wait for a client that does not read).
 
 The first data_received of this protocol is the whole handshake request (uvicorn's HTTP protocol
 rebuilds it and hands it over in one call); splitting starts only if the parser holds nothing after
@@ -68,6 +72,8 @@ class StreamProtocol(WebSocketsSansIOProtocol):
         self.direct: DirectHandler | None = None
         self.events = False  # the application takes TOO_BIG and NOT_UTF8 events and closes itself
         self._discard = 0  # bytes still to drop of a message over ws_max_size (its mask and payload)
+        self.held = False  # the stream's backpressure: no frame is handed on, and reading paused, until release()
+        self._held = bytearray()  # what was read but not handed on while held (at most two reads' worth)
         self._split: bool | None = None  # None: the handshake request not yet seen; False: uvicorn's parser only
         self._rest = bytearray()  # an incomplete frame's first bytes
         self._need = 0  # how many bytes _rest must hold before the frame it starts can be split
@@ -81,6 +87,10 @@ class StreamProtocol(WebSocketsSansIOProtocol):
 
     def data_received(self, data: bytes) -> None:
         if self._split:
+            if self.held:  # read before the pause took (or resumed by uvicorn's receive): kept, reading paused again
+                self._held += data
+                self.transport.pause_reading()
+                return
             if self._discard:
                 n = min(self._discard, len(data))
                 self._discard -= n
@@ -149,14 +159,20 @@ class StreamProtocol(WebSocketsSansIOProtocol):
                 if op == 0x2:
                     off = end
                     direct(None, payload)
+                    if self.held:
+                        self._held += data[off:]
+                        return
                     continue
                 try:
                     text = payload.decode()
-                except UnicodeDecodeError:  # uvicorn's handler closes with 1007, as ever
+                except UnicodeDecodeError:  # queued as NOT_UTF8 (or closed 1007 by uvicorn's handler)
                     pass
                 else:
                     off = end
                     direct(text, None)
+                    if self.held:
+                        self._held += data[off:]
+                        return
                     continue
             if op == 0x1 or op == 0x2:
                 self._fragmented = not b0 & 0x80
@@ -186,6 +202,44 @@ class StreamProtocol(WebSocketsSansIOProtocol):
         if not self.read_paused:
             self.read_paused = True
             self.transport.pause_reading()
+
+    def hold(self) -> None:
+        """Hand no more frames on and stop reading (the stream's answers wait unread: TCP then slows the client)."""
+        if self._split:
+            self.held = True
+            self.transport.pause_reading()
+
+    def release(self) -> None:
+        """Go on: what was read meanwhile is handled (it may hold again), then reading resumes unless uvicorn
+        itself holds it (a message waits in its queue for the application)."""
+        if not self.held:
+            return
+        self.held = False
+        data, self._held = bytes(self._held), bytearray()
+        if data:
+            self.data_received(data)
+        if not self.held and not self.read_paused and not self.transport.is_closing():
+            self.transport.resume_reading()
+
+    def close_now(self, code: int, reason: str) -> bool:
+        """Send the close frame at once, behind what the transport holds: uvicorn's ASGI send first waits for the
+        transport to drain under its mark, so a client that does not read never got it (and saw 1006). False if
+        the connection is already closing."""
+        if self.close_sent or self.conn.state is not _OPEN or self.transport.is_closing():
+            return False
+        self.queue.put_nowait({"type": "websocket.disconnect", "code": code, "reason": reason})
+        self.conn.send_close(code, reason)
+        self.transport.write(b"".join(self.conn.data_to_send()))
+        self.close_sent = True
+        if self.read_paused:
+            self.read_paused = False
+            self.transport.resume_reading()
+        self.close_timer = self.loop.call_later(self.close_timeout, self.transport.close)
+        return True
+
+    def unsent(self) -> int:
+        """The bytes the transport holds unsent."""
+        return self.transport.get_write_buffer_size()
 
     def send_direct(self, payload: bytes, text: bool) -> int:
         """Write one data message as websockets would frame it (FIN, unmasked); returns the bytes the

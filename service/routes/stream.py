@@ -10,7 +10,9 @@ and at the end ``summary``, then closes with 1000.
 
 Bounded and observable: at most HNS_MAX_STREAMS per worker (the handshake over it is answered 503
 with Retry-After); the Origin check of the HTTP routes applies to the handshake (403); a client
-whose unsent answers exceed HNS_STREAM_MAX_UNSENT_BYTES is closed with 1013 and a reason; a stream
+whose unsent answers exceed HNS_STREAM_MAX_UNSENT_BYTES has its next message left unread until they are
+under a quarter of it (backpressure), and is closed with 1013 and a reason only if they do not get there
+within HNS_STREAM_STALL_SECONDS; a stream
 silent for HNS_STREAM_IDLE_SECONDS is answered to its end and closed (1001); protocol violations
 close with 1007 (a message that cannot be decoded), 1008 (one that breaks the protocol) or 1009 (one over
 HNS_STREAM_MAX_MESSAGE_BYTES, told by service/ws.py, as a text message not UTF-8 is), after the ``error``
@@ -211,9 +213,13 @@ class _Session:
         self.last = perf_counter()
         self.idle_hit = False
         self.finishing = False  # the stream's task is past its receive loop: nothing interrupts it any more
+        self.paused = False  # the client's next message waits for the answers to drain (backpressure)
+        self.pauses = 0
+        self.paused_s = 0.0
+        self.peak_unsent = 0  # the most answers unsent after a message (or learning step) was answered
+        self.backoff: asyncio.Task[None] | None = None  # the direct path's wait for the answers to drain
         self.flushed = perf_counter()
         self.out_now = 0  # frames answered by the message being handled
-        self.burst = 0  # bytes put for the message (or learning step, or stop) being handled
 
     # --- the outbox -------------------------------------------------------------------------------
 
@@ -238,30 +244,80 @@ class _Session:
 
     def put(self, payload: bytes, text: bool) -> None:
         """One message out: on the direct path written to the transport at once when nothing is queued before
-        it, else queued for the sender task (ASGI's send). Over the bound on unsent bytes (the transport's
-        buffer on the direct path, the outbox otherwise) that the client had before the answers of the message
-        being handled (:attr:`burst`): 1013. The answers to one message are written before the client can read any
-        of them, and a 1 MiB message of frames is answered with up to 16 MiB: counted with them, a client reading
-        as fast as it could was closed as one that does not read."""
+        it, else queued for the sender task (ASGI's send). Never refused here: the bound on unsent answers is
+        backpressure on the client's next message (:meth:`_over_high`), and 1013 only when they do not drain."""
         fast = self.fast
-        self.burst += len(payload)
         if fast is not None and not self.outbox and not self.sending:
             if self.closing is None:
-                unsent = fast.send_direct(payload, text)
-                if unsent - self.burst > self.settings.stream_max_unsent_bytes:
-                    self._overflow(unsent)
+                fast.send_direct(payload, text)
             return
         self.outbox.append((payload, text))
         self.unsent += len(payload)
         self.wake.set()
-        if self.unsent - self.burst > self.settings.stream_max_unsent_bytes and self.closing is None:
-            self._overflow(self.unsent)
 
-    def _overflow(self, unsent: int) -> None:
-        self.closing = _Close(TRY_AGAIN, f"the client is not reading its answers: {unsent} bytes unsent, "
-                                         f"more than {self.settings.stream_max_unsent_bytes}")
-        self._detach()
-        asyncio.get_running_loop().call_soon(self._interrupt)  # at once, even if the client sends nothing more
+    # --- backpressure -----------------------------------------------------------------------------
+
+    def _pending(self) -> int:
+        """The answers not yet taken by the kernel: the outbox's and the transport's buffer."""
+        proto = self.proto
+        return self.unsent + (proto.unsent() if proto is not None else 0)
+
+    def _over_high(self) -> bool:
+        """Whether the client's next message must wait: its answers unsent over HNS_STREAM_MAX_UNSENT_BYTES (the
+        high-water mark; measured after the answers of each message, their peak is the summary's)."""
+        pending = self._pending()
+        if pending > self.peak_unsent:
+            self.peak_unsent = pending
+        return pending > self.settings.stream_max_unsent_bytes and self.closing is None
+
+    async def _wait_drain(self) -> bool:
+        """Wait, not reading, until the unsent answers are under the low-water mark (a quarter of the high one):
+        True; False if they are not within HNS_STREAM_STALL_SECONDS (the client does not read). Polled every
+        20 ms: the transport says nothing as its buffer drains (only at its own marks, 64 kB)."""
+        low = self.settings.stream_max_unsent_bytes // 4
+        stall = float(self.settings.stream_stall_seconds)
+        self.paused = True
+        self.pauses += 1
+        start = perf_counter()
+        try:
+            while self._pending() > low:
+                if perf_counter() - start > stall:
+                    return False
+                if self.proto is not None and self.proto.transport.is_closing():
+                    return True  # the client is gone: its disconnect comes next
+                if self.sender is not None and self.sender.done():
+                    return True
+                await asyncio.sleep(0.02)
+            return True
+        finally:
+            self.paused = False
+            self.last = perf_counter()  # the client was silent because we did not read it
+            self.paused_s += self.last - start
+
+    def _stalled(self) -> _Close:
+        stall = self.settings.stream_stall_seconds
+        return _Close(TRY_AGAIN, f"the client is not reading its answers: {self._pending()} bytes unsent for "
+                                 f"{stall:g} s (over {self.settings.stream_max_unsent_bytes // 4} after "
+                                 f"{self.settings.stream_max_unsent_bytes})")
+
+    def _pause_direct(self) -> None:
+        """The direct path's backpressure: the protocol holds the client's next frames until the answers drain."""
+        fast = self.fast
+        assert fast is not None
+        fast.hold()
+        if fast.held and self.backoff is None:
+            self.backoff = asyncio.get_running_loop().create_task(self._resume_direct())
+
+    async def _resume_direct(self) -> None:
+        drained = await self._wait_drain()
+        self.backoff = None
+        if not drained:
+            self.closing = self._stalled()
+            self._detach()
+            self._interrupt()
+            return
+        if self.fast is not None:
+            self.fast.release()  # may hold again (and start this task again)
 
     def _interrupt(self) -> None:
         """Cancel the stream's task, once (it then closes as ``closing``, ``ended`` or the idle timer say)."""
@@ -272,8 +328,9 @@ class _Session:
     def _detach(self) -> None:
         """No more data messages straight from the protocol: what comes next goes through ASGI's queue."""
         if self.fast is not None:
-            self.fast.direct = None
-            self.fast = None
+            fast, self.fast = self.fast, None
+            fast.direct = None
+            fast.release()  # what it held goes to uvicorn's parser (the client's close, or messages not used)
 
     def json(self, obj: dict[str, Any]) -> None:
         self.put(orjson.dumps(obj, option=orjson.OPT_SERIALIZE_NUMPY), True)
@@ -299,7 +356,7 @@ class _Session:
         """Ends a stream that has sent nothing for ``idle`` s (one timer per stream, not one per message)."""
         while True:
             await asyncio.sleep(min(idle, 1.0))
-            if perf_counter() - self.last > idle and self.task is not None:
+            if perf_counter() - self.last > idle and self.task is not None and not self.paused:
                 self.idle_hit = True
                 self._interrupt()
                 return
@@ -363,9 +420,13 @@ class _Session:
             await self._drain()
         if self.learning is not None:
             self.learning.cancel()
+        if self.backoff is not None:
+            self.backoff.cancel()
         self.watchdog.cancel()
         self._count(0, 0, 0.0, force=True)
         self.sender.cancel()
+        if code == TRY_AGAIN and self.proto is not None and self.proto.close_now(code, reason):
+            return code  # the client does not read: its close frame is queued behind what the transport holds
         try:
             await asyncio.wait_for(self.ws.close(code, reason), 2.0)
         except Exception:  # the client is gone, or does not read: the connection ends with the handler
@@ -377,6 +438,8 @@ class _Session:
         while True:
             if self.closing is not None:
                 raise self.closing
+            if self._over_high() and not await self._wait_drain():
+                raise self._stalled()
             msg = await receive()
             arrived = self.last = perf_counter()
             kind = msg["type"]
@@ -410,11 +473,12 @@ class _Session:
             self._detach()
             self.ended = end
             self._interrupt()
+        elif self.fast is not None and self._over_high():
+            self._pause_direct()
 
     def _message(self, text: str | None, data: bytes | None, arrived: float) -> tuple[int, str] | None:
         """One data message (text or binary), from either path; returns (code, reason) if it ends the stream,
         raises _Close for a protocol violation."""
-        self.burst = 0
         if data is not None:
             self._binary(data, arrived)
             return None
@@ -639,7 +703,7 @@ class _Session:
         proc = self.proc
         self.learning = None
         if proc is not None and self.closing is None:
-            self.out_now = self.burst = 0
+            self.out_now = 0
             self._emit(proc.adopt(job, model))
             self._count(0, self.out_now, 0.0)
             if proc.pending is not None:
@@ -694,7 +758,7 @@ class _Session:
         if self.learning is not None:
             self.learning.cancel()
             self.learning = None
-        self.out_now = self.burst = 0
+        self.out_now = 0
         self._emit(proc.stop())
         self._count(0, self.out_now, 0.0, force=True)
         took = np.array(self.answer_s) if self.answer_s else np.zeros(1)
@@ -703,6 +767,9 @@ class _Session:
                    "input": {"angle_unit": self.options.array_unit, "convention": self.options.convention,
                              "frames": proc.frames_in, "form": "binary" if self.binary else "json",
                              "base": "channels" if proc.C == 5 else "fixed"},
+                   "unsent": {"max_bytes": self.peak_unsent, "high_bytes": self.settings.stream_max_unsent_bytes,
+                              "low_bytes": self.settings.stream_max_unsent_bytes // 4, "pauses": self.pauses,
+                              "paused_s": round(self.paused_s, 3)},
                    "server_time_per_message_ms": {"median": float(np.median(took) * 1e3),
                                                   "p99": float(np.percentile(took, 99) * 1e3),
                                                   "max": float(took.max() * 1e3), "messages": len(self.answer_s)},

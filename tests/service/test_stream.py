@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import asyncio
 import json
-import socket
 import sys
 from pathlib import Path
 from typing import Any
@@ -426,52 +425,3 @@ def test_a_reading_client_is_not_closed_for_the_answers_of_one_large_message(ws_
     assert len(records) == 2 * n * started["record_bytes"] > 5 * 2_000_000
     t = np.frombuffer(records, dtype="<f8").reshape(2 * n, -1)[:, 0]
     np.testing.assert_allclose(t, frames[:, 0], rtol=0, atol=1e-9)
-
-
-@pytest.mark.parametrize("path", ["direct", "asgi"])
-def test_a_client_that_stops_reading_is_closed_with_1013(tmp_path, path):
-    """A client that reads its answers much more slowly than it sends frames (one message per 0.2 s,
-    its socket's receive buffer 64 kB, its queue one message): once the answers the server could not
-    send pass HNS_STREAM_MAX_UNSENT_BYTES (on the direct path the bytes its transport holds after what
-    the kernel took, on the ASGI path the outbox's) it closes with 1013 and says why; no frame is
-    dropped silently. The client reads normally up to the first smoothing message (the model learnt,
-    so every message after it is answered at once: 2000 frames, 800 kB of records)."""
-    n = 2000
-    t = np.arange(200 * 750) / 200.0  # 60 MB of answers: more than the socket buffers hold
-    y = np.column_stack([t, 0.1 * np.sin(t), 0.2 * np.sin(2 * t), 0.3 * np.sin(3 * t)])
-
-    async def go(url):
-        async with connect(_ws(url), max_size=None, max_queue=1) as ws:
-            ws.transport.get_extra_info("socket").setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 65536)
-            await ws.send(json.dumps({"type": "start", "sample_rate_hz": 200, "angle_unit": "rad"}))
-            await ws.recv()
-            await ws.send(y[:n].astype("<f8").tobytes())
-            while not (isinstance(m := await ws.recv(), str) and json.loads(m)["type"] == "smoothing"):
-                pass
-
-            async def send_all():
-                try:
-                    for i in range(n, y.shape[0], n):
-                        await ws.send(y[i:i + n].astype("<f8").tobytes())
-                except ConnectionClosed:
-                    pass
-
-            sender = asyncio.create_task(send_all())
-            msgs = []
-            try:
-                while True:
-                    m = await ws.recv()
-                    msgs.append(m if isinstance(m, bytes) else json.loads(m))
-                    await asyncio.sleep(0.2)
-            except ConnectionClosed:
-                pass
-            sender.cancel()
-            return msgs, ws.close_code, ws.close_reason
-
-    with running_server(tmp_path / "server.log", HNS_WORKERS="1", HNS_STREAM_MAX_UNSENT_BYTES="300000",
-                        HNS_STREAM_PATH=path) as (url, _):
-        msgs, code, reason = _run(go(url))
-        direct = [float(line.split()[1]) for line in httpx.get(url + "/metrics").text.splitlines()
-                  if line.startswith("hns_stream_messages_direct_total")]
-    assert code == 1013 and "not reading" in reason
-    assert bool(direct and direct[0] > 0) == (path == "direct")  # the path asked for is the one taken

@@ -106,12 +106,14 @@ async def _stream(url: str, script: list[str | bytes]) -> tuple[list[str | bytes
 
 
 def _comparable(messages: list[str | bytes]) -> list[Any]:
-    """The messages as sent, except the summary's own timing of the server (not an answer)."""
+    """The messages as sent, except the summary's own timing of the server and its measure of the unsent answers
+    (the socket's, not answers)."""
     out: list[Any] = []
     for m in messages:
         if isinstance(m, str) and json.loads(m)["type"] == "summary":
             s = json.loads(m)
             assert s.pop("server_time_per_message_ms")["messages"] > 0
+            assert s.pop("unsent")["pauses"] == 0
             out.append(("summary", s))
         else:
             out.append(m)
