@@ -60,7 +60,7 @@ def savgol_stage(x: np.ndarray, dt: float, spec: ProcessingSpec) -> Derivatives:
     n = x.shape[0]
     p = spec.savgol_polyorder
     w = round(spec.savgol_window_s / dt)
-    w = max(w + 1 - w % 2, p + 1 + (p % 2 == 0))  # odd, longer than the polynomial order
+    w = max(w + 1 - w % 2, p + 1 + p % 2)  # odd (centred on its frame), longer than the polynomial order
     if w > n:
         raise ProcessingError(f"the Savitzky–Golay window of {w} frames ({w * dt:.3g} s) is longer than the "
                               f"{n} frames of the clip", path=("processing", "savgol_window_s"),

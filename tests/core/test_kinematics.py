@@ -138,6 +138,22 @@ def test_savgol_exact_for_polynomials_up_to_its_order():
     assert k.applied["derivative"]["window_frames"] == 19
 
 
+@pytest.mark.parametrize("order", [3, 4])
+def test_savgol_window_shorter_than_its_order_is_widened_to_an_odd_one(order):
+    """A window shorter than the polynomial is widened to the shortest odd one that holds it (order + 1 or
+    + 2). It was widened to an even one (4 for order 3, 6 for order 4), which scipy centres between two frames:
+    every value, rate and acceleration half a frame late or early."""
+    t = uniform(80, 60.0)
+    coef = [0.1, 1.0, -0.5, 0.3, -0.2][:order + 1]
+    x = three(sum(c * t ** i for i, c in enumerate(coef)))
+    v = three(sum(i * c * t ** (i - 1) for i, c in enumerate(coef) if i))
+    k = process(t, x, ProcessingSpec(filter="none", derivative="savgol", savgol_window_s=0.05,
+                                     savgol_polyorder=order))
+    assert k.applied["derivative"]["window_frames"] == order + 1 + order % 2
+    np.testing.assert_allclose(k.theta, x, atol=1e-9)
+    np.testing.assert_allclose(k.theta_dot, v, atol=1e-6)
+
+
 def test_butterworth_passes_a_straight_line_exactly():
     t = uniform(90, 30.0)
     x = three(0.2 + 0.7 * t)
