@@ -128,6 +128,13 @@ class ChannelOperator:
             return self.stencil
         return int(math.ceil(-math.log(FAR_TOLERANCE) / self.decay)) + self.stencil + 2
 
+    def impulse_frames(self) -> int:
+        """The half-length L of the impulse problem (2L + 1 frames, the impulse at L) whose response is the
+        stationary kernel: its reach, and with no decay (a stencil of h frames on each side, after no filter)
+        at least 2h + 1, so that every output the impulse reaches (L − h .. L + h) is at least h frames from
+        either end and takes the interior stencil, not an end's (Savitzky–Golay's end polynomials)."""
+        return max(self.kernel_frames(), 2 * self.stencil + 1)
+
     def edge_frames(self) -> int:
         """Frames from an end within which a row differs from the stationary one by more than
         EDGE_TOLERANCE."""
@@ -158,7 +165,7 @@ class ChannelOperator:
     def _transfers(self, omega: np.ndarray, n_grid: int) -> np.ndarray:
         if self.transfer is not None:
             return self.transfer(omega)
-        L = min(self.kernel_frames(), n_grid // 2 - 1)
+        L = min(self.impulse_frames(), n_grid // 2 - 1)
         N = 2 * L + 1
         e = np.zeros((N, 1))
         e[L, 0] = 1.0
@@ -387,7 +394,7 @@ def _grid_frames(op: ChannelOperator) -> int:
         if op.decay < math.inf:
             K = max(K, int(math.ceil(4.0 * math.pi / op.decay)) + 1)
         if op.transfer is None:
-            K = max(K, op.kernel_frames() + 2)
+            K = max(K, op.impulse_frames() + 2)
         op.__dict__["_grid_frames"] = K
     return K
 

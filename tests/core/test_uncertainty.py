@@ -61,8 +61,9 @@ def _autocov(S: NoiseSpectrum, n: int) -> np.ndarray:
 @pytest.mark.parametrize("spec", [ProcessingSpec(), ProcessingSpec(filter="butterworth"),
                                   ProcessingSpec(derivative="spline"), ProcessingSpec(filter="none"),
                                   ProcessingSpec(whittaker_order=3, whittaker_lambda=2e4),
-                                  ProcessingSpec(filter="none", central_accuracy=2)],
-                         ids=["default", "butterworth", "spline", "none", "order3", "none-central2"])
+                                  ProcessingSpec(filter="none", central_accuracy=2),
+                                  ProcessingSpec(filter="none", derivative="savgol")],
+                         ids=["default", "butterworth", "spline", "none", "order3", "none-central2", "none-savgol"])
 def test_end_rows_are_the_whole_operators(spec: ProcessingSpec) -> None:
     """The rows computed on the truncated problem equal the whole operator's; their covariances under
     coloured noise equal the dense quadratic forms; far from the ends the rows' covariance is the
@@ -92,9 +93,13 @@ def test_end_rows_are_the_whole_operators(spec: ProcessingSpec) -> None:
             # longer problem, differ from theirs by that truncation's square, a few 1e-9 of the sds' scale
             assert (np.abs(C - rc) / (d[:, :, None] * d[:, None, :])).max() <= 3e-8
         elif kernels.ENABLED and S.kind != "white":
-            # the compiled forms are exact for the AR noise (test_autoregressive_end_forms_are_the_dense_quadratic_
-            # forms); the FFT's are exact for its autocovariance aliased over 16 decay lengths (e^-16)
-            assert (np.abs(C - rc) / (d[:, :, None] * d[:, None, :])).max() <= 1e-6
+            # the compiled forms are exact for the AR noise: against the dense quadratic forms under its
+            # autocovariance (the FFT's forms alias it over 16 decay lengths: 1.1e-6 for the AR(2) and the 31
+            # rows of 61 frames of Savitzky–Golay without a filter)
+            N = W.shape[2]
+            exact = np.einsum("akn,nm,bkm->kab", W, R[:N, :N], W)
+            assert (np.abs(C - exact) / (d[:, :, None] * d[:, None, :])).max() <= 1e-9
+            assert (np.abs(C - rc) / (d[:, :, None] * d[:, None, :])).max() <= 2e-6
         else:
             assert np.allclose(C, rc, rtol=1e-9, atol=1e-12 * np.abs(C).max())
         for i in sorted({0, 1, 2, K // 3, K - 1} & set(range(K))):  # K is 2 for the bare second-order stencil
