@@ -16,8 +16,10 @@ products). By symmetry the last frames mirror the first (the sign of θ̇ flips)
 
 :class:`ChannelOperator` is one such map, built from what :func:`hns_core.kinematics.process`
 applied (``applied["filter"]`` and ``applied["derivative"]``): the Whittaker smoother with central
-differences (the default) has closed-form transfer functions and a symmetric hat matrix; every
-other method (Butterworth, no filter, Savitzky–Golay, the cubic spline) is applied to impulses.
+differences (the default) has closed-form transfer functions and a symmetric hat matrix;
+Savitzky–Golay and the cubic spline after it (or after no filter) take their end rows from the
+method's own rows and one solve with the symmetric smoother (:func:`_composed_rows`); Butterworth is
+applied to impulses.
 """
 
 from __future__ import annotations
@@ -34,11 +36,12 @@ from scipy import fft, linalg, signal
 
 from .. import kernels
 from ..kinematics.butterworth import zero_lag
-from ..kinematics.derivatives import spline_cutoff, spline_derivatives
+from ..kinematics.derivatives import _reinsch_matrix, reinsch, spline_cutoff, spline_derivatives
 from ..kinematics.whittaker import Whittaker, difference_stencil, equivalent_cutoff
 from .spectra import NoiseSpectrum
 
 __all__ = ["ChannelOperator", "IDENTITY", "theta_operator", "derivative_operator", "base_operator",
+           "savgol_rows", "spline_rows",
            "BandBudgetError", "APPLY_MAX_FRAMES", "ROWS_MAX_ENTRIES",
            "integration_grid", "interior_covariance", "end_rows", "end_block", "end_covariance",
            "end_residual_variance", "residual_profile", "row_covariance",
@@ -66,7 +69,8 @@ END_BLOCK_MIN_COLUMNS = 4
 #: smoothing: a spline of large λ, a Butterworth cutoff far below the motion's, a Whittaker order 2 at a large λ)
 #: has rows of that reach at each end, and making them cost O(reach²) time and memory (3000 frames of a spline
 #: at λ 1e6: 16 s and 1.5 GB; 12,000 frames: out of memory). The processing itself, run on N unit impulses
-#: (N² samples through it; ~0.4–1.8 µs each): at most this many frames ...
+#: (N² samples through it; ~0.4–1.8 µs each), or a method's own rows over N frames (:func:`_composed_rows`;
+#: the rows' later forms are in K × N): at most this many frames ...
 APPLY_MAX_FRAMES = 2048
 #: ... and a Whittaker block's c × N rows (c ≈ K, N = K + the kernel's reach; its transforms take ~2× more): at
 #: most this many values (64 MiB per output).
@@ -108,6 +112,9 @@ class ChannelOperator:
     symmetric: the smoothing is a symmetric matrix (Whittaker): its rows near an end are its columns.
     smoothing_transfer: ω → the transfer of the smoothing alone (the residual is 1 − it), or None
                when the error is not smoothed.
+    rows_of:   (K, N) → the end block's first K rows over N frames, made from the method's own rows and
+               one solve with the symmetric filter (:func:`_composed_rows`) instead of the processing run
+               on N unit impulses; None: run on impulses.
     """
 
     name: str
@@ -121,6 +128,7 @@ class ChannelOperator:
     smoothing_transfer: Callable[[np.ndarray], np.ndarray] | None = None
     describe: dict[str, Any] | None = None
     identity: bool = False
+    rows_of: Callable[[int, int], list[np.ndarray | None]] | None = None
 
     def kernel_frames(self) -> int:
         """Frames beyond which the stationary kernels are below FAR_TOLERANCE of their peak."""
@@ -293,6 +301,128 @@ def _derivative_fn(deriv: dict[str, Any], j: int, fs: float) -> tuple[Callable[[
     return apply, math.inf, accuracy // 2, True
 
 
+def _savgol_gains(deriv: dict[str, Any], fs: float) -> Callable[[np.ndarray], np.ndarray] | None:
+    """Savitzky–Golay's interior stencils as transfer functions, ω → (3, len(ω)): Σ_j c_j e^(iω(j − h)) for
+    y_t = Σ_j c_j x_(t−h+j) (the convention of :func:`_gains`); None for another method."""
+    if deriv.get("method") != "savgol":
+        return None
+    w, p = int(deriv["window_frames"]), int(deriv["polyorder"])
+    coeffs = np.stack([signal.savgol_coeffs(w, p, deriv=d, delta=1.0 / fs, use="dot") for d in (0, 1, 2)])
+    lags = np.arange(w) - (w - 1) // 2
+
+    def gains(omega: np.ndarray) -> np.ndarray:
+        return coeffs @ np.exp(1j * np.multiply.outer(lags, omega))
+
+    return gains
+
+
+def _filter_solve(info: dict[str, Any], j: int) -> Callable[[np.ndarray], np.ndarray] | None:
+    """The filter of column j as a symmetric matrix on a problem of N frames, applied to the columns of an
+    (N, k) block: the Whittaker smoother's H = (I + λDᵀD)⁻¹ by one banded solve, or no filter; None for a
+    filter that is not (Butterworth: its end block runs it on impulses)."""
+    kind = info.get("type", "none")
+    if kind == "whittaker":
+        m, lam = int(info["order"][j]), float(info["lambda"][j])
+        return lambda X: linalg.solveh_banded(_whittaker_band(X.shape[0], m, lam), X, check_finite=False)
+    if kind == "none":
+        return lambda X: X
+    return None
+
+
+def _derivative_rows(deriv: dict[str, Any], j: int, fs: float) -> Callable[[int, int], Block] | None:
+    """The derivative method of column j as rows: (K, N) → its first K rows of (x, ẋ, ẍ) on a problem of N
+    frames, (K, N) each, made directly; None for central differences (the default path's own, or cheap on
+    impulses)."""
+    dt = 1.0 / fs
+    method = deriv.get("method")
+    if method == "savgol":
+        w, p = int(deriv["window_frames"]), int(deriv["polyorder"])
+
+        def rows(K: int, N: int) -> Block:
+            out = []
+            for d in (0, 1, 2):
+                r = np.zeros((K, N))
+                part = savgol_rows(w, p, d, dt, K, min(N, max(K + (w - 1) // 2, w)))
+                r[:, :part.shape[1]] = part
+                out.append(r)
+            return tuple(out)  # type: ignore[return-value]
+
+        return rows
+    if method == "spline":
+        lam = float(deriv["lambda"][j])
+        return lambda K, N: spline_rows(N, dt, lam, K)
+    return None
+
+
+def _composed_rows(solve: Callable[[np.ndarray], np.ndarray] | None, rows: Callable[[int, int], Block] | None
+                   ) -> Callable[[int, int], list[np.ndarray | None]] | None:
+    """The end block of a symmetric filter H followed by a derivative method whose rows are at hand: the rows of
+    (the method after H) are the method's rows r_t times H, so (H r_tᵀ)ᵀ: the method's first K rows and one
+    solve with them as right-hand sides (K per output) replace the processing run on N unit impulses (for
+    Savitzky–Golay after the Whittaker smoother at 1000 frames: 0.36 s before). The problem is the N frames
+    of the block, as on impulses."""
+    if solve is None or rows is None:
+        return None
+
+    def made(K: int, N: int) -> list[np.ndarray | None]:
+        X = solve(np.concatenate([r.T for r in rows(K, N)], axis=1))  # (N, 3K): H r_tᵀ, each output's rows
+        return [np.ascontiguousarray(X[:, a * K:(a + 1) * K].T) for a in range(3)]
+
+    return made
+
+
+def savgol_rows(w: int, p: int, deriv: int, dt: float, K: int, c: int) -> np.ndarray:
+    """The first K rows (over the first c frames, c ≥ max(K + h, w), h = (w − 1)/2) of scipy's
+    ``savgol_filter(x, w, p, deriv, delta=dt, mode="interp")`` as a matrix: inside, its stencil
+    (``savgol_coeffs``, y_t = Σ c_j x_(t−h+j)); in the first h rows, the derivative at t of the degree-p
+    polynomial fitted to the first w samples, divided by dt^deriv (its ``_fit_edge``), here from a
+    least-squares projection in the window's centred, scaled time (u − h)/h, whose Vandermonde matrix is
+    well conditioned. The same operator as the filter's (to rounding: tests/core/test_uncertainty.py)."""
+    h = (w - 1) // 2
+    D = np.zeros((K, c))
+    inner = np.arange(h, K)
+    if inner.size:
+        coeffs = signal.savgol_coeffs(w, p, deriv=deriv, delta=dt, use="dot")
+        D[inner[:, None], inner[:, None] - h + np.arange(w)[None, :]] = coeffs
+    if min(h, K):
+        scale = max(h, 1)
+        x = (np.arange(w) - h) / scale
+        V = x[:, None] ** np.arange(p + 1)[None, :]
+        P = np.linalg.pinv(V)  # (p + 1, w): the fitted polynomial's coefficients in x
+        t = (np.arange(min(h, K)) - h) / scale
+        k = np.arange(p + 1)
+        fall = np.array([math.perm(int(i), deriv) for i in k], dtype=float)  # (x^k)⁽ᵈ⁾ = k!/(k − d)! x^(k−d)
+        E = np.where(k >= deriv, fall * t[:, None] ** np.maximum(k - deriv, 0), 0.0)
+        D[:min(h, K), :w] = (E @ P) / (scale * dt) ** deriv
+    return D
+
+
+def spline_rows(N: int, dt: float, lam: float, K: int) -> Block:
+    """The first K rows (K, N) of :func:`~hns_core.kinematics.derivatives.spline_derivatives` on N frames: the
+    fitted values g = G y (G = I − λQM⁻¹Qᵀ, symmetric: its rows are the spline of unit impulses), the second
+    derivatives γ (row t ≥ 1 is (Q M⁻¹ e_(t−1))ᵀ, M = R + λQᵀQ; zero at the end knots) and the first, which the
+    method forms from g and γ at t and t + 1 (the same combination of their rows). Banded solves with K + 1
+    right-hand sides, against the method run on N impulses."""
+    L = min(K + 1, N)
+    E = np.zeros((N, L))
+    E[np.arange(L), np.arange(L)] = 1.0
+    g = reinsch(E, dt, lam)[0].T  # (L, N): G's first rows
+    Ei = np.zeros((N - 2, L))
+    Ei[np.arange(L - 1), np.arange(1, L)] = 1.0  # column t: e_(t−1) among the interior knots (t ≥ 1)
+    u = linalg.solveh_banded(_reinsch_matrix(N, dt, lam), Ei, check_finite=False)
+    gam = np.zeros((N, L))  # Q u, column by column: Q has 1/h, −2/h, 1/h at rows i, i + 1, i + 2 of column i
+    gam[:-2] += u / dt
+    gam[1:-1] -= 2 * u / dt
+    gam[2:] += u / dt
+    gam = gam.T  # (L, N): Γ's first rows (row 0 is zero: its column of Ei is)
+    d1 = np.empty((K, N))
+    last = K if K < N else N - 1  # rows t < N − 1 take t and t + 1; the last frame's row its own formula
+    d1[:last] = (g[1:last + 1] - g[:last]) / dt - dt * (2 * gam[:last] + gam[1:last + 1]) / 6
+    if last < K:
+        d1[-1] = (g[-1] - g[-2]) / dt + dt * (gam[-2] + 2 * gam[-1]) / 6
+    return g[:K], d1, gam[:K]
+
+
 def theta_operator(j: int, name: str, applied: dict[str, Any], fs: float, *, through_derivatives: bool = True,
                    filter_info: dict[str, Any] | None = None) -> ChannelOperator:
     """The map of an error in the measured samples of column j into (x, ẋ, ẍ): the filter of
@@ -318,7 +448,12 @@ def theta_operator(j: int, name: str, applied: dict[str, Any], fs: float, *, thr
         return d_apply(f_apply(x))
 
     transfer = None
-    if keeps and f_transfer is not None:
+    stencils = _savgol_gains(applied["derivative"], fs)
+    if stencils is not None and f_transfer is not None:
+        # Savitzky–Golay inside: a fixed stencil after the filter, its transfer the stencils' times the filter's
+        def transfer(omega: np.ndarray) -> np.ndarray:
+            return f_transfer(omega)[None, :] * stencils(omega)
+    elif keeps and f_transfer is not None:
         accuracy = int(applied["derivative"].get("accuracy", 4))
 
         def transfer(omega: np.ndarray) -> np.ndarray:
@@ -331,9 +466,11 @@ def theta_operator(j: int, name: str, applied: dict[str, Any], fs: float, *, thr
 
     smoothing = f_transfer if keeps else None
     decay = min(f_decay, d_decay)
+    deriv = applied["derivative"]
+    direct = _composed_rows(_filter_solve(info, j), _derivative_rows(deriv, j, fs))
     return ChannelOperator(name, fs, (True, True, True), apply, decay, stencil, transfer,
                            keeps and info.get("type") == "whittaker", smoothing,
-                           {**echo, "derivative": applied["derivative"].get("method")})
+                           {**echo, "derivative": deriv.get("method")}, rows_of=direct)
 
 
 def derivative_operator(j: int, name: str, applied: dict[str, Any], fs: float) -> ChannelOperator:
@@ -713,10 +850,16 @@ def _end_block(op: ChannelOperator, n: int) -> EndBlock:
     whole = 2 * N >= n
     if whole:
         N, K = n, (n + 1) // 2
+    direct = not (op.identity or op.symmetric) and op.rows_of is not None
+    if direct and whole:  # rows made directly need not reach the middle: past the end effects, the interior's
+        K = min(K, op.edge_frames())
     if op.symmetric and not op.identity:
         c = min(N, K + op.stencil + 1)
         if c * N > ROWS_MAX_ENTRIES:
             raise BandBudgetError(op, f"{c} × {N} values", f"{ROWS_MAX_ENTRIES} values")
+    elif direct:
+        if N > APPLY_MAX_FRAMES:  # the impulses' budget: the rows' later work (their forms) is in K × N
+            raise BandBudgetError(op, f"{K} rows of {N} frames", f"{APPLY_MAX_FRAMES} frames")
     elif not op.identity and N > APPLY_MAX_FRAMES:
         raise BandBudgetError(op, f"the processing run on {N} unit impulses of {N} frames",
                               f"{APPLY_MAX_FRAMES} frames")
@@ -758,6 +901,9 @@ def _end_block(op: ChannelOperator, n: int) -> EndBlock:
             return EndBlock(K, N, fft.next_fast_len(2 * N, real=True), None, make=whittaker_rows, _gram=G,
                             _diagonal=diag)
         rows = whittaker_rows()
+    elif direct:
+        assert op.rows_of is not None
+        rows = op.rows_of(K, N)
     else:
         out = op.apply(np.eye(N))
         rows = [None if y is None else np.ascontiguousarray(y[:K, :]) for y in out]

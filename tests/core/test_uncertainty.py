@@ -62,8 +62,13 @@ def _autocov(S: NoiseSpectrum, n: int) -> np.ndarray:
                                   ProcessingSpec(derivative="spline"), ProcessingSpec(filter="none"),
                                   ProcessingSpec(whittaker_order=3, whittaker_lambda=2e4),
                                   ProcessingSpec(filter="none", central_accuracy=2),
-                                  ProcessingSpec(filter="none", derivative="savgol")],
-                         ids=["default", "butterworth", "spline", "none", "order3", "none-central2", "none-savgol"])
+                                  ProcessingSpec(derivative="savgol"),
+                                  ProcessingSpec(filter="none", derivative="savgol"),
+                                  ProcessingSpec(filter="none", derivative="spline"),
+                                  ProcessingSpec(derivative="savgol", savgol_window_s=0.05,
+                                                 savgol_polyorder=3)],
+                         ids=["default", "butterworth", "spline", "none", "order3", "none-central2", "savgol",
+                              "none-savgol", "none-spline", "savgol-short"])
 def test_end_rows_are_the_whole_operators(spec: ProcessingSpec) -> None:
     """The rows computed on the truncated problem equal the whole operator's; their covariances under
     coloured noise equal the dense quadratic forms; far from the ends the rows' covariance is the
@@ -110,6 +115,34 @@ def test_end_rows_are_the_whole_operators(spec: ProcessingSpec) -> None:
         inner = interior_covariance(T, T, S(grid), weights)
         assert np.allclose(np.diag(inner), np.diag(dense_mid), rtol=1e-4)
         assert np.allclose(np.diag(C[K - 1]), np.diag(inner), rtol=1e-2)
+
+
+@pytest.mark.parametrize("w, p", [(61, 6), (5, 2), (7, 3), (31, 4), (9, 8)])
+def test_savgol_rows_are_scipys_filter(w: int, p: int) -> None:
+    """Savitzky–Golay's first rows as a matrix (its stencil, its end polynomials) equal scipy's savgol_filter
+    (mode "interp") run on unit impulses, for the value and both derivatives."""
+    from scipy import signal
+
+    from hns_core.uncertainty.operators import savgol_rows
+    n, K, dt = 200, 80, 0.01
+    c = max(K + (w - 1) // 2, w)
+    for d in (0, 1, 2):
+        full = signal.savgol_filter(np.eye(n), w, p, deriv=d, delta=dt, axis=0, mode="interp")
+        rows = savgol_rows(w, p, d, dt, K, c)
+        assert np.abs(rows - full[:K, :c]).max() <= 1e-10 * np.abs(full).max()
+        assert not full[:K, c:].any()  # nothing beyond the frames they read
+
+
+@pytest.mark.parametrize("lam", [1e-8, 1e-5, 1e-2])
+def test_spline_rows_are_the_spline_of_unit_impulses(lam: float) -> None:
+    """The spline's first rows from banded solves with a few impulses (its value, rate, acceleration) equal
+    spline_derivatives run on every unit impulse."""
+    from hns_core.kinematics.derivatives import spline_derivatives
+    from hns_core.uncertainty.operators import spline_rows
+    n, K, dt = 300, 40, 0.01
+    full = spline_derivatives(np.eye(n), dt, np.full(n, lam))
+    for a, rows in enumerate(spline_rows(n, dt, lam, K)):
+        assert np.abs(rows - full[a][:K]).max() <= 1e-9 * np.abs(full[a]).max()
 
 
 @pytest.mark.parametrize("m, lam", [(2, 50.0), (3, 2e5), (4, 3e4), (4, 1e8), (4, 3e10)])
@@ -889,7 +922,8 @@ def test_a_band_beyond_the_end_blocks_budget_is_refused_before_the_work_and_said
     from hns_core.uncertainty import operators as ops
 
     made = []
-    for name in ("half_line_rows", "_whittaker_band", "_time_derivatives"):  # the rows' work, were it reached
+    for name in ("half_line_rows", "_whittaker_band", "_time_derivatives", "spline_rows",
+                 "savgol_rows"):  # the rows' work, were it reached
         monkeypatch.setattr(ops, name, lambda *a, _n=name: made.append(_n))
     t, th = _slow_sines(n)
     a = analyse(t, th, AnalysisOptions.create(angle_unit="rad", processing=processing))
