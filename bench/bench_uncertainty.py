@@ -281,25 +281,32 @@ from hns_core.analysis import AnalysisOptions, analyse
 from hns_core.dynamics import Chain
 from hns_core.subject import Subject
 chain = Chain(Subject.default())
-with_u = AnalysisOptions(angle_unit="rad")
-without = AnalysisOptions(angle_unit="rad", omit=("uncertainty",))
+METHODS = json.loads(sys.argv[2]) if len(sys.argv) > 2 else None  # {name: processing}: those instead
+options = {}
 cases = {}
-for noise in ("white", "marker"):
-    t = np.arange(1000) / 100.0
-    cases[noise] = (t, ms.motion("brisk", 0)(t)[0] + ms.noise(noise, t, 0))
 t = np.arange(1000) / 100.0
-A, w = np.array([8.0, 25.0, 35.0]), 2 * np.pi * np.array([0.4, 0.9, 1.3])
-cases["noisy"] = (t, np.radians(A * np.sin(w * t[:, None]) + np.random.default_rng(1).normal(0, 0.2, (1000, 3))))
-for t, th in cases.values():
-    for o in (without, with_u):
-        for _ in range(5):
+if METHODS is None:
+    options = {name: (AnalysisOptions(angle_unit="rad", omit=("uncertainty",)), AnalysisOptions(angle_unit="rad"))
+               for name in ("white", "marker", "noisy")}
+    for noise in ("white", "marker"):
+        cases[noise] = (t, ms.motion("brisk", 0)(t)[0] + ms.noise(noise, t, 0))
+    A, w = np.array([8.0, 25.0, 35.0]), 2 * np.pi * np.array([0.4, 0.9, 1.3])
+    cases["noisy"] = (t, np.radians(A * np.sin(w * t[:, None]) + np.random.default_rng(1).normal(0, 0.2, (1000, 3))))
+else:
+    for name, proc in METHODS.items():
+        options[name] = (AnalysisOptions.create(angle_unit="rad", processing=proc, omit=["uncertainty"]),
+                         AnalysisOptions.create(angle_unit="rad", processing=proc))
+        cases[name] = (t, ms.motion("brisk", 0)(t)[0] + ms.noise("white", t, 0))
+for name, (t, th) in cases.items():
+    for o in options[name]:
+        for _ in range(5 if METHODS is None else 1):
             analyse(t, th, o, chain=chain)
 print(json.dumps({"ready": hns_core.__file__}), flush=True)
 for line in sys.stdin:
     n = json.loads(line)["n"]
     out = {}
     for name, (t, th) in cases.items():
-        for key, o in (("without", without), ("with", with_u)):
+        for key, o in zip(("without", "with"), options[name]):
             ts = []
             for _ in range(n if name != "noisy" else max(1, n // 10)):
                 c0 = time.thread_time()
@@ -310,9 +317,22 @@ for line in sys.stdin:
 """
 
 
-def baseline_cost(commit: str, rounds: int, per_round: int) -> None:
+#: The processing variants of the methods' cost (``--sections methods``): every method whose end rows are not
+#: the default's closed form.
+METHOD_CASES = {
+    "Savitzky–Golay (after Whittaker)": {"derivative": "savgol"},
+    "Savitzky–Golay, no filter": {"filter": "none", "derivative": "savgol"},
+    "spline (after Whittaker)": {"derivative": "spline"},
+    "spline, no filter": {"filter": "none", "derivative": "spline"},
+    "Butterworth, central differences": {"filter": "butterworth"},
+    "Butterworth, Savitzky–Golay": {"filter": "butterworth", "derivative": "savgol"},
+}
+
+
+def baseline_cost(commit: str, rounds: int, per_round: int, methods: bool = False) -> None:
     """This checkout and ``commit``'s hns_core, each in its own process taking turns: the analysis with and
-    without the uncertainty on 1000 frames (CPU time of the analysing thread)."""
+    without the uncertainty on 1000 frames (CPU time of the analysing thread); with ``methods``, for the
+    processing variants of :data:`METHOD_CASES` (brisk motion, white noise) instead."""
     import json
     import subprocess
     import tempfile
@@ -327,7 +347,8 @@ def baseline_cost(commit: str, rounds: int, per_round: int) -> None:
         procs = {}
         for label, path in (("this checkout", root), (f"baseline {full[:7]}", Path(tmp))):
             env = {**os.environ, "PYTHONPATH": str(path), "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}
-            procs[label] = subprocess.Popen([sys.executable, "-c", COST_WORKER, str(root / "bench")],
+            argv = [str(root / "bench")] + ([json.dumps(METHOD_CASES)] if methods else [])
+            procs[label] = subprocess.Popen([sys.executable, "-c", COST_WORKER, *argv],
                                             stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, env=env,
                                             cwd=tempfile.gettempdir())  # not tmp: "" on sys.path is the cwd
             where = json.loads(procs[label].stdout.readline())["ready"]
@@ -348,8 +369,10 @@ def baseline_cost(commit: str, rounds: int, per_round: int) -> None:
     print("| input | before: without / with | before: ratio | after: without / with | after: ratio | "
           "with: after / before |")
     print("|---|---:|---:|---:|---:|---:|")
-    for name, label in (("white", "brisk motion, white noise"), ("marker", "brisk motion, marker noise"),
-                        ("noisy", "slow sinusoids, 0.2° noise (smoothing spans the recording)")):
+    names = ([(k, k) for k in METHOD_CASES] if methods else
+             [("white", "brisk motion, white noise"), ("marker", "brisk motion, marker noise"),
+              ("noisy", "slow sinusoids, 0.2° noise (smoothing spans the recording)")])
+    for name, label in names:
         med = {lab: {k: float(np.median(times[lab][f"{name} {k}"])) * 1e3 for k in ("without", "with")}
                for lab in labels}
         b, a = med[labels[1]], med[labels[0]]
@@ -390,7 +413,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true", help="12 realisations per case, fewer cost rounds")
     ap.add_argument("--sections", nargs="+", default=["matrix", "extra", "cost"],
-                    choices=["matrix", "extra", "cost", "floor"])
+                    choices=["matrix", "extra", "cost", "floor", "methods"])
     ap.add_argument("--realisations", type=int, default=None)
     ap.add_argument("--noises", nargs="+", default=None, help="only these noises of the matrix")
     ap.add_argument("--baseline", default=None, help="cost: also time this commit's hns_core, turn by turn")
@@ -406,6 +429,8 @@ def main() -> None:
             baseline_cost(args.baseline, 10 if args.quick else 30, 20)
         if not args.baseline_only:
             section_cost(200 if args.quick else 1000, 2 if args.quick else 5)
+    if "methods" in args.sections:  # needs --baseline: the other methods' cost, before and after
+        baseline_cost(args.baseline or "HEAD", 3 if args.quick else 6, 3, methods=True)
     if "floor" in args.sections:
         section_floor(100 if args.quick else 500)
 
