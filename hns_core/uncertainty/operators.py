@@ -307,11 +307,21 @@ def _savgol_gains(deriv: dict[str, Any], fs: float) -> Callable[[np.ndarray], np
     if deriv.get("method") != "savgol":
         return None
     w, p = int(deriv["window_frames"]), int(deriv["polyorder"])
-    coeffs = np.stack([signal.savgol_coeffs(w, p, deriv=d, delta=1.0 / fs, use="dot") for d in (0, 1, 2)])
-    lags = np.arange(w) - (w - 1) // 2
+    h = (w - 1) // 2
+
+    def make(omega: np.ndarray) -> np.ndarray:
+        # in real arithmetic over the lags u = 1..h (a complex exponential per lag and ordinate took 12 ms):
+        # Re = c_h + Σ (c_(h+u) + c_(h−u)) cos uω, Im = Σ (c_(h+u) − c_(h−u)) sin uω
+        c = np.stack([signal.savgol_coeffs(w, p, deriv=d, delta=1.0 / fs, use="dot") for d in (0, 1, 2)])
+        u = np.arange(1, h + 1)
+        uw = np.multiply.outer(u, omega)
+        T = np.empty((3, omega.size), dtype=complex)
+        T.real = c[:, h:h + 1] + (c[:, h + 1:] + c[:, h - 1::-1][:, :h]) @ np.cos(uw)
+        T.imag = (c[:, h + 1:] - c[:, h - 1::-1][:, :h]) @ np.sin(uw)
+        return T
 
     def gains(omega: np.ndarray) -> np.ndarray:
-        return coeffs @ np.exp(1j * np.multiply.outer(lags, omega))
+        return _on_grid(omega, ("savgol", w, p, fs), lambda: make(omega))  # shared by the angles and requests
 
     return gains
 
@@ -379,22 +389,33 @@ def savgol_rows(w: int, p: int, deriv: int, dt: float, K: int, c: int) -> np.nda
     least-squares projection in the window's centred, scaled time (u − h)/h, whose Vandermonde matrix is
     well conditioned. The same operator as the filter's (to rounding: tests/core/test_uncertainty.py)."""
     h = (w - 1) // 2
+    coeffs, edge = _savgol_parts(w, p, deriv, dt)
     D = np.zeros((K, c))
     inner = np.arange(h, K)
     if inner.size:
-        coeffs = signal.savgol_coeffs(w, p, deriv=deriv, delta=dt, use="dot")
         D[inner[:, None], inner[:, None] - h + np.arange(w)[None, :]] = coeffs
-    if min(h, K):
-        scale = max(h, 1)
-        x = (np.arange(w) - h) / scale
-        V = x[:, None] ** np.arange(p + 1)[None, :]
-        P = np.linalg.pinv(V)  # (p + 1, w): the fitted polynomial's coefficients in x
-        t = (np.arange(min(h, K)) - h) / scale
-        k = np.arange(p + 1)
-        fall = np.array([math.perm(int(i), deriv) for i in k], dtype=float)  # (x^k)⁽ᵈ⁾ = k!/(k − d)! x^(k−d)
-        E = np.where(k >= deriv, fall * t[:, None] ** np.maximum(k - deriv, 0), 0.0)
-        D[:min(h, K), :w] = (E @ P) / (scale * dt) ** deriv
+    D[:min(h, K), :w] = edge[:K]
     return D
+
+
+@lru_cache(maxsize=64)
+def _savgol_parts(w: int, p: int, deriv: int, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`savgol_rows`' stencil (w,) and its first h rows (h, w), kept per window, order, derivative and
+    step (read-only): every angle of every request at the same settings shares them."""
+    h = (w - 1) // 2
+    coeffs = signal.savgol_coeffs(w, p, deriv=deriv, delta=dt, use="dot")
+    scale = max(h, 1)
+    x = (np.arange(w) - h) / scale
+    V = x[:, None] ** np.arange(p + 1)[None, :]
+    P = np.linalg.pinv(V)  # (p + 1, w): the fitted polynomial's coefficients in x
+    t = (np.arange(h) - h) / scale
+    k = np.arange(p + 1)
+    fall = np.array([math.perm(int(i), deriv) for i in k], dtype=float)  # (x^k)⁽ᵈ⁾ = k!/(k − d)! x^(k−d)
+    E = np.where(k >= deriv, fall * t[:, None] ** np.maximum(k - deriv, 0), 0.0)
+    edge = (E @ P) / (scale * dt) ** deriv
+    for a in (coeffs, edge):
+        a.setflags(write=False)
+    return coeffs, edge
 
 
 def spline_rows(N: int, dt: float, lam: float, K: int) -> Block:
