@@ -199,13 +199,14 @@ class _Scanner:
         if self.cells + n > limits.SHEET_MAX_CELLS:
             raise limits.exceeded(self.filename, "SHEET_MAX_CELLS", limits.SHEET_MAX_CELLS,
                                   f"{_in(self.part)}the sheet has more than {limits.SHEET_MAX_CELLS:,} non-empty cells",
-                                  line=row, unit=" cells")
+                                  line=row, unit=" cells", line_kind="row")
         self.cells += n
 
     def row(self, r: int, cells: Row) -> None:
         """The non-empty cells of sheet row ``r`` (1-based columns)."""
         if r <= self.last_row:
             raise fail(self.filename, f"{_in(self.part)}row {r} comes after row {self.last_row}", line=r,
+                       line_kind="row",
                        expected="rows in increasing order")
         t = self.current
         # A data row: a number first; in an x | y | t table also a row with only its timecode (a frame
@@ -265,7 +266,8 @@ class _Scanner:
         if self.allocated > max(limits.MERGE_FLOOR_CELLS, limits.MERGE_MAX_AMPLIFICATION * self.present):
             raise limits.exceeded(self.filename, "MERGE_MAX_AMPLIFICATION", limits.MERGE_MAX_AMPLIFICATION,
                                   f"{_in(self.part)}the tables' rows have {self.allocated:,} cells but the file "
-                                  f"holds {self.present:,} of them", line=r, unit=" cells per value read")
+                                  f"holds {self.present:,} of them", line=r, unit=" cells per value read",
+                                  line_kind="row")
         t.rows.append(r)
         if t.legacy:  # x | y | t
             t.values.append(_number(cells.get(1), r, 1, self.filename))
@@ -302,6 +304,7 @@ def _number(v: Cell | None, row: int, col: int, filename: str) -> float:
     if isinstance(v, float):
         return v
     raise fail(filename, f"expected a number, found {shown(v)} (cell {_letters(col)}{row})", line=row, column=col,
+               line_kind="row",
                expected="a number")
 
 
@@ -321,10 +324,12 @@ def _place(scanner: _Scanner, row: int, col: int) -> None:
     """Refuse a non-empty cell beyond the sheet limits, before it is stored."""
     if row > limits.SHEET_MAX_ROWS:
         raise limits.exceeded(scanner.filename, "SHEET_MAX_ROWS", limits.SHEET_MAX_ROWS,
-                              f"{_in(scanner.part)}a cell is on row {row:,}", line=row, unit=" rows")
+                              f"{_in(scanner.part)}a cell is on row {row:,}", line=row, unit=" rows",
+                              line_kind="row")
     if col > limits.SHEET_MAX_COLUMNS:
         raise limits.exceeded(scanner.filename, "SHEET_MAX_COLUMNS", limits.SHEET_MAX_COLUMNS,
                               f"{_in(scanner.part)}a cell is in column {col:,}", line=row, column=col,
+                              line_kind="row",
                               unit=" columns")
 
 
@@ -473,13 +478,14 @@ def _xlsx_value(kind: str, v: str | None, inline: list[str] | None, shared: list
             return shared[int(v)]
         except (ValueError, IndexError):
             raise fail(filename, f"cell {ref} refers to shared string {shown(v)}, which does not exist", line=row,
+                       line_kind="row",
                        column=col, expected="a valid shared-string index") from None
     if kind in ("str", "d", "b"):
         return v
     try:
         return float(v)
     except ValueError:
-        raise fail(filename, f"cell {ref}: expected a number, found {shown(v)}", line=row, column=col,
+        raise fail(filename, f"cell {ref}: expected a number, found {shown(v)}", line=row, column=col, line_kind="row",
                    expected="a number") from None
 
 
@@ -659,6 +665,7 @@ def _msxml_rows(xml: bytes, scanner: _Scanner) -> int:
                         cell = float(value)
                     except ValueError:
                         raise fail(filename, f"expected a number, found {shown(value)}", line=row_no, column=col_no,
+                                   line_kind="row",
                                    expected="a number") from None
                 _place(scanner, row_no, col_no)
                 scanner.count(1, row_no)
@@ -779,7 +786,7 @@ def _legacy_time(v: Cell, row: int, filename: str) -> float:
     seconds = parse_timecode(v) if isinstance(v, str) else None
     if seconds is None:
         raise fail(filename, f"expected a timecode such as 0:00:01:33, found {shown(_text(v))} (cell C{row})",
-                   line=row, column=3, expected="a Kinovea timecode")
+                   line=row, column=3, expected="a Kinovea timecode", line_kind="row")
     return seconds
 
 

@@ -201,6 +201,7 @@ def exceeded(
     path: tuple[str | int, ...] = (),
     unit: str = "",
     advice: str | None = None,
+    line_kind: str | None = None,
 ) -> Exception:
     """The :class:`ReaderError` for a cap exceeded: ``found`` says what was met, ``cap`` is its name here,
     ``advice`` how a user gets a file within it.
@@ -210,5 +211,5 @@ def exceeded(
     shown = f"{value:,}" if isinstance(value, int) else f"{value:g}"
     within = f"within the cap {cap} = {shown}{unit} (hns_core.readers.limits)"
     return ReaderError(f"{found}, which exceeds the cap {cap} = {shown}{unit}", file=filename, line=line,
-                       column=column, path=path,
+                       column=column, path=path, line_kind=line_kind,
                        expected=f"{advice}: {within}" if advice else f"a file {within}")

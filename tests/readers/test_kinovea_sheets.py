@@ -62,6 +62,8 @@ def test_xlsx_text_in_a_number_cell_is_located() -> None:
     with pytest.raises(ReaderError, match=r"found 'oops' \(cell C4\)") as e:
         read_file(data, "p.xlsx")
     assert (e.value.fault.line, e.value.fault.column) == (4, 3)
+    # a sheet's row, said as one (it said "line 4", the text readers' word)
+    assert e.value.fault.line_kind == "row" and str(e.value).startswith("p.xlsx, row 4")
 
 
 def test_ods_2025_with_angle_column_and_margins() -> None:
@@ -147,6 +149,7 @@ def test_msxml_number_errors_are_located() -> None:
     with pytest.raises(ReaderError, match="expected a number") as e:
         read_file(data, "a.xml")
     assert (e.value.fault.line, e.value.fault.column) == (3, 2)
+    assert e.value.fault.line_kind == "row" and str(e.value).startswith("a.xml, row 3")
 
 
 def test_spreadsheet_without_track_tables() -> None:
