@@ -127,14 +127,21 @@ def _estimate(raw: np.ndarray, smoothed: np.ndarray, ops: list[ChannelOperator],
     omega, P, X, dof = periodograms(scaled, wins)
     L = wins[0].stop - wins[0].start
     T0 = np.empty((omega.size, k))
+    transfer2 = np.empty((omega.size, k))
     for j, op in enumerate(ops):
         if op.smoothing_transfer is not None:
             T0[:, j] = op.smoothing_transfer(omega)
+            transfer2[:, j] = np.abs(1.0 - T0[:, j]) ** 2
         else:
             grid, _, n_grid = integration_grid(ops)
-            T0[:, j] = np.interp(omega, grid, np.abs(op.transfers(grid, n_grid)[0]))
+            T = op.transfers(grid, n_grid)[0]
+            T0[:, j] = np.interp(omega, grid, np.abs(T))  # the gain, for the cutoff
+            # the residual's power transfer |1 − T|² from the transfer itself, its sign kept: a Savitzky–Golay
+            # stencil's gain is negative in parts of its stopband (−0.37 at Nyquist for 5 frames, cubic), where
+            # |1 − |T||² under-stated the residual's power there and over-stated the noise fitted to it
+            Tj = np.interp(omega, grid, T.real) + 1j * np.interp(omega, grid, T.imag)
+            transfer2[:, j] = np.abs(1.0 - Tj) ** 2
     fc = _cutoffs(T0, omega, fs)
-    transfer2 = np.abs(1.0 - T0) ** 2
     spectra = fit_residuals(P, omega, dof, transfer2, fs, fc, L)
     out = []
     frames = int(sum(w.stop - w.start for w in wins))

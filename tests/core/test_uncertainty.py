@@ -170,6 +170,23 @@ def test_spectrum_fit_recovers_white_and_correlated_noise() -> None:
             assert abs(a["sd_rad"] / DEG / sd_deg - 1) < 0.1
 
 
+@pytest.mark.parametrize("window_s, polyorder, fs", [(0.6, 6, 100.0), (0.05, 3, 200.0)])
+def test_savgol_without_a_filter_finds_white_noise_at_its_level(window_s: float, polyorder: int, fs: float) -> None:
+    """Savitzky–Golay's own smoothing (no filter before it) leaves a residual whose power transfer is
+    |1 − T|² with T its stencil's gain, negative in parts of its stopband: white noise is found white at
+    its level (the fit once took |1 − |T||² and found the noise 6 % too high with the default window
+    at 100 Hz, 16 % and coloured with a short cubic one at 200 Hz)."""
+    spec = ProcessingSpec(filter="none", derivative="savgol", savgol_window_s=window_s, savgol_polyorder=polyorder)
+    ratios = []
+    for seed in (3, 4):
+        _, t, y = ms.recording("brisk", "white", fs, seed)
+        _, _, echo, _ = uncertainty.noise.noise_sources(process(t, y, spec))
+        for a in echo["angles"]:
+            assert a["model"] == "white"
+            ratios.append(a["sd_rad"] / DEG / ms.WHITE_DEG)
+    assert abs(np.mean(ratios) - 1) < 0.03
+
+
 def _mc(noise: str, fs: float, realisations: int, subject: Subject) -> tuple[float, float]:
     """(median noise part / Monte Carlo spread, coverage of the noise band) over interior frames."""
     mv = ms.motion("brisk", 1)
