@@ -211,6 +211,78 @@ def test_noise_part_is_the_monte_carlo_spread(noise: str) -> None:
     assert 0.9 <= coverage <= 0.98
 
 
+_VARIANTS = {
+    "whittaker2-gcv": (ProcessingSpec(whittaker_order=2, whittaker_lambda="gcv"), 100.0, False),
+    "whittaker3-gcv": (ProcessingSpec(whittaker_order=3, whittaker_lambda="gcv"), 100.0, False),
+    "butterworth-auto": (ProcessingSpec(filter="butterworth"), 100.0, False),
+    "butterworth-6hz": (ProcessingSpec(filter="butterworth", cutoff_hz=6.0), 100.0, False),
+    "none-central4": (ProcessingSpec(filter="none"), 100.0, False),
+    "none-central2": (ProcessingSpec(filter="none", central_accuracy=2), 100.0, False),
+    "savgol": (ProcessingSpec(derivative="savgol"), 100.0, False),
+    "none-savgol": (ProcessingSpec(filter="none", derivative="savgol"), 100.0, False),
+    "savgol-short": (ProcessingSpec(derivative="savgol", savgol_window_s=0.05, savgol_polyorder=3), 100.0, False),
+    "none-savgol-short": (ProcessingSpec(filter="none", derivative="savgol", savgol_window_s=0.05,
+                                         savgol_polyorder=3), 100.0, False),
+    "spline-gcv": (ProcessingSpec(derivative="spline"), 100.0, False),
+    "none-spline": (ProcessingSpec(filter="none", derivative="spline"), 100.0, False),
+    "none-spline-fixed": (ProcessingSpec(filter="none", derivative="spline", spline_lambda=1e-6), 100.0, False),
+    "theta-dot-given": (ProcessingSpec(), 100.0, True),
+    "none-savgol-30hz": (ProcessingSpec(filter="none", derivative="savgol"), 30.0, False),
+    "butterworth-6hz-30hz": (ProcessingSpec(filter="butterworth", cutoff_hz=6.0), 30.0, False),
+    "none-spline-200hz": (ProcessingSpec(filter="none", derivative="spline"), 200.0, False),
+    "savgol-200hz": (ProcessingSpec(derivative="savgol"), 200.0, False),
+}
+_THETA_DOT_SD = 0.05
+
+
+def _stated_white(kin, **_):
+    """noise_sources with the noise stated exactly (the simulation's): white, of sd WHITE_DEG in θ (and
+    _THETA_DOT_SD in a given θ̇), constant level, uncorrelated angles; nothing estimated."""
+    from hns_core.kinematics.timebase import ANGLE_NAMES
+    from hns_core.uncertainty.noise import Source
+    from hns_core.uncertainty.operators import derivative_operator
+    from hns_core.uncertainty.spectra import white
+    applied, fs = kin.applied, kin.sample_rate_hz
+    through = not applied["given"]["theta_dot"]
+    sources = [Source(f"θ{j + 1}", j, theta_operator(j, ANGLE_NAMES[j], applied, fs, through_derivatives=through),
+                      white(ms.WHITE_DEG * DEG, fs, {})) for j in range(3)]
+    if not through:
+        sources += [Source(f"θ̇{j + 1}", j, derivative_operator(j, ANGLE_NAMES[j], applied, fs),
+                           white(_THETA_DOT_SD, fs, {}), echo={"part": "theta_dot"}) for j in range(3)]
+    return sources, {}, {}, []
+
+
+@pytest.mark.parametrize("variant", list(_VARIANTS))
+def test_noise_part_is_the_monte_carlo_spread_for_every_processing(variant: str, monkeypatch) -> None:
+    """The noise part of the non-default processings against Monte Carlo, with the noise stated exactly so
+    that only its propagation is tested (the time base, filter, derivative method, the ends' exact rows and
+    the interior's transfer functions, the linearised dynamics): the RMS predicted sd over the spread of F
+    (median over frames and forces) in the interior (1 s from either end; 0.85–1.15) and over the first and
+    last 0.5 s (the end rows; 0.75–1.33, 24 realisations' spread being wider over those fewer frames). A
+    Savitzky–Golay interior band taken from an impulse too close to an end had 1.9× the sd in θ̇."""
+    spec, fs, given = _VARIANTS[variant]
+    monkeypatch.setattr(uncertainty, "noise_sources", _stated_white)
+    subject = Subject.default()
+    chain = Chain(subject)
+    mv = ms.motion("brisk", 1)
+    t = np.arange(min(round(8.0 * fs), 999) + 1) / fs
+    th_true, thd_true, _ = mv(t)
+    Fs, sds = [], []
+    for r in range(24):
+        kw = {}
+        if given:
+            kw["theta_dot"] = thd_true + np.random.default_rng(700 + r).normal(0.0, _THETA_DOT_SD, th_true.shape)
+        k = process(t, th_true + ms.noise("white", t, 500 + r), spec, **kw)
+        Fs.append(chain.inverse_dynamics(k.theta, k.theta_dot, k.theta_ddot, mass_matrix=False).F)
+        sds.append(uncertainty.estimate(k, subject).parts["noise"]["F"])
+    Fs, sds = np.array(Fs), np.array(sds)
+    ratio = np.sqrt((sds ** 2).mean(0)) / Fs.std(0, ddof=1)
+    regions = {"interior": ((t >= 1.0) & (t <= t[-1] - 1.0), (0.85, 1.15)),
+               "start": (t < 0.5, (0.75, 1.33)), "end": (t > t[-1] - 0.5, (0.75, 1.33))}
+    for name, (where, (lo, hi)) in regions.items():
+        assert lo <= float(np.median(ratio[where])) <= hi, (name, float(np.median(ratio[where])))
+
+
 def test_noise_free_input_has_a_negligible_noise_part() -> None:
     for fs in (30.0, 100.0, 500.0):
         mv = ms.motion("fast", 0)
