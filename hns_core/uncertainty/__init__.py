@@ -212,6 +212,37 @@ def _with_moments(dF: np.ndarray) -> np.ndarray:
     return out
 
 
+#: A grid this many times denser than the samples it was interpolated from (frames out over samples in) gets
+#: the note of :func:`_interpolation`: below it (a few filled gaps, times resampled at their own rate) the
+#: frames are nearly all measured ones.
+DENSER_NOTED = 1.25
+
+
+def _interpolation(kin: Any) -> tuple[dict[str, Any], str | None]:
+    """What the time base did to the samples, for the noise part's echo, and the note when it made many more
+    frames than it was given: the noise part models each frame's error as a measured sample's, with noise of
+    its own, but a frame the time base interpolated carries its neighbours' noise, band-limited below the
+    samples' own Nyquist frequency (upsampled 2×, the noise part is about 0.7× the Monte Carlo spread of F:
+    tests/core/test_uncertainty.py)."""
+    time = kin.applied.get("time", {})
+    trimmed = time.get("trimmed") or {}
+    samples = int(time.get("input_frames", kin.n_frames)) - len(time.get("duplicates_dropped") or ()) \
+        - int(trimmed.get("start_frames", 0)) - int(trimmed.get("end_frames", 0))
+    filled = int(time.get("interpolated_frames") or 0)
+    ratio = kin.n_frames / max(samples, 1)
+    echo = {"samples": samples, "frames": int(kin.n_frames), "interpolated_frames": filled,
+            "frames_per_sample": round(ratio, 4)}
+    if ratio <= DENSER_NOTED or not filled:
+        return echo, None
+    rate = kin.sample_rate_hz / ratio
+    return echo, (f"the noise part is too narrow here: the time base interpolated the angles onto a grid {ratio:.3g}× "
+                  f"denser than they were sampled ({samples} samples onto {kin.n_frames} frames at "
+                  f"{kin.sample_rate_hz:.6g} Hz), and the noise part treats every frame as a measured one with "
+                  "noise of its own, where an interpolated frame carries its neighbours' (upsampled 2×, the band is "
+                  f"about 0.7× the spread of F over noise realisations); sample_rate_hz at the recording's own rate "
+                  f"(about {rate:.3g} Hz) gives a calibrated band")
+
+
 def estimate(kin: Any, subject: Subject, *, model: str = "nonlinear", theta_sd: np.ndarray | None = None,
              theta_dot_sd: np.ndarray | None = None, theta_ddot_sd: np.ndarray | None = None,
              subject_sd: Mapping[str, Any] | None = None, correlation: np.ndarray | None = None,
@@ -231,6 +262,9 @@ def estimate(kin: Any, subject: Subject, *, model: str = "nonlinear", theta_sd: 
     sources, rho, noise_echo, noise_notes = noise_sources(kin, theta_sd=theta_sd, theta_dot_sd=theta_dot_sd,
                                                           theta_ddot_sd=theta_ddot_sd, correlation=correlation)
     notes += noise_notes
+    time_echo, denser = _interpolation(kin)
+    if denser is not None:
+        notes.append(denser)
     noise = NoisePart(sources, n, rho)
     alts, smooth_echo = smoothing_alternatives(kin.applied, fs)
     delta = smoothing_differences(kin, alts)
@@ -252,9 +286,11 @@ def estimate(kin: Any, subject: Subject, *, model: str = "nonlinear", theta_sd: 
         "band": "F ± 1.96 sd holds the true F in about 95 % of frames if the parts are right and the model is",
         "includes": list(INCLUDES),
         "excludes": list(EXCLUDES),
-        "noise": {**noise_echo, "propagation": "exact through the time base, the smoother at its λ and the "
-                  "derivative stencils (the operators' own rows within their reach of either end), then the "
-                  "dynamics linearised per frame: dF = M(θ) dθ̈ + ∂F/∂θ dθ + ∂F/∂θ̇ dθ̇ (+ ∂F/∂a da)",
+        "noise": {**noise_echo, "propagation": "exact through the time base where it passes samples unchanged "
+                  "(snapped to the grid; a frame it interpolated is taken as measured: time_base), the smoother at "
+                  "its λ and the derivative stencils (the operators' own rows within their reach of either end), "
+                  "then the dynamics linearised per frame: dF = M(θ) dθ̈ + ∂F/∂θ dθ + ∂F/∂θ̇ dθ̇ (+ ∂F/∂a da)",
+                  "time_base": {**time_echo, "calibrated": denser is None},
                   "end_frames": int(noise.reach)},
         "smoothing": smooth_echo,
         "subject": subject_echo(subject, sd),

@@ -283,6 +283,35 @@ def test_noise_part_is_the_monte_carlo_spread_for_every_processing(variant: str,
         assert lo <= float(np.median(ratio[where])) <= hi, (name, float(np.median(ratio[where])))
 
 
+def test_a_grid_denser_than_the_samples_is_said_to_narrow_the_band() -> None:
+    """Angles sampled at 100 Hz, answered at 200 Hz: half the frames are interpolated, and the noise part,
+    which takes every frame as measured, is narrower than the spread of F over noise realisations (about
+    0.7×): the answer says so, names the rate that gives a calibrated band, and its echo says the band is
+    not calibrated. At the recording's own rate there is no such note, and the band is calibrated."""
+    subject = Subject.default()
+    chain = Chain(subject)
+    mv = ms.motion("brisk", 1)
+    t = np.arange(601) / 100.0
+    inner = slice(200, -200)
+    for rate, narrow in ((200.0, True), ("auto", False)):
+        Fs, sds = [], []
+        for r in range(16):
+            k = process(t, mv(t)[0] + ms.noise("white", t, 900 + r), ProcessingSpec(sample_rate_hz=rate))
+            Fs.append(chain.inverse_dynamics(k.theta, k.theta_dot, k.theta_ddot, mass_matrix=False).F[inner])
+            u = uncertainty.estimate(k, subject)
+            sds.append(u.parts["noise"]["F"][inner])
+        ratio = float(np.median(np.sqrt((np.array(sds) ** 2).mean(0)) / np.array(Fs).std(0, ddof=1)))
+        said = [x for x in u.notes if x.startswith("the noise part is too narrow here")]
+        echo = u.applied["noise"]["time_base"]
+        if narrow:
+            assert ratio < 0.85, ratio
+            assert len(said) == 1 and "2× denser" in said[0] and "about 100 Hz" in said[0]
+            assert echo["calibrated"] is False and echo["frames_per_sample"] > 1.9
+        else:
+            assert 0.85 <= ratio <= 1.15, ratio
+            assert not said and echo["calibrated"] is True and echo["interpolated_frames"] == 0
+
+
 def test_noise_free_input_has_a_negligible_noise_part() -> None:
     for fs in (30.0, 100.0, 500.0):
         mv = ms.motion("fast", 0)
