@@ -103,7 +103,8 @@ class AnalysisOptions:
         "the parts of F and their uncertainty divided by the body mass (N·m/kg), the base and CG forces too (N/kg); "
         "\"mass_height\": the moments divided by body weight × height, m·g·h (dimensionless, BW·h: OpenCap's "
         "torques_BWht), the forces by body weight m·g (BW). The columns' names and the answer's units say which; "
-        "strength_pct and M are not changed.", kind=str, choices=NORMALISE, example="mass")
+        "strength_pct and M are not changed. The uncertainty's subject part is that of the normalised series, the "
+        "divisor's own uncertainty included (a defaulted mass or height, or one given with subject.sd).", kind=str, choices=NORMALISE, example="mass")
     theta_sd: tuple[float, float, float] | None = option(
         None, doc="The measurement noise of θ1..θ3 stated, one standard deviation per angle in the angle unit: it "
         "replaces the level the uncertainty estimates from the data (the noise's correlation is still estimated). "
@@ -356,7 +357,10 @@ def analyse(
     unc = None
     if sds is not None:
         try:
-            unc = estimate_uncertainty(kin, options.subject, model=options.model, **sds)
+            norm = normalisation(options.normalise, options.subject)
+            divide = {} if norm is None else {
+                "divisor": norm.exponents, "values": np.concatenate([dyn.F, dyn.joint_moments], axis=1)}
+            unc = estimate_uncertainty(kin, options.subject, model=options.model, **sds, **divide)
         except BandBudgetError as e:  # checked before the rows' work: the answer is given, without the band
             all_notes.append(str(e))
         timings["uncertainty"] = perf_counter() - done

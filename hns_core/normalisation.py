@@ -1,6 +1,11 @@
 """Moments and forces relative to body size: what ``AnalysisOptions.normalise`` divides the N·m and N
-series by, and the note that says so (the analysis makes the note, the result table and the encoders
-divide: both read it here, from the options' subject alone)."""
+series by, and the note that says so (the analysis makes the note, the result table divides, for every
+answer format: both read it here, from the options' subject alone).
+
+The divisor D is made of the subject's body mass, height and gravity, which may be uncertain themselves
+(defaulted, or given with ``subject.sd``): the subject part of the normalised series is that of F/D, D's
+own dependence on them included (:attr:`Normalisation.exponents`, used by
+:func:`hns_core.uncertainty.estimate`), not F's subject part divided by D."""
 
 from __future__ import annotations
 
@@ -35,16 +40,27 @@ class Normalisation:
     gravity: float
 
     @property
+    def exponents(self) -> dict[str, float]:
+        """The moment divisor as a power product of the subject's primaries (names as
+        :mod:`hns_core.uncertainty.subject_part` has them): D = M for "mass", M·g·h for "mass_height",
+        so ∂ln D/∂p = exponent / p. (The uncertainties are N·m series: only the moment divisor divides one.)"""
+        return {"mass": 1.0} if self.by == "mass" else {"mass": 1.0, "gravity": 1.0, "height": 1.0}
+
+    @property
     def note(self) -> str:
+        own = ("; the subject part of their uncertainty (and so its total) is that of the normalised series itself: "
+               "it accounts for the divisor's own uncertainty (the body mass{} when defaulted or given with "
+               "subject.sd), so it is not the N·m subject part divided").format(
+                   "" if self.by == "mass" else ", height and gravity")
         if self.by == "mass":
             return (f"normalised by body mass ({self.mass_kg:g} kg): F, the joint moments, the parts of F and their "
                     "uncertainty are in N·m/kg (columns *_Nm_per_kg), the base and CG forces in N/kg (*_N_per_kg); "
-                    "strength_pct and M are not normalised")
+                    "strength_pct and M are not normalised" + own)
         return (f"normalised by body weight × height: the moments (F, joint moments, parts of F and their "
                 f"uncertainty) are divided by m·g·h = {self.mass_kg:g} kg × {self.gravity:g} m/s² × "
                 f"{self.height_m:g} m = {self.moment_divisor:.6g} N·m (dimensionless, BW·h, OpenCap's "
                 f"torques_BWht; columns *_BWht), the base and CG forces by m·g = {self.force_divisor:.6g} N (BW; "
-                "columns *_BW); strength_pct and M are not normalised")
+                "columns *_BW); strength_pct and M are not normalised" + own)
 
     def as_dict(self) -> dict[str, Any]:
         return {"by": self.by, "moment_divisor": self.moment_divisor, "moment_unit": self.moment_unit,

@@ -75,11 +75,15 @@ def _matrix(i: int, j: int) -> Callable[[Analysis], np.ndarray | None]:
 
 
 def _uncertainty(what: str, part: str | None = None) -> Callable[[Analysis], np.ndarray | None]:
-    """The uncertainty's totals (part None) or one part, of F or the joint moments (None without them)."""
+    """The uncertainty's totals (part None) or one part, of F or the joint moments (None without them). A normalised
+    answer whose divisor D is uncertain has its own subject part and total, those of F/D (times D, N·m:
+    ``Uncertainty.divided``), so that every N·m column is divided by D alike (:func:`_normalised`)."""
     def get(a: Analysis) -> np.ndarray | None:
         u = a.uncertainty
         if u is None or (what == "joint_moments" and "joint_moments" in a.options.omit):
             return None
+        if u.divided is not None and a.options.normalise != "none" and part in (None, "subject"):
+            return u.divided["total" if part is None else "subject"][what]
         return getattr(u, what) if part is None else u.parts[part][what]
     return get
 

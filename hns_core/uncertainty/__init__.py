@@ -62,13 +62,19 @@ class Uncertainty:
     F, joint_moments: the totals (root-sum-square of the parts).
     parts: ``{"noise" | "smoothing" | "subject": {"F": ..., "joint_moments": ...}}``.
     applied: how each part was obtained (the echo).
-    notes: plain-language notes."""
+    notes: plain-language notes.
+    divided: for a normalised answer whose divisor D is uncertain (``estimate``'s ``divisor``), the subject
+        part and the total of F/D and τ/D times D, N·m: ``{"subject" | "total": {"F": ..., "joint_moments":
+        ...}}``, what becomes the normalised series' subject part and total when divided by D as every
+        normalised column is (:func:`hns_core.results.present_columns`); None otherwise (then F's own, divided
+        by D, are right: D is exact)."""
 
     F: np.ndarray
     joint_moments: np.ndarray
     parts: dict[str, dict[str, np.ndarray]]
     applied: dict[str, Any]
     notes: tuple[str, ...] = field(default=())
+    divided: dict[str, dict[str, np.ndarray]] | None = None
 
 
 def _coefficients(subject: Subject, th: np.ndarray, thd: np.ndarray, thdd: np.ndarray, a: np.ndarray | None,
@@ -243,9 +249,54 @@ def _interpolation(kin: Any) -> tuple[dict[str, Any], str | None]:
                   f"(about {rate:.3g} Hz) gives a calibrated band")
 
 
+def _divisor_covariance(kin: Any, subject: Subject, spread: Any, exponents: Mapping[str, float], linear: bool,
+                        chunk: int) -> tuple[np.ndarray, float] | None:
+    """Cov(y, ln D) per frame (n, 6) for y = F1..F3 and the joint moments, and Var(ln D), over the subject's
+    primaries, for a divisor D = Π p^e (``exponents``: {primary: e}); None when no primary of D has a spread.
+
+    With h = ∂ln D/∂p (e / p) and Σ the primaries' covariance, Cov(y, ln D) = ∂y/∂p Σ h: the derivative of F in
+    the direction w = J Σ h of the resolved values (J their Jacobian in the primaries), F being linear in the
+    lumped parameters (the regressor's columns, plus the springs' and gravity's: ``resolved_gradients``)."""
+    names = spread.names
+    value = {"mass": subject.mass, "height": subject.height, "gravity": subject.gravity}
+    h = np.array([exponents.get(n, 0.0) / value[n] if n in value else 0.0 for n in names])
+    if not h.any():
+        return None
+    Sh = spread.factor @ (spread.factor.T @ h)
+    w = spread.jacobian @ Sh  # (16,)
+    n = kin.n_frames
+    cov = np.empty((n, 6))
+    th_all, thd_all, thdd_all = np.asarray(kin.theta), np.asarray(kin.theta_dot), np.asarray(kin.theta_ddot)
+    a_all = None if kin.base_ddot is None else np.asarray(kin.base_ddot)
+    for start in range(0, n, chunk):
+        sl = slice(start, min(n, start + chunk))
+        th, thd, thdd = th_all[sl], thd_all[sl], thdd_all[sl]
+        a = None if a_all is None else a_all[sl]
+        s, c = np.sin(th), np.cos(th)
+        Y = (eq.linear_regressor_from(th, thdd, subject.gravity, a) if linear else
+             eq.regressor_from(s, c, thd, thdd, subject.gravity, a))
+        cov[sl] = _with_moments(resolved_gradients(subject, s, c, Y, linear, th) @ w)
+    return cov, float(h @ Sh)
+
+
+def _divided(out: dict[str, np.ndarray], cov: np.ndarray, var: float, values: np.ndarray
+             ) -> dict[str, dict[str, np.ndarray]]:
+    """The subject part and total of y/D times D (N·m) from y's subject part σ, Cov(y, ln D) and Var(ln D): to first
+    order ∂(y/D)/∂p = (∂y/∂p − y ∂ln D/∂p)/D, so D² Var(y/D) = σ² − 2 y Cov(y, ln D) + y² Var(ln D) (never below 0:
+    rounding where y/D does not move). The noise and smoothing parts do not reach D: the total is theirs and
+    this subject part's root-sum-square."""
+    sub = out["subject"]
+    v = sub * sub - 2.0 * values * cov + values * values * var
+    subject = np.sqrt(np.maximum(v, 0.0))
+    total = np.sqrt(out["noise"] ** 2 + out["smoothing"] ** 2 + subject * subject)
+    return {"subject": {"F": subject[:, :3], "joint_moments": subject[:, 3:]},
+            "total": {"F": total[:, :3], "joint_moments": total[:, 3:]}}
+
+
 def estimate(kin: Any, subject: Subject, *, model: str = "nonlinear", theta_sd: np.ndarray | None = None,
              theta_dot_sd: np.ndarray | None = None, theta_ddot_sd: np.ndarray | None = None,
              subject_sd: Mapping[str, Any] | None = None, correlation: np.ndarray | None = None,
+             divisor: Mapping[str, float] | None = None, values: np.ndarray | None = None,
              chunk: int = _CHUNK) -> Uncertainty:
     """The per-frame standard uncertainties of the forces computed from ``kin`` for ``subject``.
 
@@ -254,7 +305,10 @@ def estimate(kin: Any, subject: Subject, *, model: str = "nonlinear", theta_sd: 
     subject_sd: shaped like the subject (see :func:`check_sd`), default ``subject.sd``; a given value is
     measured (sd 0) unless it says otherwise, a default carries its source's between-person spread.
     correlation: (3, 3) the correlation of the stated sds between the absolute angles (they are
-    correlated when relative joint angles were given)."""
+    correlated when relative joint angles were given).
+    divisor, values: for an answer normalised by D (:attr:`hns_core.normalisation.Normalisation.exponents`:
+    D = Π primary^exponent) with ``values`` (n, 6) its F1..F3 and joint moments (N·m): ``Uncertainty.divided``
+    then holds the subject part and total of F/D and τ/D (times D), D's own uncertainty included."""
     n = kin.n_frames
     fs = kin.sample_rate_hz
     linear = model == "linear"
@@ -280,6 +334,12 @@ def estimate(kin: Any, subject: Subject, *, model: str = "nonlinear", theta_sd: 
     (_numpy_chunks if frames.chunk_kernel is None else _compiled_chunks)(
         kin, subject, noise, linear, M0, springs, gravity, delta, LJG, G, out, total, chunk)
     parts = {p: {"F": out[p][:, :3], "joint_moments": out[p][:, 3:]} for p in PARTS}
+    divided = None
+    if divisor is not None and not spread.empty:
+        assert values is not None and values.shape == (n, 6), "a divisor needs the values it divides"
+        moved = _divisor_covariance(kin, subject, spread, divisor, linear, chunk)
+        if moved is not None:
+            divided = _divided(out, moved[0], moved[1], np.asarray(values, dtype=float))
     applied = {
         "parts": list(PARTS),
         "combined": "root-sum-square of the parts, taken as independent",
@@ -299,7 +359,7 @@ def estimate(kin: Any, subject: Subject, *, model: str = "nonlinear", theta_sd: 
     notes.append("each force's standard uncertainty per frame (F1_sd..F3_sd, joint_moments_sd) is the root-sum-"
                  "square of its noise, smoothing and subject parts; it does not include the model's own error "
                  "(a rigid trunk, a planar chain)")
-    return Uncertainty(total[:, :3], total[:, 3:], parts, applied, tuple(notes))
+    return Uncertainty(total[:, :3], total[:, 3:], parts, applied, tuple(notes), divided)
 
 
 def warm_up() -> None:

@@ -109,7 +109,9 @@ class Normalisation(BaseModel):
 
     by: Literal["none", "mass", "mass_height"] = out_field("What they are divided by", "mass_height")
     moment_divisor: float | None = out_field("Every N·m series (F, joint moments, parts of F, their uncertainty) is "
-                                             "divided by this: M (kg), or M·g·h (N·m)", 1287.5, None)
+                                             "divided by this: M (kg), or M·g·h (N·m); the uncertainty's subject "
+                                             "part (and so its total) is the divided series' own, this divisor's "
+                                             "uncertainty included", 1287.5, None)
     moment_unit: str | None = out_field("Their unit then: N·m/kg, or BW·h (dimensionless)", "BW·h", None)
     force_divisor: float | None = out_field("Every N series (base and CG forces) is divided by this: M (kg), or M·g "
                                             "(N)", 735.75, None)

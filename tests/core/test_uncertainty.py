@@ -415,6 +415,57 @@ def _primary_value(subject: Subject, name: str) -> float:
     return getattr(getattr(subject, seg), what)
 
 
+@pytest.mark.parametrize("by", ["mass", "mass_height"])
+@pytest.mark.parametrize("subject_kw", [
+    {},
+    {"height": 1.74, "mass": 71.0, "sd": {"height": 0.02, "mass": 2.5}},
+    {"height": 1.62, "mass": 58.0, "trunk": {"mass": 30.0}, "sd": {"mass": 3.0, "gravity": 0.01}},
+], ids=["defaulted", "given-with-sd", "segment-mass-given"])
+def test_normalised_subject_part_is_central_differences(by: str, subject_kw: dict) -> None:
+    """The subject part of a normalised series F/D (D the body mass, or m·g·h and m·g) is √(g′ᵀΣg′) with g′ the
+    gradient of F/D, D's own dependence on the primaries included: central differences of F/D and τ/D over every
+    primary with a spread (D recomputed from each perturbed subject) equal the answer's normalised subject part to
+    1 %, and the normalised total is the root-sum-square of the normalised parts. (The subject part was the
+    un-normalised one divided by D: F/M with the segments' masses fractions of M hardly moves with M, yet it carried
+    all of M's share.)"""
+    from hns_core.analysis import AnalysisOptions, analyse
+    from hns_core.normalisation import normalisation
+    from hns_core.results import present_columns
+
+    _, t, y = _recording(400, noise="white")
+    options = AnalysisOptions.create(subject=subject_kw, angle_unit="rad", normalise=by)
+    a = analyse(t, y, options)
+    subject, k = options.subject, a.kinematics
+    spread = uncertainty.subject_part.subject_spread(subject, subject.sd)
+    assert {"mass"} <= set(spread.names)
+
+    def FD(s: Subject) -> np.ndarray:
+        d = Chain(s).inverse_dynamics(k.theta, k.theta_dot, k.theta_ddot, mass_matrix=False)
+        return np.concatenate([d.F, d.joint_moments], axis=1) / normalisation(by, s).moment_divisor
+
+    grads = []
+    for name in spread.names:
+        h = 1e-5 * max(1.0, abs(_primary_value(subject, name)))
+        grads.append((FD(_perturbed(subject, name, h)) - FD(_perturbed(subject, name, -h))) / (2 * h))
+    g = np.stack(grads, axis=-1)
+    expected = np.sqrt(np.einsum("npa,ab,npb->np", g, spread.factor @ spread.factor.T, g))
+    cols = {c.key: v for c, v in present_columns(a)}
+    joints = ("lumbosacral", "cervicothoracic", "craniocervical")
+
+    def six(prefix: tuple[str, ...]) -> np.ndarray:
+        return np.column_stack([cols[(*prefix, f"F{j}")] for j in (1, 2, 3)]
+                               + [cols[(*prefix, "joint_moments", joint)] for joint in joints])
+
+    got = six(("uncertainty", "subject"))
+    big = expected > 1e-3 * expected.max(axis=0)
+    worst = float(np.max(np.abs(got[big] - expected[big]) / expected[big]))
+    assert worst <= 0.01, f"worst relative error {worst:.3g}"
+    total = np.column_stack([cols[(f"F{j}_sd",)] for j in (1, 2, 3)]
+                            + [cols[("joint_moments_sd", joint)] for joint in joints])
+    rss = np.sqrt(sum(six(("uncertainty", p)) ** 2 for p in uncertainty.PARTS))
+    np.testing.assert_allclose(total, rss, rtol=1e-12)
+
+
 def test_subject_spread_follows_the_sources() -> None:
     """Defaults carry the population's sd (height, mass, each ratio, with ANSUR II's correlations);
     a given value is measured (sd 0) unless subject.sd gives one."""

@@ -128,3 +128,32 @@ def test_a_json_file_that_says_normalise_means_what_it_means_to_the_json_endpoin
     out = r.json()["files"][0]
     assert out["status"] == "ok", out
     assert out["result"]["F1"] == direct["F1"] and out["result"]["normalisation"]["by"] == "mass_height"
+
+
+@pytest.mark.parametrize("by, tag", [("mass", "Nm_per_kg"), ("mass_height", "BWht")])
+def test_an_uncertain_divisor_has_its_own_subject_part_in_every_format(client, by, tag) -> None:
+    """With the body mass given with an sd, the normalised series' subject part is that of F/M (the core's
+    central-difference test, tests/core/test_uncertainty.py): not the N·m subject part divided (F/M with the
+    segments' masses fractions of M hardly moves with M), and the total is the normalised parts' root-sum-square;
+    the CSV and Storage columns are the JSON's numbers."""
+    subject = {**SUBJECT, "sd": {"mass": 4.0}}
+    raw = post(client, {**body(), "subject": subject}).json()
+    payload = {**body(normalise=by), "subject": subject}
+    res = post(client, payload).json()
+    divisor = res["normalisation"]["moment_divisor"]
+    sub, old = np.asarray(res["uncertainty"]["subject"]["F1"]), np.asarray(raw["uncertainty"]["subject"]["F1"]) / divisor
+    assert np.median(sub / old) < 0.9  # M's share is mostly gone
+    for part in ("noise", "smoothing"):  # these do not reach the divisor: divided as they are
+        np.testing.assert_allclose(res["uncertainty"][part]["F1"],
+                                   np.asarray(raw["uncertainty"][part]["F1"]) / divisor, rtol=1e-12)
+    rss = np.sqrt(sum(np.asarray(res["uncertainty"][p]["F1"]) ** 2 for p in ("noise", "smoothing", "subject")))
+    np.testing.assert_allclose(res["F1_sd"], rss, rtol=1e-12)
+    table = np.genfromtxt(io.StringIO(post(client, payload, "text/csv").text), delimiter=",", names=True,
+                          comments="#")
+    np.testing.assert_allclose(table[f"F1_sd_subject_{tag}"], sub, rtol=1e-12)
+    np.testing.assert_allclose(table[f"moment_lumbosacral_sd_{tag}"], res["joint_moments_sd"]["lumbosacral"],
+                               rtol=1e-12)
+    head, data = post(client, payload, "application/vnd.opensim.sto").text.split("endheader")
+    sto = np.genfromtxt(io.StringIO(data), delimiter="\t", names=True)
+    np.testing.assert_allclose(sto[f"F1_sd_subject_{tag}"], sub, rtol=1e-12)
+    assert "divisor's own uncertainty" in head
