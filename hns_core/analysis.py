@@ -29,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from . import kernels
+from . import kernels, strength
 from .chain import T_INV, absolute_from_relative
 from .dynamics import DEFAULT_CG_MARGIN_DEG, MODELS, Chain, InverseDynamics, chain_for
 from .errors import Fault, InputError, LimitError, ProcessingError, TrajectoryError
@@ -104,7 +104,8 @@ class AnalysisOptions:
         "\"mass_height\": the moments divided by body weight × height, m·g·h (dimensionless, BW·h: OpenCap's "
         "torques_BWht), the forces by body weight m·g (BW). The columns' names and the answer's units say which; "
         "strength_pct and M are not changed. The uncertainty's subject part is that of the normalised series, the "
-        "divisor's own uncertainty included (a defaulted mass or height, or one given with subject.sd).", kind=str, choices=NORMALISE, example="mass")
+        "divisor's own uncertainty included (a defaulted mass or height, or one given with subject.sd).", kind=str,
+        choices=NORMALISE, example="mass")
     theta_sd: tuple[float, float, float] | None = option(
         None, doc="The measurement noise of θ1..θ3 stated, one standard deviation per angle in the angle unit: it "
         "replaces the level the uncertainty estimates from the data (the noise's correlation is still estimated). "
@@ -365,6 +366,9 @@ def analyse(
             all_notes.append(str(e))
         timings["uncertainty"] = perf_counter() - done
     all_notes += _force_notes(options, dyn)
+    if unc is not None and "joint_moments" not in options.omit and any(st.known for st in
+                                                                      options.subject.strength.values()):
+        all_notes.append(strength.SD_NOTE)  # strength_pct_sd is in the answer
     moving = "positions" if bases[0] is not None else "accelerations" if bases[1] is not None else "fixed"
     echo = InputEcho(angle_unit or unit, options.convention, int(n),
                      "given" if derivs[1] is not None else "estimated", source, moving, angle_unit_from)

@@ -97,6 +97,19 @@ def _strength_pct(joint: str) -> Callable[[Analysis], np.ndarray | None]:
     return get
 
 
+def _strength_pct_sd(joint: str) -> Callable[[Analysis], np.ndarray | None]:
+    """strength_pct's standard uncertainty (:func:`hns_core.strength.percent_sd`, from the joint moment's total
+    uncertainty in N·m): None where strength_pct is absent or the uncertainty is (omitted, or not made)."""
+    j = JOINT_NAMES.index(joint)
+
+    def get(a: Analysis) -> np.ndarray | None:
+        st, u = a.subject.strength.get(joint), a.uncertainty
+        if st is None or u is None or "joint_moments" in a.options.omit:
+            return None
+        return strength.percent_sd(a.dynamics.joint_moments[:, j], u.joint_moments[:, j], st)
+    return get
+
+
 def _build() -> tuple[ResultColumn, ...]:
     """The table, in the structured answer's order; ``order`` is the tables' order."""
     cols: list[ResultColumn] = []
@@ -139,6 +152,9 @@ def _build() -> tuple[ResultColumn, ...]:
     for joint in strength.JOINTS:  # present where the joint's strength is known (hns_core.strength)
         add(("strength_pct", joint), f"strength_pct_{joint}", "%", "joint_moments", "joint_moments",
             _strength_pct(joint))
+    for joint in strength.JOINTS:  # present where strength_pct is, unless the uncertainty is omitted
+        add(("strength_pct_sd", joint), f"strength_pct_sd_{joint}", "%", "uncertainty", "joint_moments_sd",
+            _strength_pct_sd(joint))
     for part in PARTS:
         for j in range(3):
             add(("components", part, f"F{j + 1}"), f"F{j + 1}_{part}_Nm", "N·m", "components", "components",
@@ -177,6 +193,7 @@ UNITS: dict[str, str] = {
     "F1_sd": "N·m", "F2_sd": "N·m", "F3_sd": "N·m", "joint_moments_sd": "N·m", "uncertainty": "N·m",
     "base_force_x": "N", "base_force_y": "N",
     "joint_moments": "N·m", "strength_pct": "% of the maximal voluntary moment in the direction the moment acts",
+    "strength_pct_sd": "% of the maximal voluntary moment in the direction the moment acts",
     "components": "N·m", "cg_forces": "N",
     "kinematics.theta": "rad", "kinematics.theta_dot": "rad/s", "kinematics.theta_ddot": "rad/s²",
     "kinematics.theta_raw": "rad", "kinematics.base": "m", "kinematics.base_dot": "m/s",

@@ -48,7 +48,14 @@ from typing import Any
 import numpy as np
 
 __all__ = ["JOINTS", "DIRECTIONS", "SEXES", "Strength", "DEFAULTS", "PER_KG", "REFERENCES", "resolve",
-           "percent"]
+           "percent", "percent_sd", "SD_NOTE"]
+
+#: How strength_pct_sd is made (the analysis's note says it).
+SD_NOTE = ("strength_pct_sd is the standard uncertainty of strength_pct to first order: with pct = 100 |τ| / S, "
+           "Var = (100/S)² Var(τ) + (100 |τ|/S²)² Var(S), Var(τ) the joint moment's total uncertainty "
+           "(joint_moments_sd, in N·m, whatever normalise) and Var(S) the strength's published between-person sd "
+           "(0 for a given strength), the two taken as independent (the lower back's default strength is per kg of "
+           "body mass, and the moment's subject part moves with the mass too: that shared part is left out)")
 
 JOINTS = ("cervicothoracic", "lumbosacral")
 DIRECTIONS = ("flexion", "extension")
@@ -166,3 +173,18 @@ def percent(moment: np.ndarray, strength: Strength) -> np.ndarray | None:
     assert strength.flexion is not None and strength.extension is not None
     mvc = np.where(tau > 0, strength.flexion, strength.extension)
     return 100.0 * np.abs(tau) / mvc
+
+
+def percent_sd(moment: np.ndarray, moment_sd: np.ndarray, strength: Strength) -> np.ndarray | None:
+    """The standard uncertainty of :func:`percent` per frame, %, to first order: pct = 100 |τ| / S with S the
+    strength in the direction τ acts, so Var(pct) = (100/S)² Var(τ) + (100 |τ| / S²)² Var(S), τ's sd
+    ``moment_sd`` (N·m) and S's the strength's sd (the default's published sd; 0 for a given value), taken as
+    independent (:data:`SD_NOTE`). None when the joint's strength is not known (then :func:`percent` is too)."""
+    if not strength.known:
+        return None
+    tau = np.asarray(moment, dtype=np.float64)
+    assert strength.flexion is not None and strength.extension is not None
+    flexing = tau > 0
+    mvc = np.where(flexing, strength.flexion, strength.extension)
+    mvc_sd = np.where(flexing, strength.sd.get("flexion") or 0.0, strength.sd.get("extension") or 0.0)
+    return np.hypot(100.0 * np.asarray(moment_sd, dtype=np.float64) / mvc, 100.0 * np.abs(tau) * mvc_sd / (mvc * mvc))

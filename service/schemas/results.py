@@ -276,6 +276,11 @@ class InverseDynamicsResult(BaseModel):
     strength_pct: StrengthPct | None = out_field(
         "Joint moments as % of the maximal voluntary moment in the direction each acts (subject.strength, "
         "subject.sex; absent when joint_moments are omitted)", {"cervicothoracic": [8.7, 8.8]}, None)
+    strength_pct_sd: StrengthPct | None = out_field(
+        "Standard uncertainty of strength_pct per frame, % of the maximal voluntary moment, to first order: "
+        "(100/S)² Var(τ) + (100 |τ|/S²)² Var(S), τ's the joint moment's total uncertainty (joint_moments_sd, N·m) "
+        "and S's the strength's published between-person sd (0 for a given strength), taken as independent "
+        "(absent where strength_pct is, and when the uncertainty is omitted)", {"cervicothoracic": [1.9, 1.9]}, None)
     components: Components | None = out_field("The split of F into inertial, Coriolis, gravity and spring parts, N·m "
                                        "(absent when omitted)",
                                        {"inertial": _FORCES_EXAMPLE, "coriolis": _FORCES_EXAMPLE,

@@ -141,7 +141,8 @@ def test_an_uncertain_divisor_has_its_own_subject_part_in_every_format(client, b
     payload = {**body(normalise=by), "subject": subject}
     res = post(client, payload).json()
     divisor = res["normalisation"]["moment_divisor"]
-    sub, old = np.asarray(res["uncertainty"]["subject"]["F1"]), np.asarray(raw["uncertainty"]["subject"]["F1"]) / divisor
+    sub = np.asarray(res["uncertainty"]["subject"]["F1"])
+    old = np.asarray(raw["uncertainty"]["subject"]["F1"]) / divisor
     assert np.median(sub / old) < 0.9  # M's share is mostly gone
     for part in ("noise", "smoothing"):  # these do not reach the divisor: divided as they are
         np.testing.assert_allclose(res["uncertainty"][part]["F1"],

@@ -118,6 +118,36 @@ def test_strength_pct_is_in_the_csv_and_the_sto_and_leaves_with_the_joint_moment
     assert "strength_pct_cervicothoracic" in sto.split("endheader")[1].splitlines()[1]
     omitted = post(client, {**payload, "omit": ["joint_moments"]}).json()
     assert "strength_pct" not in omitted and "joint_moments" not in omitted
+    assert "strength_pct_sd" not in omitted
+
+
+def test_strength_pct_sd_is_in_every_format_and_leaves_with_the_uncertainty(client) -> None:
+    """strength_pct_sd per joint, first order: √((100 sd_τ/S)² + (100 |τ| sd_S/S²)²) from the answer's own joint
+    moments, their sds and the echoed strengths and sds (a given strength: sd 0); the same numbers in the CSV
+    and the Storage columns strength_pct_sd_<joint>; gone with omit uncertainty, strength_pct staying."""
+    payload = body((10.0, 25.0, 35.0), subject={"strength": {"lumbosacral": {"flexion": 150.0, "extension": 250.0}}})
+    js = post(client, payload).json()
+    echo = js["subject"]["strength"]
+    for joint in ("cervicothoracic", "lumbosacral"):
+        tau, sd_tau = np.asarray(js["joint_moments"][joint]), np.asarray(js["joint_moments_sd"][joint])
+        direction = np.where(tau > 0, "flexion", "extension")
+        S = np.array([echo[joint][d] for d in direction])
+        sd_S = np.array([echo[joint]["sd"][d] or 0.0 for d in direction])
+        expected = np.sqrt((100 * sd_tau / S) ** 2 + (100 * np.abs(tau) * sd_S / S ** 2) ** 2)
+        np.testing.assert_allclose(js["strength_pct_sd"][joint], expected, rtol=1e-12)
+    assert js["units"]["strength_pct_sd"].startswith("%")
+    assert any(n.startswith("strength_pct_sd is the standard uncertainty") for n in js["notes"])
+    table = np.genfromtxt(io.StringIO(post(client, payload, "text/csv").text), delimiter=",", names=True,
+                          comments="#")
+    sto = post(client, payload, "application/vnd.opensim.sto").text.split("endheader")[1]
+    storage = np.genfromtxt(io.StringIO(sto), delimiter="\t", names=True)
+    for joint in ("cervicothoracic", "lumbosacral"):
+        np.testing.assert_allclose(table[f"strength_pct_sd_{joint}"], js["strength_pct_sd"][joint], rtol=1e-12)
+        np.testing.assert_allclose(storage[f"strength_pct_sd_{joint}"], js["strength_pct_sd"][joint], rtol=1e-12)
+    no_band = post(client, {**payload, "omit": ["uncertainty"]}).json()
+    assert "strength_pct_sd" not in no_band and "strength_pct" in no_band
+    csv = post(client, {**payload, "omit": ["uncertainty"]}, "text/csv").text
+    assert "strength_pct_sd_" not in csv and "strength_pct_cervicothoracic" in csv
 
 
 @pytest.mark.parametrize(("subject", "pointer"), [

@@ -58,6 +58,7 @@ def test_omit_uncertainty_leaves_it_out(client) -> None:
     assert r.status_code == 200, r.text
     out = r.json()
     assert "F1_sd" not in out and "uncertainty" not in out and "joint_moments_sd" not in out
+    assert "strength_pct_sd" not in out and "strength_pct" in out
     assert "uncertainty" in out["omitted"]
     r = client.post("/v1/inverse-dynamics", json={**noisy_body(), "omit": ["joint_moments"]})
     out = r.json()
@@ -70,7 +71,8 @@ def test_tables_carry_the_columns(client) -> None:
     rows = [line for line in r.text.splitlines() if not line.startswith("#")]
     header = next(csv.reader([rows[0]]))
     for name in ("F1_sd_Nm", "F2_sd_Nm", "F3_sd_Nm", "moment_lumbosacral_sd_Nm", "F1_sd_noise_Nm",
-                 "F3_sd_subject_Nm", "moment_craniocervical_sd_smoothing_Nm"):
+                 "F3_sd_subject_Nm", "moment_craniocervical_sd_smoothing_Nm", "strength_pct_sd_cervicothoracic",
+                 "strength_pct_sd_lumbosacral"):
         assert name in header
     values = np.array([[float(v) for v in next(csv.reader([row]))] for row in rows[1:6]])
     sd = values[:, header.index("F1_sd_Nm")]
@@ -84,8 +86,9 @@ def test_tables_carry_the_columns(client) -> None:
         sto = next(z.read(n).decode() for n in z.namelist() if n.endswith(".sto"))
     header = sto.split("endheader", 1)[1].strip().splitlines()[0].split("\t")
     assert "F1_sd_Nm" in header and "moment_cervicothoracic_sd_Nm" in header
+    assert "strength_pct_sd_cervicothoracic" in header
     r = upload(client, [("a.csv", generic_csv())], {"omit": ["uncertainty"]}, accept="text/csv")
-    assert "F1_sd_Nm" not in r.text
+    assert "F1_sd_Nm" not in r.text and "strength_pct_sd_" not in r.text
 
 
 def test_stated_noise_and_given_derivatives(client) -> None:
