@@ -438,8 +438,14 @@ class _Session:
         while True:
             if self.closing is not None:
                 raise self.closing
-            if self._over_high() and not await self._wait_drain():
-                raise self._stalled()
+            if self._over_high():
+                fast = self.fast  # the direct path's messages wait too: read meanwhile, they were answered at once
+                if fast is not None:
+                    fast.hold()
+                if not await self._wait_drain():
+                    raise self._stalled()
+                if fast is not None and fast is self.fast:
+                    fast.release()
             msg = await receive()
             arrived = self.last = perf_counter()
             kind = msg["type"]

@@ -132,3 +132,43 @@ def test_a_client_that_never_reads_is_closed_with_1013_within_the_stall_time(ser
     assert code == 1013 and "not reading" in reason and f"for {STALL:g} s" in reason
     # the pause starts once HIGH is passed (at once: the first messages' answers), the close STALL s later
     assert closed_after is not None and STALL - 0.5 < closed_after < STALL + 4, closed_after
+
+
+def test_a_pause_after_a_fragmented_message_holds_the_next_messages_too(server):
+    # A fragmented message takes uvicorn's path and is answered by the receive loop; its pause must also stop the
+    # direct path, or the next (unfragmented) message is read and answered during it: two messages' answers
+    # over the high-water mark, not one.
+    n = 8 * N  # 7 MB of answers a message: far more than the kernel's socket buffers take
+    y = _frames(n * 7)
+
+    async def go():
+        ws, started = await _open(server)
+        got: list[Any] = []
+        await ws.send(y[:n].astype("<f8").tobytes())
+        while not (isinstance(m := await ws.recv(), str) and json.loads(m)["type"] == "smoothing"):
+            got.append(m if isinstance(m, bytes) else json.loads(m))
+        got.append(json.loads(m))
+
+        async def send_all():
+            for k, i in enumerate(range(n, y.shape[0], n)):
+                payload = y[i:i + n].astype("<f8").tobytes()
+                if k % 2:
+                    await ws.send(payload)
+                else:  # in two fragments
+                    await ws.send([payload[:len(payload) // 2], payload[len(payload) // 2:]])
+            await ws.send(json.dumps({"type": "stop"}))
+
+        sender = asyncio.create_task(send_all())
+        await asyncio.sleep(IDLE + 0.5)
+        await _read_all(ws, got)
+        await sender
+        return started, got, ws.close_code, ws.close_reason
+
+    started, msgs, code, reason = asyncio.run(asyncio.wait_for(go(), 120))
+    assert code == 1000, reason
+    records = b"".join(m for m in msgs if isinstance(m, bytes))
+    t = np.frombuffer(records, dtype="<f8").reshape(-1, started["record_bytes"] // 8)[:, 0]
+    np.testing.assert_allclose(t, y[:, 0], rtol=0, atol=1e-9)
+    unsent = msgs[-1]["unsent"]
+    assert unsent["pauses"] >= 1
+    assert HIGH < unsent["max_bytes"] <= HIGH + n * started["record_bytes"] + 65536, unsent
