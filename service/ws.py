@@ -130,7 +130,7 @@ class StreamProtocol(WebSocketsSansIOProtocol):
                     break
                 length, at = int.from_bytes(data[off + 2:off + 10], "big"), off + 10
             op = b0 & 0x0F
-            if (length > self._max and self.events and 0x1 <= op <= 0x2 and not b0 & 0x70 and b1 & 0x80
+            if (length > self._max and self.events and 0x1 <= op <= 0x2 and b0 & 0xF0 == 0x80 and b1 & 0x80
                     and not self._fragmented and not self.close_sent and self.conn.state is _OPEN):
                 # a message over ws_max_size: the application is told, in order after the messages before it, and
                 # closes 1009 once it has answered them; its payload is dropped as it comes, never held, and the

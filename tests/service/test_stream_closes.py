@@ -110,3 +110,20 @@ def test_a_protocol_close_before_start_has_no_summary(server):
     msgs, code = asyncio.run(asyncio.wait_for(go(), 60))
     assert code == 1007
     assert [m["type"] for m in msgs] == ["error"] and "not UTF-8" in msgs[0]["detail"]
+
+
+def test_a_first_fragment_over_the_limit_is_closed_1009_by_uvicorn(server):
+    # a non-final frame over the limit is a fragmented message: uvicorn's 1009 (docs/streaming.md), not hns's
+    # TOO_BIG, which dropped it and left its continuation unexpected (1002)
+    async def go():
+        async with connect(server.replace("http://", "ws://") + "/v1/stream") as ws:
+            await ws.send(json.dumps({"type": "start", "sample_rate_hz": 100, "angle_unit": "rad"}))
+            await ws.send([bytes(MAX_MESSAGE + 64), bytes(32)])
+            try:
+                async for _ in ws:
+                    pass
+            except ConnectionClosed:
+                pass
+            return ws.close_code
+
+    assert asyncio.run(asyncio.wait_for(go(), 60)) == 1009
