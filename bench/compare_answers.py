@@ -191,6 +191,8 @@ def _numbers(body: bytes, ctype: str) -> dict[str, list[float]] | None:
         _arrays(json.loads(body), "", out)
         return out
     text = body.decode()
+    if "sto" in ctype and "endheader" in text:  # OpenSim Storage: the names row follows its header block
+        text = text.split("endheader", 1)[1].lstrip("\r\n")
     rows = [r for r in csv.reader(io.StringIO(text), delimiter="\t" if "sto" in ctype else ",")
             if r and not r[0].startswith("#")]
     names: list[str] = []
@@ -212,10 +214,14 @@ def relative_difference(a: dict, b: dict) -> float | str:
     if x == y:
         return 0.0
     na, nb = _numbers(x, a["type"]), _numbers(y, b["type"])
-    if na is None or nb is None or na.keys() != nb.keys():
+    if na is None or nb is None:
         return "different structure"
+    added, gone = sorted(na.keys() - nb.keys()), sorted(nb.keys() - na.keys())
+    # arrays (JSON paths, table columns) only one side has are named; the numbers of the others compared
+    extra = "".join(f"; {label}: {', '.join(keys[:6])}{' …' if len(keys) > 6 else ''}"
+                    for label, keys in (("new", added), ("gone", gone)) if keys)
     worst, where = 0.0, set()
-    for k in na:
+    for k in na.keys() & nb.keys():
         u, v = na[k], nb[k]
         if len(u) != len(v):
             return f"{k}: {len(u)} vs {len(v)} numbers"
@@ -225,8 +231,8 @@ def relative_difference(a: dict, b: dict) -> float | str:
                 worst = max(worst, abs(p - q) / scale)
                 where.add(k)
     if not worst:
-        return "same numbers, other bytes"
-    return f"differ: {worst:.2e} relative, in {', '.join(sorted(where))}"
+        return ("same numbers, other bytes" if not extra else "the same numbers in every array both have") + extra
+    return f"differ: {worst:.2e} relative, in {', '.join(sorted(where))}" + extra
 
 
 def main() -> None:
