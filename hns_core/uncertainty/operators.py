@@ -312,7 +312,7 @@ def _savgol_gains(deriv: dict[str, Any], fs: float) -> Callable[[np.ndarray], np
     def make(omega: np.ndarray) -> np.ndarray:
         # in real arithmetic over the lags u = 1..h (a complex exponential per lag and ordinate took 12 ms):
         # Re = c_h + Σ (c_(h+u) + c_(h−u)) cos uω, Im = Σ (c_(h+u) − c_(h−u)) sin uω
-        c = np.stack([signal.savgol_coeffs(w, p, deriv=d, delta=1.0 / fs, use="dot") for d in (0, 1, 2)])
+        c = np.stack([_savgol_parts(w, p, d, 1.0 / fs)[0] for d in (0, 1, 2)])  # the rows' stencils, kept
         u = np.arange(1, h + 1)
         uw = np.multiply.outer(u, omega)
         T = np.empty((3, omega.size), dtype=complex)
