@@ -76,6 +76,22 @@ def running_server(log_path: Path, **settings: str) -> Iterator[tuple[str, subpr
                 proc.wait()
 
 
+async def stream_messages(ws, into: list | None = None) -> list:
+    """Every message of a /v1/stream WebSocket until the server closes it, text as JSON and binary as bytes,
+    appended to ``into`` (a new list if None), which is returned; the close is ``ws.close_code``."""
+    import json
+
+    from websockets.exceptions import ConnectionClosed
+
+    out = [] if into is None else into
+    try:
+        async for m in ws:
+            out.append(m if isinstance(m, bytes) else json.loads(m))
+    except ConnectionClosed:
+        pass
+    return out
+
+
 @pytest.fixture(scope="session")
 def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
     """A real `python -m service` with 2 worker processes on a free loopback port."""

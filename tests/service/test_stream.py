@@ -17,7 +17,7 @@ from websockets.exceptions import ConnectionClosed, InvalidStatus
 from hns_core.dynamics import Chain
 from hns_core.kinematics import process
 from hns_core.subject import Subject
-from tests.conftest import running_server
+from tests.conftest import running_server, stream_messages
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "bench"))
 import mocap_signals as ms
@@ -40,13 +40,7 @@ def _ws(url: str) -> str:
 
 async def _collect(ws) -> tuple[list[Any], Any]:
     """Every message until the server closes: (messages, the close frame)."""
-    out: list[Any] = []
-    try:
-        async for m in ws:
-            out.append(m if isinstance(m, bytes) else json.loads(m))
-    except ConnectionClosed:
-        pass
-    return out, ws.close_code, ws.close_reason
+    return await stream_messages(ws), ws.close_code, ws.close_reason
 
 
 def _run(coro):

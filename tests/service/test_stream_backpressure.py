@@ -16,7 +16,7 @@ import pytest
 from websockets.asyncio.client import connect
 from websockets.exceptions import ConnectionClosed
 
-from tests.conftest import running_server
+from tests.conftest import running_server, stream_messages
 
 pytestmark = pytest.mark.server
 
@@ -48,12 +48,21 @@ async def _open(url: str):
     return ws, started
 
 
-async def _read_all(ws, into: list[Any]) -> None:
-    try:
-        async for m in ws:
-            into.append(m if isinstance(m, bytes) else json.loads(m))
-    except ConnectionClosed:
-        pass
+async def _until_learnt(ws, first: np.ndarray, got: list[Any] | None = None) -> None:
+    """Send the first frames and read until the smoothing is learnt (its message included), into ``got``."""
+    await ws.send(first.astype("<f8").tobytes())
+    while True:
+        m = await ws.recv()
+        if got is not None:
+            got.append(m if isinstance(m, bytes) else json.loads(m))
+        if isinstance(m, str) and json.loads(m)["type"] == "smoothing":
+            return
+
+
+def _answered_times(msgs: list[Any], started: dict) -> np.ndarray:
+    """The times of the binary records answered, in order."""
+    records = b"".join(m for m in msgs if isinstance(m, bytes))
+    return np.frombuffer(records, dtype="<f8").reshape(-1, started["record_bytes"] // 8)[:, 0]
 
 
 def _closes_1013(url: str) -> float:
@@ -69,10 +78,7 @@ def test_a_client_that_reads_late_is_paused_not_closed_and_gets_every_answer(ser
     async def go():
         ws, started = await _open(server)
         got: list[Any] = []
-        await ws.send(y[:N].astype("<f8").tobytes())
-        while not (isinstance(m := await ws.recv(), str) and json.loads(m)["type"] == "smoothing"):
-            got.append(m if isinstance(m, bytes) else json.loads(m))
-        got.append(json.loads(m))
+        await _until_learnt(ws, y[:N], got)
 
         async def send_all():
             for i in range(N, y.shape[0], N):
@@ -81,15 +87,14 @@ def test_a_client_that_reads_late_is_paused_not_closed_and_gets_every_answer(ser
 
         sender = asyncio.create_task(send_all())
         await asyncio.sleep(IDLE + 0.5)  # nothing read: 27 MB of answers wait, far over HIGH
-        await _read_all(ws, got)
+        await stream_messages(ws, got)
         await sender
         return started, got, ws.close_code, ws.close_reason
 
     started, msgs, code, reason = asyncio.run(asyncio.wait_for(go(), 120))
     assert code == 1000, reason
-    records = b"".join(m for m in msgs if isinstance(m, bytes))
-    t = np.frombuffer(records, dtype="<f8").reshape(-1, started["record_bytes"] // 8)[:, 0]
-    np.testing.assert_allclose(t, y[:, 0], rtol=0, atol=1e-9)  # every frame answered, once, in order
+    # every frame answered, once, in order
+    np.testing.assert_allclose(_answered_times(msgs, started), y[:, 0], rtol=0, atol=1e-9)
     summary = msgs[-1]
     assert summary["type"] == "summary" and summary["frames_out"] == y.shape[0]
     unsent = summary["unsent"]
@@ -103,9 +108,7 @@ def test_a_client_that_never_reads_is_closed_with_1013_within_the_stall_time(ser
 
     async def go():
         ws, started = await _open(server)
-        await ws.send(y[:N].astype("<f8").tobytes())
-        while not (isinstance(m := await ws.recv(), str) and json.loads(m)["type"] == "smoothing"):
-            pass
+        await _until_learnt(ws, y[:N])
         before = await asyncio.to_thread(_closes_1013, server)
         stopped_reading = time.monotonic()
 
@@ -124,7 +127,7 @@ def test_a_client_that_never_reads_is_closed_with_1013_within_the_stall_time(ser
                 closed_after = time.monotonic() - stopped_reading
                 break
         got: list[Any] = []
-        await _read_all(ws, got)  # what was written before the close, then the close frame
+        await stream_messages(ws, got)  # what was written before the close, then the close frame
         sender.cancel()
         return closed_after, ws.close_code, ws.close_reason
 
@@ -144,10 +147,7 @@ def test_a_pause_after_a_fragmented_message_holds_the_next_messages_too(server):
     async def go():
         ws, started = await _open(server)
         got: list[Any] = []
-        await ws.send(y[:n].astype("<f8").tobytes())
-        while not (isinstance(m := await ws.recv(), str) and json.loads(m)["type"] == "smoothing"):
-            got.append(m if isinstance(m, bytes) else json.loads(m))
-        got.append(json.loads(m))
+        await _until_learnt(ws, y[:n], got)
 
         async def send_all():
             for k, i in enumerate(range(n, y.shape[0], n)):
@@ -160,15 +160,13 @@ def test_a_pause_after_a_fragmented_message_holds_the_next_messages_too(server):
 
         sender = asyncio.create_task(send_all())
         await asyncio.sleep(IDLE + 0.5)
-        await _read_all(ws, got)
+        await stream_messages(ws, got)
         await sender
         return started, got, ws.close_code, ws.close_reason
 
     started, msgs, code, reason = asyncio.run(asyncio.wait_for(go(), 120))
     assert code == 1000, reason
-    records = b"".join(m for m in msgs if isinstance(m, bytes))
-    t = np.frombuffer(records, dtype="<f8").reshape(-1, started["record_bytes"] // 8)[:, 0]
-    np.testing.assert_allclose(t, y[:, 0], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(_answered_times(msgs, started), y[:, 0], rtol=0, atol=1e-9)
     unsent = msgs[-1]["unsent"]
     assert unsent["pauses"] >= 1
     assert HIGH < unsent["max_bytes"] <= HIGH + n * started["record_bytes"] + 65536, unsent

@@ -14,7 +14,7 @@ import pytest
 from websockets.asyncio.client import connect
 from websockets.exceptions import ConnectionClosed
 
-from tests.conftest import running_server
+from tests.conftest import running_server, stream_messages
 
 pytestmark = pytest.mark.server
 
@@ -45,13 +45,7 @@ async def _session(url: str, binary: bool, bad: Any, text: bool | None = None) -
                 await ws.send(json.dumps({"type": "frames", "t": t[i:i + 50].tolist(),
                                           "theta": th[i:i + 50].tolist()}))
         await ws.send(bad, text=text)
-        out: list[Any] = []
-        try:
-            async for m in ws:
-                out.append(m if isinstance(m, bytes) else json.loads(m))
-        except ConnectionClosed:
-            pass
-        return out, ws.close_code, ws.close_reason
+        return await stream_messages(ws), ws.close_code, ws.close_reason
 
 
 def _answered_times(msgs: list[Any], record_bytes: int) -> np.ndarray:
